@@ -1,0 +1,183 @@
+"""Shipped airframes and the loader for airframe files and overrides.
+
+An airframe is given as a shipped name (``seed000-quad``), a path to a YAML file of the same
+form as the shipped ones, or a mapping ``{base: NAME, mass: .., inertia: [..], ...}`` whose
+fields replace the base's (``motor`` is merged key by key). Keys and units:
+
+=============== ===================================================== ==============
+key             meaning                                               unit
+=============== ===================================================== ==============
+mass            total mass                                            kg
+inertia         about the centre of mass: [Jxx, Jyy, Jzz] or 3 rows   kg m^2
+com_offset      centre of mass from the rotor-plane centre, FRD       m
+geometry        quad_x | quad_plus | hexa_x (PX4 motor numbering)
+arm_length      rotor axis to centre                                  m
+drag            linear drag per body axis (F = -d v_air)              N/(m/s)
+motor.model     first_order | dc
+motor.k_f       rotor thrust k_f w^2                                  N/(rad/s)^2
+motor.k_m       rotor drag torque k_m w^2                             N m/(rad/s)^2
+motor.speed_min idle speed                                            rad/s
+motor.speed_max full-command speed                                    rad/s
+motor.time_constant  first-order spin-up lag                          s
+motor.dc.*      resistance (ohm), inductance (H), torque_constant (N m/A),
+                back_emf_constant (V s/rad), viscous_friction (N m s/rad),
+                rotor_inertia (kg m^2), supply_voltage (V)
+=============== ===================================================== ==============
+"""
+
+from __future__ import annotations
+
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.config import ConfigError, Section, load_yaml
+from companion.types import Airframe, DcMotor, MotorModel
+
+GEOMETRIES = ("quad_x", "quad_plus", "hexa_x")
+
+# (azimuth from body +x toward +y in degrees, spin: +1 counter-clockwise seen from above),
+# in PX4's motor order (PX4 airframe reference and CA_ROTORn_* defaults).
+_LAYOUTS: dict[str, tuple[tuple[float, int], ...]] = {
+    "quad_x": ((45.0, 1), (225.0, 1), (315.0, -1), (135.0, -1)),
+    "quad_plus": ((90.0, 1), (270.0, 1), (0.0, -1), (180.0, -1)),
+    "hexa_x": ((90.0, -1), (270.0, 1), (330.0, -1), (150.0, 1), (30.0, 1), (210.0, -1)),
+}
+
+
+def shipped_names() -> list[str]:
+    folder = resources.files(__name__)
+    return sorted(p.name[: -len(".yaml")] for p in folder.iterdir() if p.name.endswith(".yaml"))
+
+
+def _shipped_document(name: str, source: str, key: str) -> tuple[dict, str]:
+    path = resources.files(__name__) / f"{name}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"{source}: {key}: unknown airframe {name!r} "
+                          f"(shipped: {', '.join(shipped_names())}; or give a .yaml path)")
+    return load_yaml(Path(str(path))), f"airframe {name}"
+
+
+def _resolve(spec: Any, source: str, key: str, base_dir: Path | None) -> tuple[dict, str]:
+    """The airframe document a spec names, and where it came from."""
+    if isinstance(spec, str):
+        if spec.endswith((".yaml", ".yml")):
+            path = Path(spec)
+            if base_dir is not None and not path.is_absolute():
+                path = base_dir / path
+            doc = load_yaml(path)
+            if not isinstance(doc, dict):
+                raise ConfigError(f"{path}: expected a mapping of airframe fields")
+            return doc, str(path)
+        return _shipped_document(spec, source, key)
+    if isinstance(spec, dict):
+        if "base" not in spec:
+            raise ConfigError(f"{source}: {key}: an airframe mapping needs 'base' (a shipped "
+                              f"name or a .yaml path)")
+        base, base_source = _resolve(spec["base"], source, f"{key}.base", base_dir)
+        return merge_fields(base, {k: v for k, v in spec.items() if k != "base"}), source
+    raise ConfigError(f"{source}: {key}: expected an airframe name, a .yaml path or a mapping, "
+                      f"got {spec!r}")
+
+
+def merge_fields(base: dict, override: dict) -> dict:
+    """``base`` with ``override``'s fields; nested mappings (``motor``, ``motor.dc``) merge."""
+    out = dict(base)
+    for k, v in override.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = merge_fields(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def load_airframe(spec: Any, source: str = "<airframe>", key: str = "airframe",
+                  base_dir: Path | None = None) -> Airframe:
+    """Load and validate an airframe from a name, a path or an override mapping."""
+    doc, origin = _resolve(spec, source, key, base_dir)
+    where_key = key if origin == source else ""
+    return airframe_from_section(Section(doc, origin, where_key))
+
+
+def inertia_matrix(section: Section, key: str, value: Any) -> np.ndarray:
+    """A symmetric positive-definite inertia from [Jxx, Jyy, Jzz] or three rows."""
+    if isinstance(value, list) and len(value) == 3 and all(isinstance(r, list) for r in value):
+        j = np.array([section.check_vector(f"{key}[{i}]", row, 3) for i, row in enumerate(value)])
+        if not np.allclose(j, j.T, rtol=0.0, atol=1e-12):
+            raise section.error(key, "expected a symmetric matrix")
+    else:
+        j = np.diag(section.check_vector(key, value, 3, min=0.0))
+    eig = np.linalg.eigvalsh(j)
+    if eig[0] <= 0.0:
+        raise section.error(key, f"expected a positive-definite inertia, eigenvalues {eig.tolist()}")
+    # A rigid body's principal moments obey the triangle inequality J1 + J2 >= J3.
+    if eig[0] + eig[1] < eig[2] * (1.0 - 1e-9):
+        raise section.error(key, f"principal moments {eig.tolist()} violate J1 + J2 >= J3 "
+                                 f"(no rigid body has them)")
+    return j
+
+
+def _motor(section: Section) -> MotorModel:
+    dc = None
+    if section.has("dc"):
+        d = section.section("dc")
+        dc = DcMotor(
+            resistance_ohm=d.float("resistance", min=0.0, min_exclusive=True),
+            inductance_h=d.float("inductance", min=0.0, min_exclusive=True),
+            torque_constant_nm_a=d.float("torque_constant", min=0.0, min_exclusive=True),
+            back_emf_v_s_rad=d.float("back_emf_constant", min=0.0, min_exclusive=True),
+            viscous_friction_nm_s_rad=d.float("viscous_friction", 0.0, min=0.0),
+            rotor_inertia_kg_m2=d.float("rotor_inertia", min=0.0, min_exclusive=True),
+            supply_voltage_v=d.float("supply_voltage", min=0.0, min_exclusive=True),
+        )
+        d.done()
+    model = section.str("model", "first_order", choices=("first_order", "dc"))
+    motor = MotorModel(
+        k_f_n_s2=section.float("k_f", min=0.0, min_exclusive=True),
+        k_m_nm_s2=section.float("k_m", min=0.0),
+        speed_min_rad_s=section.float("speed_min", 0.0, min=0.0),
+        speed_max_rad_s=section.float("speed_max", min=0.0, min_exclusive=True),
+        time_constant_s=section.float("time_constant", min=0.0, min_exclusive=True),
+        model=model,
+        dc=dc,
+    )
+    section.done()
+    if motor.speed_min_rad_s >= motor.speed_max_rad_s:
+        raise section.error("speed_min", "must be below speed_max")
+    if model == "dc":
+        if dc is None:
+            raise section.error("model", "'dc' needs a motor.dc mapping of drive constants")
+        needed = float(motor.dc_voltage_for_speed(motor.speed_max_rad_s))
+        if needed > dc.supply_voltage_v:
+            raise section.error("dc.supply_voltage", f"{dc.supply_voltage_v:g} V cannot reach "
+                                f"speed_max ({needed:.2f} V needed at steady state)")
+    return motor
+
+
+def airframe_from_section(section: Section) -> Airframe:
+    name = section.str("name", "custom")
+    mass = section.float("mass", min=0.0, min_exclusive=True)
+    inertia = inertia_matrix(section, "inertia", section.raw("inertia"))
+    com = section.vector("com_offset", 3, [0.0, 0.0, 0.0])
+    geometry = section.str("geometry", choices=GEOMETRIES)
+    arm = section.float("arm_length", min=0.0, min_exclusive=True)
+    drag = section.vector("drag", 3, [0.0, 0.0, 0.0], scalar_ok=True, min=0.0)
+    motor = _motor(section.section("motor"))
+    section.done()
+    layout = _LAYOUTS[geometry]
+    positions = np.array([[arm * math.cos(math.radians(a)), arm * math.sin(math.radians(a)), 0.0]
+                          for a, _ in layout])
+    spin = np.array([float(s) for _, s in layout])
+    return Airframe(name=name, mass_kg=mass, inertia_kg_m2=inertia, com_offset_frd_m=com,
+                    geometry=geometry, arm_length_m=arm, rotor_positions_frd_m=positions,
+                    rotor_spin=spin, motor=motor, drag_frd_n_s_m=drag)
+
+
+def with_fields(airframe_spec: Any, fields: dict, source: str, key: str,
+                base_dir: Path | None = None) -> Airframe:
+    """The airframe ``airframe_spec`` with some fields replaced (a controller's belief)."""
+    doc, _ = _resolve(airframe_spec, source, "airframe", base_dir)
+    return airframe_from_section(Section(merge_fields(doc, fields), source, key))

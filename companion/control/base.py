@@ -1,0 +1,49 @@
+"""The controller interface every outer loop implements.
+
+``update(t_s, state, reference) -> Command`` is pure apart from the controller's own adaptive
+state, which lives in one frozen dataclass (``controller.state``) that each update replaces.
+Saving ``state`` and later assigning it back restores the controller exactly, so a run can
+be replayed. Controllers read no clock (time comes in ``t_s``, the vehicle's), open no file
+or socket and know nothing of the plant.
+"""
+
+from __future__ import annotations
+
+import abc
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from companion.types import Airframe, Command, Estimates, Reference, VehicleState
+
+
+@dataclass(frozen=True)
+class NoState:
+    """State of a controller without memory."""
+
+
+class Controller(abc.ABC):
+    """An outer loop: position and attitude to thrust and moment (and rate setpoints)."""
+
+    kind: ClassVar[str]
+
+    def __init__(self, belief: Airframe) -> None:
+        self.belief = belief
+        self.state = NoState()
+
+    @abc.abstractmethod
+    def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
+        """One control step at vehicle time ``t_s``."""
+
+    def estimates(self) -> Estimates | None:
+        """Current parameter estimates; ``None`` for a controller that does not estimate."""
+        return None
+
+
+def as_gain_vector(value, name: str) -> np.ndarray:
+    """A positive 3-vector from a scalar or three numbers."""
+    arr = np.broadcast_to(np.asarray(value, dtype=float), (3,)).copy()
+    if not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        raise ValueError(f"gain {name} must be positive and finite, got {arr.tolist()}")
+    return arr

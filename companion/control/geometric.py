@@ -1,0 +1,105 @@
+"""Geometric SE(3) tracking controller with fixed parameters: the baseline seed 000 compares with.
+
+Source: T. Lee, M. Leok, N. H. McClamroch, "Geometric tracking control of a quadrotor UAV on
+SE(3)", CDC 2010, eqs. (15)-(16); in seed 000 (000_20be0519f5f64a73.txt, "Geometric
+controller") as
+
+    f = (k_x e_x + k_v e_v + m g e3 − m ẍ_d) · R e3
+    M = −k_R e_R − k_Ω e_Ω + Ω × JΩ − J (hat(Ω) RᵀR_d Ω_d − RᵀR_d Ω̇_d)
+
+with the errors of seed 000 (``e_x = x − x_d``, ``e_R = ½ vee(R_dᵀR − RᵀR_d)``,
+``e_Ω = Ω − RᵀR_d Ω_d``). The seed's "mg_3" is m g e3 (seed notes). The desired attitude,
+``Ω_d`` and ``Ω̇_d`` come from :mod:`companion.control.se3`.
+
+Departures:
+- the gains are diagonal matrices (per-axis), as in seed 000's firmware, not scalars;
+- ``Ȧ``, ``Ä`` (hence ``Ω_d``, ``Ω̇_d``) use the model acceleration instead of measured
+  acceleration, which the vehicle does not provide noise-free;
+- the thrust is not clipped here; the mixer limits it to what the rotors can give.
+
+Default gains are seed 000's firmware gains (ncrl-flight-control 1ac2354) for its 1.16 kg,
+J = diag(0.013, 0.013, 0.024) vehicle, scaled by the belief's mass (k_x, k_v) and inertia
+(k_R, k_Ω) so that every airframe gets the same closed-loop bandwidths:
+position 2.8 rad/s (x, y) and 2.7 rad/s (z), attitude 15 rad/s (roll, pitch) and 34 rad/s (yaw).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from companion.control.base import Controller, as_gain_vector
+from companion.control.se3 import (attitude_errors, desired_attitude, force_vector_derivatives,
+                                   omega_bar)
+from companion.geometry import cross, quat_to_rotmat, rotmat_to_quat
+from companion.types import GRAVITY_M_S2, Airframe, Command, Reference, VehicleState
+
+SEED000_MASS_KG = 1.16
+SEED000_INERTIA_KG_M2 = np.array([0.013, 0.013, 0.024])
+SEED000_KX = np.array([9.31, 11.27, 8.53])  # N/m
+SEED000_KV = np.array([6.86, 7.84, 3.92])  # N s/m
+SEED000_KR = np.array([2.95, 2.95, 28.4])  # N m/rad
+SEED000_KOMEGA = np.array([0.36, 0.36, 1.96])  # N m s/rad
+
+
+@dataclass(frozen=True)
+class GeometricGains:
+    kx: np.ndarray
+    kv: np.ndarray
+    kr: np.ndarray
+    komega: np.ndarray
+
+    @classmethod
+    def scaled_for(cls, belief: Airframe) -> "GeometricGains":
+        """Seed 000's firmware gains scaled to ``belief``'s mass and inertia."""
+        mass_ratio = belief.mass_kg / SEED000_MASS_KG
+        inertia_ratio = belief.inertia_diagonal / SEED000_INERTIA_KG_M2
+        return cls(SEED000_KX * mass_ratio, SEED000_KV * mass_ratio,
+                   SEED000_KR * inertia_ratio, SEED000_KOMEGA * inertia_ratio)
+
+    @classmethod
+    def from_values(cls, default: "GeometricGains", **values) -> "GeometricGains":
+        """``default`` with the given gains (scalars or 3-vectors) replaced."""
+        fields = {k: as_gain_vector(v, k) for k, v in values.items() if v is not None}
+        return cls(**{**default.__dict__, **fields})
+
+
+@njit(cache=True)
+def geometric_law(p, v, q, omega, p_d, v_d, a_d, j_d, s_d, yaw, yaw_rate, yaw_acc,
+                  mass, inertia, kx, kv, kr, komega, g):
+    """Thrust (N), moment (N m), R_d and Ω_d of the Lee 2010 controller."""
+    r = quat_to_rotmat(q)
+    e_x = p - p_d
+    e_v = v - v_d
+    feedforward = -mass * a_d
+    feedforward[2] += mass * g
+    a_vec, a_dot, a_ddot, f = force_vector_derivatives(e_x, e_v, r, omega, a_d, j_d, s_d,
+                                                       feedforward, kx, kv, mass, g)
+    r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
+    e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
+    moment = (-kr * e_r - komega * e_omega + cross(omega, inertia @ omega)
+              - inertia @ omega_bar(r, omega, r_d, omega_d, omega_d_dot))
+    return f, moment, r_d, omega_d
+
+
+class GeometricController(Controller):
+    """Lee 2010 SE(3) controller with the belief's mass and inertia held fixed."""
+
+    kind = "geometric"
+
+    def __init__(self, belief: Airframe, gains: GeometricGains | None = None) -> None:
+        super().__init__(belief)
+        self.gains = gains or GeometricGains.scaled_for(belief)
+        self._inertia = np.ascontiguousarray(belief.inertia_kg_m2)
+
+    def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
+        g = self.gains
+        f, moment, r_d, omega_d = geometric_law(
+            state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, state.omega_frd_rad_s,
+            reference.p_ned_m, reference.v_ned_m_s, reference.a_ned_m_s2, reference.j_ned_m_s3,
+            reference.s_ned_m_s4, reference.yaw_rad, reference.yaw_rate_rad_s,
+            reference.yaw_acc_rad_s2, self.belief.mass_kg, self._inertia, g.kx, g.kv, g.kr,
+            g.komega, GRAVITY_M_S2)
+        return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d))

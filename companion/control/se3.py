@@ -1,0 +1,106 @@
+"""Compiled building blocks of the geometric SE(3) tracking controllers (seed 000, Lee 2010).
+
+Shared by the fixed-parameter geometric controller and the adaptive ones, which differ only
+in what multiplies the feed-forward terms.
+
+Notation (NED, e3 down, body FRD, ``R = R_ned_frd``):
+
+- ``A = k_x e_x + k_v e_v + m g e3 − m a_d`` is the desired force direction times its size
+  (seed 000: ``R_d e3 = A/‖A‖``, ``f = A · R e3``).
+- ``b1c = (cos ψ_d, sin ψ_d, 0)``; ``b3d = A/‖A‖``, ``b2d = b3d × b1c/‖·‖``,
+  ``b1d = b2d × b3d`` (Lee, Leok, McClamroch 2010, section IV).
+- ``Ω_d = vee(R_dᵀ Ṙ_d)``, ``Ω̇_d = vee(R_dᵀ R̈_d − hat(Ω_d)²)``, with ``Ṙ_d``, ``R̈_d`` from
+  ``Ȧ``, ``Ä`` and the yaw rate and acceleration. ``Ȧ`` and ``Ä`` are exact derivatives of
+  ``A`` along the model ``v̇ = g e3 − f R e3/m`` (Lee 2010, eq. 23 and its derivative):
+  the jerk and snap of the reference enter through ``−m j_d`` and ``−m s_d``; the feedback
+  terms use the model's acceleration and jerk, so no measured acceleration is needed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from companion.geometry import cross, hat, vee
+
+
+@njit(cache=True)
+def unit_vector_derivatives(a, a_dot, a_ddot):
+    """``u = a/‖a‖`` and its first two time derivatives."""
+    n = math.sqrt(a @ a)
+    n_dot = (a @ a_dot) / n
+    n_ddot = (a_dot @ a_dot + a @ a_ddot) / n - (a @ a_dot) ** 2 / n**3
+    u = a / n
+    u_dot = a_dot / n - a * n_dot / n**2
+    u_ddot = (a_ddot / n - 2.0 * a_dot * n_dot / n**2 - a * n_ddot / n**2
+              + 2.0 * a * n_dot**2 / n**3)
+    return u, u_dot, u_ddot
+
+
+@njit(cache=True)
+def desired_attitude(a, a_dot, a_ddot, yaw, yaw_rate, yaw_acc):
+    """``(R_d, Ω_d, Ω̇_d)`` from the desired force vector and yaw (Lee 2010, sec. IV)."""
+    b3, b3_dot, b3_ddot = unit_vector_derivatives(a, a_dot, a_ddot)
+    cy, sy = math.cos(yaw), math.sin(yaw)
+    b1c = np.array([cy, sy, 0.0])
+    b1c_dot = np.array([-sy * yaw_rate, cy * yaw_rate, 0.0])
+    b1c_ddot = np.array([-cy * yaw_rate**2 - sy * yaw_acc, -sy * yaw_rate**2 + cy * yaw_acc, 0.0])
+    c = cross(b3, b1c)
+    c_dot = cross(b3_dot, b1c) + cross(b3, b1c_dot)
+    c_ddot = cross(b3_ddot, b1c) + 2.0 * cross(b3_dot, b1c_dot) + cross(b3, b1c_ddot)
+    b2, b2_dot, b2_ddot = unit_vector_derivatives(c, c_dot, c_ddot)
+    b1 = cross(b2, b3)
+    b1_dot = cross(b2_dot, b3) + cross(b2, b3_dot)
+    b1_ddot = cross(b2_ddot, b3) + 2.0 * cross(b2_dot, b3_dot) + cross(b2, b3_ddot)
+    r_d = np.empty((3, 3))
+    r_d_dot = np.empty((3, 3))
+    r_d_ddot = np.empty((3, 3))
+    for i in range(3):
+        r_d[i, 0], r_d[i, 1], r_d[i, 2] = b1[i], b2[i], b3[i]
+        r_d_dot[i, 0], r_d_dot[i, 1], r_d_dot[i, 2] = b1_dot[i], b2_dot[i], b3_dot[i]
+        r_d_ddot[i, 0], r_d_ddot[i, 1], r_d_ddot[i, 2] = b1_ddot[i], b2_ddot[i], b3_ddot[i]
+    omega_d = vee(r_d.T @ r_d_dot)
+    h = hat(omega_d)
+    omega_d_dot = vee(r_d.T @ r_d_ddot - h @ h)
+    return r_d, omega_d, omega_d_dot
+
+
+@njit(cache=True)
+def force_vector_derivatives(e_x, e_v, r, omega, a_d, j_d, s_d, feedforward, kx, kv, mass, g):
+    """``A``, ``Ȧ``, ``Ä`` and the thrust ``f = A·R e3``.
+
+    ``feedforward`` is the model term ``m g e3 − m a_d`` (or its adaptive estimate
+    ``Y_m θ̂_m``); ``mass`` is what the model of the derivatives uses.
+    """
+    a_vec = kx * e_x + kv * e_v + feedforward
+    b3 = r[:, 2].copy()
+    f = a_vec @ b3
+    # Model acceleration and its error: v̇ = g e3 − f R e3 / m.
+    acc = -f / mass * b3
+    acc[2] += g
+    e_a = acc - a_d
+    a_dot = kx * e_v + kv * e_a - mass * j_d
+    b3_dot = r @ cross(omega, np.array([0.0, 0.0, 1.0]))
+    f_dot = a_dot @ b3 + a_vec @ b3_dot
+    jerk = -(f_dot * b3 + f * b3_dot) / mass
+    a_ddot = kx * e_a + kv * (jerk - j_d) - mass * s_d
+    return a_vec, a_dot, a_ddot, f
+
+
+@njit(cache=True)
+def attitude_errors(r, omega, r_d, omega_d):
+    """``e_R = ½ vee(R_dᵀR − RᵀR_d)`` and ``e_Ω = Ω − RᵀR_d Ω_d`` (seed 000)."""
+    m = r_d.T @ r
+    e_r = 0.5 * vee(m - m.T)
+    e_omega = omega - m.T @ omega_d
+    return e_r, e_omega
+
+
+@njit(cache=True)
+def omega_bar(r, omega, r_d, omega_d, omega_d_dot):
+    """``Ω̄ = hat(Ω) RᵀR_d Ω_d − RᵀR_d Ω̇_d``, so that the feed-forward moment is
+    ``Ω × JΩ − J Ω̄`` (seed 000, rotational control)."""
+    rt_rd = r.T @ r_d
+    return cross(omega, rt_rd @ omega_d) - rt_rd @ omega_d_dot

@@ -1,0 +1,291 @@
+"""Reference trajectories: flat outputs (position to snap) and yaw, as functions of time.
+
+Every trajectory is C⁴ in position (continuous snap, which the geometric controllers' Ω̇_d
+needs) and starts at rest:
+
+- periodic paths (``circle``, ``figure8``) are traced through a phase ``φ(t)`` whose rate
+  ramps from 0 to ``2π/period`` over ``ramp_s`` with the septic smoothstep
+  ``h(τ) = 35τ⁴ − 84τ⁵ + 70τ⁶ − 20τ⁷`` (its first three derivatives vanish at both ends, so
+  φ is C⁴). This is the time scaling of seed 004 (section 2): the path x(s) is fixed and only
+  the timing law s(t) changes, so the derivatives follow from the chain rule
+  (Faà di Bruno to fourth order, :func:`_chain`).
+- ``waypoints`` is an interpolating quintic spline (C⁴) with zero velocity and acceleration
+  at the first and last point (scipy's ``make_interp_spline``), stored as a piecewise
+  polynomial evaluated by compiled Horner's rule.
+
+An optional yaw oscillation ``yaw_deg + yaw_amplitude_deg sin(φ_ψ(t))`` (φ_ψ ramped the same
+way) excites the yaw axis, which estimating J_zz needs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.interpolate as si
+from numba import njit
+
+from companion.config import Section
+from companion.types import Reference
+
+TYPES = ("hover", "circle", "figure8", "waypoints")
+
+
+@njit(cache=True)
+def phase(t, rate_rad_s, ramp_s):
+    """``(φ, φ', φ'', φ''', φ'''')`` of the smoothly ramped phase."""
+    out = np.zeros(5)
+    if ramp_s <= 0.0:
+        out[0] = rate_rad_s * t
+        out[1] = rate_rad_s
+        return out
+    if t >= ramp_s:
+        out[0] = rate_rad_s * (0.5 * ramp_s + (t - ramp_s))  # ∫₀¹ h = 1/2
+        out[1] = rate_rad_s
+        return out
+    if t <= 0.0:
+        return out
+    s = t / ramp_s
+    s2, s3 = s * s, s * s * s
+    s4 = s2 * s2
+    out[0] = rate_rad_s * ramp_s * s4 * s * (7.0 - 14.0 * s + 10.0 * s2 - 2.5 * s3)
+    out[1] = rate_rad_s * s4 * (35.0 - 84.0 * s + 70.0 * s2 - 20.0 * s3)
+    out[2] = rate_rad_s / ramp_s * s3 * (140.0 - 420.0 * s + 420.0 * s2 - 140.0 * s3)
+    out[3] = rate_rad_s / ramp_s**2 * s2 * (420.0 - 1680.0 * s + 2100.0 * s2 - 840.0 * s3)
+    out[4] = rate_rad_s / ramp_s**3 * s * (840.0 - 5040.0 * s + 8400.0 * s2 - 4200.0 * s3)
+    return out
+
+
+@njit(cache=True)
+def _chain(d, ph):
+    """Time derivatives 1..4 of x(φ(t)) from the path derivatives ``d[k] = dᵏx/dφᵏ``."""
+    p1, p2, p3, p4 = ph[1], ph[2], ph[3], ph[4]
+    out = np.empty((5, 3))
+    out[0] = d[0]
+    out[1] = d[1] * p1
+    out[2] = d[2] * p1 * p1 + d[1] * p2
+    out[3] = d[3] * p1**3 + 3.0 * d[2] * p1 * p2 + d[1] * p3
+    out[4] = (d[4] * p1**4 + 6.0 * d[3] * p1 * p1 * p2 + d[2] * (3.0 * p2 * p2 + 4.0 * p1 * p3)
+              + d[1] * p4)
+    return out
+
+
+@njit(cache=True)
+def _figure8_path(phi, center, half_x, half_y):
+    """x = c + (a sin φ, b sin 2φ, 0) and its φ-derivatives 1..4."""
+    s1, c1 = math.sin(phi), math.cos(phi)
+    s2, c2 = math.sin(2.0 * phi), math.cos(2.0 * phi)
+    d = np.zeros((5, 3))
+    d[0, 0] = center[0] + half_x * s1
+    d[0, 1] = center[1] + half_y * s2
+    d[0, 2] = center[2]
+    d[1, 0], d[1, 1] = half_x * c1, 2.0 * half_y * c2
+    d[2, 0], d[2, 1] = -half_x * s1, -4.0 * half_y * s2
+    d[3, 0], d[3, 1] = -half_x * c1, -8.0 * half_y * c2
+    d[4, 0], d[4, 1] = half_x * s1, 16.0 * half_y * s2
+    return d
+
+
+@njit(cache=True)
+def _circle_path(phi, center, radius):
+    """x = c + r (cos φ, sin φ, 0) and its φ-derivatives 1..4."""
+    s, c = math.sin(phi), math.cos(phi)
+    d = np.zeros((5, 3))
+    d[0, 0] = center[0] + radius * c
+    d[0, 1] = center[1] + radius * s
+    d[0, 2] = center[2]
+    d[1, 0], d[1, 1] = -radius * s, radius * c
+    d[2, 0], d[2, 1] = -radius * c, -radius * s
+    d[3, 0], d[3, 1] = radius * s, -radius * c
+    d[4, 0], d[4, 1] = radius * c, radius * s
+    return d
+
+
+@njit(cache=True)
+def piecewise_eval(breaks, coeffs, t):
+    """Derivatives 0..4 (rows) of a piecewise polynomial at ``t``, clamped to its span.
+
+    ``coeffs[seg, axis, k]`` multiplies ``(t − breaks[seg])**k``.
+    """
+    n_seg = coeffs.shape[0]
+    if t <= breaks[0]:
+        seg, tau = 0, 0.0
+    elif t >= breaks[n_seg]:
+        seg, tau = n_seg - 1, breaks[n_seg] - breaks[n_seg - 1]
+    else:
+        seg = np.searchsorted(breaks, t, side="right") - 1
+        tau = t - breaks[seg]
+    order = coeffs.shape[2]
+    out = np.zeros((5, 3))
+    for axis in range(3):
+        for der in range(5):
+            acc = 0.0
+            for k in range(order - 1, der - 1, -1):
+                fall = 1.0
+                for j in range(der):
+                    fall *= k - j
+                acc = acc * tau + coeffs[seg, axis, k] * fall
+            out[der, axis] = acc
+    return out
+
+
+@dataclass(frozen=True)
+class YawMotion:
+    """``ψ = yaw + amplitude sin(φ(t))`` with φ ramped like the path's phase."""
+
+    yaw_rad: float = 0.0
+    amplitude_rad: float = 0.0
+    period_s: float = 0.0
+    ramp_s: float = 0.0
+
+    def at(self, t_s: float) -> tuple[float, float, float]:
+        if self.amplitude_rad == 0.0 or self.period_s <= 0.0:
+            return self.yaw_rad, 0.0, 0.0
+        ph = phase(t_s, 2.0 * math.pi / self.period_s, self.ramp_s)
+        s, c = math.sin(ph[0]), math.cos(ph[0])
+        a = self.amplitude_rad
+        return (self.yaw_rad + a * s, a * c * ph[1], -a * s * ph[1] ** 2 + a * c * ph[2])
+
+
+class Trajectory:
+    """Base: ``reference(t_s)`` gives the :class:`Reference` at vehicle time ``t_s``."""
+
+    kind = "base"
+
+    def __init__(self, yaw: YawMotion) -> None:
+        self.yaw = yaw
+
+    def derivatives(self, t_s: float) -> np.ndarray:
+        """Rows: position, velocity, acceleration, jerk, snap (NED)."""
+        raise NotImplementedError
+
+    def reference(self, t_s: float) -> Reference:
+        d = self.derivatives(t_s)
+        yaw, yaw_rate, yaw_acc = self.yaw.at(t_s)
+        return Reference(d[0], d[1], d[2], d[3], d[4], yaw, yaw_rate, yaw_acc)
+
+    def start(self) -> Reference:
+        return self.reference(0.0)
+
+
+class Hover(Trajectory):
+    kind = "hover"
+
+    def __init__(self, position_ned_m, yaw: YawMotion) -> None:
+        super().__init__(yaw)
+        self._d = np.zeros((5, 3))
+        self._d[0] = position_ned_m
+
+    def derivatives(self, t_s: float) -> np.ndarray:
+        return self._d
+
+
+class Figure8(Trajectory):
+    """Lemniscate of Gerono: x-extent ``size[0]``, y-extent ``size[1]`` about ``center``."""
+
+    kind = "figure8"
+
+    def __init__(self, center_ned_m, size_m, period_s: float, ramp_s: float, yaw: YawMotion):
+        super().__init__(yaw)
+        self.center = np.asarray(center_ned_m, dtype=float)
+        self.half_x, self.half_y = 0.5 * float(size_m[0]), 0.5 * float(size_m[1])
+        self.rate = 2.0 * math.pi / period_s
+        self.ramp_s = ramp_s
+
+    def derivatives(self, t_s: float) -> np.ndarray:
+        ph = phase(t_s, self.rate, self.ramp_s)
+        return _chain(_figure8_path(ph[0], self.center, self.half_x, self.half_y), ph)
+
+
+class Circle(Trajectory):
+    kind = "circle"
+
+    def __init__(self, center_ned_m, radius_m: float, period_s: float, ramp_s: float,
+                 yaw: YawMotion):
+        super().__init__(yaw)
+        self.center = np.asarray(center_ned_m, dtype=float)
+        self.radius = float(radius_m)
+        self.rate = 2.0 * math.pi / period_s
+        self.ramp_s = ramp_s
+
+    def derivatives(self, t_s: float) -> np.ndarray:
+        ph = phase(t_s, self.rate, self.ramp_s)
+        return _chain(_circle_path(ph[0], self.center, self.radius), ph)
+
+
+class PiecewisePolynomial(Trajectory):
+    """Position as polynomials in local time per segment (``coeffs[seg, axis, power]``)."""
+
+    kind = "piecewise"
+
+    def __init__(self, breaks_s: np.ndarray, coeffs: np.ndarray, yaw: YawMotion) -> None:
+        super().__init__(yaw)
+        self.breaks = np.ascontiguousarray(breaks_s, dtype=float)
+        self.coeffs = np.ascontiguousarray(coeffs, dtype=float)
+
+    @property
+    def duration_s(self) -> float:
+        return float(self.breaks[-1] - self.breaks[0])
+
+    def derivatives(self, t_s: float) -> np.ndarray:
+        return piecewise_eval(self.breaks, self.coeffs, t_s)
+
+    @classmethod
+    def through_points(cls, points_ned_m: np.ndarray, segment_s: float,
+                       yaw: YawMotion) -> "PiecewisePolynomial":
+        """Quintic interpolating spline, at rest (zero velocity and acceleration) at both ends."""
+        pts = np.asarray(points_ned_m, dtype=float)
+        times = np.arange(len(pts)) * segment_s
+        rest = [(1, 0.0), (2, 0.0)]
+        per_axis = []
+        for axis in range(3):
+            spline = si.make_interp_spline(times, pts[:, axis], k=5, bc_type=(rest, rest))
+            pp = si.PPoly.from_spline(spline)
+            keep = np.diff(pp.x) > 0.0  # B-spline end knots give zero-length pieces
+            per_axis.append((pp.x[:-1][keep], pp.c[:, keep]))
+        breaks = np.append(per_axis[0][0], times[-1])
+        # PPoly stores descending powers; ours are ascending.
+        coeffs = np.stack([c[::-1].T for _, c in per_axis], axis=1)
+        return cls(breaks, coeffs, yaw)
+
+
+def _yaw_motion(section: Section, ramp_s: float) -> YawMotion:
+    amplitude = section.float("yaw_amplitude_deg", 0.0, min=0.0, max=180.0)
+    period = section.float("yaw_period_s", 0.0, min=0.0)
+    if amplitude > 0.0 and period <= 0.0:
+        raise section.error("yaw_period_s", "a yaw oscillation needs yaw_period_s > 0")
+    return YawMotion(math.radians(section.float("yaw_deg", 0.0)), math.radians(amplitude),
+                     period, ramp_s)
+
+
+def trajectory_from_config(section: Section) -> Trajectory:
+    """Build a trajectory from a scenario's ``trajectory`` mapping."""
+    kind = section.str("type", choices=TYPES)
+    if kind == "hover":
+        traj: Trajectory = Hover(section.vector("position", 3),
+                                 _yaw_motion(section, section.float("ramp_s", 0.0, min=0.0)))
+    elif kind in ("circle", "figure8"):
+        period = section.float("period_s", min=0.0, min_exclusive=True)
+        ramp = section.float("ramp_s", period, min=0.0)
+        yaw = _yaw_motion(section, ramp)
+        center = section.vector("center", 3)
+        if kind == "circle":
+            traj = Circle(center, section.float("radius", min=0.0, min_exclusive=True), period,
+                          ramp, yaw)
+        else:
+            traj = Figure8(center, section.vector("size", 2, min=0.0), period, ramp, yaw)
+    else:
+        points = section.list("points")
+        if len(points) < 2:
+            raise section.error("points", f"expected at least 2 points, got {len(points)}")
+        pts = np.array([section.check_vector(f"points[{i}]", p, 3) for i, p in enumerate(points)])
+        repeat = section.int("repeat", 1, min=1)
+        # A closed loop (last point = first) is flown again from its second point.
+        again = pts[1:] if np.allclose(pts[0], pts[-1]) else pts
+        loop = np.vstack([pts] + [again] * (repeat - 1))
+        segment_s = section.float("segment_s", min=0.0, min_exclusive=True)
+        traj = PiecewisePolynomial.through_points(loop, segment_s,
+                                                  _yaw_motion(section, section.float("ramp_s", 0.0, min=0.0)))
+    section.done()
+    return traj

@@ -1,0 +1,247 @@
+"""Typed values shared by the controllers, the plant, the harness and the daemon.
+
+All vectors are float64 numpy arrays in NED (world) or FRD (body), SI units, radians;
+quaternions ``(w, x, y, z)`` rotate body to world. Values are validated once, at
+construction: a NaN or infinity raises :class:`NonFiniteError` here rather than deep inside
+a controller. Arrays are made read-only so that a frozen value is really frozen.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+GRAVITY_M_S2 = 9.80665  # standard gravity (ISO 80000-3), as PX4's CONSTANTS_ONE_G
+
+
+class NonFiniteError(ValueError):
+    """A value that must be finite is NaN or infinite."""
+
+
+def _frozen_vector(value, n: int, name: str) -> np.ndarray:
+    arr = np.array(value, dtype=float).reshape(n)
+    arr.flags.writeable = False
+    return arr
+
+
+def _check_finite(owner: str, **arrays: np.ndarray) -> None:
+    # One reduction per array: a NaN or ±inf anywhere makes the sum non-finite.
+    for name, arr in arrays.items():
+        if not math.isfinite(float(np.sum(arr))):
+            raise NonFiniteError(f"{owner}.{name} is not finite: {np.asarray(arr).tolist()}")
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleState:
+    """What a controller is told about the vehicle at time ``t_s`` (vehicle clock)."""
+
+    t_s: float
+    p_ned_m: np.ndarray
+    v_ned_m_s: np.ndarray
+    q_ned_frd: np.ndarray
+    omega_frd_rad_s: np.ndarray
+    landed: bool = False
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "p_ned_m", _frozen_vector(self.p_ned_m, 3, "p_ned_m"))
+        object.__setattr__(self, "v_ned_m_s", _frozen_vector(self.v_ned_m_s, 3, "v_ned_m_s"))
+        q = np.array(self.q_ned_frd, dtype=float).reshape(4)
+        _check_finite("VehicleState", p_ned_m=self.p_ned_m, v_ned_m_s=self.v_ned_m_s,
+                      q_ned_frd=q, omega_frd_rad_s=np.asarray(self.omega_frd_rad_s, dtype=float))
+        if not math.isfinite(self.t_s):
+            raise NonFiniteError(f"VehicleState.t_s is not finite: {self.t_s}")
+        norm = math.sqrt(float(q @ q))
+        if abs(norm - 1.0) > 1e-3:
+            raise ValueError(f"VehicleState.q_ned_frd is not a unit quaternion (norm {norm:.6f})")
+        q = q / norm
+        q.flags.writeable = False
+        object.__setattr__(self, "q_ned_frd", q)
+        object.__setattr__(self, "omega_frd_rad_s",
+                           _frozen_vector(self.omega_frd_rad_s, 3, "omega_frd_rad_s"))
+
+
+@dataclass(frozen=True, slots=True)
+class Reference:
+    """Flat outputs of a multirotor and their derivatives up to snap, plus yaw."""
+
+    p_ned_m: np.ndarray
+    v_ned_m_s: np.ndarray
+    a_ned_m_s2: np.ndarray
+    j_ned_m_s3: np.ndarray
+    s_ned_m_s4: np.ndarray
+    yaw_rad: float = 0.0
+    yaw_rate_rad_s: float = 0.0
+    yaw_acc_rad_s2: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("p_ned_m", "v_ned_m_s", "a_ned_m_s2", "j_ned_m_s3", "s_ned_m_s4"):
+            object.__setattr__(self, name, _frozen_vector(getattr(self, name), 3, name))
+        _check_finite("Reference", p_ned_m=self.p_ned_m, v_ned_m_s=self.v_ned_m_s,
+                      a_ned_m_s2=self.a_ned_m_s2, j_ned_m_s3=self.j_ned_m_s3,
+                      s_ned_m_s4=self.s_ned_m_s4,
+                      yaw=np.array([self.yaw_rad, self.yaw_rate_rad_s, self.yaw_acc_rad_s2]))
+
+    @classmethod
+    def hover(cls, p_ned_m, yaw_rad: float = 0.0) -> "Reference":
+        zero = np.zeros(3)
+        return cls(p_ned_m, zero, zero, zero, zero, yaw_rad)
+
+
+@dataclass(frozen=True, slots=True)
+class Command:
+    """A controller's output.
+
+    ``thrust_n`` is the collective thrust (along body −z) and ``moment_frd_nm`` the body
+    moment; together they drive a mixer (torque mode). ``q_sp_ned_frd`` and
+    ``omega_sp_frd_rad_s`` are the attitude and body-rate setpoints the same update implies,
+    for autopilots that take rates and a normalised thrust instead.
+    """
+
+    thrust_n: float
+    moment_frd_nm: np.ndarray
+    q_sp_ned_frd: np.ndarray | None = None
+    omega_sp_frd_rad_s: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "moment_frd_nm", _frozen_vector(self.moment_frd_nm, 3, "moment"))
+        _check_finite("Command", thrust_n=np.array(self.thrust_n), moment_frd_nm=self.moment_frd_nm)
+
+
+@dataclass(frozen=True, slots=True)
+class Estimates:
+    """What an adaptive controller currently believes (``None`` where it does not estimate)."""
+
+    mass_kg: float | None = None
+    inertia_kg_m2: np.ndarray | None = None  # diagonal [Jxx, Jyy, Jzz]
+    excitation: float | None = None
+    disturbance_force_ned_n: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class DcMotor:
+    """Armature-controlled DC drive of one rotor (seed 004, drive model, eqs. 3.10-3.12).
+
+    ``L di/dt + R i + k_e ω = V`` and ``J_r dω/dt = k_t i − b ω − k_m ω²``; the last term is the
+    rotor's aerodynamic drag torque, the same ``k_m`` that yaws the airframe.
+    """
+
+    resistance_ohm: float
+    inductance_h: float
+    torque_constant_nm_a: float
+    back_emf_v_s_rad: float
+    viscous_friction_nm_s_rad: float
+    rotor_inertia_kg_m2: float
+    supply_voltage_v: float
+
+
+@dataclass(frozen=True)
+class MotorModel:
+    """Rotor thrust ``k_f ω²``, drag torque ``k_m ω²`` and the speed limits.
+
+    The normalised command ``u`` in [0, 1] (what an autopilot writes to its outputs) sets the
+    steady-state speed ``ω_min + u (ω_max − ω_min)``; ``time_constant_s`` is the first-order
+    lag toward it. With ``dc`` set and ``model == "dc"``, the ESC applies the voltage that gives
+    that steady speed and the drive's own electrical and mechanical dynamics replace the lag.
+    """
+
+    k_f_n_s2: float
+    k_m_nm_s2: float
+    speed_min_rad_s: float
+    speed_max_rad_s: float
+    time_constant_s: float
+    model: str = "first_order"
+    dc: DcMotor | None = None
+
+    @property
+    def thrust_max_n(self) -> float:
+        return self.k_f_n_s2 * self.speed_max_rad_s**2
+
+    @property
+    def thrust_min_n(self) -> float:
+        return self.k_f_n_s2 * self.speed_min_rad_s**2
+
+    def speed_for_command(self, u):
+        u = np.clip(u, 0.0, 1.0)
+        return self.speed_min_rad_s + u * (self.speed_max_rad_s - self.speed_min_rad_s)
+
+    def command_for_speed(self, speed_rad_s):
+        span = self.speed_max_rad_s - self.speed_min_rad_s
+        return np.clip((np.asarray(speed_rad_s) - self.speed_min_rad_s) / span, 0.0, 1.0)
+
+    def thrust_for_command(self, u):
+        """Steady-state rotor thrust (N) for normalised command(s) ``u``: the thrust curve."""
+        return self.k_f_n_s2 * self.speed_for_command(u) ** 2
+
+    def command_for_thrust(self, thrust_n):
+        """Inverse of :meth:`thrust_for_command`, clipped to the achievable range."""
+        speed = np.sqrt(np.maximum(np.asarray(thrust_n, dtype=float), 0.0) / self.k_f_n_s2)
+        return self.command_for_speed(speed)
+
+    def dc_voltage_for_speed(self, speed_rad_s):
+        """Steady-state drive voltage for a rotor speed (DC model only)."""
+        d = self.dc
+        w = np.asarray(speed_rad_s, dtype=float)
+        torque = d.viscous_friction_nm_s_rad * w + self.k_m_nm_s2 * w * w
+        return d.resistance_ohm * torque / d.torque_constant_nm_a + d.back_emf_v_s_rad * w
+
+
+@dataclass(frozen=True)
+class Airframe:
+    """A multirotor's physics: what the plant simulates and what a controller believes.
+
+    Rotor positions are FRD metres from the rotor-plane centre; ``com_offset_frd_m`` is the
+    centre of mass from that same point. ``inertia_kg_m2`` is about the centre of mass.
+    ``rotor_spin`` is +1 for a rotor turning counter-clockwise seen from above (its reaction
+    yaws the body clockwise, +z FRD) and −1 for clockwise.
+    """
+
+    name: str
+    mass_kg: float
+    inertia_kg_m2: np.ndarray
+    com_offset_frd_m: np.ndarray
+    geometry: str
+    arm_length_m: float
+    rotor_positions_frd_m: np.ndarray
+    rotor_spin: np.ndarray
+    motor: MotorModel
+    drag_frd_n_s_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self) -> None:
+        for name in ("inertia_kg_m2", "com_offset_frd_m", "rotor_positions_frd_m", "rotor_spin",
+                     "drag_frd_n_s_m"):
+            arr = np.array(getattr(self, name), dtype=float)
+            arr.flags.writeable = False
+            object.__setattr__(self, name, arr)
+
+    @property
+    def rotor_count(self) -> int:
+        return len(self.rotor_spin)
+
+    @property
+    def inertia_diagonal(self) -> np.ndarray:
+        return np.diag(self.inertia_kg_m2).copy()
+
+    @property
+    def thrust_max_n(self) -> float:
+        return self.rotor_count * self.motor.thrust_max_n
+
+    @property
+    def thrust_to_weight(self) -> float:
+        return self.thrust_max_n / (self.mass_kg * GRAVITY_M_S2)
+
+    @property
+    def hover_command(self) -> float:
+        """Normalised motor command that holds the vehicle in hover (all rotors equal)."""
+        return float(self.motor.command_for_thrust(self.mass_kg * GRAVITY_M_S2 / self.rotor_count))
+
+    def allocation_matrix(self) -> np.ndarray:
+        """``B`` with ``[f, Mx, My, Mz] = B @ T`` for rotor thrusts ``T`` (N).
+
+        A rotor at ``r`` (from the centre of mass) pushing along −z makes the moment
+        ``r × (0, 0, −T) = (−y T, x T, 0)``; its drag torque is ``spin k_m/k_f T`` about z.
+        """
+        r = self.rotor_positions_frd_m - self.com_offset_frd_m
+        kappa = self.motor.k_m_nm_s2 / self.motor.k_f_n_s2
+        return np.vstack([np.ones(self.rotor_count), -r[:, 1], r[:, 0], self.rotor_spin * kappa])

@@ -1,0 +1,5 @@
+import sys
+
+from sitl_plant.cli import main
+
+sys.exit(main())

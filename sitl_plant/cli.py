@@ -1,0 +1,127 @@
+"""``sitl-plant``: the simulated multirotor.
+
+``sitl-plant sim SCENARIO.yaml [--json] [--timeseries out.csv] [--plot out.png]`` runs the
+plant and a controller in one process and prints a summary (or one JSON object with
+``--json``). Exit status: 0 when the run ended ``ok``, 1 when it ``crashed`` or ``diverged``,
+2 for a bad scenario file or option.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import sys
+from pathlib import Path
+
+from companion.config import ConfigError
+
+EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+def _summary(result, scenario_path: str) -> str:
+    tr = result.tracking
+    lines = [
+        f"scenario      {scenario_path}",
+        f"status        {result.status}",
+        f"simulated     {result.sim_time_s:.2f} s in {result.wall_time_s:.2f} s wall "
+        f"({result.sim_time_s / max(result.wall_time_s, 1e-9):.0f}x real time)",
+        f"truth         mass {result.truth_mass_kg:.3f} kg, inertia "
+        f"[{', '.join(f'{v:.4f}' for v in result.truth_inertia_kg_m2)}] kg m^2",
+    ]
+    est = result.estimates
+    if est is None:
+        lines.append("estimates     none (fixed-parameter controller)")
+    else:
+        parts = []
+        if est.get("mass") is not None:
+            parts.append(f"mass {est['mass']:.3f} kg")
+        if est.get("inertia") is not None:
+            parts.append(f"inertia [{', '.join(f'{v:.4f}' for v in est['inertia'])}] kg m^2")
+        lines.append("estimates     " + ", ".join(parts))
+    if tr["rmse_m"] is not None:
+        lines += [
+            f"tracking      RMSE {tr['rmse_m'] * 100:.2f} cm, max {tr['max_error_m'] * 100:.2f} cm, "
+            f"final {tr['final_error_m'] * 100:.2f} cm",
+            f"z steady      {tr['z_steady_state_error_m'] * 100:.2f} cm (mean |e_z|, last 20 % of the run)",
+        ]
+    return "\n".join(lines)
+
+
+class _Progress:
+    """A progress bar on stderr for interactive runs (shown after 2 s of wall time)."""
+
+    def __init__(self, total_s: float) -> None:
+        from tqdm import tqdm
+
+        self.bar = tqdm(total=round(total_s), unit="sim s", delay=2.0, file=sys.stderr,
+                        leave=False, disable=not sys.stderr.isatty())
+        self.done = 0
+
+    def __call__(self, t_s: float) -> None:
+        self.bar.update(int(t_s) - self.done)
+        self.done = int(t_s)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+def _cmd_sim(args: argparse.Namespace) -> int:
+    from sitl_plant.harness.runner import run
+    from sitl_plant.harness.scenario import load_scenario
+
+    scenario = load_scenario(args.scenario)
+    progress = _Progress(scenario.duration_s)
+    try:
+        result = run(scenario, progress=progress)
+    finally:
+        progress.close()
+    if args.timeseries:
+        import numpy as np
+
+        from sitl_plant.harness.runner import COLUMNS
+
+        np.savetxt(args.timeseries, result.timeseries, delimiter=",", header=",".join(COLUMNS),
+                   comments="", fmt="%.9g")
+    if args.plot:
+        from sitl_plant.harness.plot import plot_run
+
+        plot_run(result, args.plot, f"{Path(args.scenario).name}: {scenario.controller_type}")
+    if args.json:
+        print(json.dumps(result.to_json()))
+    else:
+        print(_summary(result, args.scenario))
+    return EXIT_OK if result.status == "ok" else EXIT_FLIGHT_FAILED
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sitl-plant", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
+    sub = parser.add_subparsers(dest="command", required=True)
+    sim = sub.add_parser("sim", help="run a scenario in-process (plant + controller)")
+    sim.add_argument("scenario", help="scenario YAML file")
+    sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    sim.add_argument("--timeseries", metavar="CSV", help="write one row per control step")
+    sim.add_argument("--plot", metavar="PNG", help="write position, error and estimate plots")
+    sim.set_defaults(func=_cmd_sim)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
+                        format="%(levelname)s %(name)s: %(message)s")
+    try:
+        return args.func(args)
+    except (ConfigError, ValueError, OSError) as exc:
+        if args.debug:
+            raise
+        print(f"sitl-plant: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("sitl-plant: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,216 @@
+"""In-process closed loop: plant physics, sensors, a controller and the mixer in one process.
+
+Per control period ``1/control_rate_hz``: events due are applied, the sensors sample the
+truth, the trajectory gives the reference, the controller computes thrust and moment, the
+mixer (built from the controller's belief of the airframe, as a firmware's mixer is
+configured) turns them into normalised motor commands, and the plant integrates
+``physics_rate_hz/control_rate_hz`` RK4 steps with those commands held (zero-order hold).
+A ``control_delay_s`` delays the commands by whole physics steps. Events take effect at the
+first control step at or after their time.
+
+The run stops early as ``crashed`` (the vehicle hit the ground faster than
+``CRASH_IMPACT_M_S``) or ``diverged`` (a non-finite state, more than
+``DIVERGED_ERROR_M`` from the reference, or body rates above ``DIVERGED_RATE_RAD_S``).
+"""
+
+from __future__ import annotations
+
+import collections
+import math
+import time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from companion.allocation import Mixer
+from companion.control import build_controller
+from companion.control.base import Controller
+from sitl_plant.harness.scenario import Event, Scenario
+from sitl_plant.physics.plant import Plant
+from sitl_plant.physics.sensors import Sensors
+from sitl_plant.physics.wind import DrydenGusts
+
+CRASH_IMPACT_M_S = 2.0  # touchdown faster than a firm landing (PX4 lands at 0.7 m/s)
+DIVERGED_ERROR_M = 50.0  # far outside any scenario's volume
+DIVERGED_RATE_RAD_S = 100.0  # beyond any gyro's range (about 2000 deg/s is 35 rad/s)
+
+COLUMNS = (["t_s"] + [f"p_{a}_m" for a in "ned"] + [f"p_ref_{a}_m" for a in "ned"]
+           + [f"v_{a}_m_s" for a in "ned"] + [f"v_ref_{a}_m_s" for a in "ned"]
+           + [f"q_{a}" for a in "wxyz"] + [f"omega_{a}_rad_s" for a in "xyz"]
+           + ["thrust_n"] + [f"moment_{a}_nm" for a in "xyz"]
+           + ["est_mass_kg"] + [f"est_j{a}_kg_m2" for a in ("xx", "yy", "zz")]
+           + ["truth_mass_kg"] + [f"truth_j{a}_kg_m2" for a in ("xx", "yy", "zz")])
+_COL = {name: i for i, name in enumerate(COLUMNS)}
+
+
+@dataclass
+class RunResult:
+    status: str
+    sim_time_s: float
+    wall_time_s: float
+    truth_mass_kg: float
+    truth_inertia_kg_m2: list[float]
+    estimates: dict | None
+    tracking: dict
+    timeseries: np.ndarray  # rows of COLUMNS, one per control step actually run
+
+    def column(self, name: str) -> np.ndarray:
+        return self.timeseries[:, _COL[name]]
+
+    def to_json(self) -> dict:
+        return {
+            "status": self.status,
+            "sim_time_s": self.sim_time_s,
+            "wall_time_s": self.wall_time_s,
+            "truth": {"mass": self.truth_mass_kg, "inertia": self.truth_inertia_kg_m2},
+            "estimates": self.estimates,
+            "tracking": self.tracking,
+        }
+
+
+def _apply(plant: Plant, event: Event) -> None:
+    if event.kind == "payload":
+        plant.attach_payload(event.payload_mass_kg, event.payload_inertia_kg_m2,
+                             event.payload_offset_frd_m)
+    elif event.kind == "wind":
+        plant.set_wind(event.wind_velocity_ned_m_s, event.wind_force_ned_n)
+    else:
+        plant.set_motor_efficiency(event.motor_index, event.motor_efficiency)
+
+
+def tracking_metrics(t_s: np.ndarray, error_ned_m: np.ndarray, metrics_from_s: float) -> dict:
+    """RMSE, maximum and final position error from ``metrics_from_s``; z steady-state error
+    as the mean |e_z| over the last 20 % of the run."""
+    if len(t_s) == 0:
+        return {"rmse_m": None, "max_error_m": None, "final_error_m": None,
+                "z_steady_state_error_m": None}
+    norm = np.linalg.norm(error_ned_m, axis=1)
+    window = t_s >= metrics_from_s
+    if not window.any():
+        window = np.ones_like(t_s, dtype=bool)
+    tail = t_s >= t_s[0] + 0.8 * (t_s[-1] - t_s[0])
+    return {
+        "rmse_m": float(np.sqrt(np.mean(norm[window] ** 2))),
+        "max_error_m": float(norm[window].max()),
+        "final_error_m": float(norm[-1]),
+        "z_steady_state_error_m": float(np.mean(np.abs(error_ned_m[tail, 2]))),
+    }
+
+
+def run(scenario: Scenario, controller: Controller | None = None,
+        progress: Callable[[float], None] | None = None) -> RunResult:
+    """Fly ``scenario``; ``progress(sim_time_s)`` is called about every simulated second."""
+    wall_start = time.perf_counter()
+    rng = np.random.default_rng(scenario.seed)
+    if controller is None:
+        controller = build_controller(scenario.controller_type, scenario.belief,
+                                      scenario.controller)
+    plant = Plant(scenario.airframe, scenario.physics_rate_hz)
+    init = scenario.initial
+    plant.reset(init.p_ned_m, init.v_ned_m_s, init.q_ned_frd, np.zeros(3), init.on_ground)
+    plant.set_wind(scenario.wind_velocity_ned_m_s, scenario.wind_force_ned_n)
+    dt_c = 1.0 / scenario.control_rate_hz
+    gusts = None
+    if scenario.turbulence is not None:
+        gusts = DrydenGusts(scenario.turbulence.w20_m_s, scenario.turbulence.altitude_m,
+                            scenario.wind_velocity_ned_m_s, dt_c, rng)
+    sensors = Sensors(scenario.sensors, rng, dt_c)
+    mixer = Mixer(scenario.belief)
+    traj = scenario.trajectory
+    steps_per = scenario.physics_steps_per_control
+    delay_steps = int(round(scenario.control_delay_s * scenario.physics_rate_hz))
+    pending: collections.deque = collections.deque()
+    u_applied = np.full(plant.n_rotors, 0.0 if init.on_ground else plant.truth_airframe().hover_command)
+    events = collections.deque(scenario.events)
+
+    n_ctrl = int(round(scenario.duration_s * scenario.control_rate_hz))
+    rows = np.full((n_ctrl, len(COLUMNS)), np.nan)
+    status = "ok"
+    k_done = 0
+    next_progress = 1.0
+    for k in range(n_ctrl):
+        t = k * dt_c
+        while events and events[0].t_s <= t + 1e-9:
+            _apply(plant, events.popleft())
+        if gusts is not None:
+            plant.set_gust(gusts.step())
+        state = sensors.measure(t, plant.p_ned_m, plant.v_ned_m_s, plant.q_ned_frd,
+                                plant.omega_frd_rad_s, None, plant.landed)
+        ref = traj.reference(t)
+        cmd = controller.update(t, state, ref)
+        u = mixer.motor_commands(cmd.thrust_n, cmd.moment_frd_nm)
+
+        row = rows[k]
+        row[0] = t
+        row[1:4] = plant.p_ned_m
+        row[4:7] = ref.p_ned_m
+        row[7:10] = plant.v_ned_m_s
+        row[10:13] = ref.v_ned_m_s
+        row[13:17] = plant.q_ned_frd
+        row[17:20] = plant.omega_frd_rad_s
+        row[20] = cmd.thrust_n
+        row[21:24] = cmd.moment_frd_nm
+        est = controller.estimates()
+        if est is not None:
+            if est.mass_kg is not None:
+                row[24] = est.mass_kg
+            if est.inertia_kg_m2 is not None:
+                row[25:28] = est.inertia_kg_m2
+        row[28] = plant.mass_kg
+        row[29] = plant.inertia_kg_m2[0, 0]
+        row[30] = plant.inertia_kg_m2[1, 1]
+        row[31] = plant.inertia_kg_m2[2, 2]
+        k_done = k + 1
+
+        if delay_steps == 0:
+            u_applied = u
+            plant.step(u_applied, steps_per)
+        else:
+            start = k * steps_per
+            end = start + steps_per
+            pending.append((start + delay_steps, u))
+            while start < end:
+                if pending and pending[0][0] <= start:
+                    u_applied = pending.popleft()[1]
+                    continue
+                stop = min(end, pending[0][0]) if pending else end
+                plant.step(u_applied, stop - start)
+                start = stop
+
+        x = plant.x
+        if not math.isfinite(float(x.sum())):
+            status = "diverged"
+            break
+        if plant.last_impact_m_s > CRASH_IMPACT_M_S:
+            status = "crashed"
+            break
+        err = plant.p_ned_m - ref.p_ned_m
+        if float(err @ err) > DIVERGED_ERROR_M**2 or float(np.abs(x[10:13]).max()) > DIVERGED_RATE_RAD_S:
+            status = "diverged"
+            break
+        if progress is not None and t >= next_progress:
+            progress(t)
+            next_progress += 1.0
+
+    rows = rows[:k_done]
+    t_col = rows[:, 0]
+    error = rows[:, 1:4] - rows[:, 4:7]
+    truth = plant.truth_airframe()
+    est = controller.estimates()
+    estimates = None
+    if est is not None:
+        estimates = {"mass": est.mass_kg,
+                     "inertia": None if est.inertia_kg_m2 is None else list(map(float, est.inertia_kg_m2))}
+        if est.disturbance_force_ned_n is not None:
+            estimates["disturbance_force_n"] = list(map(float, est.disturbance_force_ned_n))
+        if est.excitation is not None:
+            estimates["excitation"] = est.excitation
+    sim_time = k_done * dt_c
+    return RunResult(status=status, sim_time_s=sim_time,
+                     wall_time_s=time.perf_counter() - wall_start,
+                     truth_mass_kg=truth.mass_kg,
+                     truth_inertia_kg_m2=[float(v) for v in truth.inertia_diagonal],
+                     estimates=estimates,
+                     tracking=tracking_metrics(t_col, error, scenario.metrics_from_s),
+                     timeseries=rows)

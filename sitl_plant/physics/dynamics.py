@@ -1,0 +1,228 @@
+"""Compiled truth model of a multirotor: rigid body, rotors, drag, ground; fixed-step RK4.
+
+State vector ``x`` (float64), with ``n`` rotors::
+
+    x[0:3]    p_ned_m         position of the centre of mass
+    x[3:6]    v_ned_m_s       its velocity
+    x[6:10]   q_ned_frd       attitude, (w, x, y, z), body to world
+    x[10:13]  omega_frd_rad_s body rates
+    x[13:13+n]      rotor speeds (rad/s, >= 0)
+    x[13+n:13+2n]   armature currents (A), DC drive model only
+
+Equations (NED, body FRD, centre of mass as the body origin):
+
+    ṗ = v
+    m v̇ = m g e3 + R (F_rotor + F_drag) + F_ext,   F_rotor = (0, 0, −Σ ε_i k_f ω_i²)
+    q̇ = ½ q ⊗ (0, Ω)
+    J Ω̇ = M − Ω × J Ω,   M = Σ r_i × (0, 0, −ε_i k_f ω_i²) + (0, 0, Σ s_i ε_i k_m ω_i²)
+    F_drag = −D Rᵀ (v − v_wind)                 (linear drag, body axes)
+
+with ε_i the rotor efficiency (1 healthy; a failed motor 0), s_i its spin sign and r_i its
+position from the centre of mass. Rotors follow either a first-order lag toward the commanded
+speed, ``ω̇ = (ω_cmd − ω)/τ``, or seed 004's armature-controlled DC drive
+(eqs. 3.10-3.12: ``L i̇ + R i + k_e ω = V``, ``J_r ω̇ = k_t i − b ω − k_m ω²``) fed by the
+voltage an ESC applies to reach the commanded speed.
+
+The ground is the plane z = 0. A vehicle that reaches it with the net force pressing it down
+rests there: velocity and rates zero, attitude levelled at its yaw (the landing gear). When
+the rotors lift more than the weight it takes off from rest.
+
+Everything runs inside one compiled call per control period (:func:`step`), so the control
+loop pays one Python call, not one per physics step.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from companion.geometry import quat_derivative, quat_normalize, quat_to_rotmat
+
+MOTOR_FIRST_ORDER = 0
+MOTOR_DC = 1
+
+# Indices into the scalar parameter vector ``prm``.
+P_MASS = 0
+P_GRAVITY = 1
+P_KF = 2
+P_KM = 3
+P_W_MIN = 4
+P_W_MAX = 5
+P_TAU = 6
+P_DC_R = 7
+P_DC_L = 8
+P_DC_KT = 9
+P_DC_KE = 10
+P_DC_B = 11
+P_DC_JR = 12
+P_DC_VMAX = 13
+N_PRM = 14
+
+STATE_BASE = 13
+
+
+@njit(cache=True)
+def _derivative(x, rotor_target, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag,
+                wind_v, f_ext, out):
+    """Write ẋ into ``out``; ``rotor_target`` is ω_cmd (first order) or V (DC)."""
+    n = spin.shape[0]
+    m = prm[P_MASS]
+    q = x[6:10]
+    omega = x[10:13]
+    r = quat_to_rotmat(q)
+    kf = prm[P_KF]
+    km = prm[P_KM]
+
+    thrust_total = 0.0
+    moment = np.zeros(3)
+    for i in range(n):
+        w = x[STATE_BASE + i]
+        t_i = eff[i] * kf * w * w
+        thrust_total += t_i
+        # r_i × (0, 0, −T) = (−y T, x T, 0)
+        moment[0] -= r_rotor[i, 1] * t_i
+        moment[1] += r_rotor[i, 0] * t_i
+        moment[2] += spin[i] * eff[i] * km * w * w
+
+    # Air-relative velocity in body axes, linear drag.
+    v_air = x[3:6] - wind_v
+    v_air_b = r.T @ v_air
+    f_body = np.empty(3)
+    f_body[0] = -drag[0] * v_air_b[0]
+    f_body[1] = -drag[1] * v_air_b[1]
+    f_body[2] = -drag[2] * v_air_b[2] - thrust_total
+    f_world = r @ f_body
+
+    out[0:3] = x[3:6]
+    out[3] = (f_world[0] + f_ext[0]) / m
+    out[4] = (f_world[1] + f_ext[1]) / m
+    out[5] = prm[P_GRAVITY] + (f_world[2] + f_ext[2]) / m
+    out[6:10] = quat_derivative(q, omega)
+    j_omega = j @ omega
+    gyro = np.empty(3)
+    gyro[0] = omega[1] * j_omega[2] - omega[2] * j_omega[1]
+    gyro[1] = omega[2] * j_omega[0] - omega[0] * j_omega[2]
+    gyro[2] = omega[0] * j_omega[1] - omega[1] * j_omega[0]
+    out[10:13] = j_inv @ (moment - gyro)
+
+    if motor_model == MOTOR_FIRST_ORDER:
+        tau = prm[P_TAU]
+        for i in range(n):
+            out[STATE_BASE + i] = (rotor_target[i] - x[STATE_BASE + i]) / tau
+    else:
+        for i in range(n):
+            w = x[STATE_BASE + i]
+            cur = x[STATE_BASE + n + i]
+            out[STATE_BASE + i] = (prm[P_DC_KT] * cur - prm[P_DC_B] * w - km * w * w) / prm[P_DC_JR]
+            out[STATE_BASE + n + i] = (rotor_target[i] - prm[P_DC_R] * cur
+                                       - prm[P_DC_KE] * w) / prm[P_DC_L]
+
+
+@njit(cache=True)
+def _net_down_force(x, prm, eff, drag, wind_v, f_ext):
+    """Vertical (down-positive) net force on the vehicle at state ``x``."""
+    n = eff.shape[0]
+    r = quat_to_rotmat(x[6:10])
+    thrust = 0.0
+    for i in range(n):
+        w = x[STATE_BASE + i]
+        thrust += eff[i] * prm[P_KF] * w * w
+    v_air_b = r.T @ (x[3:6] - wind_v)
+    f_body = np.empty(3)
+    f_body[0] = -drag[0] * v_air_b[0]
+    f_body[1] = -drag[1] * v_air_b[1]
+    f_body[2] = -drag[2] * v_air_b[2] - thrust
+    return prm[P_MASS] * prm[P_GRAVITY] + (r @ f_body)[2] + f_ext[2]
+
+
+@njit(cache=True)
+def _rest_on_ground(x):
+    """Zero the motion and level the attitude, keeping the yaw."""
+    q = x[6:10]
+    yaw = math.atan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] * q[2] + q[3] * q[3]))
+    x[2] = 0.0
+    x[3:6] = 0.0
+    x[6] = math.cos(0.5 * yaw)
+    x[7] = 0.0
+    x[8] = 0.0
+    x[9] = math.sin(0.5 * yaw)
+    x[10:13] = 0.0
+
+
+@njit(cache=True)
+def rotor_targets(u, prm, motor_model, n):
+    """ω_cmd (first order) or the ESC voltage (DC) for normalised commands ``u``."""
+    out = np.empty(n)
+    for i in range(n):
+        ui = min(max(u[i], 0.0), 1.0)
+        w = prm[P_W_MIN] + ui * (prm[P_W_MAX] - prm[P_W_MIN])
+        if motor_model == MOTOR_FIRST_ORDER:
+            out[i] = w
+        else:
+            torque = prm[P_DC_B] * w + prm[P_KM] * w * w
+            v = prm[P_DC_R] * torque / prm[P_DC_KT] + prm[P_DC_KE] * w
+            out[i] = min(max(v, 0.0), prm[P_DC_VMAX])
+    return out
+
+
+@njit(cache=True)
+def step(x, u, n_steps, dt, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag, wind_v,
+         f_ext):
+    """Advance ``x`` in place by ``n_steps`` RK4 steps of ``dt`` with commands ``u`` held.
+
+    Returns ``(landed, impact_speed_m_s)``: whether the vehicle rests on the ground at the
+    end, and the largest downward speed with which it touched the ground during the call.
+    """
+    n = spin.shape[0]
+    target = rotor_targets(u, prm, motor_model, n)
+    size = x.shape[0]
+    k1 = np.empty(size)
+    k2 = np.empty(size)
+    k3 = np.empty(size)
+    k4 = np.empty(size)
+    tmp = np.empty(size)
+    impact = 0.0
+    landed = False
+    for _ in range(n_steps):
+        _derivative(x, target, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag, wind_v,
+                    f_ext, k1)
+        for i in range(size):
+            tmp[i] = x[i] + 0.5 * dt * k1[i]
+        _derivative(tmp, target, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag, wind_v,
+                    f_ext, k2)
+        for i in range(size):
+            tmp[i] = x[i] + 0.5 * dt * k2[i]
+        _derivative(tmp, target, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag, wind_v,
+                    f_ext, k3)
+        for i in range(size):
+            tmp[i] = x[i] + dt * k3[i]
+        _derivative(tmp, target, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag, wind_v,
+                    f_ext, k4)
+        for i in range(size):
+            x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+        x[6:10] = quat_normalize(x[6:10])
+        for i in range(n):
+            # Speeds cannot go negative (no reversible ESCs) nor above the motor's limit.
+            x[STATE_BASE + i] = min(max(x[STATE_BASE + i], 0.0), prm[P_W_MAX])
+        landed = False
+        if x[2] >= 0.0:
+            impact = max(impact, x[5])
+            x[2] = 0.0
+            if _net_down_force(x, prm, eff, drag, wind_v, f_ext) >= 0.0:
+                _rest_on_ground(x)
+                landed = True
+            elif x[5] > 0.0:
+                x[5] = 0.0
+    return landed, impact
+
+
+@njit(cache=True)
+def state_derivative(x, u, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag, wind_v, f_ext):
+    """ẋ at ``x`` (for the accelerometer's specific force and for tests)."""
+    out = np.empty(x.shape[0])
+    target = rotor_targets(u, prm, motor_model, spin.shape[0])
+    _derivative(x, target, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag, wind_v, f_ext,
+                out)
+    return out
