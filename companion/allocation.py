@@ -3,10 +3,9 @@
 ``[f, Mx, My, Mz] = B T`` (see :meth:`companion.types.Airframe.allocation_matrix`). The
 inverse uses the Moore-Penrose pseudo-inverse (exact for quads, least-norm for hexas).
 
-Saturation is resolved by priority, as multirotor firmware does: the collective thrust is
-first limited to what the rotors can give, then the roll/pitch moment is scaled down until
-every rotor fits, and the yaw moment gets only the headroom left, because losing yaw for a
-moment is harmless while losing roll/pitch is not. The emulated firmware and the estimators
+Saturation is resolved by priority, as multirotor firmware does: roll/pitch first (the
+collective thrust gives way to keep them), then the collective, and the yaw moment gets only
+the headroom left, because losing yaw for a moment is harmless while losing roll/pitch is not. The emulated firmware and the estimators
 that rebuild the applied moment from motor outputs use the same mixer.
 """
 
@@ -32,18 +31,59 @@ def _largest_scale(base, extra, t_min, t_max):
 
 
 @njit(cache=True)
+def _shift_window(t, share, t_min, t_max):
+    """Interval of collective changes δ (N) with ``t_min <= t + δ share <= t_max``."""
+    lo = -np.inf
+    hi = np.inf
+    for i in range(t.shape[0]):
+        lo = max(lo, (t_min - t[i]) / share[i])
+        hi = min(hi, (t_max - t[i]) / share[i])
+    return lo, hi
+
+
+@njit(cache=True)
 def allocate(b_pinv, thrust_n, moment_frd_nm, t_min, t_max):
-    """Rotor thrusts (N) for a wrench, saturated with thrust > roll/pitch > yaw priority."""
-    # The collective share of each rotor is b_pinv[:, 0] f (all positive); limit f so
-    # that every share fits in [t_min, t_max] before any moment is added.
-    share = b_pinv[:, 0]
+    """Rotor thrusts (N) for a wrench, saturated with roll/pitch > thrust > yaw priority.
+
+    Roll and pitch are kept whole if any collective thrust allows it: the collective is
+    shifted by the smallest amount that brings every rotor into range (as PX4's "airmode"
+    desaturation does), because a multirotor that cannot hold its attitude cannot hold
+    anything else. Only when the roll/pitch spread alone exceeds the rotors' range is it
+    scaled down (bisection on the scale). Yaw gets the headroom left.
+    """
+    share = b_pinv[:, 0]  # each rotor's part of 1 N of collective thrust (all positive)
+    # The collective on its own is limited to what the rotors can give.
     f = min(max(thrust_n, t_min / share.min()), t_max / share.max())
     collective = share * f
     roll_pitch = b_pinv[:, 1] * moment_frd_nm[0] + b_pinv[:, 2] * moment_frd_nm[1]
-    t = collective + _largest_scale(collective, roll_pitch, t_min, t_max) * roll_pitch
+    t = collective + roll_pitch
+    lo, hi = _shift_window(t, share, t_min, t_max)
+    if lo > hi:
+        lam_ok, lam_bad = 0.0, 1.0
+        for _ in range(30):  # 1e-9 of the requested moment
+            lam = 0.5 * (lam_ok + lam_bad)
+            lo, hi = _shift_window(collective + lam * roll_pitch, share, t_min, t_max)
+            if lo <= hi:
+                lam_ok = lam
+            else:
+                lam_bad = lam
+        t = collective + lam_ok * roll_pitch
+        lo, hi = _shift_window(t, share, t_min, t_max)
+    t = t + min(max(0.0, lo), hi) * share
     yaw = b_pinv[:, 3] * moment_frd_nm[2]
     t = t + _largest_scale(t, yaw, t_min, t_max) * yaw
     return np.minimum(np.maximum(t, t_min), t_max)
+
+
+@njit(cache=True)
+def thrust_to_command(thrust_n, k_f, speed_min, speed_max):
+    """Normalised commands for rotor thrusts through the thrust curve
+    ``T = k_f (ω_min + u (ω_max − ω_min))²`` (see :class:`companion.types.MotorModel`)."""
+    out = np.empty(thrust_n.shape[0])
+    for i in range(thrust_n.shape[0]):
+        speed = np.sqrt(max(thrust_n[i], 0.0) / k_f)
+        out[i] = min(max((speed - speed_min) / (speed_max - speed_min), 0.0), 1.0)
+    return out
 
 
 class Mixer:
@@ -57,12 +97,13 @@ class Mixer:
         self.t_max = airframe.motor.thrust_max_n
 
     def rotor_thrusts(self, thrust_n: float, moment_frd_nm: np.ndarray) -> np.ndarray:
-        return allocate(self.b_pinv, float(thrust_n), np.asarray(moment_frd_nm, dtype=float),
-                        self.t_min, self.t_max)
+        return allocate(self.b_pinv, thrust_n, moment_frd_nm, self.t_min, self.t_max)
 
     def motor_commands(self, thrust_n: float, moment_frd_nm: np.ndarray) -> np.ndarray:
         """Normalised motor commands in [0, 1], through the airframe's thrust curve."""
-        return self.airframe.motor.command_for_thrust(self.rotor_thrusts(thrust_n, moment_frd_nm))
+        m = self.airframe.motor
+        return thrust_to_command(self.rotor_thrusts(thrust_n, moment_frd_nm), m.k_f_n_s2,
+                                 m.speed_min_rad_s, m.speed_max_rad_s)
 
     def wrench(self, rotor_thrusts_n: np.ndarray) -> tuple[float, np.ndarray]:
         """``(f, M)`` that rotor thrusts produce: the inverse map, for moment reconstruction."""

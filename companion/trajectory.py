@@ -163,7 +163,7 @@ class Trajectory:
     def reference(self, t_s: float) -> Reference:
         d = self.derivatives(t_s)
         yaw, yaw_rate, yaw_acc = self.yaw.at(t_s)
-        return Reference(d[0], d[1], d[2], d[3], d[4], yaw, yaw_rate, yaw_acc)
+        return Reference(d, yaw, yaw_rate, yaw_acc)
 
     def start(self) -> Reference:
         return self.reference(0.0)

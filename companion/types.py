@@ -12,6 +12,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 GRAVITY_M_S2 = 9.80665  # standard gravity (ISO 80000-3), as PX4's CONSTANTS_ONE_G
 
@@ -20,16 +21,38 @@ class NonFiniteError(ValueError):
     """A value that must be finite is NaN or infinite."""
 
 
-def _frozen_vector(value, n: int, name: str) -> np.ndarray:
-    arr = np.array(value, dtype=float).reshape(n)
+def _frozen_vector(value, n: int) -> np.ndarray:
+    """A read-only float64 copy of ``value`` with shape ``(n,)``."""
+    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
+        arr = value.copy()  # the fast path: the producer's array, never aliased
+    else:
+        arr = np.array(value, dtype=float).reshape(n)
     arr.flags.writeable = False
     return arr
 
 
+@njit(cache=True)
+def _finite(a):
+    for v in a:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@njit(cache=True)
+def _all_finite(a, b, c, d, e):
+    return _finite(a) and _finite(b) and _finite(c) and _finite(d) and _finite(e)
+
+
 def _check_finite(owner: str, **arrays: np.ndarray) -> None:
-    # One reduction per array: a NaN or ±inf anywhere makes the sum non-finite.
+    """Raise :class:`NonFiniteError` naming the first field holding a NaN or an infinity."""
+    values = list(arrays.values())
+    while len(values) < 5:
+        values.append(values[0])
+    if _all_finite(*values):
+        return
     for name, arr in arrays.items():
-        if not math.isfinite(float(np.sum(arr))):
+        if not np.all(np.isfinite(arr)):
             raise NonFiniteError(f"{owner}.{name} is not finite: {np.asarray(arr).tolist()}")
 
 
@@ -43,50 +66,96 @@ class VehicleState:
     q_ned_frd: np.ndarray
     omega_frd_rad_s: np.ndarray
     landed: bool = False
+    specific_force_frd_m_s2: np.ndarray | None = None  # accelerometer, when there is one
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "p_ned_m", _frozen_vector(self.p_ned_m, 3, "p_ned_m"))
-        object.__setattr__(self, "v_ned_m_s", _frozen_vector(self.v_ned_m_s, 3, "v_ned_m_s"))
-        q = np.array(self.q_ned_frd, dtype=float).reshape(4)
-        _check_finite("VehicleState", p_ned_m=self.p_ned_m, v_ned_m_s=self.v_ned_m_s,
-                      q_ned_frd=q, omega_frd_rad_s=np.asarray(self.omega_frd_rad_s, dtype=float))
-        if not math.isfinite(self.t_s):
-            raise NonFiniteError(f"VehicleState.t_s is not finite: {self.t_s}")
-        norm = math.sqrt(float(q @ q))
+        p, v, q, w = (np.asarray(a, dtype=float) for a in
+                      (self.p_ned_m, self.v_ned_m_s, self.q_ned_frd, self.omega_frd_rad_s))
+        if p.shape != (3,) or v.shape != (3,) or q.shape != (4,) or w.shape != (3,):
+            raise ValueError(f"VehicleState: expected 3-vectors and a 4-vector quaternion, got "
+                             f"shapes {p.shape}, {v.shape}, {q.shape}, {w.shape}")
+        finite, norm, p, v, q, w = _state_copies(p, v, q, w)
+        if not finite or not math.isfinite(self.t_s):
+            _check_finite("VehicleState", p_ned_m=p, v_ned_m_s=v, q_ned_frd=q,
+                          omega_frd_rad_s=w, t_s=np.array([self.t_s]))
         if abs(norm - 1.0) > 1e-3:
             raise ValueError(f"VehicleState.q_ned_frd is not a unit quaternion (norm {norm:.6f})")
-        q = q / norm
-        q.flags.writeable = False
-        object.__setattr__(self, "q_ned_frd", q)
-        object.__setattr__(self, "omega_frd_rad_s",
-                           _frozen_vector(self.omega_frd_rad_s, 3, "omega_frd_rad_s"))
+        set_ = object.__setattr__
+        for name, arr in (("p_ned_m", p), ("v_ned_m_s", v), ("q_ned_frd", q),
+                          ("omega_frd_rad_s", w)):
+            arr.flags.writeable = False
+            set_(self, name, arr)
+        if self.specific_force_frd_m_s2 is not None:
+            f = np.array(self.specific_force_frd_m_s2, dtype=float).reshape(3)
+            _check_finite("VehicleState", specific_force_frd_m_s2=f)
+            f.flags.writeable = False
+            set_(self, "specific_force_frd_m_s2", f)
+
+
+@njit(cache=True)
+def _state_copies(p, v, q, w):
+    """Finite?, |q|, and fresh copies (q normalised) of a state's arrays, in one call."""
+    finite = _finite(p) and _finite(v) and _finite(q) and _finite(w)
+    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    return finite, norm, p.copy(), v.copy(), q / norm, w.copy()
 
 
 @dataclass(frozen=True, slots=True)
 class Reference:
-    """Flat outputs of a multirotor and their derivatives up to snap, plus yaw."""
+    """Flat outputs of a multirotor and their derivatives up to snap, plus yaw.
 
-    p_ned_m: np.ndarray
-    v_ned_m_s: np.ndarray
-    a_ned_m_s2: np.ndarray
-    j_ned_m_s3: np.ndarray
-    s_ned_m_s4: np.ndarray
+    ``flat_ned`` holds five NED rows: position (m), velocity (m/s), acceleration (m/s²),
+    jerk (m/s³) and snap (m/s⁴), one array so that compiled controllers take it in one
+    argument; the named properties read its rows.
+    """
+
+    flat_ned: np.ndarray
     yaw_rad: float = 0.0
     yaw_rate_rad_s: float = 0.0
     yaw_acc_rad_s2: float = 0.0
 
     def __post_init__(self) -> None:
-        for name in ("p_ned_m", "v_ned_m_s", "a_ned_m_s2", "j_ned_m_s3", "s_ned_m_s4"):
-            object.__setattr__(self, name, _frozen_vector(getattr(self, name), 3, name))
-        _check_finite("Reference", p_ned_m=self.p_ned_m, v_ned_m_s=self.v_ned_m_s,
-                      a_ned_m_s2=self.a_ned_m_s2, j_ned_m_s3=self.j_ned_m_s3,
-                      s_ned_m_s4=self.s_ned_m_s4,
-                      yaw=np.array([self.yaw_rad, self.yaw_rate_rad_s, self.yaw_acc_rad_s2]))
+        flat = self.flat_ned
+        if type(flat) is np.ndarray and flat.dtype == np.float64 and flat.shape == (5, 3):
+            flat = flat.copy()
+        else:
+            flat = np.array(flat, dtype=float).reshape(5, 3)
+        flat.flags.writeable = False
+        object.__setattr__(self, "flat_ned", flat)
+        yaw = np.array([self.yaw_rad, self.yaw_rate_rad_s, self.yaw_acc_rad_s2])
+        _check_finite("Reference", flat_ned=flat.reshape(15), yaw=yaw)
+
+    @classmethod
+    def from_derivatives(cls, p_ned_m, v_ned_m_s=(0.0, 0.0, 0.0), a_ned_m_s2=(0.0, 0.0, 0.0),
+                         j_ned_m_s3=(0.0, 0.0, 0.0), s_ned_m_s4=(0.0, 0.0, 0.0),
+                         yaw_rad: float = 0.0, yaw_rate_rad_s: float = 0.0,
+                         yaw_acc_rad_s2: float = 0.0) -> "Reference":
+        return cls(np.array([p_ned_m, v_ned_m_s, a_ned_m_s2, j_ned_m_s3, s_ned_m_s4], dtype=float),
+                   yaw_rad, yaw_rate_rad_s, yaw_acc_rad_s2)
 
     @classmethod
     def hover(cls, p_ned_m, yaw_rad: float = 0.0) -> "Reference":
-        zero = np.zeros(3)
-        return cls(p_ned_m, zero, zero, zero, zero, yaw_rad)
+        return cls.from_derivatives(p_ned_m, yaw_rad=yaw_rad)
+
+    @property
+    def p_ned_m(self) -> np.ndarray:
+        return self.flat_ned[0]
+
+    @property
+    def v_ned_m_s(self) -> np.ndarray:
+        return self.flat_ned[1]
+
+    @property
+    def a_ned_m_s2(self) -> np.ndarray:
+        return self.flat_ned[2]
+
+    @property
+    def j_ned_m_s3(self) -> np.ndarray:
+        return self.flat_ned[3]
+
+    @property
+    def s_ned_m_s4(self) -> np.ndarray:
+        return self.flat_ned[4]
 
 
 @dataclass(frozen=True, slots=True)
@@ -105,8 +174,10 @@ class Command:
     omega_sp_frd_rad_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "moment_frd_nm", _frozen_vector(self.moment_frd_nm, 3, "moment"))
-        _check_finite("Command", thrust_n=np.array(self.thrust_n), moment_frd_nm=self.moment_frd_nm)
+        object.__setattr__(self, "moment_frd_nm", _frozen_vector(self.moment_frd_nm, 3))
+        if not math.isfinite(self.thrust_n):
+            raise NonFiniteError(f"Command.thrust_n is not finite: {self.thrust_n}")
+        _check_finite("Command", moment_frd_nm=self.moment_frd_nm)
 
 
 @dataclass(frozen=True, slots=True)

@@ -7,6 +7,7 @@ configuration section and rejects unknown keys.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 from companion.config import Section
@@ -23,9 +24,11 @@ def _geometric(belief: Airframe, section: Section) -> Controller:
         if value is not None and (value <= 0.0).any():
             raise gains.error(key, f"gains must be positive, got {value.tolist()}")
     gains.done()
+    max_tilt_deg = section.float("max_tilt_deg", 60.0, min=1.0, max=89.0)
+    max_error = section.float("max_position_error_m", 1.0, min=0.0, min_exclusive=True)
     section.done()
     return GeometricController(belief, GeometricGains.from_values(
-        GeometricGains.scaled_for(belief), **values))
+        GeometricGains.scaled_for(belief), **values), math.radians(max_tilt_deg), max_error)
 
 
 CONTROLLER_TYPES: dict[str, Callable[[Airframe, Section], Controller]] = {

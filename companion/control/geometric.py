@@ -15,6 +15,11 @@ Departures:
 - the gains are diagonal matrices (per-axis), as in seed 000's firmware, not scalars;
 - ``Ȧ``, ``Ä`` (hence ``Ω_d``, ``Ω̇_d``) use the model acceleration instead of measured
   acceleration, which the vehicle does not provide noise-free;
+- the desired force vector ``A`` is limited to point up and within ``max_tilt`` (default
+  60°) of vertical (:func:`~companion.control.se3.limit_force_vector`), so that a large
+  position error cannot ask for a flip, and the position error is saturated at
+  ``max_position_error_m`` (default 1 m; seed 001's σ(e1),
+  :func:`~companion.control.se3.saturated_position_error`); both are inactive in tracking;
 - the thrust is not clipped here; the mixer limits it to what the rotors can give.
 
 Default gains are seed 000's firmware gains (ncrl-flight-control 1ac2354) for its 1.16 kg,
@@ -25,6 +30,7 @@ position 2.8 rad/s (x, y) and 2.7 rad/s (z), attitude 15 rad/s (roll, pitch) and
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +42,8 @@ from companion.control.se3 import (attitude_errors, desired_attitude, force_vect
 from companion.geometry import cross, quat_to_rotmat, rotmat_to_quat
 from companion.types import GRAVITY_M_S2, Airframe, Command, Reference, VehicleState
 
+DEFAULT_MAX_TILT_RAD = math.radians(60.0)
+DEFAULT_MAX_POSITION_ERROR_M = 1.0
 SEED000_MASS_KG = 1.16
 SEED000_INERTIA_KG_M2 = np.array([0.013, 0.013, 0.024])
 SEED000_KX = np.array([9.31, 11.27, 8.53])  # N/m
@@ -50,6 +58,10 @@ class GeometricGains:
     kv: np.ndarray
     kr: np.ndarray
     komega: np.ndarray
+
+    def matrix(self) -> np.ndarray:
+        """Rows k_x, k_v, k_R, k_Ω, the form the compiled law takes."""
+        return np.array([self.kx, self.kv, self.kr, self.komega])
 
     @classmethod
     def scaled_for(cls, belief: Airframe) -> "GeometricGains":
@@ -67,16 +79,23 @@ class GeometricGains:
 
 
 @njit(cache=True)
-def geometric_law(p, v, q, omega, p_d, v_d, a_d, j_d, s_d, yaw, yaw_rate, yaw_acc,
-                  mass, inertia, kx, kv, kr, komega, g):
-    """Thrust (N), moment (N m), R_d and Ω_d of the Lee 2010 controller."""
+def geometric_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, mass, inertia, gains, g,
+                  limits):
+    """Thrust (N), moment (N m), R_d and Ω_d of the Lee 2010 controller.
+
+    ``flat_d`` rows: desired position, velocity, acceleration, jerk, snap (NED);
+    ``gains`` rows: k_x, k_v, k_R, k_Ω; ``limits``: tan(max tilt), max position error (m).
+    """
+    kx, kv, kr, komega = gains[0], gains[1], gains[2], gains[3]
+    a_d, j_d, s_d = flat_d[2], flat_d[3], flat_d[4]
     r = quat_to_rotmat(q)
-    e_x = p - p_d
-    e_v = v - v_d
+    e_x = p - flat_d[0]
+    e_v = v - flat_d[1]
     feedforward = -mass * a_d
     feedforward[2] += mass * g
     a_vec, a_dot, a_ddot, f = force_vector_derivatives(e_x, e_v, r, omega, a_d, j_d, s_d,
-                                                       feedforward, kx, kv, mass, g)
+                                                       feedforward, kx, kv, mass, g,
+                                                       limits[0], limits[1])
     r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
     e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
     moment = (-kr * e_r - komega * e_omega + cross(omega, inertia @ omega)
@@ -89,17 +108,23 @@ class GeometricController(Controller):
 
     kind = "geometric"
 
-    def __init__(self, belief: Airframe, gains: GeometricGains | None = None) -> None:
+    def __init__(self, belief: Airframe, gains: GeometricGains | None = None,
+                 max_tilt_rad: float = DEFAULT_MAX_TILT_RAD,
+                 max_position_error_m: float = DEFAULT_MAX_POSITION_ERROR_M) -> None:
         super().__init__(belief)
+        if not 0.0 < max_tilt_rad < 0.5 * math.pi:
+            raise ValueError(f"max tilt must be in (0, 90) degrees, got {math.degrees(max_tilt_rad)}")
+        if not max_position_error_m > 0.0:
+            raise ValueError(f"max position error must be positive, got {max_position_error_m}")
+        self._limits = np.array([math.tan(max_tilt_rad), max_position_error_m])
         self.gains = gains or GeometricGains.scaled_for(belief)
         self._inertia = np.ascontiguousarray(belief.inertia_kg_m2)
+        self._gains = self.gains.matrix()
 
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
-        g = self.gains
         f, moment, r_d, omega_d = geometric_law(
             state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, state.omega_frd_rad_s,
-            reference.p_ned_m, reference.v_ned_m_s, reference.a_ned_m_s2, reference.j_ned_m_s3,
-            reference.s_ned_m_s4, reference.yaw_rad, reference.yaw_rate_rad_s,
-            reference.yaw_acc_rad_s2, self.belief.mass_kg, self._inertia, g.kx, g.kv, g.kr,
-            g.komega, GRAVITY_M_S2)
+            reference.flat_ned, reference.yaw_rad, reference.yaw_rate_rad_s,
+            reference.yaw_acc_rad_s2, self.belief.mass_kg, self._inertia, self._gains,
+            GRAVITY_M_S2, self._limits)
         return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d))

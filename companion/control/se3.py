@@ -67,25 +67,77 @@ def desired_attitude(a, a_dot, a_ddot, yaw, yaw_rate, yaw_acc):
     return r_d, omega_d, omega_d_dot
 
 
+MIN_LIFT_FRACTION = 0.1  # A_z >= 0.1 m g: never ask the thrust axis to point down
+
+
 @njit(cache=True)
-def force_vector_derivatives(e_x, e_v, r, omega, a_d, j_d, s_d, feedforward, kx, kv, mass, g):
+def limit_force_vector(a_vec, mass, g, tan_max_tilt):
+    """Keep ``A`` pointing up (A_z >= 0.1 m g, e3 down) and within ``max_tilt`` of vertical.
+
+    Lee's law has no such limit: after a large error (an upset, a fall) the position
+    feedback can ask for more than gravity downward, and ``R_d e3 = A/‖A‖`` then flips the
+    vehicle over. Tilt limiting is what PX4 does too (MPC_TILTMAX_AIR). Returns whether the
+    limit was active.
+    """
+    limited = False
+    min_z = MIN_LIFT_FRACTION * mass * g
+    if a_vec[2] < min_z:
+        a_vec[2] = min_z
+        limited = True
+    horizontal = math.sqrt(a_vec[0] * a_vec[0] + a_vec[1] * a_vec[1])
+    max_horizontal = a_vec[2] * tan_max_tilt
+    if horizontal > max_horizontal:
+        a_vec[0] *= max_horizontal / horizontal
+        a_vec[1] *= max_horizontal / horizontal
+        limited = True
+    return limited
+
+
+@njit(cache=True)
+def saturated_position_error(e_x, e_v, e_a, max_error_m):
+    """``σ(e_x) = e_x min(1, p_max/‖e_x‖)`` and its rate along ``e_v`` and ``e_a``.
+
+    Seed 001's saturated position error: far from the reference the position feedback asks
+    for a bounded force, so a vehicle several metres off (after an upset, or a new setpoint)
+    approaches at about ``k_x p_max / k_v`` instead of accelerating without bound. Inside
+    ``p_max`` it is the identity, and the law is Lee's. Outside, the rate is the exact
+    ``σ̇ = (p_max/‖e_x‖)(I − u uᵀ) e_v`` and the second derivative keeps only the same
+    projection of ``e_a`` (the curvature terms are dropped).
+    """
+    n = math.sqrt(e_x @ e_x)
+    if n <= max_error_m:
+        return e_x, e_v, e_a
+    u = e_x / n
+    k = max_error_m / n
+    return e_x * k, k * (e_v - u * (u @ e_v)), k * (e_a - u * (u @ e_a))
+
+
+@njit(cache=True)
+def force_vector_derivatives(e_x, e_v, r, omega, a_d, j_d, s_d, feedforward, kx, kv, mass, g,
+                             tan_max_tilt, max_error_m):
     """``A``, ``Ȧ``, ``Ä`` and the thrust ``f = A·R e3``.
 
     ``feedforward`` is the model term ``m g e3 − m a_d`` (or its adaptive estimate
-    ``Y_m θ̂_m``); ``mass`` is what the model of the derivatives uses.
+    ``Y_m θ̂_m``); ``mass`` is what the model of the derivatives uses. While
+    :func:`limit_force_vector` is active the derivatives of the unlimited ``A`` mean nothing,
+    so ``Ȧ = Ä = 0``: the attitude loop then regulates to the limited ``R_d``.
     """
-    a_vec = kx * e_x + kv * e_v + feedforward
     b3 = r[:, 2].copy()
+    sigma, sigma_dot, _ = saturated_position_error(e_x, e_v, e_v, max_error_m)
+    a_vec = kx * sigma + kv * e_v + feedforward
+    if limit_force_vector(a_vec, mass, g, tan_max_tilt):
+        return a_vec, np.zeros(3), np.zeros(3), a_vec @ b3
     f = a_vec @ b3
     # Model acceleration and its error: v̇ = g e3 − f R e3 / m.
     acc = -f / mass * b3
     acc[2] += g
     e_a = acc - a_d
-    a_dot = kx * e_v + kv * e_a - mass * j_d
+    _, sigma_dot, sigma_ddot = saturated_position_error(e_x, e_v, e_a, max_error_m)
+    a_dot = kx * sigma_dot + kv * e_a - mass * j_d
     b3_dot = r @ cross(omega, np.array([0.0, 0.0, 1.0]))
     f_dot = a_dot @ b3 + a_vec @ b3_dot
     jerk = -(f_dot * b3 + f * b3_dot) / mass
-    a_ddot = kx * e_a + kv * (jerk - j_d) - mass * s_d
+    a_ddot = kx * sigma_ddot + kv * (jerk - j_d) - mass * s_d
     return a_vec, a_dot, a_ddot, f
 
 

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from companion.allocation import Mixer
 from companion.control import build_controller
@@ -67,6 +68,41 @@ class RunResult:
             "estimates": self.estimates,
             "tracking": self.tracking,
         }
+
+
+@njit(cache=True)
+def _record(row, t, x, flat_ref, thrust_n, moment_nm, mass_kg, inertia):
+    """Fill one timeseries row (layout: COLUMNS) from the truth, reference and command."""
+    row[0] = t
+    row[1:4] = x[0:3]
+    row[4:7] = flat_ref[0]
+    row[7:10] = x[3:6]
+    row[10:13] = flat_ref[1]
+    row[13:17] = x[6:10]
+    row[17:20] = x[10:13]
+    row[20] = thrust_n
+    row[21:24] = moment_nm
+    row[28] = mass_kg
+    row[29] = inertia[0, 0]
+    row[30] = inertia[1, 1]
+    row[31] = inertia[2, 2]
+
+
+@njit(cache=True)
+def _diverged(x, flat_ref):
+    """Non-finite state, too far from the reference, or spinning faster than any gyro reads."""
+    for v in x:
+        if not math.isfinite(v):
+            return True
+    err2 = 0.0
+    for i in range(3):
+        err2 += (x[i] - flat_ref[0, i]) ** 2
+    if err2 > DIVERGED_ERROR_M**2:
+        return True
+    for i in range(10, 13):
+        if abs(x[i]) > DIVERGED_RATE_RAD_S:
+            return True
+    return False
 
 
 def _apply(plant: Plant, event: Event) -> None:
@@ -135,32 +171,23 @@ def run(scenario: Scenario, controller: Controller | None = None,
             _apply(plant, events.popleft())
         if gusts is not None:
             plant.set_gust(gusts.step())
+        specific_force = (plant.specific_force_frd_m_s2(u_applied)
+                          if scenario.sensors.accelerometer else None)
         state = sensors.measure(t, plant.p_ned_m, plant.v_ned_m_s, plant.q_ned_frd,
-                                plant.omega_frd_rad_s, None, plant.landed)
+                                plant.omega_frd_rad_s, specific_force, plant.landed)
         ref = traj.reference(t)
         cmd = controller.update(t, state, ref)
         u = mixer.motor_commands(cmd.thrust_n, cmd.moment_frd_nm)
 
         row = rows[k]
-        row[0] = t
-        row[1:4] = plant.p_ned_m
-        row[4:7] = ref.p_ned_m
-        row[7:10] = plant.v_ned_m_s
-        row[10:13] = ref.v_ned_m_s
-        row[13:17] = plant.q_ned_frd
-        row[17:20] = plant.omega_frd_rad_s
-        row[20] = cmd.thrust_n
-        row[21:24] = cmd.moment_frd_nm
+        _record(row, t, plant.x, ref.flat_ned, cmd.thrust_n, cmd.moment_frd_nm, plant.mass_kg,
+                plant.inertia_kg_m2)
         est = controller.estimates()
         if est is not None:
             if est.mass_kg is not None:
                 row[24] = est.mass_kg
             if est.inertia_kg_m2 is not None:
                 row[25:28] = est.inertia_kg_m2
-        row[28] = plant.mass_kg
-        row[29] = plant.inertia_kg_m2[0, 0]
-        row[30] = plant.inertia_kg_m2[1, 1]
-        row[31] = plant.inertia_kg_m2[2, 2]
         k_done = k + 1
 
         if delay_steps == 0:
@@ -178,15 +205,10 @@ def run(scenario: Scenario, controller: Controller | None = None,
                 plant.step(u_applied, stop - start)
                 start = stop
 
-        x = plant.x
-        if not math.isfinite(float(x.sum())):
-            status = "diverged"
-            break
         if plant.last_impact_m_s > CRASH_IMPACT_M_S:
             status = "crashed"
             break
-        err = plant.p_ned_m - ref.p_ned_m
-        if float(err @ err) > DIVERGED_ERROR_M**2 or float(np.abs(x[10:13]).max()) > DIVERGED_RATE_RAD_S:
+        if _diverged(plant.x, ref.flat_ned):
             status = "diverged"
             break
         if progress is not None and t >= next_progress:

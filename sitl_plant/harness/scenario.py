@@ -120,6 +120,8 @@ def _sensors(section: Section) -> SensorConfig:
         attitude_noise_std=math.radians(std("attitude_noise_std_deg")),
         position_noise_std=std("position_noise_std"), velocity_noise_std=std("velocity_noise_std"),
         latency_s=std("latency_s"),
+        accelerometer=section.bool("accelerometer", False) or section.has("accel_noise_std")
+        or section.has("accel_bias_walk"),
         imu_rate_hz=section.float("imu_rate_hz", None, min=0.0, min_exclusive=True),
         position_rate_hz=section.float("position_rate_hz", None, min=0.0, min_exclusive=True))
     section.done()

@@ -38,7 +38,7 @@ import math
 import numpy as np
 from numba import njit
 
-from companion.geometry import quat_derivative, quat_normalize, quat_to_rotmat
+from companion.geometry import quat_to_rotmat
 
 MOTOR_FIRST_ORDER = 0
 MOTOR_DC = 1
@@ -66,46 +66,69 @@ STATE_BASE = 13
 @njit(cache=True)
 def _derivative(x, rotor_target, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag,
                 wind_v, f_ext, out):
-    """Write ẋ into ``out``; ``rotor_target`` is ω_cmd (first order) or V (DC)."""
+    """Write ẋ into ``out``; ``rotor_target`` is ω_cmd (first order) or V (DC).
+
+    Written in scalars: this runs four times per physics step, and avoiding small-array
+    allocations here is most of the simulator's speed.
+    """
     n = spin.shape[0]
     m = prm[P_MASS]
-    q = x[6:10]
-    omega = x[10:13]
-    r = quat_to_rotmat(q)
     kf = prm[P_KF]
     km = prm[P_KM]
+    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
+    wx, wy, wz = x[10], x[11], x[12]
+    r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
+    r01 = 2.0 * (qx * qy - qw * qz)
+    r02 = 2.0 * (qx * qz + qw * qy)
+    r10 = 2.0 * (qx * qy + qw * qz)
+    r11 = 1.0 - 2.0 * (qx * qx + qz * qz)
+    r12 = 2.0 * (qy * qz - qw * qx)
+    r20 = 2.0 * (qx * qz - qw * qy)
+    r21 = 2.0 * (qy * qz + qw * qx)
+    r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
 
     thrust_total = 0.0
-    moment = np.zeros(3)
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
     for i in range(n):
         w = x[STATE_BASE + i]
         t_i = eff[i] * kf * w * w
         thrust_total += t_i
         # r_i × (0, 0, −T) = (−y T, x T, 0)
-        moment[0] -= r_rotor[i, 1] * t_i
-        moment[1] += r_rotor[i, 0] * t_i
-        moment[2] += spin[i] * eff[i] * km * w * w
+        mx -= r_rotor[i, 1] * t_i
+        my += r_rotor[i, 0] * t_i
+        mz += spin[i] * eff[i] * km * w * w
 
-    # Air-relative velocity in body axes, linear drag.
-    v_air = x[3:6] - wind_v
-    v_air_b = r.T @ v_air
-    f_body = np.empty(3)
-    f_body[0] = -drag[0] * v_air_b[0]
-    f_body[1] = -drag[1] * v_air_b[1]
-    f_body[2] = -drag[2] * v_air_b[2] - thrust_total
-    f_world = r @ f_body
+    # Air-relative velocity in body axes (Rᵀ v_air), linear drag, back to NED.
+    ax_ = x[3] - wind_v[0]
+    ay_ = x[4] - wind_v[1]
+    az_ = x[5] - wind_v[2]
+    fbx = -drag[0] * (r00 * ax_ + r10 * ay_ + r20 * az_)
+    fby = -drag[1] * (r01 * ax_ + r11 * ay_ + r21 * az_)
+    fbz = -drag[2] * (r02 * ax_ + r12 * ay_ + r22 * az_) - thrust_total
 
-    out[0:3] = x[3:6]
-    out[3] = (f_world[0] + f_ext[0]) / m
-    out[4] = (f_world[1] + f_ext[1]) / m
-    out[5] = prm[P_GRAVITY] + (f_world[2] + f_ext[2]) / m
-    out[6:10] = quat_derivative(q, omega)
-    j_omega = j @ omega
-    gyro = np.empty(3)
-    gyro[0] = omega[1] * j_omega[2] - omega[2] * j_omega[1]
-    gyro[1] = omega[2] * j_omega[0] - omega[0] * j_omega[2]
-    gyro[2] = omega[0] * j_omega[1] - omega[1] * j_omega[0]
-    out[10:13] = j_inv @ (moment - gyro)
+    out[0] = x[3]
+    out[1] = x[4]
+    out[2] = x[5]
+    out[3] = (r00 * fbx + r01 * fby + r02 * fbz + f_ext[0]) / m
+    out[4] = (r10 * fbx + r11 * fby + r12 * fbz + f_ext[1]) / m
+    out[5] = prm[P_GRAVITY] + (r20 * fbx + r21 * fby + r22 * fbz + f_ext[2]) / m
+    # q̇ = ½ q ⊗ (0, Ω)
+    out[6] = 0.5 * (-qx * wx - qy * wy - qz * wz)
+    out[7] = 0.5 * (qw * wx + qy * wz - qz * wy)
+    out[8] = 0.5 * (qw * wy - qx * wz + qz * wx)
+    out[9] = 0.5 * (qw * wz + qx * wy - qy * wx)
+    # J Ω̇ = M − Ω × JΩ
+    hx = j[0, 0] * wx + j[0, 1] * wy + j[0, 2] * wz
+    hy = j[1, 0] * wx + j[1, 1] * wy + j[1, 2] * wz
+    hz = j[2, 0] * wx + j[2, 1] * wy + j[2, 2] * wz
+    tx = mx - (wy * hz - wz * hy)
+    ty = my - (wz * hx - wx * hz)
+    tz = mz - (wx * hy - wy * hx)
+    out[10] = j_inv[0, 0] * tx + j_inv[0, 1] * ty + j_inv[0, 2] * tz
+    out[11] = j_inv[1, 0] * tx + j_inv[1, 1] * ty + j_inv[1, 2] * tz
+    out[12] = j_inv[2, 0] * tx + j_inv[2, 1] * ty + j_inv[2, 2] * tz
 
     if motor_model == MOTOR_FIRST_ORDER:
         tau = prm[P_TAU]
@@ -202,7 +225,9 @@ def step(x, u, n_steps, dt, prm, motor_model, j, j_inv, r_rotor, spin, eff, drag
                     f_ext, k4)
         for i in range(size):
             x[i] += dt / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-        x[6:10] = quat_normalize(x[6:10])
+        qn = math.sqrt(x[6] * x[6] + x[7] * x[7] + x[8] * x[8] + x[9] * x[9])
+        for i in range(6, 10):
+            x[i] /= qn
         for i in range(n):
             # Speeds cannot go negative (no reversible ESCs) nor above the motor's limit.
             x[STATE_BASE + i] = min(max(x[STATE_BASE + i], 0.0), prm[P_W_MAX])

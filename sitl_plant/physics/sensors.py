@@ -35,6 +35,7 @@ class SensorConfig:
     position_noise_std: float = 0.0  # m
     velocity_noise_std: float = 0.0  # m/s
     latency_s: float = 0.0
+    accelerometer: bool = False  # report the specific force in the state
     imu_rate_hz: float | None = None  # None: every control step
     position_rate_hz: float | None = None
 
@@ -72,35 +73,32 @@ class Sensors:
         self.accel = np.zeros(3)
         self.p = np.zeros(3)
         self.v = np.zeros(3)
-        self._noisy = any(getattr(config, f) > 0.0 for f in (
-            "gyro_noise_std", "gyro_bias_walk", "accel_noise_std", "accel_bias_walk",
-            "attitude_noise_std", "position_noise_std", "velocity_noise_std"))
 
-    def _noise(self, std: float) -> np.ndarray:
-        return self.rng.standard_normal(3) * std if std > 0.0 else np.zeros(3)
+    def _noisy_copy(self, value: np.ndarray, std: float) -> np.ndarray:
+        return value + self.rng.standard_normal(3) * std if std > 0.0 else value.copy()
 
     def measure(self, t_s: float, p, v, q, omega, specific_force=None, landed=False) -> VehicleState:
         cfg = self.cfg
         dt = 0.0 if self._last_t is None else t_s - self._last_t
         self._last_t = t_s
         if cfg.gyro_bias_walk > 0.0:
-            self.gyro_bias += self._noise(cfg.gyro_bias_walk * math.sqrt(dt))
+            self.gyro_bias += self.rng.standard_normal(3) * (cfg.gyro_bias_walk * math.sqrt(dt))
         if cfg.accel_bias_walk > 0.0:
-            self.accel_bias += self._noise(cfg.accel_bias_walk * math.sqrt(dt))
+            self.accel_bias += self.rng.standard_normal(3) * (cfg.accel_bias_walk * math.sqrt(dt))
         if self._imu.due(t_s):
-            self.omega = omega + self.gyro_bias + self._noise(cfg.gyro_noise_std)
+            self.omega = self._noisy_copy(omega, cfg.gyro_noise_std)
+            if cfg.gyro_bias_walk > 0.0:
+                self.omega += self.gyro_bias
             if cfg.attitude_noise_std > 0.0:
-                self.q = quat_multiply(q, rotvec_to_quat(self._noise(cfg.attitude_noise_std)))
+                tilt = self.rng.standard_normal(3) * cfg.attitude_noise_std
+                self.q = quat_multiply(q, rotvec_to_quat(tilt))
             else:
-                self.q = q.copy()
+                self.q = q.copy()  # held between IMU samples: never alias the truth
             if specific_force is not None:
-                self.accel = specific_force + self.accel_bias + self._noise(cfg.accel_noise_std)
+                self.accel = self._noisy_copy(specific_force, cfg.accel_noise_std) + self.accel_bias
         if self._pos.due(t_s):
-            self._fixes.append((p + self._noise(cfg.position_noise_std),
-                                v + self._noise(cfg.velocity_noise_std)))
+            self._fixes.append((self._noisy_copy(p, cfg.position_noise_std),
+                                self._noisy_copy(v, cfg.velocity_noise_std)))
             self.p, self.v = self._fixes[0]
-        return VehicleState(t_s, self.p, self.v, self.q, self.omega, landed)
-
-    @property
-    def noisy(self) -> bool:
-        return self._noisy
+        return VehicleState(t_s, self.p, self.v, self.q, self.omega, landed,
+                            self.accel if specific_force is not None else None)

@@ -14,9 +14,10 @@ the mean wind, v across it, w vertical. A hovering multirotor has no airspeed to
 frozen turbulence past it, so V is the mean wind speed, at least 1 m/s (a documented
 departure: the standard assumes an aircraft in forward flight).
 
-Each filter is discretised exactly (zero-order hold on the white-noise input, scipy's
-``cont2discrete``) at the rate it is stepped; unit-intensity white noise becomes samples of
-variance 1/dt.
+Each filter is discretised (zero-order hold on the white-noise input, scipy's
+``cont2discrete``) at the rate it is stepped. The spectra above are one-sided in rad/s
+(σ² = ∫₀^∞ Φ(ω) dω), so the driving white noise has two-sided intensity π: samples of
+variance π/dt.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ class DrydenGusts:
         self.axes_ned = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
         self.rng = rng
         self.dt_s = dt_s
-        self.noise_std = 1.0 / math.sqrt(dt_s)
+        self.noise_std = math.sqrt(math.pi / dt_s)
         self._filters = []
         for axis in range(3):
             sigma, length = self.sigmas[axis], self.lengths[axis]

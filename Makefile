@@ -1,0 +1,28 @@
+# Quick start: `make demo` (the main job) and `make test` (the whole suite).
+# Both create .venv on first use and install the project into it.
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: demo test bench clean
+
+$(STAMP): pyproject.toml
+	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	@touch $(STAMP)
+
+demo: $(STAMP)
+	$(BIN)/sitl-plant sim examples/figure8.yaml --plot figure8.png
+
+test: $(STAMP)
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)
+	$(BIN)/python tools/bench/sim_speed.py
+	$(BIN)/python tools/bench/geometry_speed.py
+
+clean:
+	rm -rf $(VENV) .pytest_cache
