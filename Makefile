@@ -23,6 +23,7 @@ test: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python tools/bench/sim_speed.py
 	$(BIN)/python tools/bench/geometry_speed.py
+	$(BIN)/python tools/bench/controller_speed.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

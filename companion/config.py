@@ -129,11 +129,12 @@ class Section:
         return value
 
     def vector(self, key: str, n: int, default: Any = _REQUIRED, *, scalar_ok: bool = False,
-               min: float | None = None) -> np.ndarray:
+               min: float | None = None, min_exclusive: bool = False) -> np.ndarray:
         """A list of ``n`` finite numbers (or one number repeated, with ``scalar_ok``)."""
         if self._absent(key, default):
             return None if default is None else np.array(default, dtype=float)
-        return self.check_vector(key, self.raw(key), n, scalar_ok=scalar_ok, min=min)
+        return self.check_vector(key, self.raw(key), n, scalar_ok=scalar_ok, min=min,
+                                 min_exclusive=min_exclusive)
 
     def list(self, key: str, default: Any = _REQUIRED) -> list:
         value = self.raw(key, default)
@@ -157,13 +158,14 @@ class Section:
         return value
 
     def check_vector(self, key: str, value: Any, n: int, *, scalar_ok: bool = False,
-                     min: float | None = None) -> np.ndarray:
+                     min: float | None = None, min_exclusive: bool = False) -> np.ndarray:
         if scalar_ok and isinstance(value, (int, float)) and not isinstance(value, bool):
-            value = [value] * n
+            return np.full(n, self.check_number(key, value, min=min, min_exclusive=min_exclusive))
         if not isinstance(value, (list, tuple)) or len(value) != n:
             alt = " or one number" if scalar_ok else ""
             raise self.error(key, f"expected a list of {n} numbers{alt}, got {_describe(value)}")
-        return np.array([self.check_number(f"{key}[{i}]", v, min=min) for i, v in enumerate(value)])
+        return np.array([self.check_number(f"{key}[{i}]", v, min=min, min_exclusive=min_exclusive)
+                         for i, v in enumerate(value)])
 
     def done(self) -> None:
         """Reject keys that were never read: they are typos or unsupported settings."""

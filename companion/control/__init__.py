@@ -18,11 +18,8 @@ from companion.types import Airframe
 
 def _geometric(belief: Airframe, section: Section) -> Controller:
     gains = section.section("gains")
-    values = {key: gains.vector(key, 3, None, scalar_ok=True, min=0.0)
+    values = {key: gains.vector(key, 3, None, scalar_ok=True, min=0.0, min_exclusive=True)
               for key in ("kx", "kv", "kr", "komega")}
-    for key, value in values.items():
-        if value is not None and (value <= 0.0).any():
-            raise gains.error(key, f"gains must be positive, got {value.tolist()}")
     gains.done()
     max_tilt_deg = section.float("max_tilt_deg", 60.0, min=1.0, max=89.0)
     max_error = section.float("max_position_error_m", 1.0, min=0.0, min_exclusive=True)

@@ -1,0 +1,69 @@
+"""``companion``: the companion-computer side.
+
+``companion airframes [NAME]`` lists the shipped airframes, or shows one with the figures a
+controller derives from it (hover command, thrust-to-weight, allocation matrix).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+import numpy as np
+
+from companion.airframes import load_airframe, shipped_names
+from companion.config import ConfigError
+
+EXIT_OK, EXIT_BAD_INPUT = 0, 2
+
+
+def _describe(spec: str) -> str:
+    af = load_airframe(spec, "<command line>", "NAME")
+    j = af.inertia_kg_m2
+    lines = [
+        f"name              {af.name}",
+        f"mass              {af.mass_kg:.4g} kg",
+        f"inertia           diag [{j[0, 0]:.4g}, {j[1, 1]:.4g}, {j[2, 2]:.4g}] kg m^2",
+        f"geometry          {af.geometry}, {af.rotor_count} rotors, arm {af.arm_length_m:.4g} m",
+        f"motor             {af.motor.model}, k_f {af.motor.k_f_n_s2:.4g} N/(rad/s)^2, "
+        f"{af.motor.speed_min_rad_s:g}-{af.motor.speed_max_rad_s:g} rad/s, "
+        f"lag {af.motor.time_constant_s * 1e3:.3g} ms",
+        f"thrust-to-weight  {af.thrust_to_weight:.3f}",
+        f"hover command     {af.hover_command:.4f} (normalised)",
+        "allocation B      [f, Mx, My, Mz] = B T",
+    ]
+    with np.printoptions(precision=4, suppress=True):
+        lines += ["  " + row for row in str(af.allocation_matrix()).splitlines()]
+    return "\n".join(lines)
+
+
+def _cmd_airframes(args: argparse.Namespace) -> int:
+    if args.name:
+        print(_describe(args.name))
+    else:
+        for name in shipped_names():
+            af = load_airframe(name)
+            print(f"{name:16s} {af.mass_kg:6.3f} kg  {af.geometry:9s} T/W {af.thrust_to_weight:.2f}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="companion", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+    frames = sub.add_parser("airframes", help="list shipped airframes or show one")
+    frames.add_argument("name", nargs="?", help="shipped name or airframe .yaml file")
+    frames.set_defaults(func=_cmd_airframes)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except (ConfigError, OSError) as exc:
+        print(f"companion: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+if __name__ == "__main__":
+    sys.exit(main())
