@@ -115,7 +115,11 @@ def test_recovers_from_150_degree_attitude_error():
     tilt = np.degrees([math.acos(np.clip(quat_to_rotmat(q)[2, 2], -1, 1))
                        for q in result.timeseries[:, 13:17]])
     assert tilt[0] == pytest.approx(150.0, abs=1e-6)
-    assert tilt[t > 2.0].max() < 5.0
+    assert tilt[t > 0.5].max() < 30.0  # upright within half a second
+    assert tilt[t > 3.0].max() < 2.0  # and settled
+    altitude_lost = result.column("p_d_m").max() + 10.0
+    assert altitude_lost < 3.0
     assert result.tracking["final_error_m"] < 0.01
-    print(f"150 deg recovery: tilt < 5 deg after {t[np.argmax(tilt < 5.0)]:.2f} s, "
-          f"altitude lost {result.tracking['max_error_m']:.2f} m")
+    print(f"150 deg recovery: tilt < 30 deg after {t[np.argmax(tilt < 30.0)]:.2f} s, "
+          f"altitude lost {altitude_lost:.2f} m, final error "
+          f"{result.tracking['final_error_m'] * 1e3:.3f} mm")

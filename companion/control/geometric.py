@@ -13,8 +13,8 @@ with the errors of seed 000 (``e_x = x − x_d``, ``e_R = ½ vee(R_dᵀR − R�
 
 Departures:
 - the gains are diagonal matrices (per-axis), as in seed 000's firmware, not scalars;
-- ``Ȧ``, ``Ä`` (hence ``Ω_d``, ``Ω̇_d``) use the model acceleration instead of measured
-  acceleration, which the vehicle does not provide noise-free;
+- ``Ȧ``, ``Ä`` (hence ``Ω_d``, ``Ω̇_d``) drop the acceleration-error terms, which need a
+  measured acceleration (see :func:`~companion.control.se3.force_vector_derivatives`);
 - the desired force vector ``A`` is limited to point up and within ``max_tilt`` (default
   60°) of vertical (:func:`~companion.control.se3.limit_force_vector`), so that a large
   position error cannot ask for a flip, and the position error is saturated at
@@ -93,9 +93,8 @@ def geometric_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, mass, inertia,
     e_v = v - flat_d[1]
     feedforward = -mass * a_d
     feedforward[2] += mass * g
-    a_vec, a_dot, a_ddot, f = force_vector_derivatives(e_x, e_v, r, omega, a_d, j_d, s_d,
-                                                       feedforward, kx, kv, mass, g,
-                                                       limits[0], limits[1])
+    a_vec, a_dot, a_ddot, f = force_vector_derivatives(e_x, e_v, r, j_d, s_d, feedforward,
+                                                       kx, kv, mass, g, limits[0], limits[1])
     r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
     e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
     moment = (-kr * e_r - komega * e_omega + cross(omega, inertia @ omega)

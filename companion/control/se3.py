@@ -11,9 +11,8 @@ Notation (NED, e3 down, body FRD, ``R = R_ned_frd``):
   ``b1d = b2d × b3d`` (Lee, Leok, McClamroch 2010, section IV).
 - ``Ω_d = vee(R_dᵀ Ṙ_d)``, ``Ω̇_d = vee(R_dᵀ R̈_d − hat(Ω_d)²)``, with ``Ṙ_d``, ``R̈_d`` from
   ``Ȧ``, ``Ä`` and the yaw rate and acceleration. ``Ȧ`` and ``Ä`` are exact derivatives of
-  ``A`` along the model ``v̇ = g e3 − f R e3/m`` (Lee 2010, eq. 23 and its derivative):
-  the jerk and snap of the reference enter through ``−m j_d`` and ``−m s_d``; the feedback
-  terms use the model's acceleration and jerk, so no measured acceleration is needed.
+  ``A`` without the acceleration-error terms (see :func:`force_vector_derivatives`): the
+  jerk and snap of the reference enter through ``−m j_d`` and ``−m s_d``.
 """
 
 from __future__ import annotations
@@ -94,51 +93,48 @@ def limit_force_vector(a_vec, mass, g, tan_max_tilt):
 
 
 @njit(cache=True)
-def saturated_position_error(e_x, e_v, e_a, max_error_m):
-    """``σ(e_x) = e_x min(1, p_max/‖e_x‖)`` and its rate along ``e_v`` and ``e_a``.
+def saturated_position_error(e_x, e_v, max_error_m):
+    """``σ(e_x) = e_x min(1, p_max/‖e_x‖)`` and its rate ``σ̇``.
 
     Seed 001's saturated position error: far from the reference the position feedback asks
     for a bounded force, so a vehicle several metres off (after an upset, or a new setpoint)
     approaches at about ``k_x p_max / k_v`` instead of accelerating without bound. Inside
-    ``p_max`` it is the identity, and the law is Lee's. Outside, the rate is the exact
-    ``σ̇ = (p_max/‖e_x‖)(I − u uᵀ) e_v`` and the second derivative keeps only the same
-    projection of ``e_a`` (the curvature terms are dropped).
+    ``p_max`` it is the identity, and the law is Lee's. Outside,
+    ``σ̇ = (p_max/‖e_x‖)(I − u uᵀ) e_v`` with ``u = e_x/‖e_x‖``.
     """
     n = math.sqrt(e_x @ e_x)
     if n <= max_error_m:
-        return e_x, e_v, e_a
+        return e_x, e_v
     u = e_x / n
     k = max_error_m / n
-    return e_x * k, k * (e_v - u * (u @ e_v)), k * (e_a - u * (u @ e_a))
+    return e_x * k, k * (e_v - u * (u @ e_v))
 
 
 @njit(cache=True)
-def force_vector_derivatives(e_x, e_v, r, omega, a_d, j_d, s_d, feedforward, kx, kv, mass, g,
+def force_vector_derivatives(e_x, e_v, r, j_d, s_d, feedforward, kx, kv, mass, g,
                              tan_max_tilt, max_error_m):
     """``A``, ``Ȧ``, ``Ä`` and the thrust ``f = A·R e3``.
 
     ``feedforward`` is the model term ``m g e3 − m a_d`` (or its adaptive estimate
-    ``Y_m θ̂_m``); ``mass`` is what the model of the derivatives uses. While
-    :func:`limit_force_vector` is active the derivatives of the unlimited ``A`` mean nothing,
-    so ``Ȧ = Ä = 0``: the attitude loop then regulates to the limited ``R_d``.
+    ``Y_m θ̂_m``). The derivatives keep what is measured or known:
+    ``Ȧ = k_x σ̇(e_x) − m j_d`` and ``Ä = −m s_d``. The terms in the acceleration error
+    (``k_v ė_v``, ``k_x ë_x``, ``k_v ë_v``) are dropped: the acceleration is not measured
+    cleanly, and predicting it from the model instead biases the equilibrium whenever a force
+    is unmodelled (a 2 N wind on seed000-quad settled 0.37 m downwind instead of the
+    0.21 m = F/k_x of the PD law, through a spurious Ω_d). At equilibrium e_v = 0, so the
+    dropped terms vanish there and the equilibrium is Lee's.
+
+    While :func:`limit_force_vector` is active the derivatives of the unlimited ``A`` mean
+    nothing, so ``Ȧ = Ä = 0``: the attitude loop then regulates to the limited ``R_d``.
     """
     b3 = r[:, 2].copy()
-    sigma, sigma_dot, _ = saturated_position_error(e_x, e_v, e_v, max_error_m)
+    sigma, sigma_dot = saturated_position_error(e_x, e_v, max_error_m)
     a_vec = kx * sigma + kv * e_v + feedforward
     if limit_force_vector(a_vec, mass, g, tan_max_tilt):
         return a_vec, np.zeros(3), np.zeros(3), a_vec @ b3
-    f = a_vec @ b3
-    # Model acceleration and its error: v̇ = g e3 − f R e3 / m.
-    acc = -f / mass * b3
-    acc[2] += g
-    e_a = acc - a_d
-    _, sigma_dot, sigma_ddot = saturated_position_error(e_x, e_v, e_a, max_error_m)
-    a_dot = kx * sigma_dot + kv * e_a - mass * j_d
-    b3_dot = r @ cross(omega, np.array([0.0, 0.0, 1.0]))
-    f_dot = a_dot @ b3 + a_vec @ b3_dot
-    jerk = -(f_dot * b3 + f * b3_dot) / mass
-    a_ddot = kx * sigma_ddot + kv * (jerk - j_d) - mass * s_d
-    return a_vec, a_dot, a_ddot, f
+    a_dot = kx * sigma_dot - mass * j_d
+    a_ddot = -mass * s_d
+    return a_vec, a_dot, a_ddot, a_vec @ b3
 
 
 @njit(cache=True)

@@ -1,0 +1,140 @@
+"""The in-process harness: sensors, events, delays, determinism, take-off, crash detection."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from companion.types import GRAVITY_M_S2
+from sitl_plant.harness.runner import run
+from sitl_plant.harness.scenario import scenario_from_mapping
+from sitl_plant.physics.sensors import SensorConfig, Sensors
+
+HOVER = {
+    "airframe": "seed000-quad",
+    "controller": {"type": "geometric"},
+    "trajectory": {"type": "hover", "position": [0, 0, -2]},
+    "duration_s": 4,
+    "seed": 7,
+}
+STD_RTOL = 0.05  # 20 000 samples: the sample std of a Gaussian is within 5 % at ~7 sigma
+
+
+def fly(**changes):
+    doc = copy.deepcopy(HOVER)
+    doc.update(changes)
+    return run(scenario_from_mapping(doc, "test"))
+
+
+def test_sensor_noise_has_the_configured_level_and_latency_delays():
+    rng = np.random.default_rng(1)
+    sensors = Sensors(SensorConfig(gyro_noise_std=0.02, position_noise_std=0.003), rng, 0.004)
+    omega = np.array([0.1, -0.2, 0.3])
+    readings = np.array([sensors.measure(k * 0.004, np.zeros(3), np.zeros(3),
+                                         np.array([1.0, 0, 0, 0]), omega).omega_frd_rad_s
+                         for k in range(20000)])
+    np.testing.assert_allclose(readings.mean(axis=0), omega, atol=0.001)
+    np.testing.assert_allclose(readings.std(axis=0), 0.02, rtol=STD_RTOL)
+
+    delayed = Sensors(SensorConfig(latency_s=0.02), rng, 0.004)  # 5 control periods
+    seen = [delayed.measure(k * 0.004, np.array([k * 1.0, 0, 0]), np.zeros(3),
+                            np.array([1.0, 0, 0, 0]), np.zeros(3)).p_ned_m[0] for k in range(20)]
+    assert seen[10] == 5.0 and seen[19] == 14.0
+
+
+def test_gyro_bias_walk_grows_like_sqrt_time():
+    walks = []
+    for seed in range(200):
+        s = Sensors(SensorConfig(gyro_bias_walk=0.01), np.random.default_rng(seed), 0.004)
+        for k in range(2501):  # 10 s
+            s.measure(k * 0.004, np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3))
+        walks.append(s.gyro_bias)
+    # After 10 s the bias has std 0.01 sqrt(10) per axis; 600 samples: within 10 %.
+    assert np.std(walks) == pytest.approx(0.01 * np.sqrt(10.0), rel=0.10)
+
+
+def test_imu_rate_holds_samples_between_updates():
+    s = Sensors(SensorConfig(gyro_noise_std=0.01, imu_rate_hz=125.0), np.random.default_rng(0), 0.004)
+    vals = [s.measure(k * 0.004, np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]),
+                      np.zeros(3)).omega_frd_rad_s[0] for k in range(8)]
+    assert vals[0] == vals[1] and vals[2] == vals[3] and vals[0] != vals[2]
+
+
+def test_same_seed_same_run_other_seed_other_run():
+    noisy = {"gyro_noise_std": 0.01, "position_noise_std": 0.002}
+    a = fly(sensors=noisy)
+    b = fly(sensors=noisy)
+    c = fly(sensors=noisy, seed=8)
+    np.testing.assert_array_equal(a.timeseries, b.timeseries)
+    assert not np.array_equal(a.timeseries, c.timeseries)
+
+
+def test_takes_off_from_the_ground():
+    result = fly(initial={"on_ground": True}, duration_s=8)
+    assert result.status == "ok"
+    z = result.column("p_d_m")
+    assert z[0] == 0.0 and abs(z[-1] + 2.0) < 0.01
+
+
+def test_losing_all_thrust_is_a_crash():
+    events = [{"t": 1.0, "motor": {"index": i, "efficiency": 0.0}} for i in range(4)]
+    result = fly(events=events)
+    assert result.status == "crashed"
+    # Free fall from 2 m reaches the ground in sqrt(2 h / g) = 0.64 s.
+    assert result.sim_time_s == pytest.approx(1.0 + np.sqrt(2 * 2.0 / GRAVITY_M_S2), abs=0.02)
+
+
+def test_one_weak_motor_is_flown_through_with_an_offset():
+    result = fly(events=[{"t": 1.0, "motor": {"index": 2, "efficiency": 0.8}}], duration_s=6)
+    assert result.status == "ok"
+    # A fixed-parameter PD law keeps a steady offset: the thrust lost is 20 % of one rotor's,
+    # 5 % of the weight, so about 0.05 m g / k_z = 6.7 cm in z, plus the attitude offset
+    # that balances the moment the belief's mixer does not know about.
+    z_offset = result.column("p_d_m")[-1] - result.column("p_ref_d_m")[-1]
+    assert 0.05 < z_offset < 0.10
+    assert result.tracking["final_error_m"] < 0.15
+
+
+def test_wind_force_event_pushes_the_vehicle_downwind():
+    result = fly(events=[{"t": 1.0, "wind": {"force_n": [2.0, 0.0, 0.0]}}], duration_s=6)
+    north = result.column("p_n_m")
+    # A PD position loop settles at F / k_x = 2 / 9.31 m downwind.
+    assert north[-1] == pytest.approx(2.0 / 9.31, rel=0.02)
+
+
+def test_payload_drops_the_fixed_parameter_vehicle():
+    result = fly(events=[{"t": 1.0, "payload": {"mass": 0.3}}], duration_s=8)
+    z_error = result.column("p_d_m")[-1] - result.column("p_ref_d_m")[-1]
+    assert z_error == pytest.approx(0.3 * GRAVITY_M_S2 / 8.53, rel=0.01)
+    assert result.truth_mass_kg == pytest.approx(1.46)
+
+
+def test_control_delay_still_flies_and_changes_the_response():
+    on_time = fly(trajectory={"type": "circle", "center": [0, 0, -2], "radius": 1,
+                              "period_s": 4}, duration_s=8)
+    late = fly(trajectory={"type": "circle", "center": [0, 0, -2], "radius": 1, "period_s": 4},
+               duration_s=8, control_delay_s=0.010)
+    assert late.status == "ok"
+    assert late.tracking["rmse_m"] > on_time.tracking["rmse_m"]
+
+
+def test_turbulence_disturbs_but_does_not_break_hover():
+    calm = fly(airframe="generic-quad-x")
+    gusty = fly(airframe="generic-quad-x", wind={"velocity_m_s": [3, 0, 0], "turbulence": "light"})
+    assert gusty.status == "ok"
+    assert gusty.tracking["rmse_m"] > 10 * calm.tracking["rmse_m"]
+
+
+@pytest.mark.parametrize("airframe", [
+    {"base": "generic-quad-x", "geometry": "hexa_x"},
+    {"base": "seed000-quad", "motor": {"model": "dc"}},
+    "seed003-quad",
+    {"base": "generic-quad-x", "geometry": "quad_plus"},
+])
+def test_every_rotor_layout_and_motor_model_flies_a_circle(airframe):
+    result = fly(airframe=airframe, trajectory={"type": "circle", "center": [0, 0, -2],
+                                                "radius": 1, "period_s": 6}, duration_s=10)
+    assert result.status == "ok"
+    assert result.tracking["rmse_m"] < 0.02
