@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from companion.types import Airframe
+from companion.types import Airframe, thrust_to_command
 
 
 @njit(cache=True)
@@ -73,17 +73,6 @@ def allocate(b_pinv, thrust_n, moment_frd_nm, t_min, t_max):
     yaw = b_pinv[:, 3] * moment_frd_nm[2]
     t = t + _largest_scale(t, yaw, t_min, t_max) * yaw
     return np.minimum(np.maximum(t, t_min), t_max)
-
-
-@njit(cache=True)
-def thrust_to_command(thrust_n, k_f, speed_min, speed_max):
-    """Normalised commands for rotor thrusts through the thrust curve
-    ``T = k_f (ω_min + u (ω_max − ω_min))²`` (see :class:`companion.types.MotorModel`)."""
-    out = np.empty(thrust_n.shape[0])
-    for i in range(thrust_n.shape[0]):
-        speed = np.sqrt(max(thrust_n[i], 0.0) / k_f)
-        out[i] = min(max((speed - speed_min) / (speed_max - speed_min), 0.0), 1.0)
-    return out
 
 
 class Mixer:

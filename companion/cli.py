@@ -12,9 +12,9 @@ import sys
 import numpy as np
 
 from companion.airframes import load_airframe, shipped_names
-from companion.config import ConfigError
+from companion.cli_support import run_command
 
-EXIT_OK, EXIT_BAD_INPUT = 0, 2
+EXIT_OK = 0
 
 
 def _describe(spec: str) -> str:
@@ -57,12 +57,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return args.func(args)
-    except (ConfigError, OSError) as exc:
-        print(f"companion: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    return run_command("companion", build_parser(), argv)
 
 
 if __name__ == "__main__":

@@ -207,6 +207,17 @@ class DcMotor:
     supply_voltage_v: float
 
 
+@njit(cache=True)
+def thrust_to_command(thrust_n, k_f, speed_min, speed_max):
+    """Normalised commands for rotor thrusts through the thrust curve
+    ``T = k_f (ω_min + u (ω_max − ω_min))²``, clipped to [0, 1] (see :class:`MotorModel`)."""
+    out = np.empty(thrust_n.shape[0])
+    for i in range(thrust_n.shape[0]):
+        speed = math.sqrt(max(thrust_n[i], 0.0) / k_f)
+        out[i] = min(max((speed - speed_min) / (speed_max - speed_min), 0.0), 1.0)
+    return out
+
+
 @dataclass(frozen=True)
 class MotorModel:
     """Rotor thrust ``k_f ω²``, drag torque ``k_m ω²`` and the speed limits.
@@ -237,18 +248,16 @@ class MotorModel:
         u = np.clip(u, 0.0, 1.0)
         return self.speed_min_rad_s + u * (self.speed_max_rad_s - self.speed_min_rad_s)
 
-    def command_for_speed(self, speed_rad_s):
-        span = self.speed_max_rad_s - self.speed_min_rad_s
-        return np.clip((np.asarray(speed_rad_s) - self.speed_min_rad_s) / span, 0.0, 1.0)
-
     def thrust_for_command(self, u):
         """Steady-state rotor thrust (N) for normalised command(s) ``u``: the thrust curve."""
         return self.k_f_n_s2 * self.speed_for_command(u) ** 2
 
     def command_for_thrust(self, thrust_n):
         """Inverse of :meth:`thrust_for_command`, clipped to the achievable range."""
-        speed = np.sqrt(np.maximum(np.asarray(thrust_n, dtype=float), 0.0) / self.k_f_n_s2)
-        return self.command_for_speed(speed)
+        arr = np.asarray(thrust_n, dtype=float)
+        u = thrust_to_command(arr.reshape(-1), self.k_f_n_s2, self.speed_min_rad_s,
+                              self.speed_max_rad_s)
+        return u.reshape(arr.shape) if arr.ndim else float(u[0])
 
     def dc_voltage_for_speed(self, speed_rad_s):
         """Steady-state drive voltage for a rotor speed (DC model only)."""

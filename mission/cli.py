@@ -16,17 +16,20 @@ import sys
 import numpy as np
 
 from companion.airframes import load_airframe
+from companion.cli_support import run_command
 from companion.config import ConfigError, Section, load_yaml
 from companion.trajectory import PiecewisePolynomial, trajectory_from_config
 from companion.types import GRAVITY_M_S2
 
-EXIT_OK, EXIT_INFEASIBLE, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_INFEASIBLE = 0, 1
 SAMPLE_RATE_HZ = 100.0
 MAX_TILT_DEG = 60.0  # the geometric controllers' default tilt limit
 THRUST_MARGIN = 0.8  # leave 20 % of the rotors' thrust for attitude control
 
 
 def _cmd_preview(args: argparse.Namespace) -> int:
+    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
+        raise ConfigError("--duration: expected a positive number of seconds")
     doc = load_yaml(args.file)
     root = Section(doc, args.file)
     section = root.section("trajectory") if root.has("trajectory") else Section(doc, args.file)
@@ -90,15 +93,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
-        print("mission: error: --duration: expected a positive number of seconds", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    try:
-        return args.func(args)
-    except (ConfigError, OSError) as exc:
-        print(f"mission: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    return run_command("mission", build_parser(), argv)
 
 
 if __name__ == "__main__":

@@ -10,13 +10,12 @@ from __future__ import annotations
 
 import argparse
 import json
-import logging
 import sys
 from pathlib import Path
 
-from companion.config import ConfigError
+from companion.cli_support import run_command
 
-EXIT_OK, EXIT_FLIGHT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+EXIT_OK, EXIT_FLIGHT_FAILED = 0, 1
 
 
 def _summary(result, scenario_path: str) -> str:
@@ -96,7 +95,6 @@ def _cmd_sim(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl-plant", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--debug", action="store_true", help="show tracebacks and debug logs")
     sub = parser.add_subparsers(dest="command", required=True)
     sim = sub.add_parser("sim", help="run a scenario in-process (plant + controller)")
     sim.add_argument("scenario", help="scenario YAML file")
@@ -108,19 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: list[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
-    try:
-        return args.func(args)
-    except (ConfigError, ValueError, OSError) as exc:
-        if args.debug:
-            raise
-        print(f"sitl-plant: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
-    except KeyboardInterrupt:
-        print("sitl-plant: interrupted", file=sys.stderr)
-        return 130
+    return run_command("sitl-plant", build_parser(), argv)
 
 
 if __name__ == "__main__":

@@ -1,0 +1,86 @@
+"""Typed values reject non-finite input once; airframes validate their physics."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.airframes import load_airframe, shipped_names
+from companion.config import ConfigError
+from companion.types import GRAVITY_M_S2, Command, NonFiniteError, Reference, VehicleState
+from sitl_plant.physics.plant import Plant
+
+LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
+
+
+def test_vehicle_state_rejects_nan_and_names_the_field():
+    with pytest.raises(NonFiniteError, match="omega_frd_rad_s"):
+        VehicleState(0.0, np.zeros(3), np.zeros(3), LEVEL, np.array([0.0, math.nan, 0.0]))
+    with pytest.raises(NonFiniteError, match="t_s"):
+        VehicleState(math.inf, np.zeros(3), np.zeros(3), LEVEL, np.zeros(3))
+    with pytest.raises(ValueError, match="unit quaternion"):
+        VehicleState(0.0, np.zeros(3), np.zeros(3), np.array([2.0, 0, 0, 0]), np.zeros(3))
+    with pytest.raises(ValueError, match="shapes"):
+        VehicleState(0.0, np.zeros(2), np.zeros(3), LEVEL, np.zeros(3))
+
+
+def test_values_are_frozen_copies():
+    p = np.array([1.0, 2.0, 3.0])
+    state = VehicleState(0.0, p, [0, 0, 0], [1, 0, 0, 0], [0, 0, 0])
+    p[0] = 99.0
+    assert state.p_ned_m[0] == 1.0
+    with pytest.raises(ValueError):
+        state.p_ned_m[0] = 5.0
+    ref = Reference.hover([0, 0, -1])
+    with pytest.raises(ValueError):
+        ref.flat_ned[0, 0] = 1.0
+    with pytest.raises(NonFiniteError, match="flat_ned"):
+        Reference.from_derivatives([0, 0, -1], v_ned_m_s=[math.nan, 0, 0])
+    with pytest.raises(NonFiniteError, match="thrust_n"):
+        Command(math.nan, np.zeros(3))
+
+
+@pytest.mark.parametrize("name", shipped_names())
+def test_shipped_airframes_have_thrust_to_weight_near_two(name):
+    af = load_airframe(name)
+    assert 1.9 < af.thrust_to_weight < 2.1
+    assert 0.0 < af.hover_command < 1.0
+    np.testing.assert_allclose(af.motor.thrust_for_command(af.hover_command) * af.rotor_count,
+                               af.mass_kg * GRAVITY_M_S2, rtol=1e-12)
+
+
+@pytest.mark.parametrize("override, message", [
+    ({"inertia": [0.01, 0.01, 0.05]}, r"violate J1 \+ J2 >= J3"),
+    ({"inertia": [[0.01, 0.002, 0], [0, 0.01, 0], [0, 0, 0.02]]}, "expected a symmetric matrix"),
+    ({"geometry": "octo"}, "airframe.geometry: expected one of quad_x, quad_plus, hexa_x"),
+    ({"motor": {"speed_min": 2000}}, "airframe.motor.speed_min: must be below speed_max"),
+    ({"motor": {"model": "dc", "dc": {"supply_voltage": 5.0}}}, "cannot reach speed_max"),
+    ({"motor": {"k_f": 0}}, "airframe.motor.k_f: expected a number > 0"),
+    ({"rotors": 4}, "airframe.rotors: unknown key"),
+])
+def test_bad_airframes_get_one_line_errors(override, message):
+    with pytest.raises(ConfigError, match=message) as info:
+        load_airframe({"base": "seed000-quad", **override}, "s.yaml")
+    assert "\n" not in str(info.value)
+
+
+def test_full_inertia_tensor_is_accepted():
+    af = load_airframe({"base": "seed000-quad",
+                        "inertia": [[0.013, 0.001, 0.0], [0.001, 0.014, 0.0], [0.0, 0.0, 0.024]]})
+    assert af.inertia_kg_m2[0, 1] == 0.001
+
+
+def test_accelerometer_reads_specific_force():
+    af = load_airframe("seed000-quad")
+    plant = Plant(af)
+    plant.reset([0, 0, -5], np.zeros(3), LEVEL, np.zeros(3))
+    hover = np.full(4, af.hover_command)
+    np.testing.assert_allclose(plant.specific_force_frd_m_s2(hover), [0, 0, -GRAVITY_M_S2],
+                               atol=1e-12)
+    plant.x[13:17] = 0.0  # rotors stopped mid-air: a free-falling accelerometer reads zero
+    dyn_free = plant.specific_force_frd_m_s2(np.zeros(4))
+    np.testing.assert_allclose(dyn_free, [0, 0, 0], atol=1e-12)
+    plant.reset([0, 0, 0], np.zeros(3), LEVEL, np.zeros(3), on_ground=True)
+    np.testing.assert_allclose(plant.specific_force_frd_m_s2(np.zeros(4)), [0, 0, -GRAVITY_M_S2])
