@@ -23,6 +23,7 @@ def unit_quaternions(draw):
 from hypothesis import settings  # noqa: E402
 
 # Numba compiles on first call, so the first example of a test can take a second; deadlines
-# measure that, not the code. Timing belongs in tools/bench/.
-settings.register_profile("project", deadline=None, print_blob=True)
+# measure that, not the code (timing belongs in tools/bench/). Derandomised so that CI and
+# every developer run the same examples.
+settings.register_profile("project", deadline=None, print_blob=True, derandomize=True)
 settings.load_profile("project")

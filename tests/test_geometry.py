@@ -78,7 +78,8 @@ def test_euler_zyx_matches_scipy(roll, pitch, yaw):
     q = g.quat_from_euler(roll, pitch, yaw)
     expected = Rotation.from_euler("ZYX", [yaw, pitch, roll]).as_matrix()
     np.testing.assert_allclose(g.quat_to_rotmat(q), expected, atol=ATOL)
-    np.testing.assert_allclose(g.euler_from_quat(q), [roll, pitch, yaw], atol=1e-9)
+    wrapped = np.angle(np.exp(1j * (g.euler_from_quat(q) - [roll, pitch, yaw])))  # ±π agree
+    np.testing.assert_allclose(wrapped, 0.0, atol=1e-9)
 
 
 @given(unit_quaternions(), vec3)
