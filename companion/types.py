@@ -67,6 +67,7 @@ class VehicleState:
     omega_frd_rad_s: np.ndarray
     landed: bool = False
     specific_force_frd_m_s2: np.ndarray | None = None  # accelerometer, when there is one
+    motor_outputs: np.ndarray | None = None  # normalised outputs applied since the last sample
 
     def __post_init__(self) -> None:
         p, v, q, w = (np.asarray(a, dtype=float) for a in
@@ -85,6 +86,11 @@ class VehicleState:
                           ("omega_frd_rad_s", w)):
             arr.flags.writeable = False
             set_(self, name, arr)
+        if self.motor_outputs is not None:
+            u = np.array(self.motor_outputs, dtype=float).reshape(-1)
+            _check_finite("VehicleState", motor_outputs=u)
+            u.flags.writeable = False
+            set_(self, "motor_outputs", u)
         if self.specific_force_frd_m_s2 is not None:
             f = np.array(self.specific_force_frd_m_s2, dtype=float).reshape(3)
             _check_finite("VehicleState", specific_force_frd_m_s2=f)
@@ -186,7 +192,8 @@ class Estimates:
 
     mass_kg: float | None = None
     inertia_kg_m2: np.ndarray | None = None  # diagonal [Jxx, Jyy, Jzz]
-    excitation: float | None = None
+    excitation_mass: float | None = None  # λ_min of the mass regression's history stack
+    excitation_inertia: float | None = None  # λ_min of the inertia regression's stack
     disturbance_force_ned_n: np.ndarray | None = None
 
 

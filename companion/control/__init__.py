@@ -1,8 +1,10 @@
 """Outer-loop controllers behind one interface (:class:`~companion.control.base.Controller`).
 
 ``CONTROLLER_TYPES`` maps the ``controller.type`` of a scenario or daemon configuration to a
-builder ``(belief, section) -> Controller`` that reads its own settings (gains) from the
-configuration section and rejects unknown keys.
+builder ``(belief, section, gyro_noisy) -> Controller`` that reads its own settings from the
+configuration section (documented defaults for everything) and rejects unknown keys.
+``gyro_noisy`` says whether the rate gyro is noisy, which turns seed 000's angular-velocity
+observer on by default.
 """
 
 from __future__ import annotations
@@ -10,28 +12,109 @@ from __future__ import annotations
 import math
 from typing import Callable
 
+import numpy as np
+
 from companion.config import Section
 from companion.control.base import Controller
 from companion.control.geometric import GeometricController, GeometricGains
+from companion.control.icl import AdaptationGains, Bounds, ICLController
+from companion.estimation.history import HistoryConfig
 from companion.types import Airframe
 
+DEFAULT_RATE_OBSERVER_GAIN = 0.2
 
-def _geometric(belief: Airframe, section: Section) -> Controller:
+
+def _gains(belief: Airframe, section: Section) -> GeometricGains:
     gains = section.section("gains")
     values = {key: gains.vector(key, 3, None, scalar_ok=True, min=0.0, min_exclusive=True)
               for key in ("kx", "kv", "kr", "komega")}
     gains.done()
-    max_tilt_deg = section.float("max_tilt_deg", 60.0, min=1.0, max=89.0)
-    max_error = section.float("max_position_error_m", 1.0, min=0.0, min_exclusive=True)
+    return GeometricGains.from_values(GeometricGains.scaled_for(belief), **values)
+
+
+def _limits(section: Section) -> dict:
+    return {"max_tilt_rad": math.radians(section.float("max_tilt_deg", 60.0, min=1.0, max=89.0)),
+            "max_position_error_m": section.float("max_position_error_m", 1.0, min=0.0,
+                                                  min_exclusive=True)}
+
+
+def _geometric(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
+    controller = GeometricController(belief, _gains(belief, section), **_limits(section))
     section.done()
-    return GeometricController(belief, GeometricGains.from_values(
-        GeometricGains.scaled_for(belief), **values), math.radians(max_tilt_deg), max_error)
+    return controller
 
 
-CONTROLLER_TYPES: dict[str, Callable[[Airframe, Section], Controller]] = {
+def _adaptation(section: Section) -> AdaptationGains:
+    d = AdaptationGains()
+    a = section.section("adaptation")
+    out = AdaptationGains(
+        gamma_m=a.float("gamma_m", d.gamma_m, min=0.0),
+        gamma_j=a.vector("gamma_j", 3, d.gamma_j, scalar_ok=True, min=0.0),
+        c1=a.float("c1", d.c1, min=0.0), c2=a.float("c2", d.c2, min=0.0),
+        k_cl_m=a.float("k_cl_m", d.k_cl_m, min=0.0),
+        k_cl_j=a.vector("k_cl_j", 3, d.k_cl_j, scalar_ok=True, min=0.0))
+    a.done()
+    return out
+
+
+def _history(section: Section) -> HistoryConfig:
+    d = HistoryConfig()
+    h = section.section("history")
+    out = HistoryConfig(
+        window_s=h.float("window_s", d.window_s, min=0.0, min_exclusive=True),
+        regressor_filter_s=h.float("regressor_filter_s", d.regressor_filter_s, min=0.0),
+        size=h.int("size", d.size, min=1, max=1000),
+        selection=h.str("selection", d.selection, choices=("max_min_eig", "fifo")),
+        max_age_s=h.float("max_age_s", d.max_age_s, min=0.0, min_exclusive=True),
+        flush_ratio=h.float("flush_ratio", d.flush_ratio, min=1.0, min_exclusive=True),
+        flush_min=h.float("flush_min", d.flush_min, min=0.0),
+        flush_windows=h.int("flush_windows", d.flush_windows, min=1, max=100))
+    h.done()
+    return out
+
+
+def _bounds(belief: Airframe, section: Section) -> Bounds:
+    d = Bounds.around(belief)
+    b = section.section("bounds")
+    mass = b.vector("mass", 2, list(d.mass_kg), min=0.0)
+    out = Bounds((float(mass[0]), float(mass[1])),
+                 b.vector("inertia_min", 3, d.inertia_min_kg_m2, min=0.0),
+                 b.vector("inertia_max", 3, d.inertia_max_kg_m2, min=0.0))
+    if not 0.0 < out.mass_kg[0] < out.mass_kg[1]:
+        raise b.error("mass", f"expected 0 < min < max, got {mass.tolist()}")
+    if not np.all((out.inertia_min_kg_m2 > 0.0) & (out.inertia_min_kg_m2 < out.inertia_max_kg_m2)):
+        raise b.error("inertia_min", "expected 0 < inertia_min < inertia_max on every axis")
+    b.done()
+    return out
+
+
+def _rate_observer(section: Section, gyro_noisy: bool) -> float | None:
+    r = section.section("rate_observer")
+    enabled = r.bool("enabled", gyro_noisy)
+    gain = r.float("gain", DEFAULT_RATE_OBSERVER_GAIN, min=0.0, max=1.0, min_exclusive=True)
+    r.done()
+    return gain if enabled else None
+
+
+def _icl_builder(variant: str) -> Callable[[Airframe, Section, bool], Controller]:
+    def build(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
+        controller = ICLController(belief, _gains(belief, section), _adaptation(section),
+                                   _history(section), _bounds(belief, section),
+                                   _rate_observer(section, gyro_noisy), variant,
+                                   **_limits(section))
+        section.done()
+        return controller
+
+    return build
+
+
+CONTROLLER_TYPES: dict[str, Callable[[Airframe, Section, bool], Controller]] = {
     "geometric": _geometric,
+    "adaptive": _icl_builder("adaptive"),
+    "icl": _icl_builder("icl"),
 }
 
 
-def build_controller(kind: str, belief: Airframe, section: Section) -> Controller:
-    return CONTROLLER_TYPES[kind](belief, section)
+def build_controller(kind: str, belief: Airframe, section: Section,
+                     gyro_noisy: bool = False) -> Controller:
+    return CONTROLLER_TYPES[kind](belief, section, gyro_noisy)

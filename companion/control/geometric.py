@@ -93,7 +93,7 @@ def geometric_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, mass, inertia,
     e_v = v - flat_d[1]
     feedforward = -mass * a_d
     feedforward[2] += mass * g
-    a_vec, a_dot, a_ddot, f = force_vector_derivatives(e_x, e_v, r, j_d, s_d, feedforward,
+    a_vec, a_dot, a_ddot, f, _ = force_vector_derivatives(e_x, e_v, r, j_d, s_d, feedforward,
                                                        kx, kv, mass, g, limits[0], limits[1])
     r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
     e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)

@@ -113,7 +113,7 @@ def saturated_position_error(e_x, e_v, max_error_m):
 @njit(cache=True)
 def force_vector_derivatives(e_x, e_v, r, j_d, s_d, feedforward, kx, kv, mass, g,
                              tan_max_tilt, max_error_m):
-    """``A``, ``Ȧ``, ``Ä`` and the thrust ``f = A·R e3``.
+    """``A``, ``Ȧ``, ``Ä``, the thrust ``f = A·R e3`` and whether a limit was active.
 
     ``feedforward`` is the model term ``m g e3 − m a_d`` (or its adaptive estimate
     ``Y_m θ̂_m``). The derivatives keep what is measured or known:
@@ -131,10 +131,11 @@ def force_vector_derivatives(e_x, e_v, r, j_d, s_d, feedforward, kx, kv, mass, g
     sigma, sigma_dot = saturated_position_error(e_x, e_v, max_error_m)
     a_vec = kx * sigma + kv * e_v + feedforward
     if limit_force_vector(a_vec, mass, g, tan_max_tilt):
-        return a_vec, np.zeros(3), np.zeros(3), a_vec @ b3
+        return a_vec, np.zeros(3), np.zeros(3), a_vec @ b3, True
     a_dot = kx * sigma_dot - mass * j_d
     a_ddot = -mass * s_d
-    return a_vec, a_dot, a_ddot, a_vec @ b3
+    position_limited = (e_x @ e_x) > max_error_m * max_error_m
+    return a_vec, a_dot, a_ddot, a_vec @ b3, position_limited
 
 
 @njit(cache=True)

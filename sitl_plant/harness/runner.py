@@ -141,7 +141,7 @@ def run(scenario: Scenario, controller: Controller | None = None,
     rng = np.random.default_rng(scenario.seed)
     if controller is None:
         controller = build_controller(scenario.controller_type, scenario.belief,
-                                      scenario.controller)
+                                      scenario.controller, scenario.sensors.gyro_noise_std > 0.0)
     plant = Plant(scenario.airframe, scenario.physics_rate_hz)
     init = scenario.initial
     plant.reset(init.p_ned_m, init.v_ned_m_s, init.q_ned_frd, np.zeros(3), init.on_ground)
@@ -174,7 +174,7 @@ def run(scenario: Scenario, controller: Controller | None = None,
         specific_force = (plant.specific_force_frd_m_s2(u_applied)
                           if scenario.sensors.accelerometer else None)
         state = sensors.measure(t, plant.p_ned_m, plant.v_ned_m_s, plant.q_ned_frd,
-                                plant.omega_frd_rad_s, specific_force, plant.landed)
+                                plant.omega_frd_rad_s, specific_force, plant.landed, u_applied)
         ref = traj.reference(t)
         cmd = controller.update(t, state, ref)
         u = mixer.motor_commands(cmd.thrust_n, cmd.moment_frd_nm)
@@ -226,8 +226,9 @@ def run(scenario: Scenario, controller: Controller | None = None,
                      "inertia": None if est.inertia_kg_m2 is None else list(map(float, est.inertia_kg_m2))}
         if est.disturbance_force_ned_n is not None:
             estimates["disturbance_force_n"] = list(map(float, est.disturbance_force_ned_n))
-        if est.excitation is not None:
-            estimates["excitation"] = est.excitation
+        for key in ("excitation_mass", "excitation_inertia"):
+            if getattr(est, key) is not None:
+                estimates[key] = getattr(est, key)
     sim_time = k_done * dt_c
     return RunResult(status=status, sim_time_s=sim_time,
                      wall_time_s=time.perf_counter() - wall_start,

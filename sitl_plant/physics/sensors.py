@@ -77,7 +77,10 @@ class Sensors:
     def _noisy_copy(self, value: np.ndarray, std: float) -> np.ndarray:
         return value + self.rng.standard_normal(3) * std if std > 0.0 else value.copy()
 
-    def measure(self, t_s: float, p, v, q, omega, specific_force=None, landed=False) -> VehicleState:
+    def measure(self, t_s: float, p, v, q, omega, specific_force=None, landed=False,
+                motor_outputs=None) -> VehicleState:
+        """The state a controller sees at ``t_s``; ``motor_outputs`` (the normalised commands
+        applied since the last sample) pass through as the autopilot would report them."""
         cfg = self.cfg
         dt = 0.0 if self._last_t is None else t_s - self._last_t
         self._last_t = t_s
@@ -101,4 +104,4 @@ class Sensors:
                                 self._noisy_copy(v, cfg.velocity_noise_std)))
             self.p, self.v = self._fixes[0]
         return VehicleState(t_s, self.p, self.v, self.q, self.omega, landed,
-                            self.accel if specific_force is not None else None)
+                            self.accel if specific_force is not None else None, motor_outputs)

@@ -1,0 +1,377 @@
+"""Adaptive geometric control with integral concurrent learning (ICL) of mass and inertia.
+
+Source: seed 000 (000_20be0519f5f64a73.txt, "Controller Design" and "Estimator of the
+Angular Velocity"; clean equations in shared/reference/seed-notes.md). NED, body FRD,
+``m v̇ = m g e3 − f R e3``, ``J Ω̇ + Ω × JΩ = M``, ``θ_m = m``, ``θ_J = [J_xx, J_yy, J_zz]``,
+``θ̃ = θ − θ̂``.
+
+Control (seed, "Translational/Rotational Controller"):
+
+    f = (k_x e_x + k_v e_v + Y_m θ̂_m) · R e3,        Y_m = [−ẍ_d1, −ẍ_d2, g − ẍ_d3]ᵀ
+    M = −k_R e_R − k_Ω e_Ω − Y_J θ̂_J
+
+``Y_J`` is derived so that ``Y_J θ_J = J Ω̄ − Ω × JΩ`` for diagonal J, with
+``Ω̄ = hat(Ω) RᵀR_d Ω_d − RᵀR_d Ω̇_d``; then with ``θ̂_J = θ_J`` the moment is exactly Lee's
+``−k_R e_R − k_Ω e_Ω + Ω × JΩ − J Ω̄`` (the geometric controller):
+
+    Y_J = [[Ω̄₁,  Ω₂Ω₃, −Ω₂Ω₃],
+           [−Ω₁Ω₃, Ω̄₂,  Ω₁Ω₃],
+           [Ω₁Ω₂, −Ω₁Ω₂, Ω̄₃ ]]        (Ω × JΩ)₁ = Ω₂Ω₃ (J_zz − J_yy), and cyclically.
+
+Update laws (seed; the gradient sign follows from V̇ with ``m ė_v = −k_x e_x − k_v e_v + Y_m θ̃_m``
+and ``J ė_Ω = −k_R e_R − k_Ω e_Ω + Y_J θ̃_J``, the seed's closed-loop error systems):
+
+    θ̂̇_m = Γ_m Y_mᵀ (e_v + c₁ e_x) + k_cl,m Γ_m Σ_j y_m,jᵀ (F_j − y_m,j θ̂_m)
+    θ̂̇_J = Γ_J Y_Jᵀ (e_Ω + c₂ e_R) + k_cl,J Γ_J Σ_j y_J,jᵀ (M̄_j − y_J,j θ̂_J)
+
+Integrated regressors over a window [t − ΔT, t] (no accelerations needed):
+
+    y_m = g ΔT e3 − Δv,   F = ∫ f R e3 dτ                      (f R e3 = m (g e3 − v̇))
+    y_J = [[ΔΩ₁, −∫Ω₂Ω₃, ∫Ω₂Ω₃], [∫Ω₁Ω₃, ΔΩ₂, −∫Ω₁Ω₃], [−∫Ω₁Ω₂, ∫Ω₁Ω₂, ΔΩ₃]],  M̄ = ∫ M dτ
+
+(``y_J`` integrates ``Y_J^cl``, whose product terms have the opposite signs of ``Y_J``'s.)
+
+Discrete-time choices, and where this departs from the seed:
+
+- ``f`` and ``M`` in the regressors are the ones actually applied, rebuilt from the motor
+  outputs the autopilot reports through the belief's thrust curve, lag and allocation
+  (:mod:`companion.estimation.actuators`); the firmware used its own command, one step
+  misaligned with Δv. Without reported outputs the last command is used.
+- Integrals are trapezoidal over each control interval (``R e3`` and the rate products at
+  both ends; the applied wrench is the exact mean over the interval); Δv and ΔΩ are exact.
+- Each interval's increments (both sides of both regressions) pass through the same
+  first-order low-pass filter (``history.regressor_filter_s``, default 50 ms) before they
+  are summed into windows. A linear time-invariant filter applied to every term keeps
+  ``Σ F(M̄ dt) = J Σ F(ΔΩ) + Σ F(∫Ω×JΩ)`` exact, while the differenced gyro noise in ΔΩ, which
+  is almost all high-frequency, drops about 25-fold in variance: the errors-in-variables bias
+  that drove the seed's inertia estimate 75 % low goes with it.
+- Windows last ``history.window_s`` (default 0.2 s, not one sample): the gyro noise in ΔΩ is
+  that of two samples whatever the window's length while the signal grows with it, which
+  removes most of the errors-in-variables bias that made the seed's inertia estimate
+  converge 75 % low. The stack is selected, aged and flushed on change
+  (:mod:`companion.estimation.history`); ``selection: fifo`` with ``window_s`` = one control
+  period and ``size: 10`` is the firmware's.
+- θ̂ is integrated by forward Euler at the measured Δt (as the firmware), then projected onto
+  the configured bounds and the inertia triangle inequalities
+  (:mod:`companion.estimation.projection`).
+- Adaptation freezes while landed, on the first sample and whenever Δt is outside
+  [2, 40] ms (stale or clamped samples; the window then restarts); the gradient terms also
+  freeze while a motor output is at its limit or the controller's own tilt/position limits
+  act, because the tracking error then says nothing about the parameters.
+- The seed's angular-velocity observer is optional (on by default when the scenario has gyro
+  noise); its estimate replaces the gyro in the control law. The regressors keep the
+  (filtered) gyro: the observer's output follows its model with the current Ĵ, and fed to
+  the regressors it pulls the estimate toward Ĵ (+6.6 % on J_yy, −6.5 % on J_zz in a
+  noise-free seed-000 run).
+- ``variant="adaptive"`` is the same controller with ``k_cl = 0`` (gradient terms only), the
+  seed's comparison case.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
+
+from companion.control.base import Controller
+from companion.control.geometric import (DEFAULT_MAX_POSITION_ERROR_M, DEFAULT_MAX_TILT_RAD,
+                                         GeometricGains)
+from companion.control.se3 import (attitude_errors, desired_attitude, force_vector_derivatives,
+                                   omega_bar)
+from companion.estimation.actuators import MotorOutputModel, advance_rotors
+from companion.estimation.angular_velocity import observe_rates
+from companion.estimation.history import HistoryConfig, HistoryStack
+from companion.estimation.projection import project_inertia
+from companion.geometry import quat_to_rotmat, rotmat_to_quat
+from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
+
+DT_MIN_S, DT_MAX_S = 0.002, 0.040  # PX4 clamps its position loop's dt to this range
+OUTPUT_LIMIT_EPS = 1e-6  # an output this close to 0 or 1 counts as saturated
+
+# Layout of the window accumulator ``ICLState.window`` (and of one interval's increments).
+W_YM = slice(0, 3)  # ∫ (g e3 − v̇) dτ
+W_F = slice(3, 6)  # ∫ f R e3 dτ
+W_YJ = slice(6, 15)  # ∫ Y_J^cl dτ, row-major 3×3
+W_MBAR = slice(15, 18)  # ∫ M dτ
+W_ELAPSED = 18  # (not filtered)
+W_SIZE = 19
+
+
+@dataclass(frozen=True)
+class AdaptationGains:
+    gamma_m: float = 0.1  # seed 000 firmware
+    gamma_j: np.ndarray = dataclasses.field(default_factory=lambda: np.full(3, 0.02))
+    c1: float = 0.1  # seed 000 firmware
+    c2: float = 0.1
+    k_cl_m: float = 0.05
+    k_cl_j: np.ndarray = dataclasses.field(default_factory=lambda: np.full(3, 1000.0))
+
+
+@dataclass(frozen=True)
+class Bounds:
+    mass_kg: tuple[float, float]
+    inertia_min_kg_m2: np.ndarray
+    inertia_max_kg_m2: np.ndarray
+
+    @classmethod
+    def around(cls, belief: Airframe) -> "Bounds":
+        """Default bounds: a quarter to four times the belief's mass and a fifth to five times
+        its inertia, wide enough for any payload a multirotor can lift."""
+        j = belief.inertia_diagonal
+        return cls((0.25 * belief.mass_kg, 4.0 * belief.mass_kg), 0.2 * j, 5.0 * j)
+
+
+@dataclass(frozen=True)
+class ICLState:
+    """Everything the controller remembers; replaced (never mutated) by each update."""
+
+    theta_m: float
+    theta_j: np.ndarray
+    rotor_speeds_rad_s: np.ndarray
+    omega_hat_frd_rad_s: np.ndarray
+    window: np.ndarray  # accumulators of the current window (layout W_*)
+    filtered: np.ndarray  # low-pass-filtered interval increments (layout W_*)
+    t_prev_s: float  # NaN before the first sample
+    v_prev_ned_m_s: np.ndarray
+    b3_prev: np.ndarray  # R e3 at the previous sample
+    omega_prev_frd_rad_s: np.ndarray  # the rate the regressors used at the previous sample
+    products_prev: np.ndarray  # (Ω₂Ω₃, Ω₁Ω₃, Ω₁Ω₂) at the previous sample
+    last_moment_frd_nm: np.ndarray
+    last_thrust_n: float
+    stack_m: HistoryStack
+    stack_j: HistoryStack
+
+
+@dataclass(frozen=True)
+class Diagnostics:
+    """The errors of the last update (for logs and the Lyapunov check)."""
+
+    e_x: np.ndarray
+    e_v: np.ndarray
+    e_r: np.ndarray
+    e_omega: np.ndarray
+    psi: float
+    adapting: bool
+
+
+@njit(cache=True)
+def rotational_regressor(omega, omega_bar_vec):
+    """``Y_J`` with ``Y_J θ_J = J Ω̄ − Ω × JΩ`` for ``J = diag(θ_J)``."""
+    y = np.empty((3, 3))
+    w1, w2, w3 = omega[0], omega[1], omega[2]
+    y[0, 0], y[0, 1], y[0, 2] = omega_bar_vec[0], w2 * w3, -w2 * w3
+    y[1, 0], y[1, 1], y[1, 2] = -w1 * w3, omega_bar_vec[1], w1 * w3
+    y[2, 0], y[2, 1], y[2, 2] = w1 * w2, -w1 * w2, omega_bar_vec[2]
+    return y
+
+
+@njit(cache=True)
+def interval_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, m_mean, w_prev, w, prod_prev,
+                        prod):
+    """The integrals of one control interval, in the window layout (W_*).
+
+    Δv and ΔΩ are exact; ``∫ f R e3`` and the rate products are trapezoidal; ``∫ M`` is the
+    exact mean applied moment times ``dt``.
+    """
+    out = np.zeros(W_SIZE)
+    out[0] = -(v[0] - v_prev[0])
+    out[1] = -(v[1] - v_prev[1])
+    out[2] = g * dt - (v[2] - v_prev[2])
+    for i in range(3):
+        out[3 + i] = f_mean * 0.5 * (b3_prev[i] + b3[i]) * dt
+    ip = 0.5 * (prod_prev + prod) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂
+    # Y_J^cl = [[Ω̇₁, −Ω₂Ω₃, Ω₂Ω₃], [Ω₁Ω₃, Ω̇₂, −Ω₁Ω₃], [−Ω₁Ω₂, Ω₁Ω₂, Ω̇₃]]
+    out[6] = w[0] - w_prev[0]
+    out[7] = -ip[0]
+    out[8] = ip[0]
+    out[9] = ip[1]
+    out[10] = w[1] - w_prev[1]
+    out[11] = -ip[1]
+    out[12] = -ip[2]
+    out[13] = ip[2]
+    out[14] = w[2] - w_prev[2]
+    for i in range(3):
+        out[15 + i] = m_mean[i] * dt
+    out[W_ELAPSED] = dt
+    return out
+
+
+@njit(cache=True)
+def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, gains, limits, g):
+    """Thrust, moment and the regressors of the ICL controller at one sample."""
+    kx, kv, kr, komega = gains[0], gains[1], gains[2], gains[3]
+    r = quat_to_rotmat(q)
+    e_x = p - flat_d[0]
+    e_v = v - flat_d[1]
+    y_m = -flat_d[2].copy()
+    y_m[2] += g
+    a_vec, a_dot, a_ddot, f, limited = force_vector_derivatives(
+        e_x, e_v, r, flat_d[3], flat_d[4], y_m * theta_m, kx, kv, theta_m, g, limits[0],
+        limits[1])
+    r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
+    e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
+    y_j = rotational_regressor(omega, omega_bar(r, omega, r_d, omega_d, omega_d_dot))
+    moment = -kr * e_r - komega * e_omega - y_j @ theta_j
+    m = r_d.T @ r
+    psi = 0.5 * (3.0 - m[0, 0] - m[1, 1] - m[2, 2])
+    return f, moment, r_d, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r[:, 2].copy()
+
+
+@njit(cache=True)
+def adapt(theta_m, theta_j, dt, y_m, y_j, e_x, e_v, e_r, e_omega, gradient_on, ag, k_cl_j,
+          gamma_j, s_m_yy, s_m_yb, s_j_yy, s_j_yb, mass_lo, mass_hi, j_lo, j_hi):
+    """One forward-Euler step of both update laws, then projection.
+
+    ``ag`` = (Γ_m, c₁, c₂, k_cl,m).
+    """
+    gamma_m, c1, c2, k_cl_m = ag[0], ag[1], ag[2], ag[3]
+    dm = k_cl_m * gamma_m * (s_m_yb[0] - s_m_yy[0, 0] * theta_m)
+    dj = k_cl_j * gamma_j * (s_j_yb - s_j_yy @ theta_j)
+    if gradient_on:
+        dm += gamma_m * (y_m @ (e_v + c1 * e_x))
+        dj += gamma_j * (y_j.T @ (e_omega + c2 * e_r))
+    new_m = min(max(theta_m + dt * dm, mass_lo), mass_hi)
+    new_j = project_inertia(theta_j + dt * dj, j_lo, j_hi)
+    return new_m, new_j
+
+
+class ICLController(Controller):
+    """Seed 000's adaptive geometric controller; ``variant`` is ``icl`` or ``adaptive``."""
+
+    kind = "icl"
+
+    def __init__(self, belief: Airframe, gains: GeometricGains | None = None,
+                 adaptation: AdaptationGains | None = None, history: HistoryConfig | None = None,
+                 bounds: Bounds | None = None, rate_observer_gain: float | None = None,
+                 variant: str = "icl", max_tilt_rad: float = DEFAULT_MAX_TILT_RAD,
+                 max_position_error_m: float = DEFAULT_MAX_POSITION_ERROR_M) -> None:
+        super().__init__(belief)
+        if variant not in ("icl", "adaptive"):
+            raise ValueError(f"variant must be icl or adaptive, got {variant!r}")
+        if rate_observer_gain is not None and not 0.0 < rate_observer_gain <= 1.0:
+            raise ValueError(f"rate observer gain must be in (0, 1], got {rate_observer_gain}")
+        self.variant = variant
+        self.gains = gains or GeometricGains.scaled_for(belief)
+        self.adaptation = adaptation or AdaptationGains()
+        self.history = history or HistoryConfig()
+        self.bounds = bounds or Bounds.around(belief)
+        self.rate_observer_gain = rate_observer_gain
+        self._gains = self.gains.matrix()
+        self._limits = np.array([math.tan(max_tilt_rad), max_position_error_m])
+        a = self.adaptation
+        k_cl_m = 0.0 if variant == "adaptive" else a.k_cl_m
+        self._k_cl_j = np.zeros(3) if variant == "adaptive" else np.asarray(a.k_cl_j, dtype=float)
+        self._ag = np.array([a.gamma_m, a.c1, a.c2, k_cl_m])
+        self._gamma_j = np.asarray(a.gamma_j, dtype=float)
+        self._motors = MotorOutputModel(belief)
+        self.diagnostics: Diagnostics | None = None
+        self.state = self.initial_state(belief.mass_kg, belief.inertia_diagonal)
+
+    # -- estimates: reset and warm start --------------------------------------------------
+    def initial_state(self, mass_kg: float, inertia_diag: np.ndarray) -> ICLState:
+        """A fresh state with the given estimates (projected onto the bounds), empty stacks."""
+        b = self.bounds
+        theta_m = min(max(float(mass_kg), b.mass_kg[0]), b.mass_kg[1])
+        theta_j = project_inertia(np.asarray(inertia_diag, dtype=float), b.inertia_min_kg_m2,
+                                  b.inertia_max_kg_m2)
+        hover = theta_m * GRAVITY_M_S2 / self.belief.rotor_count
+        speeds = np.full(self.belief.rotor_count,
+                         math.sqrt(hover / self.belief.motor.k_f_n_s2))
+        nan3 = np.full(3, np.nan)
+        return ICLState(theta_m, theta_j, speeds, nan3, np.zeros(W_SIZE), np.zeros(W_SIZE),
+                        math.nan, nan3, nan3, nan3, nan3, np.zeros(3), theta_m * GRAVITY_M_S2,
+                        HistoryStack.empty(self.history, 3, 1),
+                        HistoryStack.empty(self.history, 3, 3))
+
+    def reset(self, mass_kg: float | None = None, inertia_diag: np.ndarray | None = None) -> None:
+        """Start estimating again from the given values (default: the belief), forgetting the
+        recorded data: after a known change of vehicle, or to warm-start from a saved run."""
+        self.state = self.initial_state(
+            self.belief.mass_kg if mass_kg is None else mass_kg,
+            self.belief.inertia_diagonal if inertia_diag is None else inertia_diag)
+
+    def estimates(self) -> Estimates:
+        s = self.state
+        return Estimates(mass_kg=float(s.theta_m), inertia_kg_m2=s.theta_j.copy(),
+                         excitation_mass=s.stack_m.excitation,
+                         excitation_inertia=s.stack_j.excitation)
+
+    # -- the update -----------------------------------------------------------------------
+    def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
+        s = self.state
+        dt = t_s - s.t_prev_s  # NaN on the first sample
+        interval_ok = DT_MIN_S <= dt <= DT_MAX_S
+        outputs = state.motor_outputs
+        if interval_ok and outputs is not None:
+            m = self._motors
+            speeds, thrusts = advance_rotors(s.rotor_speeds_rad_s, outputs, dt, m.k_f, m.w_min,
+                                             m.w_max, m.tau)
+            wrench = m.b @ thrusts
+            f_applied, m_applied = float(wrench[0]), wrench[1:]
+            saturated = bool(np.any(outputs <= OUTPUT_LIMIT_EPS)
+                             or np.any(outputs >= 1.0 - OUTPUT_LIMIT_EPS))
+        else:
+            speeds = s.rotor_speeds_rad_s
+            if outputs is not None:
+                speeds = self._motors.steady_speeds(outputs)
+            f_applied, m_applied, saturated = s.last_thrust_n, s.last_moment_frd_nm, False
+
+        omega_meas = state.omega_frd_rad_s
+        if self.rate_observer_gain is None:
+            omega = omega_meas
+        elif interval_ok:
+            omega = observe_rates(s.omega_hat_frd_rad_s, m_applied, s.theta_j, dt, omega_meas,
+                                  self.rate_observer_gain)
+        else:
+            omega = omega_meas.copy()
+
+        (f, moment, r_d, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, b3) = icl_law(
+            state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, omega, reference.flat_ned,
+            reference.yaw_rad, reference.yaw_rate_rad_s, reference.yaw_acc_rad_s2, s.theta_m,
+            s.theta_j, self._gains, self._limits, GRAVITY_M_S2)
+
+        adapting = interval_ok and not state.landed
+        # The regressors use the gyro itself (low-pass filtered below), never the observer's
+        # output: that output follows the model with the current Ĵ and pulls the estimate
+        # toward it (7 % off, noise-free, on the seed-000 run).
+        w = omega_meas
+        prod = np.array([w[1] * w[2], w[0] * w[2], w[0] * w[1]])
+        theta_m, theta_j = s.theta_m, s.theta_j
+        stack_m, stack_j = s.stack_m, s.stack_j
+        filtered = s.filtered
+        if adapting:
+            increments = interval_increments(dt, GRAVITY_M_S2, s.v_prev_ned_m_s, state.v_ned_m_s,
+                                             s.b3_prev, b3, f_applied, m_applied,
+                                             s.omega_prev_frd_rad_s, w, s.products_prev, prod)
+            alpha = dt / (self.history.regressor_filter_s + dt)
+            filtered = filtered + alpha * (increments - filtered)
+            window = s.window + filtered
+            window[W_ELAPSED] = s.window[W_ELAPSED] + dt
+            if window[W_ELAPSED] >= self.history.window_s - 1e-9:
+                if self.variant == "icl":
+                    stack_m, changed = stack_m.offer(window[W_YM].reshape(3, 1),
+                                                     window[W_F].copy(), t_s, self.history)
+                    stack_j, _ = stack_j.offer(window[W_YJ].reshape(3, 3),
+                                               window[W_MBAR].copy(), t_s, self.history,
+                                               detect_change=False)
+                    if changed:
+                        stack_j = stack_j.restarted(self.history)
+                window = np.zeros(W_SIZE)
+            b = self.bounds
+            theta_m, theta_j = adapt(
+                theta_m, theta_j, dt, y_m, y_j, e_x, e_v, e_r, e_omega,
+                not (saturated or limited), self._ag, self._k_cl_j, self._gamma_j,
+                stack_m.s_yy, stack_m.s_yb, stack_j.s_yy, stack_j.s_yb, b.mass_kg[0],
+                b.mass_kg[1], b.inertia_min_kg_m2, b.inertia_max_kg_m2)
+        else:
+            window = np.zeros(W_SIZE)  # a gap or ground contact breaks the integrals
+            filtered = np.zeros(W_SIZE)
+
+        self.state = ICLState(theta_m, theta_j, speeds, omega, window, filtered, t_s,
+                              state.v_ned_m_s.copy(), b3, w, prod, moment, f, stack_m,
+                              stack_j)
+        self.diagnostics = Diagnostics(e_x, e_v, e_r, e_omega, psi, adapting)
+        return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d))

@@ -1,0 +1,62 @@
+"""The wrench the rotors are actually producing, rebuilt from the motor outputs.
+
+An autopilot reports normalised motor outputs ``u`` (ACTUATOR_OUTPUT_STATUS on PX4,
+SERVO_OUTPUT_RAW on ArduPilot; the harness passes the commands it held). Each rotor's speed
+follows the belief's first-order lag toward ``ω_c = ω_min + u (ω_max − ω_min)``, so over a
+hold interval of length ``h`` starting from ``ω_0``
+
+    ω(t) = ω_c + b e^{−t/τ},  b = ω_0 − ω_c
+    (1/h) ∫₀ʰ k_f ω² dt = k_f [ω_c² + 2 ω_c b (τ/h)(1 − e^{−h/τ}) + b² (τ/2h)(1 − e^{−2h/τ})]
+
+exactly, and the mean wrench ``[f̄, M̄] = B T̄`` follows through the allocation matrix. This is
+what "use the thrust and moment actually applied, and account for motor lag" means for the
+ICL regressors: saturation shows up in ``u``, lag in the integral. A DC-drive vehicle is
+modelled with the same lag (its time constant from the belief); the mismatch is small next
+to the lag itself.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from companion.types import Airframe
+
+
+@njit(cache=True)
+def advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau):
+    """New rotor speeds after holding ``outputs`` for ``h`` s, and the mean thrusts (N)."""
+    n = speeds.shape[0]
+    new_speeds = np.empty(n)
+    mean_thrust = np.empty(n)
+    e1 = math.exp(-h / tau)
+    e2 = e1 * e1
+    for i in range(n):
+        u = min(max(outputs[i], 0.0), 1.0)
+        c = w_min + u * (w_max - w_min)
+        b = speeds[i] - c
+        new_speeds[i] = c + b * e1
+        if h > 0.0:
+            mean_sq = c * c + 2.0 * c * b * (tau / h) * (1.0 - e1) + b * b * (tau / (2.0 * h)) * (1.0 - e2)
+        else:
+            mean_sq = speeds[i] * speeds[i]
+        mean_thrust[i] = k_f * mean_sq
+    return new_speeds, mean_thrust
+
+
+class MotorOutputModel:
+    """Belief of the rotors: thrust curve, lag and allocation matrix of one airframe."""
+
+    def __init__(self, belief: Airframe) -> None:
+        m = belief.motor
+        self.k_f = m.k_f_n_s2
+        self.w_min = m.speed_min_rad_s
+        self.w_max = m.speed_max_rad_s
+        self.tau = m.time_constant_s
+        self.b = np.ascontiguousarray(belief.allocation_matrix())
+
+    def steady_speeds(self, outputs: np.ndarray) -> np.ndarray:
+        u = np.clip(outputs, 0.0, 1.0)
+        return self.w_min + u * (self.w_max - self.w_min)

@@ -1,0 +1,196 @@
+"""The history stack of integral concurrent learning: recorded windows ``b_j = y_j θ``.
+
+Seed 000's ICL term is ``k_cl Γ Σ_j y_jᵀ (b_j − y_j θ̂)``, summed over recorded windows of the
+integrated dynamics (``b = F, y = y_m`` for the mass; ``b = M̄, y = y_J`` for the inertia).
+With exact data it equals ``k_cl Γ S θ̃``, ``S = Σ y_jᵀ y_j``, so the estimate converges at a
+rate set by ``λ_min(S)``: the stack must stay informative, and must forget a vehicle that has
+changed.
+
+- **Selection** (``max_min_eig``, after Chowdhary & Johnson, "Theory and flight-test
+  validation of a concurrent-learning adaptive controller", JGCD 2011): while the stack has
+  room a window is added; when full, a new window replaces the entry whose replacement
+  raises ``λ_min(S)`` the most, and only if it raises it at all. ``fifo`` keeps the last
+  ``size`` windows, as seed 000's firmware does (ten one-sample windows).
+- **Ageing**: an entry older than ``max_age_s`` is replaced first, whatever its value, so the
+  stack keeps describing the vehicle as it flies now.
+- **Change detection** (on the regressions that ask for it: the controller asks the mass
+  regression, whose windows are nearly noise-free, and restarts the inertia stack with it,
+  because a payload that changes one changes the other): each new window is checked
+  against the current estimate. Its relative prediction error ``ε = ‖b − y θ̂‖/‖y θ̂‖`` is
+  compared with the stack's own at the same ``θ̂``. After ``flush_windows`` consecutive
+  windows that disagree (``ε`` above both ``flush_ratio`` times the stack's and
+  ``flush_min``), the vehicle has changed: the stack restarts from those recent windows.
+  A wrong estimate alone (at start-up) flushes nothing: the stack's fit does not depend on
+  it. Per-window inertia residuals are dominated by gyro noise
+  (5-30 % at 0.01 rad/s), which is why they are not used to detect change.
+- The excitation measure reported with the estimates is ``λ_min(S)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numba import njit
+
+
+@dataclass(frozen=True)
+class HistoryConfig:
+    window_s: float = 0.5  # integration window ΔT
+    regressor_filter_s: float = 0.1  # low-pass time constant on the interval increments
+    size: int = 20  # N windows in the stack
+    selection: str = "max_min_eig"  # or "fifo"
+    max_age_s: float = 60.0
+    flush_ratio: float = 3.0
+    flush_min: float = 0.03
+    flush_windows: int = 3
+
+    def __post_init__(self) -> None:
+        if self.window_s <= 0.0 or self.size < 1 or self.max_age_s <= 0.0:
+            raise ValueError("history: window_s, size and max_age_s must be positive")
+        if self.regressor_filter_s < 0.0:
+            raise ValueError("history: regressor_filter_s must be >= 0 (0: no filter)")
+        if self.selection not in ("max_min_eig", "fifo"):
+            raise ValueError(f"history: unknown selection {self.selection!r}")
+        if self.flush_windows < 1 or self.flush_ratio <= 1.0 or self.flush_min < 0.0:
+            raise ValueError("history: flush_windows >= 1, flush_ratio > 1, flush_min >= 0")
+
+
+@njit(cache=True)
+def lambda_min(s):
+    if s.shape[0] == 1:
+        return s[0, 0]
+    return np.linalg.eigvalsh(s)[0]
+
+
+@njit(cache=True)
+def _sums(ys, bs, count):
+    k, p = ys.shape[1], ys.shape[2]
+    s_yy = np.zeros((p, p))
+    s_yb = np.zeros(p)
+    for j in range(count):
+        y = ys[j]
+        s_yy += y.T @ y
+        s_yb += y.T @ bs[j]
+    return s_yy, s_yb
+
+
+@njit(cache=True)
+def _choose_slot(ys, times, count, y_new, t_new, s_yy, max_age, fifo):
+    """Index to write ``y_new`` into, or -1 to discard it."""
+    n = ys.shape[0]
+    if count < n:
+        return count
+    oldest = 0
+    for j in range(n):
+        if times[j] < times[oldest]:
+            oldest = j
+    if fifo or t_new - times[oldest] > max_age:
+        return oldest
+    new_term = y_new.T @ y_new
+    best, best_lam = -1, lambda_min(s_yy)
+    for j in range(n):
+        lam = lambda_min(s_yy - ys[j].T @ ys[j] + new_term)
+        if lam > best_lam * (1.0 + 1e-12):
+            best, best_lam = j, lam
+    return best
+
+
+@njit(cache=True)
+def _relative_residual(ys, bs, count, theta):
+    num = 0.0
+    den = 0.0
+    for j in range(count):
+        pred = ys[j] @ theta
+        r = bs[j] - pred
+        num += r @ r
+        den += pred @ pred
+    if den <= 0.0:
+        return 0.0
+    return np.sqrt(num / den)
+
+
+@dataclass(frozen=True)
+class HistoryStack:
+    """Recorded windows for one regression ``b = y θ`` (``y``: k×p). Immutable: :meth:`offer`
+    returns a new stack, so a controller state holding one can be saved and restored."""
+
+    ys: np.ndarray  # (N, k, p)
+    bs: np.ndarray  # (N, k)
+    times: np.ndarray  # (N,) window end times, s
+    count: int
+    recent_ys: np.ndarray  # the last flush_windows windows, newest last
+    recent_bs: np.ndarray
+    recent_times: np.ndarray
+    recent_count: int
+    disagreeing: int  # consecutive windows that disagree with the stack
+    s_yy: np.ndarray  # Σ yᵀy (p×p)
+    s_yb: np.ndarray  # Σ yᵀb (p)
+    flushes: int = 0
+
+    @classmethod
+    def empty(cls, config: HistoryConfig, k: int, p: int) -> "HistoryStack":
+        n, r = config.size, config.flush_windows
+        return cls(np.zeros((n, k, p)), np.zeros((n, k)), np.full(n, -np.inf), 0,
+                   np.zeros((r, k, p)), np.zeros((r, k)), np.zeros(r), 0, 0,
+                   np.zeros((p, p)), np.zeros(p))
+
+    @property
+    def excitation(self) -> float:
+        """``λ_min(Σ yᵀy)``: zero until the stack determines every parameter."""
+        return float(lambda_min(self.s_yy)) if self.count else 0.0
+
+    def restarted(self, config: HistoryConfig) -> "HistoryStack":
+        """The stack holding only its most recent windows (after a detected change)."""
+        r, n = config.flush_windows, config.size
+        keep = min(self.recent_count, n)
+        ys = np.zeros_like(self.ys)
+        bs = np.zeros_like(self.bs)
+        times = np.full(n, -np.inf)
+        ys[:keep] = self.recent_ys[r - keep:]
+        bs[:keep] = self.recent_bs[r - keep:]
+        times[:keep] = self.recent_times[r - keep:]
+        s_yy, s_yb = _sums(ys, bs, keep)
+        return HistoryStack(ys, bs, times, keep, self.recent_ys, self.recent_bs,
+                            self.recent_times, self.recent_count, 0, s_yy, s_yb,
+                            self.flushes + 1)
+
+    def offer(self, y: np.ndarray, b: np.ndarray, t_s: float, config: HistoryConfig,
+              detect_change: bool = True) -> tuple["HistoryStack", bool]:
+        """The stack after a completed window ``(y, b)`` ending at ``t_s``, and whether it
+        concluded that the vehicle changed (then the stack restarts from recent windows)."""
+        r = config.flush_windows
+        recent_ys = np.roll(self.recent_ys, -1, axis=0)
+        recent_bs = np.roll(self.recent_bs, -1, axis=0)
+        recent_times = np.roll(self.recent_times, -1)
+        recent_ys[-1], recent_bs[-1], recent_times[-1] = y, b, t_s
+        recent_count = min(self.recent_count + 1, r)
+
+        disagreeing = 0
+        if detect_change and self.count >= r and self.excitation > 0.0:
+            # Judge the new window against the stack's own least-squares fit, not against the
+            # controller's moving estimate: after a change the estimate moves toward the new
+            # data and would soon disagree with old and new windows alike.
+            theta_fit = np.linalg.solve(self.s_yy, self.s_yb)
+            pred = y @ theta_fit
+            eps_new = float(np.linalg.norm(b - pred) / max(np.linalg.norm(pred), 1e-12))
+            eps_stack = float(_relative_residual(self.ys, self.bs, self.count, theta_fit))
+            disagrees = eps_new > max(config.flush_ratio * eps_stack, config.flush_min)
+            disagreeing = self.disagreeing + 1 if disagrees else 0
+        if disagreeing >= r:
+            moved = replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
+                            recent_times=recent_times, recent_count=recent_count)
+            return moved.restarted(config), True
+
+        slot = _choose_slot(self.ys, self.times, self.count, y, t_s, self.s_yy,
+                            config.max_age_s, config.selection == "fifo")
+        if slot < 0:
+            return replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
+                           recent_times=recent_times, recent_count=recent_count,
+                           disagreeing=disagreeing), False
+        ys, bs, times = self.ys.copy(), self.bs.copy(), self.times.copy()
+        ys[slot], bs[slot], times[slot] = y, b, t_s
+        count = max(self.count, slot + 1)
+        s_yy, s_yb = _sums(ys, bs, count)
+        return HistoryStack(ys, bs, times, count, recent_ys, recent_bs, recent_times,
+                            recent_count, disagreeing, s_yy, s_yb, self.flushes), False
