@@ -55,7 +55,7 @@ Discrete-time choices, and where this departs from the seed:
   the configured bounds and the inertia triangle inequalities
   (:mod:`companion.estimation.projection`).
 - Adaptation freezes while landed, on the first sample and whenever Δt is outside
-  [2, 40] ms (stale or clamped samples; the window then restarts); the gradient terms also
+  [0.5, 40] ms (duplicate or stale samples; the window then restarts); the gradient terms also
   freeze while a motor output is at its limit or the controller's own tilt/position limits
   act, because the tracking error then says nothing about the parameters.
 - The seed's angular-velocity observer is optional (on by default when the scenario has gyro
@@ -88,7 +88,7 @@ from companion.estimation.projection import project_inertia
 from companion.geometry import quat_to_rotmat, rotmat_to_quat
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
-DT_MIN_S, DT_MAX_S = 0.002, 0.040  # PX4 clamps its position loop's dt to this range
+DT_MIN_S, DT_MAX_S = 0.0005, 0.040  # 2 kHz to 25 Hz; outside: duplicate or stale samples
 OUTPUT_LIMIT_EPS = 1e-6  # an output this close to 0 or 1 counts as saturated
 
 # Layout of the window accumulator ``ICLState.window`` (and of one interval's increments).

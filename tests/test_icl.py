@@ -1,0 +1,246 @@
+"""ICL adaptive geometric controller (seed 000): exactness, Lyapunov decrease, convergence."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+
+from companion.airframes import load_airframe
+from companion.allocation import Mixer
+from companion.config import Section
+from companion.control import build_controller
+from companion.control.geometric import GeometricController
+from companion.control.icl import AdaptationGains, ICLController, rotational_regressor
+from companion.estimation.history import HistoryConfig, HistoryStack
+from companion.estimation.projection import project_inertia
+from companion.geometry import cross
+from companion.trajectory import Figure8, YawMotion
+from companion.types import VehicleState
+from sitl_plant.harness.runner import run
+from sitl_plant.harness.scenario import scenario_from_mapping
+from sitl_plant.physics.plant import Plant
+
+EXACT = 1e-12  # conventions: an adaptive law at the truth equals the nominal law to 1e-12
+TRUE_J = np.array([0.013, 0.013, 0.024])
+WRONG_BELIEF = {"mass": 0.7 * 1.16, "inertia": [0.013 * 1.5, 0.013 * 0.7, 0.024 * 0.5]}
+SEED_LOOP = {"type": "waypoints",
+             "points": [[0, 0, -1], [0.6, -0.6, -1], [0, 0.6, -1], [-0.6, -0.6, -1], [0, 0, -1]],
+             "segment_s": 2.5, "repeat": 7, "yaw_amplitude_deg": 30, "yaw_period_s": 4.0}
+# Thresholds from the issue ("What must be shown"), asserted on shorter runs than the script's.
+MASS_TOL_NOISE_FREE = 0.005
+MASS_TOL_NOISY = 0.01
+INERTIA_TOL_NOISE_FREE = 0.03
+INERTIA_TOL_NOISY = 0.08
+Z_ERROR_ICL_M = 0.005
+
+
+def seed_run(controller="icl", duration=60, sensors=None, events=None, **controller_keys):
+    doc = {"airframe": "seed000-quad",
+           "controller": {"type": controller, "belief": WRONG_BELIEF, **controller_keys},
+           "trajectory": copy.deepcopy(SEED_LOOP), "duration_s": duration, "seed": 3,
+           "sensors": sensors or {}, "events": events or []}
+    return run(scenario_from_mapping(doc, "seed000"))
+
+
+def value_at(result, column, t):
+    return result.column(column)[np.searchsorted(result.column("t_s"), t)]
+
+
+def inertia_at(result, t):
+    return result.timeseries[np.searchsorted(result.column("t_s"), t), 25:28]
+
+
+@pytest.fixture(scope="module")
+def states_and_refs():
+    traj = Figure8([0, 0, -1.5], [1.2, 0.6], 4.0, 0.0, YawMotion(0.2, 0.6, 3.0, 0.0))
+    rng = np.random.default_rng(5)
+    out = []
+    for t in np.linspace(0.5, 7.5, 40):
+        q = rng.standard_normal(4) * 0.1 + np.array([1.0, 0, 0, 0])
+        state = VehicleState(t, traj.reference(t).p_ned_m + rng.standard_normal(3) * 0.05,
+                             rng.standard_normal(3) * 0.2, q / np.linalg.norm(q),
+                             rng.standard_normal(3) * 0.5)
+        out.append((t, state, traj.reference(t)))
+    return out
+
+
+def test_rotational_regressor_reproduces_the_nominal_feedforward():
+    rng = np.random.default_rng(1)
+    for _ in range(100):
+        omega, obar, theta = rng.standard_normal(3), rng.standard_normal(3), rng.random(3) + 0.1
+        j = np.diag(theta)
+        expected = j @ obar - cross(omega, j @ omega)
+        np.testing.assert_allclose(rotational_regressor(omega, obar) @ theta, expected, atol=EXACT)
+
+
+def test_icl_at_the_truth_equals_the_geometric_controller(states_and_refs):
+    truth = load_airframe("seed000-quad")
+    geometric = GeometricController(truth)
+    for variant in ("icl", "adaptive"):
+        icl = ICLController(truth, variant=variant)
+        for t, state, ref in states_and_refs:
+            icl.reset()  # estimates at the truth (the belief), before any adaptation
+            a, b = icl.update(t, state, ref), geometric.update(t, state, ref)
+            assert abs(a.thrust_n - b.thrust_n) < EXACT
+            np.testing.assert_allclose(a.moment_frd_nm, b.moment_frd_nm, rtol=0, atol=EXACT)
+            np.testing.assert_allclose(a.q_sp_ned_frd, b.q_sp_ned_frd, rtol=0, atol=EXACT)
+
+
+def test_lyapunov_function_is_non_increasing_with_exact_data():
+    """Seed 000's V = V1 + V2 along a closed loop with exact, noise-free data.
+
+    Near-ideal actuators (1 ms rotor lag, which the controller's wrench model knows exactly),
+    control at 1 kHz, physics at 4 kHz, scalar gains; c1 = c2 = 0.1 meet the seed's bounds
+    (C1 < 2.1, C2 < 8.2 for these gains and this vehicle, with α = 0.1).
+    """
+    truth = load_airframe({"base": "seed000-quad", "motor": {"time_constant": 0.001}})
+    belief = load_airframe({"base": "seed000-quad", "motor": {"time_constant": 0.001},
+                            **WRONG_BELIEF})
+    kx, kv, kr, kw = 9.31, 6.86, 3.0, 0.5
+    ctl = build_controller("icl", belief, Section({"gains": {"kx": kx, "kv": kv, "kr": kr,
+                                                             "komega": kw}}, "test"))
+    mixer = Mixer(belief)
+    traj = Figure8([0, 0, -2], [1.2, 0.6], 8.0, 8.0, YawMotion(0.0, 0.5, 4.0, 4.0))
+    plant = Plant(truth, 4000.0)
+    plant.reset([0.05, -0.05, -1.95], np.zeros(3), [1, 0, 0, 0], np.zeros(3))
+    m, j = truth.mass_kg, truth.inertia_kg_m2
+    a = ctl.adaptation
+    u = np.full(4, truth.hover_command)
+    values = []
+    for k in range(30_000):
+        t = k * 0.001
+        state = VehicleState(t, plant.p_ned_m, plant.v_ned_m_s, plant.q_ned_frd,
+                             plant.omega_frd_rad_s, motor_outputs=u)
+        cmd = ctl.update(t, state, traj.reference(t))
+        d, s = ctl.diagnostics, ctl.state
+        tm, tj = m - s.theta_m, TRUE_J - s.theta_j
+        values.append(0.5 * kx * d.e_x @ d.e_x + 0.5 * m * d.e_v @ d.e_v
+                      + a.c1 * m * d.e_x @ d.e_v + 0.5 * tm * tm / a.gamma_m
+                      + 0.5 * d.e_omega @ j @ d.e_omega + kr * d.psi
+                      + a.c2 * d.e_r @ j @ d.e_omega + 0.5 * tj @ (tj / a.gamma_j))
+        u = mixer.motor_commands(cmd.thrust_n, cmd.moment_frd_nm)
+        plant.step(u, 4)
+    v = np.array(values)
+    increase = np.diff(v).max()
+    # Measured: the largest one-step increase is 2e-12 V(0), once V has fallen to ~1e-9 V(0)
+    # (zero-order hold and Euler discretisation at the bottom of the descent); 1e-9 V(0)
+    # bounds it with margin while a real increase (a sign error) would be ~1e-3 V(0).
+    assert increase < 1e-9 * v[0]
+    assert v[-1] < 1e-6 * v[0]
+    assert ctl.state.theta_m == pytest.approx(m, rel=1e-4)
+    print(f"Lyapunov: V {v[0]:.3f} -> {v[-1]:.2e}; largest step increase {increase:.1e} "
+          f"({increase / v[0]:.1e} V(0))")
+
+
+@pytest.fixture(scope="module")
+def noise_free():
+    return {kind: seed_run(kind) for kind in ("icl", "adaptive", "geometric")}
+
+
+def test_icl_converges_noise_free(noise_free):
+    result = noise_free["icl"]
+    assert result.status == "ok"
+    mass_err = abs(value_at(result, "est_mass_kg", 30.0) / 1.16 - 1)
+    inertia_err = np.abs(inertia_at(result, 60.0 - 0.01) / TRUE_J - 1)
+    assert mass_err <= MASS_TOL_NOISE_FREE
+    assert np.all(inertia_err <= INERTIA_TOL_NOISE_FREE)
+    assert result.tracking["z_steady_state_error_m"] <= Z_ERROR_ICL_M
+    print(f"ICL noise-free: mass error at 30 s {mass_err:.2%}, inertia errors at 60 s "
+          f"{np.round(inertia_err * 100, 2)} %, z steady {result.tracking['z_steady_state_error_m'] * 100:.3f} cm")
+
+
+def test_adaptive_alone_does_not_converge_but_icl_does(noise_free):
+    icl, adaptive = noise_free["icl"], noise_free["adaptive"]
+    icl_err = np.abs(inertia_at(icl, 59.99) / TRUE_J - 1)
+    adaptive_err = np.abs(inertia_at(adaptive, 59.99) / TRUE_J - 1)
+    assert adaptive_err.max() > 0.25  # still far off on some axis after a minute
+    assert adaptive_err.max() > 10 * icl_err.max()
+    print(f"inertia error at 60 s: adaptive {np.round(adaptive_err * 100, 1)} %, "
+          f"icl {np.round(icl_err * 100, 2)} %")
+
+
+def test_geometric_with_the_same_wrong_belief_sits_far_below(noise_free):
+    z = noise_free["geometric"].tracking["z_steady_state_error_m"]
+    # k_z scaled to the 0.812 kg belief: e_z = 0.348 kg g / (8.53 * 0.7) = 57 cm.
+    assert z == pytest.approx(0.348 * 9.80665 / (8.53 * 0.7), rel=0.05)
+    assert z > 100 * noise_free["icl"].tracking["z_steady_state_error_m"]
+    print(f"z steady-state error: geometric {z * 100:.1f} cm vs icl "
+          f"{noise_free['icl'].tracking['z_steady_state_error_m'] * 100:.3f} cm")
+
+
+def test_icl_with_imu_noise_and_the_rate_estimator():
+    noisy = {"gyro_noise_std": 0.01, "accel_noise_std": 0.1, "position_noise_std": 0.002,
+             "velocity_noise_std": 0.02}
+    result = seed_run("icl", sensors=noisy)
+    mass_err = abs(value_at(result, "est_mass_kg", 30.0) / 1.16 - 1)
+    inertia_err = np.abs(inertia_at(result, 59.99) / TRUE_J - 1)
+    assert mass_err <= MASS_TOL_NOISY
+    assert np.all(inertia_err <= INERTIA_TOL_NOISY)
+    print(f"ICL with noise: mass error {mass_err:.2%}, inertia errors "
+          f"{np.round(inertia_err * 100, 2)} %")
+
+
+def test_payload_step_is_learnt_within_15_s():
+    result = seed_run("icl", duration=60, events=[{"t": 35.0, "payload": {"mass": 0.29}}])
+    t = result.column("t_s")
+    err = np.abs(result.column("est_mass_kg") / result.column("truth_mass_kg") - 1)
+    outside = np.where((t >= 35.0) & (err > 0.02))[0]
+    recovery = t[outside[-1]] - 35.0 if len(outside) else 0.0
+    assert recovery <= 15.0
+    assert err[-1] < 0.005
+    print(f"+25 % payload: mass estimate back within 2 % after {recovery:.1f} s")
+
+
+def test_projection_keeps_inertia_physical():
+    lo, hi = np.full(3, 0.001), np.full(3, 1.0)
+    out = project_inertia(np.array([0.01, 0.01, 0.05]), lo, hi)
+    assert out[2] <= out[0] + out[1] + 1e-15
+    np.testing.assert_allclose(project_inertia(np.array([1e-6, 0.02, 0.02]), lo, hi)[0], 0.001)
+    inside = np.array([0.013, 0.013, 0.024])
+    np.testing.assert_array_equal(project_inertia(inside, lo, hi), inside)
+
+
+def test_history_stack_selection_raises_the_smallest_eigenvalue():
+    cfg = HistoryConfig(size=3)
+    stack = HistoryStack.empty(cfg, 3, 3)
+    rng = np.random.default_rng(2)
+    theta = np.array([1.0, 2.0, 3.0])
+    weak = np.diag([1.0, 1e-3, 1e-3])
+    for k in range(3):
+        stack, _ = stack.offer(weak, weak @ theta, float(k), cfg, detect_change=False)
+    before = stack.excitation
+    rich = rng.standard_normal((3, 3))
+    stack, _ = stack.offer(rich, rich @ theta, 3.0, cfg, detect_change=False)
+    assert stack.excitation > before
+    after = stack.excitation
+    stack, _ = stack.offer(weak * 1e-3, weak @ theta * 1e-3, 4.0, cfg, detect_change=False)
+    assert stack.excitation == after  # an uninformative window is not taken
+    np.testing.assert_allclose(np.linalg.solve(stack.s_yy, stack.s_yb), theta)
+
+
+def test_history_stack_restarts_after_a_change_but_not_before():
+    cfg = HistoryConfig(size=10, flush_windows=3)
+    stack = HistoryStack.empty(cfg, 3, 1)
+    y = np.array([[0.0], [0.0], [4.9]])
+    for k in range(10):
+        stack, changed = stack.offer(y, (y * 1.16)[:, 0], float(k), cfg)
+        assert not changed
+    flags = []
+    for k in range(10, 13):
+        stack, changed = stack.offer(y, (y * 1.45)[:, 0], float(k), cfg)
+        flags.append(changed)
+    assert flags == [False, False, True]
+    assert stack.count == 3
+    assert stack.s_yb[0] / stack.s_yy[0, 0] == pytest.approx(1.45)
+
+
+def test_reset_and_restore_state():
+    belief = load_airframe({"base": "seed000-quad", **WRONG_BELIEF})
+    ctl = ICLController(belief, adaptation=AdaptationGains())
+    saved = ctl.state
+    ctl.reset(mass_kg=1.3, inertia_diag=np.array([0.01, 0.01, 0.01]))
+    assert ctl.estimates().mass_kg == 1.3
+    ctl.state = saved
+    assert ctl.estimates().mass_kg == pytest.approx(0.812)
