@@ -81,23 +81,16 @@ from companion.control.geometric import (DEFAULT_MAX_POSITION_ERROR_M, DEFAULT_M
                                          GeometricGains)
 from companion.control.se3 import (attitude_errors, desired_attitude, force_vector_derivatives,
                                    omega_bar)
-from companion.estimation.actuators import MotorOutputModel, advance_rotors
+from companion.estimation.actuators import MotorOutputModel
 from companion.estimation.angular_velocity import observe_rates
-from companion.estimation.history import HistoryConfig, HistoryStack
+from companion.estimation.history import HistoryConfig
+from companion.estimation.icl import RegressionWindow
+from companion.estimation.mass import MassEstimate, MassICL
 from companion.estimation.projection import project_inertia
 from companion.geometry import quat_to_rotmat, rotmat_to_quat
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
 DT_MIN_S, DT_MAX_S = 0.0005, 0.040  # 2 kHz to 25 Hz; outside: duplicate or stale samples
-OUTPUT_LIMIT_EPS = 1e-6  # an output this close to 0 or 1 counts as saturated
-
-# Layout of the window accumulator ``ICLState.window`` (and of one interval's increments).
-W_YM = slice(0, 3)  # ∫ (g e3 − v̇) dτ
-W_F = slice(3, 6)  # ∫ f R e3 dτ
-W_YJ = slice(6, 15)  # ∫ Y_J^cl dτ, row-major 3×3
-W_MBAR = slice(15, 18)  # ∫ M dτ
-W_ELAPSED = 18  # (not filtered)
-W_SIZE = 19
 
 
 @dataclass(frozen=True)
@@ -128,21 +121,20 @@ class Bounds:
 class ICLState:
     """Everything the controller remembers; replaced (never mutated) by each update."""
 
-    theta_m: float
+    mass: MassEstimate
     theta_j: np.ndarray
+    inertia: RegressionWindow
     rotor_speeds_rad_s: np.ndarray
     omega_hat_frd_rad_s: np.ndarray
-    window: np.ndarray  # accumulators of the current window (layout W_*)
-    filtered: np.ndarray  # low-pass-filtered interval increments (layout W_*)
     t_prev_s: float  # NaN before the first sample
-    v_prev_ned_m_s: np.ndarray
-    b3_prev: np.ndarray  # R e3 at the previous sample
-    omega_prev_frd_rad_s: np.ndarray  # the rate the regressors used at the previous sample
+    omega_prev_frd_rad_s: np.ndarray  # the gyro rate at the previous sample
     products_prev: np.ndarray  # (Ω₂Ω₃, Ω₁Ω₃, Ω₁Ω₂) at the previous sample
     last_moment_frd_nm: np.ndarray
     last_thrust_n: float
-    stack_m: HistoryStack
-    stack_j: HistoryStack
+
+    @property
+    def theta_m(self) -> float:
+        return self.mass.mass_kg
 
 
 @dataclass(frozen=True)
@@ -169,33 +161,19 @@ def rotational_regressor(omega, omega_bar_vec):
 
 
 @njit(cache=True)
-def interval_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, m_mean, w_prev, w, prod_prev,
-                        prod):
-    """The integrals of one control interval, in the window layout (W_*).
+def rotational_increments(dt, w_prev, w, prod_prev, prod, m_mean):
+    """``[y_J (3×3 row-major), M̄ (3)]`` over one interval.
 
-    Δv and ΔΩ are exact; ``∫ f R e3`` and the rate products are trapezoidal; ``∫ M`` is the
-    exact mean applied moment times ``dt``.
+    ΔΩ is exact, the rate products trapezoidal, ``∫ M`` the exact mean applied moment times
+    ``dt``. ``Y_J^cl = [[Ω̇₁, −Ω₂Ω₃, Ω₂Ω₃], [Ω₁Ω₃, Ω̇₂, −Ω₁Ω₃], [−Ω₁Ω₂, Ω₁Ω₂, Ω̇₃]]``.
     """
-    out = np.zeros(W_SIZE)
-    out[0] = -(v[0] - v_prev[0])
-    out[1] = -(v[1] - v_prev[1])
-    out[2] = g * dt - (v[2] - v_prev[2])
-    for i in range(3):
-        out[3 + i] = f_mean * 0.5 * (b3_prev[i] + b3[i]) * dt
+    out = np.empty(12)
     ip = 0.5 * (prod_prev + prod) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂
-    # Y_J^cl = [[Ω̇₁, −Ω₂Ω₃, Ω₂Ω₃], [Ω₁Ω₃, Ω̇₂, −Ω₁Ω₃], [−Ω₁Ω₂, Ω₁Ω₂, Ω̇₃]]
-    out[6] = w[0] - w_prev[0]
-    out[7] = -ip[0]
-    out[8] = ip[0]
-    out[9] = ip[1]
-    out[10] = w[1] - w_prev[1]
-    out[11] = -ip[1]
-    out[12] = -ip[2]
-    out[13] = ip[2]
-    out[14] = w[2] - w_prev[2]
+    out[0], out[1], out[2] = w[0] - w_prev[0], -ip[0], ip[0]
+    out[3], out[4], out[5] = ip[1], w[1] - w_prev[1], -ip[1]
+    out[6], out[7], out[8] = -ip[2], ip[2], w[2] - w_prev[2]
     for i in range(3):
-        out[15 + i] = m_mean[i] * dt
-    out[W_ELAPSED] = dt
+        out[9 + i] = m_mean[i] * dt
     return out
 
 
@@ -221,21 +199,13 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, ga
 
 
 @njit(cache=True)
-def adapt(theta_m, theta_j, dt, y_m, y_j, e_x, e_v, e_r, e_omega, gradient_on, ag, k_cl_j,
-          gamma_j, s_m_yy, s_m_yb, s_j_yy, s_j_yb, mass_lo, mass_hi, j_lo, j_hi):
-    """One forward-Euler step of both update laws, then projection.
-
-    ``ag`` = (Γ_m, c₁, c₂, k_cl,m).
-    """
-    gamma_m, c1, c2, k_cl_m = ag[0], ag[1], ag[2], ag[3]
-    dm = k_cl_m * gamma_m * (s_m_yb[0] - s_m_yy[0, 0] * theta_m)
-    dj = k_cl_j * gamma_j * (s_j_yb - s_j_yy @ theta_j)
+def adapt_inertia(theta_j, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2, k_cl_j, s_yy, s_yb,
+                  j_lo, j_hi):
+    """One forward-Euler step of the inertia law, then projection."""
+    rate = k_cl_j * gamma_j * (s_yb - s_yy @ theta_j)
     if gradient_on:
-        dm += gamma_m * (y_m @ (e_v + c1 * e_x))
-        dj += gamma_j * (y_j.T @ (e_omega + c2 * e_r))
-    new_m = min(max(theta_m + dt * dm, mass_lo), mass_hi)
-    new_j = project_inertia(theta_j + dt * dj, j_lo, j_hi)
-    return new_m, new_j
+        rate += gamma_j * (y_j.T @ (e_omega + c2 * e_r))
+    return project_inertia(theta_j + dt * rate, j_lo, j_hi)
 
 
 class ICLController(Controller):
@@ -262,10 +232,11 @@ class ICLController(Controller):
         self._gains = self.gains.matrix()
         self._limits = np.array([math.tan(max_tilt_rad), max_position_error_m])
         a = self.adaptation
-        k_cl_m = 0.0 if variant == "adaptive" else a.k_cl_m
-        self._k_cl_j = np.zeros(3) if variant == "adaptive" else np.asarray(a.k_cl_j, dtype=float)
-        self._ag = np.array([a.gamma_m, a.c1, a.c2, k_cl_m])
+        learn = variant == "icl"
+        self._k_cl_j = np.asarray(a.k_cl_j, dtype=float) if learn else np.zeros(3)
         self._gamma_j = np.asarray(a.gamma_j, dtype=float)
+        self._mass = MassICL(a.gamma_m, a.c1, a.k_cl_m if learn else 0.0, self.bounds.mass_kg,
+                             self.history, GRAVITY_M_S2)
         self._motors = MotorOutputModel(belief)
         self.diagnostics: Diagnostics | None = None
         self.state = self.initial_state(belief.mass_kg, belief.inertia_diagonal)
@@ -274,17 +245,15 @@ class ICLController(Controller):
     def initial_state(self, mass_kg: float, inertia_diag: np.ndarray) -> ICLState:
         """A fresh state with the given estimates (projected onto the bounds), empty stacks."""
         b = self.bounds
-        theta_m = min(max(float(mass_kg), b.mass_kg[0]), b.mass_kg[1])
+        mass = self._mass.initial(mass_kg)
         theta_j = project_inertia(np.asarray(inertia_diag, dtype=float), b.inertia_min_kg_m2,
                                   b.inertia_max_kg_m2)
-        hover = theta_m * GRAVITY_M_S2 / self.belief.rotor_count
+        hover = mass.mass_kg * GRAVITY_M_S2 / self.belief.rotor_count
         speeds = np.full(self.belief.rotor_count,
                          math.sqrt(hover / self.belief.motor.k_f_n_s2))
         nan3 = np.full(3, np.nan)
-        return ICLState(theta_m, theta_j, speeds, nan3, np.zeros(W_SIZE), np.zeros(W_SIZE),
-                        math.nan, nan3, nan3, nan3, nan3, np.zeros(3), theta_m * GRAVITY_M_S2,
-                        HistoryStack.empty(self.history, 3, 1),
-                        HistoryStack.empty(self.history, 3, 3))
+        return ICLState(mass, theta_j, RegressionWindow.empty(self.history, 3, 3), speeds, nan3,
+                        math.nan, nan3, nan3, np.zeros(3), mass.mass_kg * GRAVITY_M_S2)
 
     def reset(self, mass_kg: float | None = None, inertia_diag: np.ndarray | None = None) -> None:
         """Start estimating again from the given values (default: the belief), forgetting the
@@ -296,8 +265,8 @@ class ICLController(Controller):
     def estimates(self) -> Estimates:
         s = self.state
         return Estimates(mass_kg=float(s.theta_m), inertia_kg_m2=s.theta_j.copy(),
-                         excitation_mass=s.stack_m.excitation,
-                         excitation_inertia=s.stack_j.excitation)
+                         excitation_mass=s.mass.excitation,
+                         excitation_inertia=s.inertia.stack.excitation)
 
     # -- the update -----------------------------------------------------------------------
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
@@ -306,13 +275,8 @@ class ICLController(Controller):
         interval_ok = DT_MIN_S <= dt <= DT_MAX_S
         outputs = state.motor_outputs
         if interval_ok and outputs is not None:
-            m = self._motors
-            speeds, thrusts = advance_rotors(s.rotor_speeds_rad_s, outputs, dt, m.k_f, m.w_min,
-                                             m.w_max, m.tau)
-            wrench = m.b @ thrusts
-            f_applied, m_applied = float(wrench[0]), wrench[1:]
-            saturated = bool(np.any(outputs <= OUTPUT_LIMIT_EPS)
-                             or np.any(outputs >= 1.0 - OUTPUT_LIMIT_EPS))
+            speeds, f_applied, m_applied, saturated = self._motors.applied(
+                s.rotor_speeds_rad_s, outputs, dt)
         else:
             speeds = s.rotor_speeds_rad_s
             if outputs is not None:
@@ -334,44 +298,30 @@ class ICLController(Controller):
             s.theta_j, self._gains, self._limits, GRAVITY_M_S2)
 
         adapting = interval_ok and not state.landed
-        # The regressors use the gyro itself (low-pass filtered below), never the observer's
-        # output: that output follows the model with the current Ĵ and pulls the estimate
-        # toward it (7 % off, noise-free, on the seed-000 run).
+        gradient_on = not (saturated or limited)
+        # The regressors use the gyro itself (low-pass filtered in the window), never the
+        # observer's output: that output follows the model with the current Ĵ and pulls the
+        # estimate toward it (7 % off, noise-free, on the seed-000 run).
         w = omega_meas
         prod = np.array([w[1] * w[2], w[0] * w[2], w[0] * w[1]])
-        theta_m, theta_j = s.theta_m, s.theta_j
-        stack_m, stack_j = s.stack_m, s.stack_j
-        filtered = s.filtered
+        theta_j, inertia = s.theta_j, s.inertia
         if adapting:
-            increments = interval_increments(dt, GRAVITY_M_S2, s.v_prev_ned_m_s, state.v_ned_m_s,
-                                             s.b3_prev, b3, f_applied, m_applied,
-                                             s.omega_prev_frd_rad_s, w, s.products_prev, prod)
-            alpha = dt / (self.history.regressor_filter_s + dt)
-            filtered = filtered + alpha * (increments - filtered)
-            window = s.window + filtered
-            window[W_ELAPSED] = s.window[W_ELAPSED] + dt
-            if window[W_ELAPSED] >= self.history.window_s - 1e-9:
-                if self.variant == "icl":
-                    stack_m, changed = stack_m.offer(window[W_YM].reshape(3, 1),
-                                                     window[W_F].copy(), t_s, self.history)
-                    stack_j, _ = stack_j.offer(window[W_YJ].reshape(3, 3),
-                                               window[W_MBAR].copy(), t_s, self.history,
-                                               detect_change=False)
-                    if changed:
-                        stack_j = stack_j.restarted(self.history)
-                window = np.zeros(W_SIZE)
+            mass, changed = self._mass.step(s.mass, dt, t_s, state.v_ned_m_s, b3, f_applied,
+                                            y_m, e_x, e_v, gradient_on)
+            increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w, s.products_prev,
+                                               prod, m_applied)
+            inertia, _ = inertia.advance(increments, dt, t_s, self.history,
+                                         record=self.variant == "icl")
+            if changed:  # a payload that changed the mass changed the inertia too
+                inertia = inertia.with_stack(inertia.stack.restarted(self.history))
             b = self.bounds
-            theta_m, theta_j = adapt(
-                theta_m, theta_j, dt, y_m, y_j, e_x, e_v, e_r, e_omega,
-                not (saturated or limited), self._ag, self._k_cl_j, self._gamma_j,
-                stack_m.s_yy, stack_m.s_yb, stack_j.s_yy, stack_j.s_yb, b.mass_kg[0],
-                b.mass_kg[1], b.inertia_min_kg_m2, b.inertia_max_kg_m2)
+            theta_j = adapt_inertia(theta_j, dt, y_j, e_r, e_omega, gradient_on, self._gamma_j,
+                                    self.adaptation.c2, self._k_cl_j, inertia.stack.s_yy,
+                                    inertia.stack.s_yb, b.inertia_min_kg_m2, b.inertia_max_kg_m2)
         else:
-            window = np.zeros(W_SIZE)  # a gap or ground contact breaks the integrals
-            filtered = np.zeros(W_SIZE)
+            mass = self._mass.hold(s.mass, state.v_ned_m_s, b3)
+            inertia = inertia.restarted_window()  # a gap or ground contact breaks the integrals
 
-        self.state = ICLState(theta_m, theta_j, speeds, omega, window, filtered, t_s,
-                              state.v_ned_m_s.copy(), b3, w, prod, moment, f, stack_m,
-                              stack_j)
+        self.state = ICLState(mass, theta_j, inertia, speeds, omega, t_s, w, prod, moment, f)
         self.diagnostics = Diagnostics(e_x, e_v, e_r, e_omega, psi, adapting)
         return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d))

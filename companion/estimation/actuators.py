@@ -24,6 +24,8 @@ from numba import njit
 
 from companion.types import Airframe
 
+OUTPUT_LIMIT_EPS = 1e-6  # an output this close to 0 or 1 counts as saturated
+
 
 @njit(cache=True)
 def advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau):
@@ -60,3 +62,14 @@ class MotorOutputModel:
     def steady_speeds(self, outputs: np.ndarray) -> np.ndarray:
         u = np.clip(outputs, 0.0, 1.0)
         return self.w_min + u * (self.w_max - self.w_min)
+
+    def applied(self, speeds: np.ndarray, outputs: np.ndarray, dt: float
+                ) -> tuple[np.ndarray, float, np.ndarray, bool]:
+        """Rotor speeds after an interval of ``dt`` with ``outputs`` held, the mean thrust (N)
+        and moment (N m) over it, and whether any output sat at a limit."""
+        speeds, thrusts = advance_rotors(speeds, outputs, dt, self.k_f, self.w_min, self.w_max,
+                                         self.tau)
+        wrench = self.b @ thrusts
+        saturated = bool(np.any(outputs <= OUTPUT_LIMIT_EPS)
+                         or np.any(outputs >= 1.0 - OUTPUT_LIMIT_EPS))
+        return speeds, float(wrench[0]), wrench[1:], saturated
