@@ -29,7 +29,7 @@ from numba import njit
 from companion.config import Section
 from companion.types import Reference
 
-TYPES = ("hover", "circle", "figure8", "waypoints")
+TYPES = ("hover", "circle", "figure8", "waypoints")  # circle + climb_m_s is a helix
 
 
 @njit(cache=True)
@@ -88,13 +88,14 @@ def _figure8_path(phi, center, half_x, half_y):
 
 
 @njit(cache=True)
-def _circle_path(phi, center, radius):
-    """x = c + r (cos φ, sin φ, 0) and its φ-derivatives 1..4."""
+def _circle_path(phi, center, radius, dz_dphi):
+    """x = c + (r cos φ, r sin φ, dz/dφ φ) and its φ-derivatives 1..4 (a helix if dz/dφ ≠ 0)."""
     s, c = math.sin(phi), math.cos(phi)
     d = np.zeros((5, 3))
     d[0, 0] = center[0] + radius * c
     d[0, 1] = center[1] + radius * s
-    d[0, 2] = center[2]
+    d[0, 2] = center[2] + dz_dphi * phi
+    d[1, 2] = dz_dphi
     d[1, 0], d[1, 1] = -radius * s, radius * c
     d[2, 0], d[2, 1] = -radius * c, -radius * s
     d[3, 0], d[3, 1] = radius * s, -radius * c
@@ -202,16 +203,18 @@ class Circle(Trajectory):
     kind = "circle"
 
     def __init__(self, center_ned_m, radius_m: float, period_s: float, ramp_s: float,
-                 yaw: YawMotion):
+                 yaw: YawMotion, climb_m_s: float = 0.0):
         super().__init__(yaw)
         self.center = np.asarray(center_ned_m, dtype=float)
         self.radius = float(radius_m)
         self.rate = 2.0 * math.pi / period_s
         self.ramp_s = ramp_s
+        # Climbing (−z in NED) in step with the phase: a helix, C⁴ like the circle.
+        self.dz_dphi = -climb_m_s / self.rate
 
     def derivatives(self, t_s: float) -> np.ndarray:
         ph = phase(t_s, self.rate, self.ramp_s)
-        return _chain(_circle_path(ph[0], self.center, self.radius), ph)
+        return _chain(_circle_path(ph[0], self.center, self.radius, self.dz_dphi), ph)
 
 
 class PiecewisePolynomial(Trajectory):
@@ -272,7 +275,7 @@ def trajectory_from_config(section: Section) -> Trajectory:
         center = section.vector("center", 3)
         if kind == "circle":
             traj = Circle(center, section.float("radius", min=0.0, min_exclusive=True), period,
-                          ramp, yaw)
+                          ramp, yaw, section.float("climb_m_s", 0.0))
         else:
             traj = Figure8(center, section.vector("size", 2, min=0.0), period, ramp, yaw)
     else:

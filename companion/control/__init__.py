@@ -18,6 +18,7 @@ from companion.config import Section
 from companion.control.base import Controller
 from companion.control.geometric import GeometricController, GeometricGains
 from companion.control.icl import AdaptationGains, Bounds, ICLController
+from companion.control.mrac import MracController, MracGains, lqr_position_gains
 from companion.estimation.history import HistoryConfig
 from companion.types import Airframe
 
@@ -108,10 +109,42 @@ def _icl_builder(variant: str) -> Callable[[Airframe, Section, bool], Controller
     return build
 
 
+def _mrac(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
+    d = MracGains()
+    g = section.section("mrac")
+    gains = MracGains(
+        k_q=g.float("k_q", d.k_q, min=0.0, min_exclusive=True),
+        k_w=g.float("k_w", d.k_w, min=0.0, min_exclusive=True),
+        k_e=g.float("k_e", d.k_e, min=0.0),
+        gamma_theta=g.float("gamma_theta", d.gamma_theta, min=0.0),
+        gamma_lambda=g.float("gamma_lambda", d.gamma_lambda, min=0.0),
+        gamma_tau=g.float("gamma_tau", d.gamma_tau, min=0.0),
+        filter_omega0=g.float("filter_omega0", d.filter_omega0, min=0.0, min_exclusive=True),
+        filter_damping=g.float("filter_damping", d.filter_damping, min=0.0, min_exclusive=True),
+        e_modification=g.float("e_modification", d.e_modification, min=0.0),
+        projection=g.bool("projection", d.projection),
+        tau_d_max=g.float("tau_d_max", d.tau_d_max, min=0.0, min_exclusive=True),
+        adapt_from_s=g.float("adapt_from_s", d.adapt_from_s, min=0.0))
+    g.done()
+    lqr = section.section("position_lqr")
+    k = lqr_position_gains(lqr.float("q_position", 10.0, min=0.0, min_exclusive=True),
+                           lqr.float("q_velocity", 1.0, min=0.0),
+                           lqr.float("r", 1.0, min=0.0, min_exclusive=True))
+    lqr.done()
+    a = _adaptation(section)
+    bounds = _bounds(belief, section)
+    controller = MracController(belief, gains, k, (a.gamma_m, a.c1, a.k_cl_m), _history(section),
+                                bounds.mass_kg, (bounds.inertia_min_kg_m2, bounds.inertia_max_kg_m2),
+                                _limits(section)["max_tilt_rad"])
+    section.done()
+    return controller
+
+
 CONTROLLER_TYPES: dict[str, Callable[[Airframe, Section, bool], Controller]] = {
     "geometric": _geometric,
     "adaptive": _icl_builder("adaptive"),
     "icl": _icl_builder("icl"),
+    "mrac": _mrac,
 }
 
 
