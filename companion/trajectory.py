@@ -183,20 +183,25 @@ class Hover(Trajectory):
 
 
 class Figure8(Trajectory):
-    """Lemniscate of Gerono: x-extent ``size[0]``, y-extent ``size[1]`` about ``center``."""
+    """Lemniscate of Gerono ``c + (a sin φ, b sin 2φ, 0)``: x-extent ``size[0]`` = 2a, y-extent
+    ``size[1]`` = 2b about ``center`` (a negative size mirrors that axis); ``phase_rad`` is
+    added to the ramped phase."""
 
     kind = "figure8"
 
-    def __init__(self, center_ned_m, size_m, period_s: float, ramp_s: float, yaw: YawMotion):
+    def __init__(self, center_ned_m, size_m, period_s: float, ramp_s: float, yaw: YawMotion,
+                 phase_rad: float = 0.0):
         super().__init__(yaw)
         self.center = np.asarray(center_ned_m, dtype=float)
         self.half_x, self.half_y = 0.5 * float(size_m[0]), 0.5 * float(size_m[1])
         self.rate = 2.0 * math.pi / period_s
         self.ramp_s = ramp_s
+        self.phase_rad = phase_rad
 
     def derivatives(self, t_s: float) -> np.ndarray:
         ph = phase(t_s, self.rate, self.ramp_s)
-        return _chain(_figure8_path(ph[0], self.center, self.half_x, self.half_y), ph)
+        return _chain(_figure8_path(ph[0] + self.phase_rad, self.center, self.half_x,
+                                    self.half_y), ph)
 
 
 class Circle(Trajectory):
@@ -277,7 +282,8 @@ def trajectory_from_config(section: Section) -> Trajectory:
             traj = Circle(center, section.float("radius", min=0.0, min_exclusive=True), period,
                           ramp, yaw, section.float("climb_m_s", 0.0))
         else:
-            traj = Figure8(center, section.vector("size", 2, min=0.0), period, ramp, yaw)
+            traj = Figure8(center, section.vector("size", 2), period, ramp, yaw,
+                           math.radians(section.float("phase_deg", 0.0)))
     else:
         points = section.list("points")
         if len(points) < 2:

@@ -15,6 +15,7 @@ from typing import Callable
 import numpy as np
 
 from companion.config import Section
+from companion.control.backstepping import BacksteppingController, BacksteppingGains
 from companion.control.base import Controller
 from companion.control.geometric import GeometricController, GeometricGains
 from companion.control.icl import AdaptationGains, Bounds, ICLController
@@ -140,11 +141,29 @@ def _mrac(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
     return controller
 
 
+def _backstepping(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
+    d = BacksteppingGains()
+    g = section.section("backstepping")
+    positive = {"min": 0.0, "min_exclusive": True}
+    gains = BacksteppingGains(
+        k1=g.float("k1", d.k1, **positive), c2=g.float("c2", d.c2, **positive),
+        c3=g.float("c3", d.c3, **positive), c4=g.float("c4", d.c4, **positive),
+        gamma=g.float("gamma", d.gamma, min=0.0), p_max=g.float("p_max", d.p_max, **positive),
+        k3=g.float("k3", d.k3, **positive), l1=g.float("l1", d.l1, **positive),
+        l2=g.float("l2", d.l2, **positive),
+        yaw=g.str("yaw", d.yaw, choices=("zero_sideslip", "rate_damping")),
+        gravity_m_s2=g.float("gravity_m_s2", d.gravity_m_s2, **positive))
+    g.done()
+    section.done()
+    return BacksteppingController(belief, gains)
+
+
 CONTROLLER_TYPES: dict[str, Callable[[Airframe, Section, bool], Controller]] = {
     "geometric": _geometric,
     "adaptive": _icl_builder("adaptive"),
     "icl": _icl_builder("icl"),
     "mrac": _mrac,
+    "backstepping": _backstepping,
 }
 
 

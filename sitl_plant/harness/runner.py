@@ -41,7 +41,8 @@ COLUMNS = (["t_s"] + [f"p_{a}_m" for a in "ned"] + [f"p_ref_{a}_m" for a in "ned
            + [f"q_{a}" for a in "wxyz"] + [f"omega_{a}_rad_s" for a in "xyz"]
            + ["thrust_n"] + [f"moment_{a}_nm" for a in "xyz"]
            + ["est_mass_kg"] + [f"est_j{a}_kg_m2" for a in ("xx", "yy", "zz")]
-           + ["truth_mass_kg"] + [f"truth_j{a}_kg_m2" for a in ("xx", "yy", "zz")])
+           + ["truth_mass_kg"] + [f"truth_j{a}_kg_m2" for a in ("xx", "yy", "zz")]
+           + [f"est_b_{a}_n" for a in "ned"])
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 
 
@@ -188,6 +189,8 @@ def run(scenario: Scenario, controller: Controller | None = None,
                 row[24] = est.mass_kg
             if est.inertia_kg_m2 is not None:
                 row[25:28] = est.inertia_kg_m2
+            if est.disturbance_force_ned_n is not None:
+                row[32:35] = est.disturbance_force_ned_n
         k_done = k + 1
 
         if delay_steps == 0:
