@@ -65,7 +65,7 @@ def lambda_min(s):
 
 @njit(cache=True)
 def _sums(ys, bs, count):
-    k, p = ys.shape[1], ys.shape[2]
+    p = ys.shape[2]
     s_yy = np.zeros((p, p))
     s_yb = np.zeros(p)
     for j in range(count):

@@ -11,7 +11,6 @@ converge; three rounds are plenty because at most one triangle inequality can be
 
 from __future__ import annotations
 
-import numpy as np
 from numba import njit
 
 

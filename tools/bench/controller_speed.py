@@ -20,7 +20,7 @@ import numpy as np
 from companion.airframes import load_airframe
 from companion.config import Section
 from companion.control import CONTROLLER_TYPES, build_controller
-from companion.types import Reference, VehicleState
+from companion.types import VehicleState
 from sitl_plant.harness.runner import run
 from sitl_plant.harness.scenario import scenario_from_mapping
 
