@@ -158,3 +158,11 @@ def test_position_helix_with_payload_adaptive_on_at_20_s():
     assert before > 0.3 and after < 0.1  # seed notes, test (d)
     assert result.estimates["mass"] == pytest.approx(3.856, rel=0.01)
     print(f"helix with payload: RMS {before:.2f} m before adaptation, {after * 100:.2f} cm after")
+
+
+def test_e_modification_keeps_estimates_bounded_and_still_helps():
+    gains = MracGains(adapt_from_s=20.0, e_modification=0.1)
+    baseline = fly_attitude(TRUTH, BELIEF, gains, 40.0, payload=PAYLOAD, adaptive=False)
+    leaky = fly_attitude(TRUTH, BELIEF, gains, 40.0, payload=PAYLOAD)
+    assert rms(leaky, 23, 40) < 0.5 * rms(baseline, 23, 40)
+    assert np.all(np.isfinite(leaky.inertia_estimate)) and np.all(leaky.inertia_estimate > 0)
