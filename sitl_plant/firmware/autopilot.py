@@ -1,0 +1,268 @@
+"""The emulated PX4 autopilot: arming, flight modes, offboard rules, failsafes, controllers.
+
+It behaves as PX4 does toward MAVLink clients (see shared/reference/mavlink-px4-emulation.md):
+
+- Modes (PX4 custom_mode = ``sub << 24 | main << 16``): POSCTL (position hold without sticks),
+  AUTO.TAKEOFF (climb to MIS_TAKEOFF_ALT above home, then Hold), AUTO.LOITER (Hold),
+  AUTO.LAND (descend at MPC_LAND_SPEED, disarm COM_DISARM_LAND after touchdown), OFFBOARD.
+  Other PX4 modes are refused (DENIED).
+- Offboard: every setpoint is proof of life in any mode; OFFBOARD is refused with
+  TEMPORARILY_REJECTED unless a setpoint arrived within COM_OF_LOSS_T; in OFFBOARD, no setpoint
+  for COM_OF_LOSS_T triggers COM_OBL_RC_ACT (4: Land; anything else: Hold), announced in a
+  status text. Setpoints: body rates + normalised thrust, attitude + thrust, position /
+  velocity / acceleration (local NED) and actuator controls (normalised roll, pitch, yaw
+  moment and thrust: the torque mode).
+- Arming only on the ground (or forced), disarming only on the ground (or forced).
+- Land detection from the plant's ground contact, the thrust and the vertical speed.
+
+All times are simulation time, passed in by the caller; the class reads no clock.
+Command results use MAVLink's MAV_RESULT values.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.allocation import Mixer
+from companion.geometry import euler_from_quat
+from companion.types import GRAVITY_M_S2, Airframe
+from sitl_plant.firmware.control import (PositionController, RateController,
+                                         attitude_rate_setpoint, torque_authority)
+from sitl_plant.firmware.params import Parameters
+
+ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
+
+MODES: dict[str, tuple[int, int]] = {
+    "MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "AUTO.READY": (4, 1),
+    "AUTO.TAKEOFF": (4, 2), "AUTO.LOITER": (4, 3), "AUTO.MISSION": (4, 4), "AUTO.RTL": (4, 5),
+    "AUTO.LAND": (4, 6), "ACRO": (5, 0), "OFFBOARD": (6, 0), "STABILIZED": (7, 0),
+}
+MODE_NAMES = {v: k for k, v in MODES.items()}
+FLYABLE = ("POSCTL", "AUTO.TAKEOFF", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD")
+TAKEOFF_REACHED_M = 0.1  # AUTO.TAKEOFF ends this close to its altitude
+IDLE = 0.0
+
+
+def custom_mode(name: str) -> int:
+    main, sub = MODES[name]
+    return (sub << 24) | (main << 16)
+
+
+@dataclass
+class Setpoint:
+    kind: str  # "rates", "attitude", "local", "actuators"
+    t_s: float
+    rates: np.ndarray | None = None  # rad/s FRD, NaN = hold
+    q: np.ndarray | None = None
+    thrust: float = 0.0  # normalised 0..1
+    position: np.ndarray | None = None
+    velocity: np.ndarray | None = None
+    acceleration: np.ndarray | None = None
+    yaw: float | None = None
+    yaw_rate: float | None = None
+    controls: np.ndarray | None = None  # roll, pitch, yaw (−1..1), thrust (0..1)
+
+
+class Autopilot:
+    """One vehicle's firmware. ``step`` turns sensed state into normalised motor outputs."""
+
+    def __init__(self, airframe: Airframe, params: Parameters | None = None) -> None:
+        self.airframe = airframe
+        self.params = params or Parameters({"MPC_THR_HOVER": self._hover_fraction(airframe)})
+        self.mixer = Mixer(airframe)
+        self.authority_nm = torque_authority(airframe)
+        self.rate_ctl = RateController(self.params)
+        self.pos_ctl = PositionController(self.params)
+        self.armed = False
+        self.mode = "AUTO.LOITER"
+        self.landed_state = LANDED_ON_GROUND
+        self.setpoint: Setpoint | None = None
+        self.hold_position: np.ndarray | None = None
+        self.hold_yaw = 0.0
+        self.takeoff_target: np.ndarray | None = None
+        self.home_ned_m = np.zeros(3)
+        self.statustext: deque[tuple[int, str]] = deque(maxlen=32)
+        self.outputs = np.zeros(airframe.rotor_count)
+        self._touchdown_t: float | None = None
+        self._last_t: float | None = None
+        self._p = np.zeros(3)
+        self._yaw = 0.0
+
+    @staticmethod
+    def _hover_fraction(airframe: Airframe) -> float:
+        return min(max(airframe.mass_kg * GRAVITY_M_S2 / airframe.thrust_max_n, 0.1), 0.8)
+
+    # -- status ---------------------------------------------------------------------------
+    @property
+    def custom_mode(self) -> int:
+        return custom_mode(self.mode)
+
+    def say(self, severity: int, text: str) -> None:
+        """Queue a STATUSTEXT (severity as MAV_SEVERITY: 4 warning, 6 info)."""
+        self.statustext.append((severity, text[:50]))
+
+    def _set_mode(self, name: str, t_s: float) -> None:
+        if name != self.mode:
+            self.mode = name
+            self.say(6, f"Mode: {name}")
+        if name in ("AUTO.LOITER", "POSCTL"):
+            self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
+
+    # -- commands -------------------------------------------------------------------------
+    def arm(self, t_s: float, arm: bool, force: bool = False) -> int:
+        on_ground = self.landed_state == LANDED_ON_GROUND
+        if arm == self.armed:
+            return ACCEPTED
+        if not on_ground and not force:
+            self.say(4, "Arming denied: not landed" if arm else "Disarming denied: in air")
+            return DENIED
+        self.armed = arm
+        self.rate_ctl.reset()
+        self.pos_ctl.reset()
+        if arm:
+            self.home_ned_m = self._p.copy()
+            self._set_mode("AUTO.LOITER", t_s)
+        self.say(6, "Armed" if arm else "Disarmed")
+        return ACCEPTED
+
+    def set_mode(self, t_s: float, main: int, sub: int) -> int:
+        name = MODE_NAMES.get((main, sub if main == 4 else 0))
+        if name is None or name not in FLYABLE:
+            self.say(4, f"Mode {main}/{sub} not supported")
+            return DENIED
+        if name == "OFFBOARD" and not self.offboard_available(t_s):
+            self.say(4, "Offboard denied: no setpoint stream")
+            return TEMPORARILY_REJECTED
+        if name == "AUTO.TAKEOFF":
+            return self.takeoff(t_s)
+        if name == "AUTO.LAND":
+            return self.land(t_s)
+        self._set_mode(name, t_s)
+        return ACCEPTED
+
+    def takeoff(self, t_s: float, altitude_m: float | None = None) -> int:
+        if not self.armed:
+            self.say(4, "Takeoff denied: disarmed")
+            return DENIED
+        alt = self.params["MIS_TAKEOFF_ALT"] if altitude_m is None or math.isnan(altitude_m) \
+            else altitude_m
+        target = self._p.copy()
+        target[2] = self.home_ned_m[2] - alt
+        self.takeoff_target = target
+        self.hold_yaw = self._yaw
+        self._set_mode("AUTO.TAKEOFF", t_s)
+        return ACCEPTED
+
+    def land(self, t_s: float) -> int:
+        if not self.armed:
+            return DENIED
+        self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
+        self._set_mode("AUTO.LAND", t_s)
+        return ACCEPTED
+
+    # -- offboard setpoints ---------------------------------------------------------------
+    def offboard_available(self, t_s: float) -> bool:
+        return (self.setpoint is not None
+                and t_s - self.setpoint.t_s <= self.params["COM_OF_LOSS_T"])
+
+    def submit(self, setpoint: Setpoint) -> None:
+        """A setpoint arrived (any mode): remembered, applied only in OFFBOARD."""
+        self.setpoint = setpoint
+
+    # -- the loop -------------------------------------------------------------------------
+    def step(self, t_s: float, p: np.ndarray, v: np.ndarray, q: np.ndarray,
+             omega: np.ndarray, on_ground: bool) -> np.ndarray:
+        """Normalised motor outputs for the next control interval."""
+        dt = 0.0 if self._last_t is None else t_s - self._last_t
+        self._last_t = t_s
+        self._p, self._yaw = p.copy(), float(euler_from_quat(q)[2])
+        if self.mode == "OFFBOARD" and not self.offboard_available(t_s):
+            action = int(self.params["COM_OBL_RC_ACT"])
+            self.say(4, "Offboard lost: " + ("landing" if action == 4 else "holding"))
+            self.land(t_s) if action == 4 else self._set_mode("AUTO.LOITER", t_s)
+        self._update_landed(t_s, v, on_ground)
+        if not self.armed:
+            self.outputs = np.zeros(self.airframe.rotor_count)
+            return self.outputs
+        if self.landed_state == LANDED_ON_GROUND and self.mode not in ("AUTO.TAKEOFF", "OFFBOARD"):
+            # Armed on the ground, waiting for a take-off: rotors at idle (PX4's spool-up).
+            self.outputs = np.full(self.airframe.rotor_count, IDLE)
+            return self.outputs
+        controls = self._controls(t_s, dt, p, v, q, omega)
+        thrust_n = controls[3] * self.airframe.thrust_max_n
+        moment = controls[:3] * self.authority_nm
+        self.outputs = self.mixer.motor_commands(thrust_n, moment)
+        return self.outputs
+
+    def _update_landed(self, t_s: float, v: np.ndarray, on_ground: bool) -> None:
+        if self.mode == "AUTO.TAKEOFF" and self.armed and self.landed_state == LANDED_ON_GROUND:
+            self.landed_state = LANDED_TAKEOFF
+        if on_ground and self.landed_state != LANDED_TAKEOFF:
+            if self.landed_state != LANDED_ON_GROUND:
+                self._touchdown_t = t_s
+                self.say(6, "Landing detected")
+            self.landed_state = LANDED_ON_GROUND
+        elif not on_ground:
+            if self.landed_state == LANDED_ON_GROUND:
+                self.landed_state = LANDED_IN_AIR
+            if self.landed_state == LANDED_TAKEOFF and self.mode != "AUTO.TAKEOFF":
+                self.landed_state = LANDED_IN_AIR
+            if self.mode == "AUTO.LAND":
+                self.landed_state = LANDED_LANDING
+            elif self.landed_state == LANDED_LANDING:
+                self.landed_state = LANDED_IN_AIR
+        delay = self.params["COM_DISARM_LAND"]
+        if (self.armed and self.landed_state == LANDED_ON_GROUND and self._touchdown_t is not None
+                and delay >= 0 and t_s - self._touchdown_t >= delay):
+            self._touchdown_t = None
+            self.arm(t_s, False)
+
+    def _controls(self, t_s, dt, p, v, q, omega) -> np.ndarray:
+        """Normalised roll, pitch, yaw torque and collective thrust for the active mode."""
+        sp = self.setpoint
+        if self.mode == "OFFBOARD" and sp is not None:
+            if sp.kind == "actuators":
+                self.rate_ctl.reset()
+                return np.clip(sp.controls, [-1, -1, -1, 0], [1, 1, 1, 1])
+            if sp.kind == "rates":
+                rates = np.where(np.isnan(sp.rates), 0.0, sp.rates)
+                return self._rate_loop(rates, omega, dt, sp.thrust)
+            if sp.kind == "attitude":
+                rate_sp = attitude_rate_setpoint(q, sp.q, self.params, sp.yaw_rate or 0.0)
+                return self._rate_loop(rate_sp, omega, dt, sp.thrust)
+            yaw = self._yaw if sp.yaw is None else sp.yaw
+            q_sp, thrust = self.pos_ctl.update(p, v, dt, sp.position, sp.velocity,
+                                               sp.acceleration, yaw)
+            return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params,
+                                                          sp.yaw_rate or 0.0), omega, dt, thrust)
+        if self.mode == "AUTO.TAKEOFF":
+            target = self.takeoff_target
+            climb = self.params["MPC_TKO_SPEED"]
+            if abs(p[2] - target[2]) < TAKEOFF_REACHED_M:
+                self._set_mode("AUTO.LOITER", t_s)
+                self.hold_position = target.copy()
+            q_sp, thrust = self.pos_ctl.update(p, v, dt, np.array([target[0], target[1], p[2]]),
+                                               np.array([0.0, 0.0, -climb if p[2] > target[2]
+                                                         else 0.0]), None, self.hold_yaw)
+        elif self.mode == "AUTO.LAND":
+            hold = self.hold_position
+            q_sp, thrust = self.pos_ctl.update(
+                p, v, dt, np.array([hold[0], hold[1], p[2]]),
+                np.array([0.0, 0.0, self.params["MPC_LAND_SPEED"]]), None, self.hold_yaw)
+        else:  # AUTO.LOITER, POSCTL, OFFBOARD without a setpoint
+            if self.hold_position is None:
+                self.hold_position, self.hold_yaw = p.copy(), self._yaw
+            q_sp, thrust = self.pos_ctl.update(p, v, dt, self.hold_position, None, None,
+                                               self.hold_yaw)
+        return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params), omega, dt, thrust)
+
+    def _rate_loop(self, rate_sp, omega, dt, thrust) -> np.ndarray:
+        torque = self.rate_ctl.update(np.asarray(rate_sp, dtype=float), omega, dt,
+                                      integrate=self.landed_state != LANDED_ON_GROUND)
+        return np.concatenate([np.clip(torque, -1.0, 1.0), [min(max(thrust, 0.0), 1.0)]])
+
