@@ -32,8 +32,9 @@ def run_command(prog: str, parser: argparse.ArgumentParser, argv: list[str] | No
                 sub.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
                                  help="show tracebacks and debug logs")
     args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.DEBUG if args.debug else logging.WARNING,
-                        format="%(levelname)s %(name)s: %(message)s")
+    logging.basicConfig(level=logging.WARNING, format="%(levelname)s %(name)s: %(message)s")
+    for name in ("companion", "sitl_plant", "mission"):  # only our own loggers get chatty
+        logging.getLogger(name).setLevel(logging.DEBUG if args.debug else logging.INFO)
     func: Callable[[argparse.Namespace], int] = args.func
     try:
         return func(args)

@@ -93,6 +93,36 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     return EXIT_OK if result.status == "ok" else EXIT_FLIGHT_FAILED
 
 
+def _cmd_serve(args: argparse.Namespace) -> int:
+    import asyncio
+
+    from companion.airframes import load_airframe
+    from sitl_plant.bridge import Bridge
+    from sitl_plant.firmware.params import Parameters
+    from sitl_plant.serve import serve
+    from sitl_plant.vehicle import SimulatedVehicle
+
+    if not args.speed > 0:
+        raise ValueError("--speed: expected a positive number")
+    if not 0 <= args.instance <= 200:
+        raise ValueError("--instance: expected 0..200")
+    params = None
+    if args.params and Path(args.params).exists():
+        params = Parameters.load(args.params)
+    if args.scenario:
+        from sitl_plant.harness.scenario import load_scenario
+
+        sc = load_scenario(args.scenario)
+        vehicle = SimulatedVehicle(sc.airframe, sc.control_rate_hz, sc.physics_rate_hz, params,
+                                   sc.sensors, sc.seed, sc.events)
+    else:
+        vehicle = SimulatedVehicle(load_airframe(args.airframe, "--airframe", "airframe"),
+                                   params=params)
+    bridge = Bridge(vehicle, args.instance, args.params)
+    asyncio.run(serve(vehicle, bridge, args.speed, args.duration))
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl-plant", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -102,6 +132,14 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--timeseries", metavar="CSV", help="write one row per control step")
     sim.add_argument("--plot", metavar="PNG", help="write position, error and estimate plots")
     sim.set_defaults(func=_cmd_sim)
+    srv = sub.add_parser("serve", help="run the vehicle as a MAVLink 2 endpoint (PX4 SITL ports)")
+    srv.add_argument("--airframe", default="generic-quad-x", help="shipped name or .yaml file")
+    srv.add_argument("--scenario", help="scenario YAML: airframe, sensors, events, rates, seed")
+    srv.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
+    srv.add_argument("--instance", type=int, default=0, help="N: sysid 1+N, ports offset by N")
+    srv.add_argument("--params", metavar="JSON", help="parameter file (loaded, saved on request)")
+    srv.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
+    srv.set_defaults(func=_cmd_serve)
     return parser
 
 

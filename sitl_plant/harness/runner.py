@@ -27,7 +27,7 @@ from numba import njit
 from companion.allocation import Mixer
 from companion.control import build_controller
 from companion.control.base import Controller
-from sitl_plant.harness.scenario import Event, Scenario
+from sitl_plant.harness.scenario import Scenario, apply_event
 from sitl_plant.physics.plant import Plant
 from sitl_plant.physics.sensors import Sensors
 from sitl_plant.physics.wind import DrydenGusts
@@ -106,16 +106,6 @@ def _diverged(x, flat_ref):
     return False
 
 
-def _apply(plant: Plant, event: Event) -> None:
-    if event.kind == "payload":
-        plant.attach_payload(event.payload_mass_kg, event.payload_inertia_kg_m2,
-                             event.payload_offset_frd_m)
-    elif event.kind == "wind":
-        plant.set_wind(event.wind_velocity_ned_m_s, event.wind_force_ned_n)
-    else:
-        plant.set_motor_efficiency(event.motor_index, event.motor_efficiency)
-
-
 def tracking_metrics(t_s: np.ndarray, error_ned_m: np.ndarray, metrics_from_s: float) -> dict:
     """RMSE, maximum and final position error from ``metrics_from_s``; z steady-state error
     as the mean |e_z| over the last 20 % of the run."""
@@ -169,7 +159,7 @@ def run(scenario: Scenario, controller: Controller | None = None,
     for k in range(n_ctrl):
         t = k * dt_c
         while events and events[0].t_s <= t + 1e-9:
-            _apply(plant, events.popleft())
+            apply_event(plant, events.popleft())
         if gusts is not None:
             plant.set_gust(gusts.step())
         specific_force = (plant.specific_force_frd_m_s2(u_applied)

@@ -20,6 +20,7 @@ from companion.control import CONTROLLER_TYPES
 from companion.geometry import quat_from_euler
 from companion.trajectory import Trajectory, trajectory_from_config
 from companion.types import Airframe
+from sitl_plant.physics.plant import Plant
 from sitl_plant.physics.sensors import SensorConfig
 from sitl_plant.physics.wind import W20_KNOTS, w20_from_config
 
@@ -37,6 +38,17 @@ class Event:
     wind_force_ned_n: np.ndarray | None = None
     motor_index: int = 0
     motor_efficiency: float = 1.0
+
+
+def apply_event(plant: Plant, event: Event) -> None:
+    """Make ``event`` happen to the plant now."""
+    if event.kind == "payload":
+        plant.attach_payload(event.payload_mass_kg, event.payload_inertia_kg_m2,
+                             event.payload_offset_frd_m)
+    elif event.kind == "wind":
+        plant.set_wind(event.wind_velocity_ned_m_s, event.wind_force_ned_n)
+    else:
+        plant.set_motor_efficiency(event.motor_index, event.motor_efficiency)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,300 @@
+"""The MAVLink endpoint of the simulated vehicle: two UDP links, PX4 SITL's port convention.
+
+- Offboard API link: from local port 14580+N to 127.0.0.1:14540+N (MAVSDK, the companion).
+- Ground-station link: from local port 18570+N to 127.0.0.1:14550+N (QGroundControl, MAVProxy).
+
+Each link replies to whoever last talked to it, has its own stream rates (changed by
+SET_MESSAGE_INTERVAL) and its own codec. Both carry commands. Messages that arrive on the
+offboard link addressed to another system or component (a companion's NAMED_VALUE_FLOAT) are
+forwarded to the ground-station link, as PX4 does with forwarding on.
+
+Bad input never stops the vehicle: undecodable bytes are counted and dropped, a setpoint or
+command with NaN or out-of-range values is refused with a STATUSTEXT (and DENIED for a
+command), and each datagram is bounded work.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+
+import numpy as np
+
+from companion.mavlink import codec, encode, mavlink
+from sitl_plant import telemetry
+from sitl_plant.firmware.autopilot import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
+from sitl_plant.firmware.params import ParamError
+
+log = logging.getLogger(__name__)
+
+OFFBOARD_PORT, OFFBOARD_PEER = 14580, 14540
+GCS_PORT, GCS_PEER = 18570, 14550
+FORWARDED = {mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT,
+             mavlink.MAVLINK_MSG_ID_DEBUG, mavlink.MAVLINK_MSG_ID_DEBUG_VECT,
+             mavlink.MAVLINK_MSG_ID_STATUSTEXT}
+MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
+MAX_MESSAGES_PER_DATAGRAM = 64  # a UDP datagram holds at most ~5 full MAVLink 2 frames anyway
+
+
+class Link(asyncio.DatagramProtocol):
+    """One UDP link of the vehicle."""
+
+    def __init__(self, name: str, bridge: "Bridge", peer: tuple[str, int], rates: dict) -> None:
+        self.name = name
+        self.bridge = bridge
+        self.peer = peer
+        self.mav = codec(bridge.system_id, 1)
+        self.intervals = {mid: 1.0 / hz for mid, hz in rates.items() if hz > 0}
+        self.defaults = dict(self.intervals)
+        self.next_due: dict[int, float] = {}
+        self.transport: asyncio.DatagramTransport | None = None
+        self.bad_frames = 0
+        self.received = 0
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        self.peer = addr
+        try:
+            messages = self.mav.parse_buffer(data) or []
+        except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
+            self.bad_frames += 1
+            self.mav = codec(self.bridge.system_id, 1)  # drop the corrupted parser state
+            return
+        for msg in messages[:MAX_MESSAGES_PER_DATAGRAM]:
+            if msg.get_type() == "BAD_DATA":
+                self.bad_frames += 1
+                continue
+            self.received += 1
+            try:
+                self.bridge.handle(self, msg)
+            except Exception:  # noqa: BLE001 - a handler bug must not stop the vehicle
+                log.exception("%s: handling %s failed", self.name, msg.get_type())
+
+    def error_received(self, exc) -> None:  # ICMP port unreachable when no client listens
+        log.debug("%s: %s", self.name, exc)
+
+    def send(self, message) -> None:
+        if self.transport is not None and not self.transport.is_closing():
+            self.transport.sendto(encode(self.mav, message), self.peer)
+
+    def send_raw(self, data: bytes) -> None:
+        if self.transport is not None and not self.transport.is_closing():
+            self.transport.sendto(data, self.peer)
+
+    def stream(self, t_s: float) -> None:
+        """Send every stream that is due at simulation time ``t_s``."""
+        vehicle = self.bridge.vehicle
+        for mid, interval in self.intervals.items():
+            due = self.next_due.get(mid, 0.0)
+            if t_s + 1e-9 >= due:
+                self.next_due[mid] = max(due + interval, t_s)
+                self.send(telemetry.STREAMS[mid](vehicle))
+
+
+class Bridge:
+    """Dispatches received messages to the firmware and streams its state."""
+
+    def __init__(self, vehicle, instance: int = 0, params_path=None) -> None:
+        self.vehicle = vehicle
+        self.system_id = 1 + instance
+        self.instance = instance
+        self.params_path = params_path
+        self.offboard = Link("offboard", self, ("127.0.0.1", OFFBOARD_PEER + instance),
+                             telemetry.OFFBOARD_RATES)
+        self.gcs = Link("gcs", self, ("127.0.0.1", GCS_PEER + instance), telemetry.GCS_RATES)
+        self.links = (self.offboard, self.gcs)
+        self.rejected_setpoints = 0
+        self._next_heartbeat = 0.0
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        for link, port in ((self.offboard, OFFBOARD_PORT), (self.gcs, GCS_PORT)):
+            await loop.create_datagram_endpoint(lambda link=link: link,
+                                                local_addr=("127.0.0.1", port + self.instance))
+
+    def close(self) -> None:
+        for link in self.links:
+            if link.transport is not None:
+                link.transport.close()
+
+    # -- periodic -------------------------------------------------------------------------
+    def tick(self, t_s: float) -> None:
+        if t_s + 1e-9 >= self._next_heartbeat:
+            self._next_heartbeat = t_s + 1.0
+            for link in self.links:
+                link.send(telemetry.heartbeat(self.vehicle))
+        ap = self.vehicle.autopilot
+        while ap.statustext:
+            severity, text = ap.statustext.popleft()
+            for link in self.links:
+                link.send(mavlink.MAVLink_statustext_message(severity, text.encode()))
+        for link in self.links:
+            link.stream(t_s)
+
+    # -- received -------------------------------------------------------------------------
+    def _for_us(self, msg) -> bool:
+        target_system = getattr(msg, "target_system", 0)
+        target_component = getattr(msg, "target_component", 0)
+        return target_system in (0, self.system_id) and target_component in (0, 1)
+
+    def handle(self, link: Link, msg) -> None:
+        mid = msg.get_msgId()
+        if link is self.offboard and mid in FORWARDED:
+            self.gcs.send_raw(msg.get_msgbuf())
+            return
+        if not self._for_us(msg):
+            return
+        t = self.vehicle.t_s
+        ap = self.vehicle.autopilot
+        if mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
+            params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
+                      msg.param7]
+            result = self.command(link, msg.command, params)
+            link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0,
+                                                          msg.get_srcSystem(),
+                                                          msg.get_srcComponent()))
+        elif mid == mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET:
+            self._attitude_target(msg, t)
+        elif mid == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
+            self._position_target(msg, t)
+        elif mid == mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET:
+            controls = np.array(msg.controls[:4], dtype=float)
+            if msg.group_mlx != 0 or not np.all(np.isfinite(controls)):
+                self._reject("actuator controls")
+                return
+            ap.submit(Setpoint("actuators", t, controls=controls))
+        elif mid == mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
+            for i, name in enumerate(ap.params.names):
+                self._param_value(link, name, i)
+        elif mid == mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ:
+            name = msg.param_id if msg.param_index < 0 else (
+                ap.params.names[msg.param_index] if msg.param_index < len(ap.params.names) else None)
+            if name in ap.params.values:
+                self._param_value(link, name)
+        elif mid == mavlink.MAVLINK_MSG_ID_PARAM_SET:
+            try:
+                ap.params.set(msg.param_id, msg.param_value)
+            except ParamError as exc:
+                ap.say(4, str(exc))
+            if msg.param_id in ap.params.values:
+                self._param_value(link, msg.param_id)
+        elif mid == mavlink.MAVLINK_MSG_ID_TIMESYNC and msg.tc1 == 0:
+            link.send(mavlink.MAVLink_timesync_message(self.vehicle.time_usec * 1000, msg.ts1))
+
+    def _param_value(self, link: Link, name: str, index: int | None = None) -> None:
+        ap = self.vehicle.autopilot
+        names = ap.params.names
+        link.send(mavlink.MAVLink_param_value_message(
+            name.encode(), float(ap.params[name]), ap.params.mav_type(name), len(names),
+            names.index(name) if index is None else index))
+
+    def _reject(self, what: str) -> None:
+        self.rejected_setpoints += 1
+        self.vehicle.autopilot.say(4, f"Rejected {what}: bad values")
+
+    def _attitude_target(self, msg, t: float) -> None:
+        ap = self.vehicle.autopilot
+        mask = msg.type_mask
+        thrust = float(msg.thrust)
+        if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+            self._reject("attitude target thrust")
+            return
+        if not mask & 128:
+            q = np.array(msg.q, dtype=float)
+            if not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
+                self._reject("attitude target quaternion")
+                return
+            yaw_rate = None if mask & 4 else float(msg.body_yaw_rate)
+            ap.submit(Setpoint("attitude", t, q=q / np.linalg.norm(q), thrust=thrust,
+                               yaw_rate=yaw_rate))
+            return
+        rates = np.array([msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate], dtype=float)
+        ignored = np.array([bool(mask & 1), bool(mask & 2), bool(mask & 4)])
+        used = rates[~ignored]
+        if not np.all(np.isfinite(used)) or np.any(np.abs(used) > MAX_BODY_RATE_RAD_S):
+            self._reject("body rates")
+            return
+        rates[ignored] = math.nan  # ignored axes: hold
+        ap.submit(Setpoint("rates", t, rates=rates, thrust=thrust))
+
+    def _position_target(self, msg, t: float) -> None:
+        ap = self.vehicle.autopilot
+        mask = msg.type_mask
+        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
+            self._reject("position target frame")
+            return
+
+        def part(bits, values):
+            if mask & bits == bits:
+                return None
+            arr = np.array(values, dtype=float)
+            return arr if np.all(np.isfinite(arr)) else "bad"
+
+        position = part(1 | 2 | 4, [msg.x, msg.y, msg.z])
+        velocity = part(8 | 16 | 32, [msg.vx, msg.vy, msg.vz])
+        acceleration = part(64 | 128 | 256, [msg.afx, msg.afy, msg.afz])
+        yaw = None if mask & 1024 else float(msg.yaw)
+        yaw_rate = None if mask & 2048 else float(msg.yaw_rate)
+        if any(isinstance(x, str) for x in (position, velocity, acceleration)) or \
+                (yaw is not None and not math.isfinite(yaw)):
+            self._reject("position target")
+            return
+        ap.submit(Setpoint("local", t, position=position, velocity=velocity,
+                           acceleration=acceleration, yaw=yaw, yaw_rate=yaw_rate))
+
+    def command(self, link: Link, command: int, p: list[float]) -> int:
+        ap = self.vehicle.autopilot
+        t = self.vehicle.t_s
+
+        def num(x, default):
+            return default if x is None or not math.isfinite(x) else x
+
+        if command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM:
+            return ap.arm(t, num(p[0], 0.0) >= 0.5, force=int(num(p[1], 0)) == 21196)
+        if command == mavlink.MAV_CMD_DO_SET_MODE:
+            if not int(num(p[0], 0)) & 1:
+                return DENIED
+            return ap.set_mode(t, int(num(p[1], 0)) & 0xFF, int(num(p[2], 0)) & 0xFF)
+        if command == mavlink.MAV_CMD_NAV_TAKEOFF:
+            return ap.takeoff(t, None)
+        if command == mavlink.MAV_CMD_NAV_LAND:
+            return ap.land(t)
+        if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
+            mid, interval_us = int(num(p[0], -1)), num(p[1], 0.0)
+            if mid not in telemetry.STREAMS:
+                return DENIED if mid != mavlink.MAVLINK_MSG_ID_HEARTBEAT else ACCEPTED
+            if interval_us < 0:
+                link.intervals.pop(mid, None)
+            elif interval_us == 0:
+                if mid in link.defaults:
+                    link.intervals[mid] = link.defaults[mid]
+            else:
+                link.intervals[mid] = max(interval_us * 1e-6, 0.002)
+            return ACCEPTED
+        if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
+            return self._send_requested(link, int(num(p[0], -1)))
+        if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
+            link.send(telemetry.autopilot_version())
+            return ACCEPTED
+        if command == mavlink.MAV_CMD_GET_HOME_POSITION:
+            link.send(telemetry.home_position(self.vehicle))
+            return ACCEPTED
+        if command == mavlink.MAV_CMD_PREFLIGHT_STORAGE and self.params_path is not None:
+            if int(num(p[0], -1)) == 1:  # write parameters
+                ap.params.save(self.params_path)
+                return ACCEPTED
+        return UNSUPPORTED
+
+    def _send_requested(self, link: Link, mid: int) -> int:
+        if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
+            link.send(telemetry.autopilot_version())
+        elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
+            link.send(telemetry.heartbeat(self.vehicle))
+        elif mid in telemetry.STREAMS:
+            link.send(telemetry.STREAMS[mid](self.vehicle))
+        else:
+            return UNSUPPORTED
+        return ACCEPTED

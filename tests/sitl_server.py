@@ -1,0 +1,44 @@
+"""Start ``sitl-plant serve`` as a real process for end-to-end tests, and stop it cleanly."""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import signal
+import subprocess
+import sys
+import time
+
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil  # noqa: E402
+
+OFFBOARD_PEER, GCS_PEER = 14540, 14550
+
+
+@contextlib.contextmanager
+def sitl(instance: int, speed: float = 1.0, *extra: str):
+    """A served vehicle; yields the process. Stops it with SIGINT and checks it exited 0."""
+    proc = subprocess.Popen([sys.executable, "-m", "sitl_plant", "serve", "--instance",
+                             str(instance), "--speed", str(speed), *extra],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        yield proc
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            out, err = proc.communicate(timeout=10)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            raise
+        assert proc.returncode == 0, err
+
+
+def pymavlink_link(port: int, timeout_s: float = 15.0):
+    """A pymavlink connection listening where the vehicle sends, after its first HEARTBEAT."""
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
+                                      source_component=190)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is not None:
+            return conn
+    raise TimeoutError(f"no HEARTBEAT on port {port}")

@@ -1,0 +1,88 @@
+"""MAVSDK (the pip native binding, unmodified) flies the served vehicle over loopback UDP."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import pytest
+
+mavsdk = pytest.importorskip("mavsdk")  # a test dependency: installed by make test
+
+from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
+from mavsdk.plugins.action import Action  # noqa: E402
+from mavsdk.plugins.offboard import AttitudeRate, Offboard, PositionNedYaw  # noqa: E402
+from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
+
+from tests.sitl_server import sitl  # noqa: E402
+
+INSTANCE = 3
+SPEED = 2.0  # simulated seconds per wall second; MAVSDK's 20 Hz setpoints stay above 2 Hz
+TAKEOFF_TOL_M = 0.15  # PX4's own take-off accepts 10-20 cm
+POSITION_TOL_M = 0.1
+
+
+def wait_for(predicate, timeout_s, period_s=0.05):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(period_s)
+    return False
+
+
+def test_mavsdk_arms_takes_off_flies_offboard_and_lands():
+    with sitl(INSTANCE, SPEED):
+        drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        drone.add_any_connection(f"udpin://0.0.0.0:{14540 + INSTANCE}")
+        system = drone.first_autopilot(15.0)
+        assert system is not None and system.get_system_id() == 1 + INSTANCE
+        tel, act, off = Telemetry(system), Action(system), Offboard(system)
+        try:
+            def healthy():
+                h = tel.health()
+                return (h.is_home_position_ok and h.is_local_position_ok
+                        and h.is_global_position_ok and h.is_armable)
+
+            assert wait_for(healthy, 5.0)
+            assert not tel.armed() and tel.landed_state() == LandedState.ON_GROUND
+            assert tel.flight_mode() == FlightMode.HOLD
+            q = tel.attitude_quaternion()
+            assert abs(q.w - 1.0) < 1e-3
+
+            act.arm()
+            assert wait_for(tel.armed, 3.0)
+            act.takeoff()
+            assert wait_for(lambda: tel.flight_mode() == FlightMode.TAKEOFF, 3.0)
+            assert wait_for(lambda: tel.flight_mode() == FlightMode.HOLD, 10.0)
+            assert wait_for(lambda: abs(-tel.position_velocity_ned().position.down_m - 2.5)
+                            < TAKEOFF_TOL_M, 3.0)
+            assert wait_for(lambda: tel.landed_state() == LandedState.IN_AIR, 2.0)
+
+            # Body rates: +30 deg/s yaw turns clockwise seen from above; thrust above hover climbs.
+            off.set_attitude_rate(AttitudeRate(0.0, 0.0, 30.0, 0.6))
+            off.start()
+            assert wait_for(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 3.0)
+            yaw0 = tel.attitude_euler().yaw_deg
+            down0 = tel.position_velocity_ned().position.down_m
+            time.sleep(1.0 / SPEED)  # one simulated second
+            turned = (tel.attitude_euler().yaw_deg - yaw0 + 540.0) % 360.0 - 180.0
+            assert 15.0 < turned < 40.0
+            assert tel.position_velocity_ned().position.down_m < down0 - 0.1
+
+            target = PositionNedYaw(2.0, 1.0, -3.0, 0.0)
+            off.set_position_ned(target)
+
+            def at_target():
+                p = tel.position_velocity_ned().position
+                return math.dist((p.north_m, p.east_m, p.down_m), (2.0, 1.0, -3.0)) < POSITION_TOL_M
+
+            assert wait_for(at_target, 12.0 / SPEED)
+            off.stop()
+            assert wait_for(lambda: tel.flight_mode() == FlightMode.HOLD, 3.0)
+            act.land()
+            assert wait_for(lambda: not tel.armed(), 15.0 / SPEED)
+            assert tel.landed_state() == LandedState.ON_GROUND
+            assert abs(tel.position_velocity_ned().position.down_m) < 0.01
+        finally:
+            drone.destroy()
