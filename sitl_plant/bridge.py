@@ -33,6 +33,7 @@ GCS_PORT, GCS_PEER = 18570, 14550
 FORWARDED = {mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, mavlink.MAVLINK_MSG_ID_NAMED_VALUE_INT,
              mavlink.MAVLINK_MSG_ID_DEBUG, mavlink.MAVLINK_MSG_ID_DEBUG_VECT,
              mavlink.MAVLINK_MSG_ID_STATUSTEXT}
+FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
 MAX_MESSAGES_PER_DATAGRAM = 64  # a UDP datagram holds at most ~5 full MAVLink 2 frames anyway
 
@@ -181,6 +182,16 @@ class Bridge:
                 ap.say(4, str(exc))
             if msg.param_id in ap.params.values:
                 self._param_value(link, msg.param_id)
+        elif mid == mavlink.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL:
+            # No MAVLink FTP here: NAK every request at once, so that a ground station such as
+            # MAVProxy falls back to the parameter protocol instead of waiting for a timeout.
+            request = bytes(msg.payload)
+            nak = bytearray(12 + 1)
+            nak[0:3] = request[0:3]  # seq, session
+            nak[3], nak[4], nak[5] = FTP_NAK, 1, request[3]  # opcode, size, req_opcode
+            nak[12] = FTP_ERR_FILE_NOT_FOUND
+            link.send(mavlink.MAVLink_file_transfer_protocol_message(
+                0, msg.get_srcSystem(), msg.get_srcComponent(), list(nak) + [0] * (251 - len(nak))))
         elif mid == mavlink.MAVLINK_MSG_ID_TIMESYNC and msg.tc1 == 0:
             link.send(mavlink.MAVLink_timesync_message(self.vehicle.time_usec * 1000, msg.ts1))
 

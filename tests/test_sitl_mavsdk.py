@@ -5,16 +5,12 @@ from __future__ import annotations
 import math
 import time
 
-import pytest
+from mavsdk import ComponentType, Configuration, Mavsdk
+from mavsdk.plugins.action import Action
+from mavsdk.plugins.offboard import AttitudeRate, Offboard, PositionNedYaw
+from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
-mavsdk = pytest.importorskip("mavsdk")  # a test dependency: installed by make test
-
-from mavsdk import ComponentType, Configuration, Mavsdk  # noqa: E402
-from mavsdk.plugins.action import Action  # noqa: E402
-from mavsdk.plugins.offboard import AttitudeRate, Offboard, PositionNedYaw  # noqa: E402
-from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry  # noqa: E402
-
-from tests.sitl_server import sitl  # noqa: E402
+from tests.sitl_server import sitl
 
 INSTANCE = 3
 SPEED = 2.0  # simulated seconds per wall second; MAVSDK's 20 Hz setpoints stay above 2 Hz

@@ -124,9 +124,9 @@ class Autopilot:
         self.armed = arm
         self.rate_ctl.reset()
         self.pos_ctl.reset()
-        if arm:
+        if arm:  # PX4 keeps the mode; home is where the vehicle arms
             self.home_ned_m = self._p.copy()
-            self._set_mode("AUTO.LOITER", t_s)
+            self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
         self.say(6, "Armed" if arm else "Disarmed")
         return ACCEPTED
 
