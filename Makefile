@@ -24,6 +24,7 @@ bench: $(STAMP)
 	$(BIN)/python tools/bench/sim_speed.py
 	$(BIN)/python tools/bench/geometry_speed.py
 	$(BIN)/python tools/bench/controller_speed.py
+	$(BIN)/python tools/bench/lockstep_speed.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

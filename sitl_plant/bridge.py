@@ -35,7 +35,11 @@ FORWARDED = {mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, mavlink.MAVLINK_MSG_ID_NA
              mavlink.MAVLINK_MSG_ID_STATUSTEXT}
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
-MAX_MESSAGES_PER_DATAGRAM = 64  # a UDP datagram holds at most ~5 full MAVLink 2 frames anyway
+MAX_MESSAGES_PER_DATAGRAM = 64
+STATE_MESSAGE = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # what lockstep waits to be answered
+SETPOINTS = {mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
+             mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
+             mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET}  # a UDP datagram holds at most ~5 full MAVLink 2 frames anyway
 
 
 class Link(asyncio.DatagramProtocol):
@@ -85,14 +89,17 @@ class Link(asyncio.DatagramProtocol):
         if self.transport is not None and not self.transport.is_closing():
             self.transport.sendto(data, self.peer)
 
-    def stream(self, t_s: float) -> None:
-        """Send every stream that is due at simulation time ``t_s``."""
+    def stream(self, t_s: float) -> list[int]:
+        """Send every stream that is due at simulation time ``t_s``; returns their ids."""
         vehicle = self.bridge.vehicle
+        sent = []
         for mid, interval in self.intervals.items():
             due = self.next_due.get(mid, 0.0)
             if t_s + 1e-9 >= due:
                 self.next_due[mid] = max(due + interval, t_s)
                 self.send(telemetry.STREAMS[mid](vehicle))
+                sent.append(mid)
+        return sent
 
 
 class Bridge:
@@ -109,6 +116,7 @@ class Bridge:
         self.links = (self.offboard, self.gcs)
         self.rejected_setpoints = 0
         self._next_heartbeat = 0.0
+        self.setpoint_arrived = asyncio.Event()  # set by every setpoint on the offboard link
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -122,7 +130,9 @@ class Bridge:
                 link.transport.close()
 
     # -- periodic -------------------------------------------------------------------------
-    def tick(self, t_s: float) -> None:
+    def tick(self, t_s: float) -> bool:
+        """Heartbeat, status texts and due streams; returns whether the offboard link sent
+        the state message (ATTITUDE_QUATERNION) this period (lockstep waits on it)."""
         if t_s + 1e-9 >= self._next_heartbeat:
             self._next_heartbeat = t_s + 1.0
             for link in self.links:
@@ -132,8 +142,9 @@ class Bridge:
             severity, text = ap.statustext.popleft()
             for link in self.links:
                 link.send(mavlink.MAVLink_statustext_message(severity, text.encode()))
-        for link in self.links:
-            link.stream(t_s)
+        state_sent = STATE_MESSAGE in self.offboard.stream(t_s)
+        self.gcs.stream(t_s)
+        return state_sent
 
     # -- received -------------------------------------------------------------------------
     def _for_us(self, msg) -> bool:
@@ -150,9 +161,15 @@ class Bridge:
             return
         t = self.vehicle.t_s
         ap = self.vehicle.autopilot
-        if mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
-            params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6,
-                      msg.param7]
+        if mid in SETPOINTS and link is self.offboard:
+            self.setpoint_arrived.set()  # even a refused one answers the state (lockstep)
+        if mid in (mavlink.MAVLINK_MSG_ID_COMMAND_LONG, mavlink.MAVLINK_MSG_ID_COMMAND_INT):
+            if mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
+                params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                          msg.param6, msg.param7]
+            else:  # COMMAND_INT: x, y are degE7 or scaled integers, z a float
+                params = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
+                          float(msg.y), msg.z]
             result = self.command(link, msg.command, params)
             link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0,
                                                           msg.get_srcSystem(),

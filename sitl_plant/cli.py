@@ -119,7 +119,13 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         vehicle = SimulatedVehicle(load_airframe(args.airframe, "--airframe", "airframe"),
                                    params=params)
     bridge = Bridge(vehicle, args.instance, args.params)
-    asyncio.run(serve(vehicle, bridge, args.speed, args.duration))
+    truth = None
+    if args.truth_log:
+        from sitl_plant.truthlog import TruthLog
+
+        truth = TruthLog(args.truth_log, vehicle.plant.n_rotors)
+    asyncio.run(serve(vehicle, bridge, args.speed, args.duration, lockstep=args.lockstep,
+                      truth_log=truth))
     return EXIT_OK
 
 
@@ -139,6 +145,9 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--instance", type=int, default=0, help="N: sysid 1+N, ports offset by N")
     srv.add_argument("--params", metavar="JSON", help="parameter file (loaded, saved on request)")
     srv.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
+    srv.add_argument("--lockstep", action="store_true",
+                     help="advance only as far as the offboard link's setpoints allow")
+    srv.add_argument("--truth-log", metavar="CSV", help="write the true state every period")
     srv.set_defaults(func=_cmd_serve)
     return parser
 

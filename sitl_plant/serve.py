@@ -3,7 +3,15 @@
 The loop advances the vehicle one control period at a time and paces simulation time against
 absolute wall-clock deadlines (``speed`` simulated seconds per wall second; it runs as fast as
 it can when it falls behind). Between periods it yields to the event loop, where the links
-receive. SIGINT and SIGTERM stop it cleanly: sockets closed, parameters saved if asked.
+receive. SIGINT and SIGTERM stop it cleanly: sockets and the truth log closed.
+
+Lockstep (``lockstep=True``): after each period in which the state message (ATTITUDE_QUATERNION)
+went out on the offboard link, time stands still until a setpoint arrives there, so the
+physics never runs ahead of the controller and a run is repeatable bit for bit whatever the
+machine's load. A client sends its commands before the setpoint that answers a state. If no
+setpoint comes for ``LOCKSTEP_GUARD_S`` of wall time the peer is silent: the vehicle runs on
+at ``speed`` (its offboard-loss failsafe acts on the simulation clock) and returns to
+lockstep with the next setpoint.
 """
 
 from __future__ import annotations
@@ -13,13 +21,18 @@ import logging
 import signal
 
 from sitl_plant.bridge import Bridge
+from sitl_plant.truthlog import TruthLog
 from sitl_plant.vehicle import SimulatedVehicle
 
 log = logging.getLogger(__name__)
 
 
+LOCKSTEP_GUARD_S = 1.0
+
+
 async def serve(vehicle: SimulatedVehicle, bridge: Bridge, speed: float,
-                duration_s: float | None = None, stop: asyncio.Event | None = None) -> None:
+                duration_s: float | None = None, stop: asyncio.Event | None = None,
+                lockstep: bool = False, truth_log: TruthLog | None = None) -> None:
     stop = stop or asyncio.Event()
     loop = asyncio.get_running_loop()
     for sig in (signal.SIGINT, signal.SIGTERM):
@@ -31,14 +44,32 @@ async def serve(vehicle: SimulatedVehicle, bridge: Bridge, speed: float,
     log.info("vehicle %d serving: offboard link from port %d, ground-station link from %d",
              bridge.system_id, bridge.offboard.transport.get_extra_info("sockname")[1],
              bridge.gcs.transport.get_extra_info("sockname")[1])
-    wall0 = loop.time()
+    wall0, sim0 = loop.time(), vehicle.t_s
+    silent = False
     try:
         while not stop.is_set():
             if duration_s is not None and vehicle.t_s >= duration_s:
                 break
-            bridge.tick(vehicle.t_s)
+            if silent and bridge.setpoint_arrived.is_set():
+                silent = False  # the peer is back: lockstep again
+            bridge.setpoint_arrived.clear()
+            state_sent = bridge.tick(vehicle.t_s)
+            if lockstep and state_sent and not silent:
+                try:
+                    await asyncio.wait_for(bridge.setpoint_arrived.wait(), LOCKSTEP_GUARD_S)
+                except asyncio.TimeoutError:
+                    silent = True
+                    wall0, sim0 = loop.time(), vehicle.t_s
+                    log.warning("lockstep: no setpoint for %.1f s, running free", LOCKSTEP_GUARD_S)
             vehicle.tick()
-            delay = wall0 + vehicle.t_s / speed - loop.time()
+            if truth_log is not None:
+                truth_log.write(vehicle)
+            if lockstep and not silent:
+                await asyncio.sleep(0)
+                continue
+            delay = wall0 + (vehicle.t_s - sim0) / speed - loop.time()
             await asyncio.sleep(delay if delay > 0 else 0)
     finally:
         bridge.close()
+        if truth_log is not None:
+            truth_log.close()

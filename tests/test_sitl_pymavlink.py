@@ -106,6 +106,10 @@ def test_unknown_commands_are_unsupported_and_bad_ones_denied(links):
     assert command(offboard, 176, 1, 4, 4) == 2  # AUTO.MISSION: DENIED
     assert command(offboard, 176, 1, 6, 0) == 1  # OFFBOARD with no setpoint: TEMPORARILY_REJECTED
     drain(offboard)
+    offboard.mav.command_int_send(SYSID, 1, 0, 176, 0, 0, 1, 3, 0, 0, 0, 0, 0)  # COMMAND_INT
+    ack = offboard.recv_match(type="COMMAND_ACK", blocking=True, timeout=2.0)
+    assert ack is not None and ack.command == 176 and ack.result == 0  # POSCTL accepted
+    drain(offboard)
     offboard.mav.command_long_send(SYSID, 1, 512, 0, 148, 0, 0, 0, 0, 0, 0)  # REQUEST_MESSAGE
     version = latest(offboard, "AUTOPILOT_VERSION")  # sent before its ACK, as PX4 does
     assert version is not None and version.capabilities & 8192  # MAVLink 2
