@@ -16,8 +16,11 @@ command), and each datagram is bounded work.
 from __future__ import annotations
 
 import asyncio
+import hashlib
 import logging
 import math
+import time
+from pathlib import Path
 
 import numpy as np
 
@@ -45,17 +48,33 @@ SETPOINTS = {mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
 class Link(asyncio.DatagramProtocol):
     """One UDP link of the vehicle."""
 
-    def __init__(self, name: str, bridge: "Bridge", peer: tuple[str, int], rates: dict) -> None:
+    def __init__(self, name: str, bridge: "Bridge", peer: tuple[str, int], rates: dict,
+                 signing: "SigningPolicy | None" = None) -> None:
         self.name = name
         self.bridge = bridge
         self.peer = peer
-        self.mav = codec(bridge.system_id, 1)
+        self.signing = signing
+        self.mav = self._new_codec()
+        self.signature_rejects = 0
         self.intervals = {mid: 1.0 / hz for mid, hz in rates.items() if hz > 0}
         self.defaults = dict(self.intervals)
         self.next_due: dict[int, float] = {}
         self.transport: asyncio.DatagramTransport | None = None
         self.bad_frames = 0
         self.received = 0
+
+    def _new_codec(self):
+        mav = codec(self.bridge.system_id, 1)
+        if self.signing is not None:
+            self.signing.apply(mav, self.name)
+        return mav
+
+    def _reset_parser(self) -> None:
+        """Drop a corrupted parser state, keeping the signing state (timestamps, counters)."""
+        signing = self.mav.signing
+        self.mav = self._new_codec()
+        self.mav.signing = signing
+        self.mav.seq = 0
 
     def connection_made(self, transport) -> None:
         self.transport = transport
@@ -66,11 +85,14 @@ class Link(asyncio.DatagramProtocol):
             messages = self.mav.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
             self.bad_frames += 1
-            self.mav = codec(self.bridge.system_id, 1)  # drop the corrupted parser state
+            self._reset_parser()
             return
         for msg in messages[:MAX_MESSAGES_PER_DATAGRAM]:
             if msg.get_type() == "BAD_DATA":
-                self.bad_frames += 1
+                if "signature" in str(getattr(msg, "reason", "")):
+                    self.signature_rejects += 1
+                else:
+                    self.bad_frames += 1
                 continue
             self.received += 1
             try:
@@ -97,22 +119,76 @@ class Link(asyncio.DatagramProtocol):
             due = self.next_due.get(mid, 0.0)
             if t_s + 1e-9 >= due:
                 self.next_due[mid] = max(due + interval, t_s)
-                self.send(telemetry.STREAMS[mid](vehicle))
+                if mid == mavlink.MAVLINK_MSG_ID_SYS_STATUS:
+                    self.send(telemetry.sys_status(vehicle, self.bridge.counters()))
+                else:
+                    self.send(telemetry.STREAMS[mid](vehicle))
                 sent.append(mid)
         return sent
+
+
+# Unsigned messages a signing vehicle still takes on the ground-station link when allowed
+# ("telemetry" policy): reading, never commanding. MAVSDK cannot sign.
+UNSIGNED_TELEMETRY = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_PING,
+                      mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST,
+                      mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
+                      mavlink.MAVLINK_MSG_ID_REQUEST_DATA_STREAM, mavlink.MAVLINK_MSG_ID_TIMESYNC,
+                      mavlink.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL}
+
+
+class SigningPolicy:
+    """MAVLink 2 signing (pymavlink's ``MAVLinkSigning``) with one key and a per-link rule.
+
+    The vehicle signs everything it sends. On the offboard link only HEARTBEAT may arrive
+    unsigned; on the ground-station link ``gcs_unsigned`` chooses: ``none``, ``telemetry``
+    (heartbeats, parameter reads, stream requests) or ``all``. Unsigned, forged (wrong key)
+    and replayed (timestamp not newer) packets are dropped and counted.
+    """
+
+    def __init__(self, key: bytes, gcs_unsigned: str = "telemetry") -> None:
+        if len(key) != 32:
+            raise ValueError("signing key must be 32 bytes")
+        if gcs_unsigned not in ("none", "telemetry", "all"):
+            raise ValueError(f"gcs_unsigned must be none, telemetry or all, got {gcs_unsigned!r}")
+        self.key = key
+        self.gcs_unsigned = gcs_unsigned
+
+    @staticmethod
+    def key_from_file(path) -> bytes:
+        """32 raw bytes, or a passphrase hashed with SHA-256 as MAVProxy does."""
+        data = Path(path).read_bytes()
+        return data if len(data) == 32 else hashlib.sha256(data.strip()).digest()
+
+    def apply(self, mav, link_name: str) -> None:
+        s = mav.signing
+        s.secret_key = self.key
+        s.sign_outgoing = True
+        s.link_id = 0 if link_name == "offboard" else 1
+        # 10 µs units since 2015-01-01 (MAVLink signing's epoch).
+        s.timestamp = int((time.time() - 1420070400) * 100000)
+        if link_name == "offboard":
+            s.allow_unsigned_callback = lambda m, msg_id: msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT
+        elif self.gcs_unsigned == "all":
+            s.allow_unsigned_callback = lambda m, msg_id: True
+        elif self.gcs_unsigned == "telemetry":
+            s.allow_unsigned_callback = lambda m, msg_id: msg_id in UNSIGNED_TELEMETRY
+        else:
+            s.allow_unsigned_callback = None
 
 
 class Bridge:
     """Dispatches received messages to the firmware and streams its state."""
 
-    def __init__(self, vehicle, instance: int = 0, params_path=None) -> None:
+    def __init__(self, vehicle, instance: int = 0, params_path=None,
+                 signing: SigningPolicy | None = None) -> None:
         self.vehicle = vehicle
         self.system_id = 1 + instance
         self.instance = instance
         self.params_path = params_path
         self.offboard = Link("offboard", self, ("127.0.0.1", OFFBOARD_PEER + instance),
-                             telemetry.OFFBOARD_RATES)
-        self.gcs = Link("gcs", self, ("127.0.0.1", GCS_PEER + instance), telemetry.GCS_RATES)
+                             telemetry.OFFBOARD_RATES, signing)
+        self.gcs = Link("gcs", self, ("127.0.0.1", GCS_PEER + instance), telemetry.GCS_RATES,
+                        signing)
         self.links = (self.offboard, self.gcs)
         self.rejected_setpoints = 0
         self._next_heartbeat = 0.0
@@ -124,7 +200,15 @@ class Bridge:
             await loop.create_datagram_endpoint(lambda link=link: link,
                                                 local_addr=("127.0.0.1", port + self.instance))
 
+    def counters(self) -> dict:
+        """Rejections so far: signatures (unsigned, forged, replayed), undecodable frames,
+        refused setpoints. Also sent in SYS_STATUS errors_count1..3."""
+        return {"signature_rejects": sum(link.signature_rejects for link in self.links),
+                "bad_frames": sum(link.bad_frames for link in self.links),
+                "rejected_setpoints": self.rejected_setpoints}
+
     def close(self) -> None:
+        log.info("link counters: %s", self.counters())
         for link in self.links:
             if link.transport is not None:
                 link.transport.close()

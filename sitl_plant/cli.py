@@ -118,7 +118,12 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     else:
         vehicle = SimulatedVehicle(load_airframe(args.airframe, "--airframe", "airframe"),
                                    params=params)
-    bridge = Bridge(vehicle, args.instance, args.params)
+    signing = None
+    if args.signing_key:
+        from sitl_plant.bridge import SigningPolicy
+
+        signing = SigningPolicy(SigningPolicy.key_from_file(args.signing_key), args.gcs_unsigned)
+    bridge = Bridge(vehicle, args.instance, args.params, signing)
     truth = None
     if args.truth_log:
         from sitl_plant.truthlog import TruthLog
@@ -148,6 +153,10 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--lockstep", action="store_true",
                      help="advance only as far as the offboard link's setpoints allow")
     srv.add_argument("--truth-log", metavar="CSV", help="write the true state every period")
+    srv.add_argument("--signing-key", metavar="FILE",
+                     help="MAVLink 2 signing: 32-byte key or passphrase file")
+    srv.add_argument("--gcs-unsigned", choices=("none", "telemetry", "all"), default="telemetry",
+                     help="unsigned messages taken on the ground-station link when signing")
     srv.set_defaults(func=_cmd_serve)
     return parser
 

@@ -38,11 +38,16 @@ def heartbeat(v) -> mavlink.MAVLink_heartbeat_message:
                                              ap.custom_mode, status, 3)
 
 
-def sys_status(v):
+def sys_status(v, counters=None):
+    """SYS_STATUS; errors_count1..3 carry the link's rejection counters (signatures, bad
+    frames, refused setpoints), saturated at 65535."""
     mv = int(v.battery.voltage_v * 1000)
+    c = counters or {}
+    e1, e2, e3 = (min(int(c.get(k, 0)), 65535) for k in ("signature_rejects", "bad_frames",
+                                                         "rejected_setpoints"))
     return mavlink.MAVLink_sys_status_message(SENSORS, SENSORS, SENSORS, 250, mv,
                                               int(v.battery.current_a * 100),
-                                              int(v.battery.remaining * 100), 0, 0, 0, 0, 0, 0)
+                                              int(v.battery.remaining * 100), 0, 0, e1, e2, e3, 0)
 
 
 def attitude(v):
