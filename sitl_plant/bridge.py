@@ -335,7 +335,7 @@ class Bridge:
     def _position_target(self, msg, t: float) -> None:
         ap = self.vehicle.autopilot
         mask = msg.type_mask
-        if msg.coordinate_frame != mavlink.MAV_FRAME_LOCAL_NED:
+        if msg.coordinate_frame not in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED):
             self._reject("position target frame")
             return
 
@@ -354,6 +354,16 @@ class Bridge:
                 (yaw is not None and not math.isfinite(yaw)):
             self._reject("position target")
             return
+        if msg.coordinate_frame == mavlink.MAV_FRAME_BODY_NED:
+            # PX4's BODY_NED: x forward, y right along the current heading, z down; positions
+            # are offsets from where the vehicle is.
+            heading = self.vehicle.autopilot.heading_rad
+            c, s = math.cos(heading), math.sin(heading)
+            rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+            velocity = None if velocity is None else rot @ velocity
+            acceleration = None if acceleration is None else rot @ acceleration
+            if position is not None:
+                position = self.vehicle.state.p_ned_m + rot @ position
         ap.submit(Setpoint("local", t, position=position, velocity=velocity,
                            acceleration=acceleration, yaw=yaw, yaw_rate=yaw_rate))
 

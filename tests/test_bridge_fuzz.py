@@ -6,11 +6,13 @@ flies between bursts, and afterwards it still hovers and still answers a command
 
 from __future__ import annotations
 
+import math
 import random
 
 import numpy as np
 
 from companion.airframes import load_airframe
+from companion.geometry import quat_from_euler
 from companion.mavlink import codec, encode, mavlink
 from sitl_plant.bridge import Bridge
 from sitl_plant.vehicle import SimulatedVehicle
@@ -100,3 +102,18 @@ def test_hundred_thousand_bad_frames_do_not_stop_the_vehicle():
     acks = [m for d in capture.sent for m in (codec(1, 1).parse_buffer(d) or [])
             if m.get_type() == "COMMAND_ACK"]
     assert acks and acks[0].command == 400
+
+
+def test_body_frame_velocity_setpoints_follow_the_heading():
+    vehicle = SimulatedVehicle(load_airframe("generic-quad-x"))
+    vehicle.plant.reset([0, 0, 0], np.zeros(3), quat_from_euler(0.0, 0.0, math.pi / 2),
+                        np.zeros(3), on_ground=True)  # heading east
+    vehicle.tick()
+    bridge = Bridge(vehicle)
+    for link in bridge.links:
+        link.transport = Capture()
+    frame = encode(codec(255, 190), mavlink.MAVLink_set_position_target_local_ned_message(
+        0, 1, 1, mavlink.MAV_FRAME_BODY_NED, 0b0000_1111_1100_0111, 0, 0, 0, 1.0, 0, 0, 0, 0,
+        0, 0, 0))
+    bridge.offboard.datagram_received(frame, ("127.0.0.1", 14540))
+    np.testing.assert_allclose(vehicle.autopilot.setpoint.velocity, [0.0, 1.0, 0.0], atol=1e-12)

@@ -91,13 +91,17 @@ class Autopilot:
         self._touchdown_t: float | None = None
         self._last_t: float | None = None
         self._p = np.zeros(3)
-        self._yaw = 0.0
+        self._yaw = 0.0  # heading at the last step (rad), for body-frame setpoints
 
     @staticmethod
     def _hover_fraction(airframe: Airframe) -> float:
         return min(max(airframe.mass_kg * GRAVITY_M_S2 / airframe.thrust_max_n, 0.1), 0.8)
 
     # -- status ---------------------------------------------------------------------------
+    @property
+    def heading_rad(self) -> float:
+        return self._yaw
+
     @property
     def custom_mode(self) -> int:
         return custom_mode(self.mode)
