@@ -108,7 +108,8 @@ def test_body_frame_velocity_setpoints_follow_the_heading():
     vehicle = SimulatedVehicle(load_airframe("generic-quad-x"))
     vehicle.plant.reset([0, 0, 0], np.zeros(3), quat_from_euler(0.0, 0.0, math.pi / 2),
                         np.zeros(3), on_ground=True)  # heading east
-    vehicle.tick()
+    vehicle.tick()  # senses the new attitude at its end...
+    vehicle.tick()  # ...which the firmware then reads
     bridge = Bridge(vehicle)
     for link in bridge.links:
         link.transport = Capture()
