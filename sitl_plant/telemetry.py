@@ -114,7 +114,8 @@ def battery_status(v):
 
 
 def highres_imu(v):
-    f = v.specific_force_frd_m_s2
+    """The sensed IMU: gyro and accelerometer with the scenario's noise and biases."""
+    f = v.state.specific_force_frd_m_s2
     w = v.state.omega_frd_rad_s
     return mavlink.MAVLink_highres_imu_message(v.time_usec, f[0], f[1], f[2], w[0], w[1], w[2],
                                                0.2, 0.0, 0.4, 1013.0, 0.0, float(-v.state.p_ned_m[2]),

@@ -63,8 +63,8 @@ class SimulatedVehicle:
         self.events = collections.deque(sorted(events, key=lambda e: e.t_s))
         self.home_geodetic = home_geodetic
         self.t_s = 0.0
-        self.state: VehicleState = self._sense()
         self.specific_force_frd_m_s2 = np.array([0.0, 0.0, -9.80665])
+        self.state: VehicleState = self._sense()
 
     @property
     def time_boot_ms(self) -> int:
@@ -77,7 +77,7 @@ class SimulatedVehicle:
     def _sense(self) -> VehicleState:
         p = self.plant
         return self.sensors.measure(self.t_s, p.p_ned_m, p.v_ned_m_s, p.q_ned_frd,
-                                    p.omega_frd_rad_s, None, p.landed)
+                                    p.omega_frd_rad_s, self.specific_force_frd_m_s2, p.landed)
 
     def tick(self) -> None:
         """One control period: events, firmware on the sensed state, physics."""
