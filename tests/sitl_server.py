@@ -42,3 +42,19 @@ def pymavlink_link(port: int, timeout_s: float = 15.0):
         if conn.recv_match(type="HEARTBEAT", blocking=True, timeout=0.5) is not None:
             return conn
     raise TimeoutError(f"no HEARTBEAT on port {port}")
+
+
+def drain(conn) -> None:
+    """Discard what is queued: a socket nobody reads fills up, and then drops new packets."""
+    while conn.recv_match(blocking=False) is not None:
+        pass
+
+
+def ack_for(conn, cmd: int, timeout_s: float = 1.5):
+    """The COMMAND_ACK for ``cmd``, or None if none comes within ``timeout_s``."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+        if msg is not None and msg.command == cmd:
+            return msg
+    return None

@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, pymavlink_link, sitl
+from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, ack_for, drain, pymavlink_link, sitl
 
 INSTANCE = 4
 SYSID = 1 + INSTANCE
@@ -25,22 +25,14 @@ def links():
         gcs.close()
 
 
-def drain(conn):
-    """Discard what is queued: a socket nobody reads fills up, and then drops new packets."""
-    while conn.recv_match(blocking=False) is not None:
-        pass
-
-
 def command(conn, cmd, *params, timeout=3.0):
     drain(conn)
     p = list(params) + [0.0] * (7 - len(params))
     conn.mav.command_long_send(SYSID, 1, cmd, 0, *p)
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        ack = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
-        if ack is not None and ack.command == cmd:
-            return ack.result
-    raise TimeoutError(f"no ACK for {cmd}")
+    ack = ack_for(conn, cmd, timeout)
+    if ack is None:
+        raise TimeoutError(f"no ACK for {cmd}")
+    return ack.result
 
 
 def latest(conn, msg_type, timeout=2.0):

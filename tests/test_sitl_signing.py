@@ -4,28 +4,13 @@ replayed ones rejected and counted; the ground-station link may read unsigned.""
 from __future__ import annotations
 
 import hashlib
-import time
 
-from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, pymavlink_link, sitl
+from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, ack_for, drain, pymavlink_link, sitl
 
 INSTANCE = 8
 SYSID = 1 + INSTANCE
 PASSPHRASE = b"adaptive-companion test key"
 KEY = hashlib.sha256(PASSPHRASE).digest()
-
-
-def ack_for(conn, cmd, timeout=1.5):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        msg = conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
-        if msg is not None and msg.command == cmd:
-            return msg
-    return None
-
-
-def drain(conn):
-    while conn.recv_match(blocking=False) is not None:
-        pass
 
 
 def sys_status_counters(conn):

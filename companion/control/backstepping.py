@@ -65,12 +65,11 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from companion.control.base import Controller
+from companion.control.base import Controller, valid_interval
 from companion.control.se3 import unit_vector_derivatives
 from companion.geometry import cross, quat_to_rotmat
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
-DT_MIN_S, DT_MAX_S = 0.0005, 0.040
 SIDESLIP_MIN_SPEED_M_S = 0.5
 MIN_THRUST_FRACTION = 0.05  # T >= 5 % of the weight keeps N(T) invertible
 
@@ -210,7 +209,7 @@ class BacksteppingController(Controller):
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
         g, s, m = self.gains, self.state, self.belief.mass_kg
         dt = t_s - s.t_prev_s
-        dt = dt if DT_MIN_S <= dt <= DT_MAX_S else 0.0
+        dt = dt if valid_interval(dt) else 0.0
         r = quat_to_rotmat(state.q_ned_frd)
         omega = state.omega_frd_rad_s
         u_bar, b_hat_dot, e1, e2, e3, e4 = backstepping_law(

@@ -18,6 +18,17 @@ import numpy as np
 from companion.types import Airframe, Command, Estimates, Reference, VehicleState
 
 
+# The controllers integrate on the measurement's own time step. Outside this range a sample is
+# a duplicate (Δt ≈ 0) or stale (a gap of more than 40 ms, PX4's upper clamp): adaptation
+# freezes for that sample.
+DT_MIN_S, DT_MAX_S = 0.0005, 0.040
+
+
+def valid_interval(dt_s: float) -> bool:
+    """Whether ``dt_s`` (NaN on the first sample) is a usable control interval."""
+    return DT_MIN_S <= dt_s <= DT_MAX_S
+
+
 @dataclass(frozen=True)
 class NoState:
     """State of a controller without memory."""

@@ -76,7 +76,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from companion.control.base import Controller
+from companion.control.base import Controller, valid_interval
 from companion.control.geometric import (DEFAULT_MAX_POSITION_ERROR_M, DEFAULT_MAX_TILT_RAD,
                                          GeometricGains)
 from companion.control.se3 import (attitude_errors, desired_attitude, force_vector_derivatives,
@@ -90,7 +90,6 @@ from companion.estimation.projection import project_inertia
 from companion.geometry import quat_to_rotmat, rotmat_to_quat
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
-DT_MIN_S, DT_MAX_S = 0.0005, 0.040  # 2 kHz to 25 Hz; outside: duplicate or stale samples
 
 
 @dataclass(frozen=True)
@@ -272,7 +271,7 @@ class ICLController(Controller):
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
         s = self.state
         dt = t_s - s.t_prev_s  # NaN on the first sample
-        interval_ok = DT_MIN_S <= dt <= DT_MAX_S
+        interval_ok = valid_interval(dt)
         outputs = state.motor_outputs
         if interval_ok and outputs is not None:
             speeds, f_applied, m_applied, saturated = self._motors.applied(

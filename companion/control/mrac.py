@@ -73,7 +73,7 @@ import numpy as np
 import scipy.linalg
 from numba import njit
 
-from companion.control.base import Controller
+from companion.control.base import Controller, valid_interval
 from companion.control.se3 import desired_attitude, limit_force_vector
 from companion.estimation.actuators import MotorOutputModel
 from companion.estimation.history import HistoryConfig
@@ -82,7 +82,6 @@ from companion.geometry import (cross, hat, quat_conjugate, quat_exp, quat_log, 
                                 quat_positive, quat_to_rotmat, rotmat_to_quat)
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
-DT_MIN_S, DT_MAX_S = 0.0005, 0.040
 
 
 def lqr_position_gains(q_position: float = 10.0, q_velocity: float = 1.0,
@@ -294,7 +293,7 @@ class MracController(Controller):
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
         s = self.state
         dt = t_s - s.t_prev_s
-        interval_ok = DT_MIN_S <= dt <= DT_MAX_S
+        interval_ok = valid_interval(dt)
         m_hat = s.mass.mass_kg
         flat = reference.flat_ned
         e_x = state.p_ned_m - flat[0]
