@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import contextlib
-import os
 import signal
 import subprocess
 import sys
 import time
 
-os.environ["MAVLINK20"] = "1"
+import companion.mavlink  # noqa: E402,F401  (selects MAVLink 2 before pymavlink loads)
 from pymavlink import mavutil  # noqa: E402
 
 OFFBOARD_PEER, GCS_PEER = 14540, 14550

@@ -10,13 +10,12 @@ torque-mode client answering every ATTITUDE_QUATERNION at 250 Hz over loopback U
 from __future__ import annotations
 
 import argparse
-import os
 import signal
 import subprocess
 import sys
 import time
 
-os.environ["MAVLINK20"] = "1"
+import companion.mavlink  # noqa: E402,F401  (selects MAVLink 2 before pymavlink loads)
 from pymavlink import mavutil  # noqa: E402
 
 from sitl_plant.harness.torque_client import fly  # noqa: E402
