@@ -180,7 +180,7 @@ class Bridge:
     """Dispatches received messages to the firmware and streams its state."""
 
     def __init__(self, vehicle, instance: int = 0, params_path=None,
-                 signing: SigningPolicy | None = None) -> None:
+                 signing: SigningPolicy | None = None, ground_truth: bool = False) -> None:
         self.vehicle = vehicle
         self.system_id = 1 + instance
         self.instance = instance
@@ -190,6 +190,10 @@ class Bridge:
         self.gcs = Link("gcs", self, ("127.0.0.1", GCS_PEER + instance), telemetry.GCS_RATES,
                         signing)
         self.links = (self.offboard, self.gcs)
+        if ground_truth:  # HIL_STATE_QUATERNION on the offboard link
+            rate = 1.0 / telemetry.GROUND_TRUTH_RATE_HZ
+            self.offboard.intervals[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = rate
+            self.offboard.defaults[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = rate
         self.rejected_setpoints = 0
         self._next_heartbeat = 0.0
         self.setpoint_arrived = asyncio.Event()  # set by every setpoint on the offboard link

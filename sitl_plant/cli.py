@@ -123,7 +123,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         from sitl_plant.bridge import SigningPolicy
 
         signing = SigningPolicy(SigningPolicy.key_from_file(args.signing_key), args.gcs_unsigned)
-    bridge = Bridge(vehicle, args.instance, args.params, signing)
+    bridge = Bridge(vehicle, args.instance, args.params, signing, args.ground_truth)
     truth = None
     if args.truth_log:
         from sitl_plant.truthlog import TruthLog
@@ -153,6 +153,8 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--lockstep", action="store_true",
                      help="advance only as far as the offboard link's setpoints allow")
     srv.add_argument("--truth-log", metavar="CSV", help="write the true state every period")
+    srv.add_argument("--ground-truth", action="store_true",
+                     help="stream HIL_STATE_QUATERNION (the true state) on the offboard link")
     srv.add_argument("--signing-key", metavar="FILE",
                      help="MAVLink 2 signing: 32-byte key or passphrase file")
     srv.add_argument("--gcs-unsigned", choices=("none", "telemetry", "all"), default="telemetry",

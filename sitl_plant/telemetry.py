@@ -142,6 +142,19 @@ def system_time(v):
     return mavlink.MAVLink_system_time_message(0, v.time_boot_ms)
 
 
+def hil_state_quaternion(v):
+    """Ground truth (the plant's state, not the sensors'), as PX4 SITL can stream it."""
+    p = v.plant
+    lat, lon, alt = _geodetic(v, p.p_ned_m)
+    vel = p.v_ned_m_s
+    acc_mg = [int(round(a / 9.80665 * 1000)) for a in v.specific_force_frd_m_s2]
+    speed = int(round(float(np.linalg.norm(vel)) * 100))
+    w = p.omega_frd_rad_s
+    return mavlink.MAVLink_hil_state_quaternion_message(
+        v.time_usec, list(map(float, p.q_ned_frd)), w[0], w[1], w[2], lat, lon, int(alt * 1000),
+        int(vel[0] * 100), int(vel[1] * 100), int(vel[2] * 100), speed, speed, *acc_mg)
+
+
 def autopilot_version():
     return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8,
                                                      [0] * 8, 0, 0, 0)
@@ -161,7 +174,9 @@ STREAMS = {
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: actuator_output_status,
     mavlink.MAVLINK_MSG_ID_ODOMETRY: odometry,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
+    mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: hil_state_quaternion,  # off unless asked
 }
+GROUND_TRUTH_RATE_HZ = 50
 
 # Default stream rates (Hz) per link, after PX4 SITL's onboard and normal modes.
 OFFBOARD_RATES = {

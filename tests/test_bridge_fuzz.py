@@ -10,6 +10,7 @@ import math
 import random
 
 import numpy as np
+import pytest
 
 from companion.airframes import load_airframe
 from companion.geometry import quat_from_euler
@@ -118,3 +119,20 @@ def test_body_frame_velocity_setpoints_follow_the_heading():
         0, 0, 0))
     bridge.offboard.datagram_received(frame, ("127.0.0.1", 14540))
     np.testing.assert_allclose(vehicle.autopilot.setpoint.velocity, [0.0, 1.0, 0.0], atol=1e-12)
+
+
+def test_ground_truth_stream_carries_the_plant_state():
+    vehicle = SimulatedVehicle(load_airframe("generic-quad-x"))
+    bridge = Bridge(vehicle, ground_truth=True)
+    for link in bridge.links:
+        link.transport = Capture()
+    vehicle.plant.x[0:3] = [1.0, 2.0, -3.0]
+    bridge.tick(vehicle.t_s)
+    decoder = codec(1, 1)
+    truth = [m for d in bridge.offboard.transport.sent for m in (decoder.parse_buffer(d) or [])
+             if m.get_type() == "HIL_STATE_QUATERNION"]
+    gcs = [m for d in bridge.gcs.transport.sent for m in (codec(1, 1).parse_buffer(d) or [])
+           if m.get_type() == "HIL_STATE_QUATERNION"]
+    assert len(truth) == 1 and not gcs  # offboard link only
+    home_alt = vehicle.home_geodetic[2]
+    assert truth[0].alt == pytest.approx((home_alt + 3.0) * 1000, abs=2)
