@@ -75,6 +75,19 @@ def allocate(b_pinv, thrust_n, moment_frd_nm, t_min, t_max):
     return np.minimum(np.maximum(t, t_min), t_max)
 
 
+def torque_authority(airframe: Airframe) -> np.ndarray:
+    """The moment (N m) per body axis that "normalised torque 1" means in torque mode.
+
+    Half the rotors' thrust range on each rotor, through the allocation matrix:
+    ``Σ |B_axis| (T_max − T_min)/2``. It depends on the geometry and the rotors only, not on
+    the mass, so an autopilot and a companion that believe different masses still agree on
+    what a normalised moment is (SET_ACTUATOR_CONTROL_TARGET group 0).
+    """
+    b = airframe.allocation_matrix()
+    half_range = 0.5 * (airframe.motor.thrust_max_n - airframe.motor.thrust_min_n)
+    return np.abs(b[1:]).sum(axis=1) * half_range
+
+
 class Mixer:
     """Allocation for one airframe (the controller's belief of it)."""
 

@@ -27,11 +27,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.allocation import Mixer
+from companion.allocation import Mixer, torque_authority
 from companion.geometry import euler_from_quat
 from companion.types import GRAVITY_M_S2, Airframe
 from sitl_plant.firmware.control import (PositionController, RateController,
-                                         attitude_rate_setpoint, torque_authority)
+                                         attitude_rate_setpoint)
 from sitl_plant.firmware.params import Parameters
 
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4

@@ -5,8 +5,8 @@ The structure and the parameter meanings follow PX4's ``mc_pos_control`` (P on p
 on velocity giving an acceleration, thrust vector scaled by MPC_THR_HOVER, tilt limited by
 MPC_TILTMAX_AIR), ``mc_att_control`` (quaternion attitude error times MC_*_P, rates limited
 by MC_*RATE_MAX) and ``mc_rate_control`` (PID per axis, derivative on the measurement,
-integrator clamped). Normalised torque 1 is the airframe's largest moment about that axis at
-hover thrust (:func:`torque_authority`); normalised thrust 1 is all rotors at full thrust.
+integrator clamped). Normalised torque is in units of
+:func:`companion.allocation.torque_authority`; normalised thrust 1 is all rotors at full thrust.
 """
 
 from __future__ import annotations
@@ -16,19 +16,10 @@ import math
 import numpy as np
 
 from companion.geometry import quat_conjugate, quat_multiply, quat_positive, rotmat_to_quat
-from companion.types import GRAVITY_M_S2, Airframe
+from companion.types import GRAVITY_M_S2
 from sitl_plant.firmware.params import Parameters
 
 E3 = np.array([0.0, 0.0, 1.0])
-
-
-def torque_authority(airframe: Airframe) -> np.ndarray:
-    """Largest moment (N m) per body axis with the collective at hover: each rotor may swing
-    from its hover thrust down to idle or up to full, whichever is nearer."""
-    b = airframe.allocation_matrix()
-    hover = airframe.mass_kg * GRAVITY_M_S2 / airframe.rotor_count
-    swing = min(hover - airframe.motor.thrust_min_n, airframe.motor.thrust_max_n - hover)
-    return np.abs(b[1:]).sum(axis=1) * swing
 
 
 class RateController:
