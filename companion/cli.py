@@ -47,12 +47,50 @@ def _cmd_airframes(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_run(args: argparse.Namespace) -> int:
+    import asyncio
+    import json
+    from pathlib import Path
+
+    from companion.airframes import with_fields
+    from companion.config import Section, load_yaml
+    from companion.control import CONTROLLER_TYPES, build_controller
+    from companion.link import MavlinkLink
+    from companion.service import COMPONENT_ID, CompanionService, FlightPlan
+    from companion.trajectory import trajectory_from_config
+
+    if args.autopilot != "px4":
+        raise ValueError("--autopilot: only px4 is supported so far")
+    path = Path(args.config)
+    root = Section(load_yaml(path), str(path))
+    airframe_spec = root.raw("airframe")
+    ctl = root.section("controller")
+    kind = ctl.str("type", "icl", choices=tuple(CONTROLLER_TYPES))
+    belief = with_fields(airframe_spec, ctl.raw("belief", {}) or {}, str(path),
+                         "controller.belief", path.parent)
+    controller = build_controller(kind, belief, ctl)
+    plan = FlightPlan(trajectory_from_config(root.section("trajectory")),
+                      root.float("duration_s", min=0.0, min_exclusive=True),
+                      root.float("estimate_rate_hz", 10.0, min=0.1, max=50.0))
+    root.done()
+    link = MavlinkLink(args.connect, 1, COMPONENT_ID)
+    summary = asyncio.run(CompanionService(link, controller, belief, plan).run())
+    print(json.dumps(summary))
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="companion", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
     frames = sub.add_parser("airframes", help="list shipped airframes or show one")
     frames.add_argument("name", nargs="?", help="shipped name or airframe .yaml file")
     frames.set_defaults(func=_cmd_airframes)
+    run = sub.add_parser("run", help="fly one offboard flight with an adaptive controller")
+    run.add_argument("--connect", required=True, help="udpin://HOST:PORT or udpout://HOST:PORT")
+    run.add_argument("--autopilot", default="px4", choices=("px4", "ardupilot", "auto"))
+    run.add_argument("--config", required=True, help="flight YAML: airframe, controller, "
+                                                     "trajectory, duration_s")
+    run.set_defaults(func=_cmd_run)
     return parser
 
 

@@ -1,0 +1,80 @@
+"""End to end: `companion run` flies the served vehicle (lockstep) in torque mode with ICL.
+
+The plant attaches a +25 % payload mid-flight. A separate pymavlink listener on the plant's
+ground-station port reads the companion's EST_* values, which the plant forwards from the
+offboard link, and checks them against the truth.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import threading
+
+import numpy as np
+
+from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, pymavlink_link, sitl
+
+INSTANCE = 12
+PAYLOAD_T_S = 35.0
+TRUE_MASS = 1.16
+TRUE_J = np.array([0.013, 0.013, 0.024])
+SITL_SCENARIO = f"""
+airframe: seed000-quad
+controller: {{type: geometric}}
+trajectory: {{type: hover, position: [0, 0, -2.5]}}
+events:
+  - {{t: {PAYLOAD_T_S}, payload: {{mass: {0.25 * TRUE_MASS}}}}}
+duration_s: 100
+"""
+FLIGHT = """
+airframe: seed000-quad
+controller: {type: icl, belief: {mass: 0.812, inertia: [0.0195, 0.0091, 0.012]}}
+trajectory: {type: figure8, center: [0, 0, -2.5], size: [1.2, 0.6], period_s: 8,
+             yaw_amplitude_deg: 30, yaw_period_s: 4}
+duration_s: 45
+"""
+
+
+def test_companion_learns_mass_and_inertia_over_mavlink(tmp_path):
+    (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
+    (tmp_path / "flight.yaml").write_text(FLIGHT)
+    estimates = []
+    with sitl(INSTANCE, 1.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml"),
+              "--duration", "80"):
+        gcs = pymavlink_link(GCS_PEER + INSTANCE)
+        stop = threading.Event()
+
+        def listen():  # keep reading, or the socket fills and drops what matters
+            while not stop.is_set():
+                msg = gcs.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=0.2)
+                if msg is not None:
+                    estimates.append((msg.time_boot_ms / 1000.0, msg.name, msg.value))
+
+        listener = threading.Thread(target=listen, daemon=True)
+        listener.start()
+        try:
+            proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
+                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + INSTANCE}", "--config",
+                                   str(tmp_path / "flight.yaml")], capture_output=True,
+                                  text=True, timeout=120)
+        finally:
+            stop.set()
+            listener.join(5)
+            gcs.close()
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    mass = [(t, v) for t, name, v in estimates if name == "EST_MASS"]
+    assert len(mass) > 100  # ~10 Hz for 45 s, forwarded to the ground station
+    after = [(t, v) for t, v in mass if t >= PAYLOAD_T_S]
+    truth_after = 1.25 * TRUE_MASS
+    outside = [t for t, v in after if abs(v / truth_after - 1) > 0.02]
+    recovery = (max(outside) - PAYLOAD_T_S) if outside else 0.0
+    assert recovery <= 15.0  # the issue: within 2 % within 15 s after the step
+    assert abs(after[-1][1] / truth_after - 1) < 0.005
+    j = np.array(summary["inertia"])
+    assert np.all(np.abs(j / TRUE_J - 1) < 0.05)  # torque mode: inertia within 5 %
+    print(f"companion over MAVLink: mass back within 2 % {recovery:.1f} s after the payload; "
+          f"final mass {after[-1][1]:.4f} kg (truth {truth_after:.3f}); inertia "
+          f"{np.round(j, 5).tolist()}; tracking RMSE {summary['tracking_rmse_m'] * 100:.1f} cm")
