@@ -14,7 +14,7 @@ import numpy as np
 from companion.airframes import load_airframe, shipped_names
 from companion.cli_support import run_command
 
-EXIT_OK = 0
+EXIT_OK, EXIT_FLIGHT_ABORTED = 0, 1
 
 
 def _describe(spec: str) -> str:
@@ -76,7 +76,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     link = MavlinkLink(args.connect, 1, COMPONENT_ID)
     summary = asyncio.run(CompanionService(link, controller, belief, plan).run())
     print(json.dumps(summary))
-    return EXIT_OK
+    return EXIT_OK if summary["completed"] else EXIT_FLIGHT_ABORTED
 
 
 def build_parser() -> argparse.ArgumentParser:

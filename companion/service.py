@@ -31,7 +31,8 @@ from companion.types import GRAVITY_M_S2, Airframe, NonFiniteError, VehicleState
 log = logging.getLogger(__name__)
 
 COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
-PRESTREAM_S = 1.2  # PX4: setpoints must stream for about a second before OFFBOARD
+PRESTREAM_S = 1.2
+WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once  # PX4: setpoints must stream for about a second before OFFBOARD
 LOITER = (4, 3)
 OFFBOARD = (6, 0)
 STREAMS_HZ = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 250.0,
@@ -77,6 +78,7 @@ class CompanionService:
         self.t_fly = None
         self._next_estimate = 0.0
         self.errors: list[float] = []
+        self.completed = False
 
     # -- outgoing -------------------------------------------------------------------------
     def _command(self, cmd: int, *params: float) -> None:
@@ -112,8 +114,25 @@ class CompanionService:
             await asyncio.sleep(1.0)
 
     # -- the flight -----------------------------------------------------------------------
+    def warm_up(self) -> None:
+        """Run the controller once on a made-up hover and restore its state.
+
+        The compiled kernels load (or, in a fresh checkout, compile for seconds) on first
+        use; doing that before connecting keeps the first real update from stalling a
+        lockstep vehicle, whose guard would then treat the companion as silent.
+        """
+        saved = self.controller.state
+        outputs = np.full(self.belief.rotor_count, 0.5)
+        for k in range(WARM_UP_STEPS):  # long enough to fill, select and check history windows
+            t = k * 0.004
+            state = VehicleState(t, [0.0, 0.0, -1.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0],
+                                 np.zeros(3), motor_outputs=outputs)
+            self.controller.update(t, state, self.plan.trajectory.reference(t))
+        self.controller.state = saved
+
     async def run(self) -> dict:
         """Fly the plan; returns a summary (tracking RMSE, final estimates)."""
+        self.warm_up()
         await self.link.open()
         heartbeat = asyncio.create_task(self._heartbeats())
         try:
@@ -125,7 +144,8 @@ class CompanionService:
             self.link.close()
         est = self.controller.estimates()
         rmse = float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else None
-        return {"tracking_rmse_m": rmse, "mass": None if est is None else est.mass_kg,
+        return {"completed": self.completed, "tracking_rmse_m": rmse,
+                "mass": None if est is None else est.mass_kg,
                 "inertia": None if est is None or est.inertia_kg_m2 is None
                 else [float(x) for x in est.inertia_kg_m2], "rejected_states": self.tel.rejected}
 
@@ -195,4 +215,9 @@ class CompanionService:
             self.phase = "prestream"
         elif self.phase == "fly" and t - self.t_fly >= self.plan.duration_s:
             self._command(mavlink.MAV_CMD_DO_SET_MODE, 1, *LOITER)
+            self.phase, self.completed = "done", True
+        elif self.phase == "fly" and tel.mode != OFFBOARD:
+            # The autopilot left OFFBOARD (its failsafe, a pilot, a ground station): never
+            # take control back on our own.
+            log.warning("autopilot left OFFBOARD at t = %.2f s (mode %s): stopping", t, tel.mode)
             self.phase = "done"

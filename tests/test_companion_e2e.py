@@ -65,6 +65,7 @@ def test_companion_learns_mass_and_inertia_over_mavlink(tmp_path):
             gcs.close()
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["completed"]  # the whole plan flown in OFFBOARD
     mass = [(t, v) for t, name, v in estimates if name == "EST_MASS"]
     assert len(mass) > 100  # ~10 Hz for 45 s, forwarded to the ground station
     after = [(t, v) for t, v in mass if t >= PAYLOAD_T_S]
