@@ -50,12 +50,14 @@ def _cmd_airframes(args: argparse.Namespace) -> int:
 def _cmd_run(args: argparse.Namespace) -> int:
     import asyncio
     import json
+    import time
     from pathlib import Path
 
     from companion.airframes import with_fields
     from companion.config import Section, load_yaml
     from companion.control import CONTROLLER_TYPES, build_controller
     from companion.link import MavlinkLink
+    from companion.runlog import RunLog
     from companion.service import COMPONENT_ID, CompanionService, FlightPlan
     from companion.trajectory import trajectory_from_config
 
@@ -74,7 +76,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
                       root.float("estimate_rate_hz", 10.0, min=0.1, max=50.0))
     root.done()
     link = MavlinkLink(args.connect, 1, COMPONENT_ID)
-    summary = asyncio.run(CompanionService(link, controller, belief, plan).run())
+    run_dir = Path(args.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
+    summary = asyncio.run(CompanionService(link, controller, belief, plan,
+                                           RunLog(run_dir)).run())
+    summary["run_dir"] = str(run_dir)
     print(json.dumps(summary))
     return EXIT_OK if summary["completed"] else EXIT_FLIGHT_ABORTED
 
@@ -90,6 +95,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--autopilot", default="px4", choices=("px4", "ardupilot", "auto"))
     run.add_argument("--config", required=True, help="flight YAML: airframe, controller, "
                                                      "trajectory, duration_s")
+    run.add_argument("--run-dir", help="where flight.tlog and controller.csv go "
+                                       "(default runs/YYYYmmdd-HHMMSS)")
     run.set_defaults(func=_cmd_run)
     return parser
 

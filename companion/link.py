@@ -42,6 +42,7 @@ class MavlinkLink(asyncio.DatagramProtocol):
         self.transport = None
         self.bad_frames = 0
         self.dropped = 0
+        self.recorder = None  # a RunLog: every frame in and out goes to its .tlog
 
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
@@ -65,6 +66,8 @@ class MavlinkLink(asyncio.DatagramProtocol):
             if msg.get_type() == "BAD_DATA":
                 self.bad_frames += 1
                 continue
+            if self.recorder is not None:
+                self.recorder.frame(msg.get_msgbuf())
             if self.queue.full():
                 self.queue.get_nowait()
                 self.dropped += 1
@@ -77,6 +80,8 @@ class MavlinkLink(asyncio.DatagramProtocol):
         if self.transport is None or self.transport.is_closing() or self.peer is None:
             return
         data = encode(self.mav, message)
+        if self.recorder is not None:
+            self.recorder.frame(data)
         if self.mode == "udpin":
             self.transport.sendto(data, self.peer)
         else:

@@ -25,6 +25,7 @@ from companion.allocation import torque_authority
 from companion.control.base import Controller
 from companion.link import MavlinkLink
 from companion.mavlink import mavlink
+from companion.runlog import RunLog
 from companion.trajectory import Trajectory
 from companion.types import GRAVITY_M_S2, Airframe, NonFiniteError, VehicleState
 
@@ -63,8 +64,10 @@ class CompanionService:
     """One flight: connect, arm, take off, fly offboard, hand back."""
 
     def __init__(self, link: MavlinkLink, controller: Controller, belief: Airframe,
-                 plan: FlightPlan) -> None:
+                 plan: FlightPlan, run_log: RunLog | None = None) -> None:
         self.link = link
+        self.run_log = run_log
+        link.recorder = run_log
         self.controller = controller
         self.belief = belief
         self.plan = plan
@@ -142,6 +145,8 @@ class CompanionService:
         finally:
             heartbeat.cancel()
             self.link.close()
+            if self.run_log is not None:
+                self.run_log.close()
         est = self.controller.estimates()
         rmse = float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else None
         return {"completed": self.completed, "tracking_rmse_m": rmse,
@@ -185,6 +190,9 @@ class CompanionService:
             ref = self.plan.trajectory.reference(t - self.t_fly)
             cmd = self.controller.update(t, state, ref)
             self.errors.append(float(np.linalg.norm(state.p_ned_m - ref.p_ned_m)))
+            if self.run_log is not None:
+                self.run_log.row(t, self.phase, state.p_ned_m, ref.p_ned_m,
+                                 self.controller.estimates())
             controls = np.concatenate([np.clip(cmd.moment_frd_nm / self.authority, -1, 1),
                                        [min(max(cmd.thrust_n / self.thrust_max, 0.0), 1.0)]])
             self._estimates(t)

@@ -14,7 +14,7 @@ import threading
 
 import numpy as np
 
-from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, pymavlink_link, sitl
+from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, mavutil, pymavlink_link, sitl
 
 INSTANCE = 12
 PAYLOAD_T_S = 35.0
@@ -57,7 +57,8 @@ def test_companion_learns_mass_and_inertia_over_mavlink(tmp_path):
         try:
             proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
                                    f"udpin://127.0.0.1:{OFFBOARD_PEER + INSTANCE}", "--config",
-                                   str(tmp_path / "flight.yaml")], capture_output=True,
+                                   str(tmp_path / "flight.yaml"), "--run-dir",
+                                   str(tmp_path / "run")], capture_output=True,
                                   text=True, timeout=120)
         finally:
             stop.set()
@@ -76,6 +77,16 @@ def test_companion_learns_mass_and_inertia_over_mavlink(tmp_path):
     assert abs(after[-1][1] / truth_after - 1) < 0.005
     j = np.array(summary["inertia"])
     assert np.all(np.abs(j / TRUE_J - 1) < 0.05)  # torque mode: inertia within 5 %
+    # The run directory: a standard .tlog that pymavlink reads back, and the controller CSV.
+    tlog = mavutil.mavlink_connection(str(tmp_path / "run" / "flight.tlog"))
+    counts = {}
+    while (msg := tlog.recv_match()) is not None:
+        counts[msg.get_type()] = counts.get(msg.get_type(), 0) + 1
+    assert counts.get("SET_ACTUATOR_CONTROL_TARGET", 0) > 45 * 250 * 0.9
+    assert counts.get("ATTITUDE_QUATERNION", 0) > 45 * 250 * 0.9
+    assert counts.get("NAMED_VALUE_FLOAT", 0) > 100 and counts.get("COMMAND_ACK", 0) >= 4
+    rows = (tmp_path / "run" / "controller.csv").read_text().splitlines()
+    assert rows[0].startswith("t_s,phase") and len(rows) > 45 * 250 * 0.9
     print(f"companion over MAVLink: mass back within 2 % {recovery:.1f} s after the payload; "
           f"final mass {after[-1][1]:.4f} kg (truth {truth_after:.3f}); inertia "
           f"{np.round(j, 5).tolist()}; tracking RMSE {summary['tracking_rmse_m'] * 100:.1f} cm")

@@ -1,0 +1,62 @@
+"""The files one companion run leaves in its run directory.
+
+- ``flight.tlog``: every MAVLink message sent and received, in the standard telemetry-log
+  format (8-byte big-endian microseconds since the epoch, then the frame), readable by
+  pymavlink's ``mavlogdump.py`` and MAVExplorer.
+- ``controller.csv``: per control update, vehicle time, position and reference, position
+  error, estimates and the flight phase.
+
+Both are flushed at least once a second of wall time and closed on every exit path, so a crash
+loses at most the last second.
+"""
+
+from __future__ import annotations
+
+import struct
+import time
+from pathlib import Path
+
+CSV_COLUMNS = ("t_s", "phase", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", "ref_d_m",
+               "error_m", "est_mass_kg", "est_jxx", "est_jyy", "est_jzz", "excitation")
+
+
+class RunLog:
+    def __init__(self, run_dir: str | Path) -> None:
+        self.dir = Path(run_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.tlog = open(self.dir / "flight.tlog", "wb")
+        self.csv = open(self.dir / "controller.csv", "w", encoding="utf-8")
+        self.csv.write(",".join(CSV_COLUMNS) + "\n")
+        self._last_flush = time.monotonic()
+
+    def frame(self, data: bytes) -> None:
+        """One MAVLink frame, sent or received, stamped with the wall clock."""
+        self.tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
+        self._maybe_flush()
+
+    def row(self, t_s, phase, p, ref, est) -> None:
+        mass = inertia = excitation = None
+        if est is not None:
+            mass, inertia, excitation = est.mass_kg, est.inertia_kg_m2, est.excitation_inertia
+        j = [""] * 3 if inertia is None else [repr(float(x)) for x in inertia]
+        err = float(((p - ref) ** 2).sum() ** 0.5)
+        values = ([repr(float(t_s)), phase] + [repr(float(x)) for x in p]
+                  + [repr(float(x)) for x in ref] + [repr(err), "" if mass is None else repr(float(mass))]
+                  + j + ["" if excitation is None else repr(float(excitation))])
+        self.csv.write(",".join(values) + "\n")
+        self._maybe_flush()
+
+    def _maybe_flush(self) -> None:
+        now = time.monotonic()
+        if now - self._last_flush >= 1.0:
+            self.flush()
+            self._last_flush = now
+
+    def flush(self) -> None:
+        self.tlog.flush()
+        self.csv.flush()
+
+    def close(self) -> None:
+        for f in (self.tlog, self.csv):
+            if not f.closed:
+                f.close()
