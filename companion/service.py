@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import signal
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,7 @@ log = logging.getLogger(__name__)
 
 COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 PRESTREAM_S = 1.2
+STOP_POLL_S = 0.1  # wall time between checks for a stop request while no message comes
 WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once  # PX4: setpoints must stream for about a second before OFFBOARD
 LOITER = (4, 3)
 OFFBOARD = (6, 0)
@@ -82,6 +84,7 @@ class CompanionService:
         self._next_estimate = 0.0
         self.errors: list[float] = []
         self.completed = False
+        self.stop_requested = False
 
     # -- outgoing -------------------------------------------------------------------------
     def _command(self, cmd: int, *params: float) -> None:
@@ -133,15 +136,32 @@ class CompanionService:
             self.controller.update(t, state, self.plan.trajectory.reference(t))
         self.controller.state = saved
 
+    def request_stop(self) -> None:
+        """Ctrl-C / SIGTERM: hand the vehicle back to Hold at the next state, then stop."""
+        self.stop_requested = True
+
     async def run(self) -> dict:
         """Fly the plan; returns a summary (tracking RMSE, final estimates)."""
         self.warm_up()
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, self.request_stop)
+            except (NotImplementedError, RuntimeError):  # not the main thread
+                pass
         await self.link.open()
         heartbeat = asyncio.create_task(self._heartbeats())
         try:
             while self.phase != "done":
-                msg = await self.link.queue.get()
-                self._handle(msg)
+                try:
+                    msg = await asyncio.wait_for(self.link.queue.get(), STOP_POLL_S)
+                except asyncio.TimeoutError:
+                    msg = None
+                if self.stop_requested:
+                    self._leave("stop requested")
+                    break
+                if msg is not None:
+                    self._handle(msg)
         finally:
             heartbeat.cancel()
             self.link.close()
@@ -229,3 +249,10 @@ class CompanionService:
             # take control back on our own.
             log.warning("autopilot left OFFBOARD at t = %.2f s (mode %s): stopping", t, tel.mode)
             self.phase = "done"
+
+    def _leave(self, why: str) -> None:
+        """Give the vehicle back: Hold if we were (about to be) in control, then stop."""
+        if self.target is not None and self.phase in ("prestream", "entering", "fly"):
+            self._command(mavlink.MAV_CMD_DO_SET_MODE, 1, *LOITER)
+        log.warning("%s: vehicle handed back in phase %s", why, self.phase)
+        self.phase = "done"

@@ -8,9 +8,11 @@ offboard link, and checks them against the truth.
 from __future__ import annotations
 
 import json
+import signal
 import subprocess
 import sys
 import threading
+import time
 
 import numpy as np
 
@@ -90,3 +92,44 @@ def test_companion_learns_mass_and_inertia_over_mavlink(tmp_path):
     print(f"companion over MAVLink: mass back within 2 % {recovery:.1f} s after the payload; "
           f"final mass {after[-1][1]:.4f} kg (truth {truth_after:.3f}); inertia "
           f"{np.round(j, 5).tolist()}; tracking RMSE {summary['tracking_rmse_m'] * 100:.1f} cm")
+
+
+def test_sigint_hands_the_vehicle_back_to_hold_and_closes_the_logs(tmp_path):
+    (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
+    (tmp_path / "flight.yaml").write_text(FLIGHT.replace("duration_s: 45", "duration_s: 600"))
+    instance = INSTANCE + 1
+    with sitl(instance, 1.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml")):
+        gcs = pymavlink_link(GCS_PEER + instance)
+        proc = subprocess.Popen([sys.executable, "-m", "companion", "run", "--connect",
+                                 f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}", "--config",
+                                 str(tmp_path / "flight.yaml"), "--run-dir", str(tmp_path / "run")],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            def mode():
+                hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0)
+                return None if hb is None else ((hb.custom_mode >> 16) & 0xFF,
+                                                (hb.custom_mode >> 24) & 0xFF)
+
+            deadline = time.monotonic() + 60
+            while time.monotonic() < deadline and mode() != (6, 0):  # wait for OFFBOARD
+                pass
+            assert mode() == (6, 0)
+            proc.send_signal(signal.SIGINT)
+            out, err = proc.communicate(timeout=20)
+            modes = [mode() for _ in range(3)]
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            gcs.close()
+    assert proc.returncode == 1  # the flight was aborted, and said so
+    assert json.loads(out.strip().splitlines()[-1])["completed"] is False
+    assert (4, 3) in modes  # the vehicle is in Hold...
+    assert "stop requested" in err
+    tlog = mavutil.mavlink_connection(str(tmp_path / "run" / "flight.tlog"))
+    n, hold_commanded = 0, False
+    while (msg := tlog.recv_match()) is not None:
+        n += 1
+        if msg.get_type() == "COMMAND_LONG" and msg.command == 176 and msg.param2 == 4:
+            hold_commanded = msg.param3 == 3
+    assert hold_commanded  # ...because the companion asked for it on its way out
+    assert n > 1000  # written and closed: readable to the end
