@@ -8,7 +8,9 @@ flies the configured trajectory for ``duration_s`` of vehicle time and hands bac
 
 The loop is event-driven on ATTITUDE_QUATERNION and uses the vehicle's timestamps as its
 clock, never the wall clock, so it runs the same at any simulation speed and answers every
-state message (which a lockstep vehicle needs). Commands go out before the setpoint that
+state message (which a lockstep vehicle needs). No setpoint is sent from a state that fails
+validation (NaN, a non-unit quaternion: rejected and counted) or whose position is older than
+STALE_S; stale for STALE_GRACE_S while in control, the vehicle is handed back to Hold. Commands go out before the setpoint that
 answers a state. Estimates are streamed as NAMED_VALUE_FLOAT (EST_MASS, EST_JXX, EST_JYY,
 EST_JZZ, EST_EXCIT) at ``estimate_rate_hz``.
 """
@@ -34,7 +36,9 @@ log = logging.getLogger(__name__)
 
 COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 PRESTREAM_S = 1.2
-STOP_POLL_S = 0.1  # wall time between checks for a stop request while no message comes
+STOP_POLL_S = 0.1
+STALE_S = 0.1  # a position older than this (vehicle time) is not flown on
+STALE_GRACE_S = 0.5  # then, in control, the vehicle is handed back to Hold  # wall time between checks for a stop request while no message comes
 WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once  # PX4: setpoints must stream for about a second before OFFBOARD
 LOITER = (4, 3)
 OFFBOARD = (6, 0)
@@ -59,7 +63,9 @@ class Telemetry:
     mode: tuple[int, int] | None = None
     armed: bool = False
     landed_state: int = 0
+    p_t: float = float("-inf")  # vehicle time of the position above
     rejected: int = 0
+    stale: int = 0
 
 
 class CompanionService:
@@ -85,6 +91,7 @@ class CompanionService:
         self.errors: list[float] = []
         self.completed = False
         self.stop_requested = False
+        self._stale_since: float | None = None
 
     # -- outgoing -------------------------------------------------------------------------
     def _command(self, cmd: int, *params: float) -> None:
@@ -170,6 +177,7 @@ class CompanionService:
         est = self.controller.estimates()
         rmse = float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else None
         return {"completed": self.completed, "tracking_rmse_m": rmse,
+                "stale_states": self.tel.stale,
                 "mass": None if est is None else est.mass_kg,
                 "inertia": None if est is None or est.inertia_kg_m2 is None
                 else [float(x) for x in est.inertia_kg_m2], "rejected_states": self.tel.rejected}
@@ -187,6 +195,7 @@ class CompanionService:
         elif kind == "LOCAL_POSITION_NED":
             tel.p = np.array([msg.x, msg.y, msg.z])
             tel.v = np.array([msg.vx, msg.vy, msg.vz])
+            tel.p_t = msg.time_boot_ms / 1000.0
         elif kind == "ACTUATOR_OUTPUT_STATUS":
             tel.outputs = np.array(msg.actuator[:msg.active or self.belief.rotor_count])
         elif kind == "EXTENDED_SYS_STATE":
@@ -197,6 +206,15 @@ class CompanionService:
     def _tick(self, msg) -> None:
         t = msg.time_boot_ms / 1000.0
         tel = self.tel
+        if t - tel.p_t > STALE_S:
+            # No setpoint from stale state; after the grace time in control, hand back.
+            tel.stale += 1
+            if self._stale_since is None:
+                self._stale_since = t
+            if self.phase == "fly" and t - self._stale_since > STALE_GRACE_S:
+                self._leave("position telemetry stale")
+            return
+        self._stale_since = None
         try:
             state = VehicleState(t, tel.p, tel.v, [msg.q1, msg.q2, msg.q3, msg.q4],
                                  [msg.rollspeed, msg.pitchspeed, msg.yawspeed],
