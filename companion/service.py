@@ -177,7 +177,7 @@ class CompanionService:
         est = self.controller.estimates()
         rmse = float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else None
         return {"completed": self.completed, "tracking_rmse_m": rmse,
-                "stale_states": self.tel.stale,
+                "stale_states": self.tel.stale, "dropped_messages": self.link.dropped,
                 "mass": None if est is None else est.mass_kg,
                 "inertia": None if est is None or est.inertia_kg_m2 is None
                 else [float(x) for x in est.inertia_kg_m2], "rejected_states": self.tel.rejected}

@@ -169,15 +169,13 @@ class Command:
     """A controller's output.
 
     ``thrust_n`` is the collective thrust (along body −z) and ``moment_frd_nm`` the body
-    moment; together they drive a mixer (torque mode). ``q_sp_ned_frd`` and
-    ``omega_sp_frd_rad_s`` are the attitude and body-rate setpoints the same update implies,
-    for autopilots that take rates and a normalised thrust instead.
+    moment; together they drive a mixer (torque mode). ``q_sp_ned_frd`` is the attitude
+    setpoint the same update implies.
     """
 
     thrust_n: float
     moment_frd_nm: np.ndarray
     q_sp_ned_frd: np.ndarray | None = None
-    omega_sp_frd_rad_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "moment_frd_nm", _frozen_vector(self.moment_frd_nm, 3))

@@ -61,7 +61,6 @@ class Link(asyncio.DatagramProtocol):
         self.next_due: dict[int, float] = {}
         self.transport: asyncio.DatagramTransport | None = None
         self.bad_frames = 0
-        self.received = 0
 
     def _new_codec(self):
         mav = codec(self.bridge.system_id, 1)
@@ -94,7 +93,6 @@ class Link(asyncio.DatagramProtocol):
                 else:
                     self.bad_frames += 1
                 continue
-            self.received += 1
             try:
                 self.bridge.handle(self, msg)
             except Exception:  # noqa: BLE001 - a handler bug must not stop the vehicle

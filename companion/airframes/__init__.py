@@ -77,7 +77,7 @@ def _resolve(spec: Any, source: str, key: str, base_dir: Path | None) -> tuple[d
         if "base" not in spec:
             raise ConfigError(f"{source}: {key}: an airframe mapping needs 'base' (a shipped "
                               f"name or a .yaml path)")
-        base, base_source = _resolve(spec["base"], source, f"{key}.base", base_dir)
+        base, _ = _resolve(spec["base"], source, f"{key}.base", base_dir)
         return merge_fields(base, {k: v for k, v in spec.items() if k != "base"}), source
     raise ConfigError(f"{source}: {key}: expected an airframe name, a .yaml path or a mapping, "
                       f"got {spec!r}")

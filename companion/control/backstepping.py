@@ -195,7 +195,6 @@ class BacksteppingController(Controller):
         if self.gains.yaw not in ("zero_sideslip", "rate_damping"):
             raise ValueError(f"yaw must be zero_sideslip or rate_damping, got {self.gains.yaw!r}")
         self._j = np.ascontiguousarray(belief.inertia_kg_m2)
-        self.diagnostics = None
         self.reset()
 
     def reset(self, b_hat_ned_n: np.ndarray | None = None) -> None:
@@ -234,5 +233,4 @@ class BacksteppingController(Controller):
             new_rate = 0.0  # the thrust state sits at a limit: stop its integrator winding up
         b_hat = s.b_hat_ned_n + dt * b_hat_dot
         self.state = BacksteppingState(new_thrust, new_rate, b_hat, t_s)
-        self.diagnostics = (e1, e2, e3, e4)
         return Command(thrust_n=thrust, moment_frd_nm=moment)

@@ -29,6 +29,7 @@ changed.
 from __future__ import annotations
 
 from dataclasses import dataclass, replace
+from functools import cached_property
 
 import numpy as np
 from numba import njit
@@ -135,7 +136,7 @@ class HistoryStack:
                    np.zeros((r, k, p)), np.zeros((r, k)), np.zeros(r), 0, 0,
                    np.zeros((p, p)), np.zeros(p))
 
-    @property
+    @cached_property  # the stack is immutable; estimates are read every control step
     def excitation(self) -> float:
         """``λ_min(Σ yᵀy)``: zero until the stack determines every parameter."""
         return float(lambda_min(self.s_yy)) if self.count else 0.0
