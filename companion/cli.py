@@ -14,7 +14,7 @@ import numpy as np
 from companion.airframes import load_airframe, shipped_names
 from companion.cli_support import run_command
 
-EXIT_OK, EXIT_FLIGHT_ABORTED = 0, 1
+EXIT_OK, EXIT_FLIGHT_ABORTED, EXIT_REFUSED = 0, 1, 2
 
 
 def _describe(spec: str) -> str:
@@ -53,35 +53,48 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from companion.airframes import with_fields
-    from companion.config import Section, load_yaml
-    from companion.control import CONTROLLER_TYPES, build_controller
+    from companion.flight_config import load_flight_config
     from companion.link import MavlinkLink
     from companion.runlog import RunLog
-    from companion.service import COMPONENT_ID, CompanionService, FlightPlan
-    from companion.trajectory import trajectory_from_config
+    from companion.service import COMPONENT_ID, CompanionService
 
-    if args.autopilot != "px4":
-        raise ValueError("--autopilot: only px4 is supported so far")
-    path = Path(args.config)
-    root = Section(load_yaml(path), str(path))
-    airframe_spec = root.raw("airframe")
-    ctl = root.section("controller")
-    kind = ctl.str("type", "icl", choices=tuple(CONTROLLER_TYPES))
-    belief = with_fields(airframe_spec, ctl.raw("belief", {}) or {}, str(path),
-                         "controller.belief", path.parent)
-    controller = build_controller(kind, belief, ctl)
-    plan = FlightPlan(trajectory_from_config(root.section("trajectory")),
-                      root.float("duration_s", min=0.0, min_exclusive=True),
-                      root.float("estimate_rate_hz", 10.0, min=0.1, max=50.0))
-    root.done()
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f"--duration: expected a positive number of seconds, got {args.duration}")
+    config = load_flight_config(args.config, args.trajectory, args.duration)
     link = MavlinkLink(args.connect, 1, COMPONENT_ID)
+    one_shot = config.plan is not None and not args.serve
+    if not one_shot and args.api is None:
+        raise ValueError("nothing to do: give a trajectory (--trajectory or in the config) "
+                         "or --serve with --api")
     run_dir = Path(args.run_dir or Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
-    summary = asyncio.run(CompanionService(link, controller, belief, plan,
-                                           RunLog(run_dir)).run())
+    service = CompanionService(link, config, args.autopilot, None, one_shot)
+    if args.warm_start:
+        service.load_state(args.warm_start)
+    api = None
+    if args.api is not None:
+        from companion.api import ControlApi
+
+        api = ControlApi(service, args.api, args.api_token_file)
+    service.run_log = RunLog(run_dir)
+    link.recorder = service.run_log
+
+    async def main() -> dict:
+        if api is not None:
+            await api.start()
+        try:
+            return await service.run()
+        finally:
+            if api is not None:
+                await api.stop()
+
+    summary = asyncio.run(main())
+    service.save_state(run_dir / "estimates.pkl")
     summary["run_dir"] = str(run_dir)
     print(json.dumps(summary))
-    return EXIT_OK if summary["completed"] else EXIT_FLIGHT_ABORTED
+    if summary["refusal"]:
+        print(f"companion: refused: {summary['refusal']}", file=sys.stderr)
+        return EXIT_REFUSED
+    return EXIT_OK if summary["completed"] or not one_shot else EXIT_FLIGHT_ABORTED
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -90,13 +103,26 @@ def build_parser() -> argparse.ArgumentParser:
     frames = sub.add_parser("airframes", help="list shipped airframes or show one")
     frames.add_argument("name", nargs="?", help="shipped name or airframe .yaml file")
     frames.set_defaults(func=_cmd_airframes)
-    run = sub.add_parser("run", help="fly one offboard flight with an adaptive controller")
-    run.add_argument("--connect", required=True, help="udpin://HOST:PORT or udpout://HOST:PORT")
-    run.add_argument("--autopilot", default="px4", choices=("px4", "ardupilot", "auto"))
-    run.add_argument("--config", required=True, help="flight YAML: airframe, controller, "
-                                                     "trajectory, duration_s")
-    run.add_argument("--run-dir", help="where flight.tlog and controller.csv go "
+    run = sub.add_parser("run", help="fly offboard with an adaptive controller")
+    run.add_argument("--connect", required=True,
+                     help="udpin://HOST:PORT, udpout://HOST:PORT, tcp://HOST:PORT or "
+                          "serial:///dev/ttyX:BAUD")
+    run.add_argument("--autopilot", default="auto", choices=("px4", "ardupilot", "auto"),
+                     help="autopilot profile (auto: from the HEARTBEAT)")
+    run.add_argument("--config", required=True,
+                     help="flight configuration (.toml or .yaml), e.g. configs/seed000-quad.toml")
+    run.add_argument("--trajectory", help="trajectory file (scenario syntax) to fly: arm, take "
+                                          "off, fly it, land")
+    run.add_argument("--duration", type=float, help="seconds of the trajectory to fly "
+                                                     "(periodic trajectories)")
+    run.add_argument("--run-dir", help="where flight.tlog, controller.csv and estimates.pkl go "
                                        "(default runs/YYYYmmdd-HHMMSS)")
+    run.add_argument("--warm-start", help="estimates.pkl of an earlier run to start from")
+    run.add_argument("--api", help="local control API: unix:PATH (0600) or "
+                                   "tcp://127.0.0.1:PORT (needs --api-token-file)")
+    run.add_argument("--api-token-file", help="file holding the API's bearer token (TCP)")
+    run.add_argument("--serve", action="store_true",
+                     help="stay up for API commands instead of flying the configured trajectory")
     run.set_defaults(func=_cmd_run)
     return parser
 

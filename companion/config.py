@@ -1,4 +1,4 @@
-"""Reading YAML configuration with one-line errors that name the file, the key and what was expected.
+"""Reading YAML or TOML configuration with one-line errors that name the file, the key and what was expected.
 
 A :class:`Section` wraps one mapping of a loaded document and remembers where it came from
 (``scenario.yaml: controller.gains``). Getters convert and check values; :meth:`Section.done`
@@ -39,6 +39,22 @@ def load_yaml(path: str | Path) -> Any:
         where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or "invalid YAML"
         raise ConfigError(f"{path}: YAML syntax error{where}: {problem}") from None
+
+
+def load_config(path: str | Path) -> Any:
+    """A ``.toml`` file through tomllib, anything else as YAML; one-line errors either way."""
+    path = Path(path)
+    if path.suffix.lower() != ".toml":
+        return load_yaml(path)
+    import tomllib
+
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{path}: TOML syntax error: {exc}") from None
 
 
 def _describe(value: Any) -> str:

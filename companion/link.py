@@ -1,9 +1,16 @@
-"""MAVLink over UDP for the companion: URLs in MAVSDK's and pymavlink's spellings, asyncio.
+"""MAVLink transports for the companion, asyncio all the way; pymavlink only as the codec.
 
-``udpin://HOST:PORT`` (or ``udpin:HOST:PORT``) listens there and replies to whoever spoke
-last; ``udpout://HOST:PORT`` sends there from an ephemeral port. Received messages go to a
-bounded queue (the oldest is dropped when a consumer falls behind, which it reports); bad
-bytes are counted and dropped.
+URLs in MAVSDK's spelling, pymavlink's (``udpin:HOST:PORT``) accepted too:
+
+- ``udpin://HOST:PORT``: listen there, reply to whoever spoke last (PX4 SITL's offboard port).
+- ``udpout://HOST:PORT``: send there from an ephemeral port.
+- ``tcp://HOST:PORT``: connect as a client (ArduPilot SITL's 5760, a telemetry radio bridge);
+  reconnects every second after the connection drops.
+- ``serial:///dev/ttyX:BAUD`` (or ``serial:/dev/ttyX:BAUD``): a UART through pyserial, read
+  by the event loop when the descriptor is readable (no thread); reopened after an error.
+
+Received messages go to a bounded queue (the oldest is dropped when a consumer falls behind,
+which it counts); undecodable bytes are counted and dropped. ``send`` never blocks.
 """
 
 from __future__ import annotations
@@ -17,46 +24,56 @@ from companion.mavlink import codec, encode
 
 log = logging.getLogger(__name__)
 
-_URL = re.compile(r"^(udpin|udpout)(?::/{2}|:)([^:/]*):(\d+)$")
+_NET_URL = re.compile(r"^(udpin|udpout|tcp)(?::/{2}|:)([^:/]*):(\d+)$")
+_SERIAL_URL = re.compile(r"^serial:(?:/{2})?(/[^:]+)(?::(\d+))?$")
 QUEUE_SIZE = 2000
+RECONNECT_S = 1.0
+DEFAULT_BAUD = 57600
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
-    """``(mode, host, port)`` from a connection URL; a one-line ConfigError otherwise."""
-    m = _URL.match(url.strip())
+    """``(kind, host or device, port or baud)``; a one-line ConfigError otherwise."""
+    text = url.strip()
+    m = _SERIAL_URL.match(text)
+    if m:
+        baud = int(m.group(2) or DEFAULT_BAUD)
+        if not 50 <= baud <= 4_000_000:
+            raise ConfigError(f"--connect: baud rate {baud} out of range")
+        return "serial", m.group(1), baud
+    m = _NET_URL.match(text)
     if not m:
-        raise ConfigError(f"--connect: expected udpin://HOST:PORT or udpout://HOST:PORT "
-                          f"(tcp and serial come later), got {url!r}")
+        raise ConfigError(f"--connect: expected udpin://HOST:PORT, udpout://HOST:PORT, "
+                          f"tcp://HOST:PORT or serial:///dev/ttyX:BAUD, got {url!r}")
     port = int(m.group(3))
     if not 0 < port < 65536:
         raise ConfigError(f"--connect: port {port} out of range")
-    return m.group(1), m.group(2) or "0.0.0.0", port
+    kind, host = m.group(1), m.group(2)
+    if kind == "tcp" and not host:
+        raise ConfigError("--connect: tcp:// needs a host")
+    return kind, host or "0.0.0.0", port
 
 
-class MavlinkLink(asyncio.DatagramProtocol):
+class MavlinkLink:
+    """One transport; ``open()`` then ``queue`` of decoded messages and ``send(message)``."""
+
     def __init__(self, url: str, system_id: int, component_id: int) -> None:
-        self.mode, self.host, self.port = parse_url(url)
+        self.kind, self.host, self.port = parse_url(url)
+        self.url = url
         self.mav = codec(system_id, component_id)
         self.queue: asyncio.Queue = asyncio.Queue(QUEUE_SIZE)
-        self.peer = None if self.mode == "udpin" else (self.host, self.port)
-        self.transport = None
         self.bad_frames = 0
         self.dropped = 0
         self.recorder = None  # a RunLog: every frame in and out goes to its .tlog
+        self._transport = _TRANSPORTS[self.kind](self)
 
     async def open(self) -> None:
-        loop = asyncio.get_running_loop()
-        if self.mode == "udpin":
-            await loop.create_datagram_endpoint(lambda: self, local_addr=(self.host, self.port))
-        else:
-            await loop.create_datagram_endpoint(lambda: self, remote_addr=(self.host, self.port))
+        await self._transport.open()
 
-    def connection_made(self, transport) -> None:
-        self.transport = transport
+    def close(self) -> None:
+        self._transport.close()
 
-    def datagram_received(self, data: bytes, addr) -> None:
-        if self.mode == "udpin":
-            self.peer = addr
+    def receive(self, data: bytes) -> None:
+        """Decode bytes from the transport into the queue."""
         try:
             messages = self.mav.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
@@ -73,20 +90,146 @@ class MavlinkLink(asyncio.DatagramProtocol):
                 self.dropped += 1
             self.queue.put_nowait(msg)
 
+    def send(self, message) -> None:
+        data = encode(self.mav, message)
+        if self._transport.write(data) and self.recorder is not None:
+            self.recorder.frame(data)
+
+
+class _Udp(asyncio.DatagramProtocol):
+    def __init__(self, link: MavlinkLink) -> None:
+        self.link = link
+        self.peer = None if link.kind == "udpin" else (link.host, link.port)
+        self.transport = None
+
+    async def open(self) -> None:
+        loop = asyncio.get_running_loop()
+        addr = (self.link.host, self.link.port)
+        if self.link.kind == "udpin":
+            await loop.create_datagram_endpoint(lambda: self, local_addr=addr)
+        else:
+            await loop.create_datagram_endpoint(lambda: self, remote_addr=addr)
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def datagram_received(self, data: bytes, addr) -> None:
+        if self.link.kind == "udpin":
+            self.peer = addr
+        self.link.receive(data)
+
     def error_received(self, exc) -> None:
         log.debug("link: %s", exc)
 
-    def send(self, message) -> None:
+    def write(self, data: bytes) -> bool:
         if self.transport is None or self.transport.is_closing() or self.peer is None:
-            return
-        data = encode(self.mav, message)
-        if self.recorder is not None:
-            self.recorder.frame(data)
-        if self.mode == "udpin":
+            return False
+        if self.link.kind == "udpin":
             self.transport.sendto(data, self.peer)
         else:
             self.transport.sendto(data)
+        return True
 
     def close(self) -> None:
         if self.transport is not None:
             self.transport.close()
+
+
+class _Tcp(asyncio.Protocol):
+    """A TCP client that keeps reconnecting: the autopilot may go away and come back."""
+
+    def __init__(self, link: MavlinkLink) -> None:
+        self.link = link
+        self.transport = None
+        self._task: asyncio.Task | None = None
+        self._closed = False
+        self._lost: asyncio.Event | None = None
+
+    async def open(self) -> None:
+        self._lost = asyncio.Event()
+        self._task = asyncio.create_task(self._keep_connected())
+
+    async def _keep_connected(self) -> None:
+        loop = asyncio.get_running_loop()
+        while not self._closed:
+            try:
+                await loop.create_connection(lambda: self, self.link.host, self.link.port)
+                log.info("link: connected to %s:%d", self.link.host, self.link.port)
+                self._lost.clear()
+                await self._lost.wait()
+            except OSError as exc:
+                log.debug("link: %s", exc)
+            await asyncio.sleep(RECONNECT_S)
+
+    def connection_made(self, transport) -> None:
+        self.transport = transport
+
+    def data_received(self, data: bytes) -> None:
+        self.link.receive(data)
+
+    def connection_lost(self, exc) -> None:
+        self.transport = None
+        if self._lost is not None:
+            self._lost.set()
+
+    def write(self, data: bytes) -> bool:
+        if self.transport is None or self.transport.is_closing():
+            return False
+        self.transport.write(data)
+        return True
+
+    def close(self) -> None:
+        self._closed = True
+        if self.transport is not None:
+            self.transport.close()
+        if self._task is not None:
+            self._task.cancel()
+
+
+class _Serial:
+    """A UART read from the event loop when its descriptor is readable (POSIX)."""
+
+    def __init__(self, link: MavlinkLink) -> None:
+        self.link = link
+        self.port = None
+
+    async def open(self) -> None:
+        import serial  # pyserial
+
+        try:
+            self.port = serial.Serial(self.link.host, self.link.port, timeout=0,
+                                      write_timeout=0)
+        except (serial.SerialException, ValueError) as exc:
+            raise ConfigError(f"--connect {self.link.url}: cannot open: {exc}") from None
+        asyncio.get_running_loop().add_reader(self.port.fileno(), self._readable)
+
+    def _readable(self) -> None:
+        try:
+            data = self.port.read(self.port.in_waiting or 1)
+        except OSError as exc:  # unplugged: stop reading; the service sees a lost link
+            log.warning("link: serial read failed: %s", exc)
+            asyncio.get_running_loop().remove_reader(self.port.fileno())
+            return
+        if data:
+            self.link.receive(data)
+
+    def write(self, data: bytes) -> bool:
+        if self.port is None:
+            return False
+        try:
+            self.port.write(data)
+        except Exception as exc:  # noqa: BLE001 - pyserial's write timeout, a gone device
+            log.debug("link: serial write: %s", exc)
+            return False
+        return True
+
+    def close(self) -> None:
+        if self.port is not None:
+            try:
+                asyncio.get_running_loop().remove_reader(self.port.fileno())
+            except (RuntimeError, ValueError):
+                pass
+            self.port.close()
+
+
+_TRANSPORTS = {"udpin": _Udp, "udpout": _Udp, "tcp": _Tcp, "serial": _Serial}

@@ -1,112 +1,191 @@
-"""The companion service: one flight with an adaptive outer loop against a PX4 autopilot.
+"""The companion service: adaptive outer loops flying a PX4 or ArduPilot autopilot.
 
-This first version flies PX4 in torque mode (SET_ACTUATOR_CONTROL_TARGET group 0, as the SITL
-plant accepts): it identifies as the onboard computer (compid 191, HEARTBEAT at 1 Hz), asks
-for the telemetry it needs with SET_MESSAGE_INTERVAL, arms, has the autopilot take off, streams
-setpoints for a second (PX4 refuses OFFBOARD without a live stream), switches to OFFBOARD,
-flies the configured trajectory for ``duration_s`` of vehicle time and hands back to Hold.
+It identifies as the onboard computer (MAV_COMP_ID_ONBOARD_COMPUTER, HEARTBEAT at 1 Hz), asks
+for the telemetry it needs with SET_MESSAGE_INTERVAL (and says which streams do not arrive),
+and runs a state machine toward the requested goal (``takeoff``, ``fly``, ``land``, ``hold``,
+from the command line's flight or the local API):
+
+    idle → checking (parameters) → guided (ArduPilot) → arming → takeoff → airborne
+         → prestream (PX4: setpoints stream before OFFBOARD) → entering → fly → landing → idle
 
 The loop is event-driven on ATTITUDE_QUATERNION and uses the vehicle's timestamps as its
 clock, never the wall clock, so it runs the same at any simulation speed and answers every
-state message (which a lockstep vehicle needs). No setpoint is sent from a state that fails
-validation (NaN, a non-unit quaternion: rejected and counted) or whose position is older than
-STALE_S; stale for STALE_GRACE_S while in control, the vehicle is handed back to Hold. Commands go out before the setpoint that
-answers a state. Estimates are streamed as NAMED_VALUE_FLOAT (EST_MASS, EST_JXX, EST_JYY,
-EST_JZZ, EST_EXCIT) at ``estimate_rate_hz``.
+state message (which a lockstep vehicle needs). In ``fly`` each state gives one setpoint:
+rate mode (SET_ATTITUDE_TARGET: body rates from :mod:`companion.control.rate_mode`,
+normalised thrust through the thrust curve) or torque mode (SET_ACTUATOR_CONTROL_TARGET).
+
+Safety (:mod:`companion.safety`): no setpoint from a state that fails validation (NaN, a
+non-unit quaternion: rejected, counted, logged) or whose position is older than ``stale_s``;
+stale for ``grace_s`` in control, the vehicle is handed back (``on_stop``: hold or land).
+Limits on every setpoint, the geofence and the divergence check act in ``fly``. When the
+autopilot leaves external control (its failsafe, a pilot, a ground station) the service never
+takes control back on its own, nor after the link is lost and comes back: a new start
+command is needed. Estimates go out as NAMED_VALUE_FLOAT (EST_MASS, EST_JXX, EST_JYY,
+EST_JZZ, EST_EXCIT) at ``estimate_rate_hz``, to the API's subscribers and to the log.
 """
 
 from __future__ import annotations
 
 import asyncio
 import logging
+import math
+import pickle
 import signal
-from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
 from companion.allocation import torque_authority
-from companion.control.base import Controller
+from companion.autopilots import PROFILES, AutopilotProfile, ProfileError, profile_for_heartbeat
+from companion.config import ConfigError
+from companion.control.rate_mode import body_rate_setpoint
+from companion.flight_config import FlightConfig, FlightPlan
 from companion.link import MavlinkLink
 from companion.mavlink import mavlink
 from companion.runlog import RunLog
-from companion.trajectory import Trajectory
-from companion.types import GRAVITY_M_S2, Airframe, NonFiniteError, VehicleState
+from companion.types import GRAVITY_M_S2, NonFiniteError, VehicleState
 
 log = logging.getLogger(__name__)
 
 COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
-PRESTREAM_S = 1.2
-STOP_POLL_S = 0.1
-STALE_S = 0.1  # a position older than this (vehicle time) is not flown on
-STALE_GRACE_S = 0.5  # then, in control, the vehicle is handed back to Hold  # wall time between checks for a stop request while no message comes
-WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once  # PX4: setpoints must stream for about a second before OFFBOARD
-LOITER = (4, 3)
-OFFBOARD = (6, 0)
-STREAMS_HZ = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 250.0,
-              mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 250.0,
-              mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 250.0,
-              mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0}
-
-
-@dataclass
-class FlightPlan:
-    trajectory: Trajectory
-    duration_s: float
-    estimate_rate_hz: float = 10.0
-
-
-@dataclass
-class Telemetry:
-    p: np.ndarray | None = None
-    v: np.ndarray | None = None
-    outputs: np.ndarray | None = None
-    mode: tuple[int, int] | None = None
-    armed: bool = False
-    landed_state: int = 0
-    p_t: float = float("-inf")  # vehicle time of the position above
-    rejected: int = 0
-    stale: int = 0
+AUTOPILOT_COMPONENT = 1
+STOP_POLL_S = 0.1  # wall time between checks for a stop request while no message comes
+RETRY_S = 1.0  # vehicle time before a command without effect is sent again
+PARAM_TIMEOUT_S = 5.0
+STREAM_CHECK_S = 3.0  # vehicle time after the requests by which every stream must arrive
+WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once
+IN_AIR = 2
+STATE_FILE_VERSION = 1
 
 
 class CompanionService:
-    """One flight: connect, arm, take off, fly offboard, hand back."""
+    """Connect, check, take off, fly offboard, hand back; driven by goals."""
 
-    def __init__(self, link: MavlinkLink, controller: Controller, belief: Airframe,
-                 plan: FlightPlan, run_log: RunLog | None = None) -> None:
+    def __init__(self, link: MavlinkLink, config: FlightConfig, autopilot: str = "auto",
+                 run_log: RunLog | None = None, one_shot: bool = True) -> None:
         self.link = link
+        self.config = config
         self.run_log = run_log
         link.recorder = run_log
-        self.controller = controller
-        self.belief = belief
-        self.plan = plan
-        self.authority = torque_authority(belief)
-        self.thrust_max = belief.thrust_max_n
-        self.hover = belief.mass_kg * GRAVITY_M_S2 / self.thrust_max
-        self.tel = Telemetry()
+        self.controller = config.new_controller()
+        self.belief = config.belief
+        self.requested_autopilot = autopilot
+        self.profile: AutopilotProfile | None = (None if autopilot == "auto"
+                                                 else PROFILES[autopilot]())
+        if self.profile is not None and config.mode == "torque" and not self.profile.torque_mode:
+            raise ConfigError(f"mode: torque: {self.profile.name} takes no torque setpoints; "
+                              f"use mode: rate")
+        self.authority = torque_authority(self.belief)
+        self.one_shot = one_shot
+        self.plan: FlightPlan | None = config.plan
         self.target: int | None = None
-        self.phase = "connect"
-        self.phase_t = 0.0
-        self.t_fly = None
-        self._next_estimate = 0.0
-        self.errors: list[float] = []
+        self.phase, self.phase_t = "connect", 0.0
+        self.goal: str | None = "fly" if (one_shot and config.plan is not None) else None
+        self.t_fly = 0.0
+        self.plan_elapsed_s = 0.0
         self.completed = False
+        self.refusal: str | None = None
         self.stop_requested = False
+        self.params: dict[str, float] = {}
+        self.acks: dict[int, int] = {}  # command → last result, cleared on each phase change
+        self.counters = {"rejected_states": 0, "stale_states": 0, "setpoints": 0,
+                         "divergences": 0, "link_losses": 0}
+        self.errors: list[float] = []
+        self.last_error_m = math.nan
+        self.subscribers: list[asyncio.Queue] = []
+        # telemetry
+        self.p = self.v = self.outputs = None
+        self.p_t = -math.inf
+        self.mode = ""
+        self.armed = False
+        self.landed_state = 0
+        self.home_z = 0.0
+        self.seen: set[str] = set()
         self._stale_since: float | None = None
+        self._next_estimate = 0.0
+        self._last_sent = -math.inf
+        self._last_rejection_log = -math.inf
+        self._streams_t: float | None = None
+        self._divergence = config.failsafe.divergence()
+        self.t_now = 0.0  # vehicle time of the last state
+        self._last_heard = None
+        self.done = asyncio.Event()
 
-    # -- outgoing -------------------------------------------------------------------------
+    # -- requests (command line, API, signals) -------------------------------------------------
+    def request(self, goal: str, plan: FlightPlan | None = None) -> str | None:
+        """Ask for ``takeoff``, ``fly`` (``start``), ``pause``, ``abort``, ``land`` or ``hold``;
+        returns why it cannot be done now, or None."""
+        if plan is not None:
+            if self.phase == "fly":
+                return "cannot load a trajectory while flying one (pause or abort first)"
+            self.plan, self.plan_elapsed_s, self.completed = plan, 0.0, False
+            return None
+        if self.phase in ("connect", "lost"):
+            return f"no autopilot link (phase {self.phase})"
+        if goal == "fly" and self.plan is None:
+            return "no trajectory loaded"
+        if goal in ("pause", "abort", "hold", "land"):
+            if goal == "abort":
+                self.plan_elapsed_s = 0.0
+            self._hand_back("land" if goal == "land" else "hold", f"{goal} requested")
+            return None
+        self.goal = goal
+        return None
+
+    def request_stop(self) -> None:
+        """Ctrl-C / SIGTERM: hand the vehicle back (``on_stop``) at the next state, then stop."""
+        self.stop_requested = True
+
+    def status(self) -> dict:
+        est = self.controller.estimates()
+        return {"phase": self.phase, "goal": self.goal, "autopilot": getattr(self.profile, "name", None),
+                "mode": self.mode, "armed": self.armed, "completed": self.completed,
+                "plan_elapsed_s": self.plan_elapsed_s, "refusal": self.refusal,
+                "tracking_error_m": None if math.isnan(self.last_error_m) else self.last_error_m,
+                "estimates": _estimates_dict(est), "counters": dict(self.counters),
+                "streams_seen": sorted(self.seen)}
+
+    # -- state persistence ------------------------------------------------------------------------
+    def save_state(self, path: str | Path) -> None:
+        """The controller's estimates and history stack, for ``--warm-start``."""
+        with open(path, "wb") as f:
+            pickle.dump({"version": STATE_FILE_VERSION, "kind": self.controller.kind,
+                         "rotors": self.belief.rotor_count, "state": self.controller.state}, f)
+
+    def load_state(self, path: str | Path) -> None:
+        try:
+            with open(path, "rb") as f:
+                data = pickle.load(f)
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+            raise ConfigError(f"--warm-start {path}: cannot load: {exc}") from None
+        if not isinstance(data, dict) or data.get("version") != STATE_FILE_VERSION:
+            raise ConfigError(f"--warm-start {path}: not a companion state file")
+        if data["kind"] != self.controller.kind or data["rotors"] != self.belief.rotor_count:
+            raise ConfigError(f"--warm-start {path}: saved by a {data['kind']} controller on "
+                              f"{data['rotors']} rotors, this is {self.controller.kind} on "
+                              f"{self.belief.rotor_count}")
+        self.controller.state = data["state"]
+
+    # -- outgoing -----------------------------------------------------------------------------------
     def _command(self, cmd: int, *params: float) -> None:
         p = list(params) + [0.0] * (7 - len(params))
-        self.link.send(mavlink.MAVLink_command_long_message(self.target, 1, cmd, 0, *p))
+        self.link.send(mavlink.MAVLink_command_long_message(self.target, AUTOPILOT_COMPONENT,
+                                                            cmd, 0, *p))
 
-    def _controls(self, controls) -> None:
-        self.link.send(mavlink.MAVLink_set_actuator_control_target_message(
-            0, 0, self.target, 1, [float(c) for c in controls] + [0.0] * 4))
+    def _set_mode(self, kind: str) -> None:
+        self._command(mavlink.MAV_CMD_DO_SET_MODE, *self.profile.set_mode(kind))
+
+    def say(self, severity: int, text: str) -> None:
+        """A STATUSTEXT to the vehicle (forwarded to ground stations) and the log."""
+        log.log(logging.WARNING if severity <= mavlink.MAV_SEVERITY_WARNING else logging.INFO,
+                "%s", text)
+        self.link.send(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
 
     def _estimates(self, t: float) -> None:
         est = self.controller.estimates()
         if est is None or t < self._next_estimate:
             return
-        self._next_estimate = t + 1.0 / self.plan.estimate_rate_hz
+        self._next_estimate = t + 1.0 / self.config.estimate_rate_hz
         ms = int(t * 1000)
         values = [("EST_MASS", est.mass_kg)]
         if est.inertia_kg_m2 is not None:
@@ -118,6 +197,13 @@ class CompanionService:
             if value is not None:
                 self.link.send(mavlink.MAVLink_named_value_float_message(ms, name.encode(),
                                                                          float(value)))
+        if self.subscribers:
+            event = {"t_s": t, "phase": self.phase, "estimates": _estimates_dict(est),
+                     "tracking_error_m": None if math.isnan(self.last_error_m)
+                     else self.last_error_m}
+            for queue in self.subscribers:
+                if not queue.full():
+                    queue.put_nowait(event)
 
     async def _heartbeats(self) -> None:
         while True:
@@ -126,9 +212,9 @@ class CompanionService:
                 mavlink.MAV_STATE_ACTIVE, 3))
             await asyncio.sleep(1.0)
 
-    # -- the flight -----------------------------------------------------------------------
+    # -- the run ------------------------------------------------------------------------------------
     def warm_up(self) -> None:
-        """Run the controller once on a made-up hover and restore its state.
+        """Run the controller on a made-up hover and restore its state.
 
         The compiled kernels load (or, in a fresh checkout, compile for seconds) on first
         use; doing that before connecting keeps the first real update from stalling a
@@ -136,19 +222,19 @@ class CompanionService:
         """
         saved = self.controller.state
         outputs = np.full(self.belief.rotor_count, 0.5)
+        traj = self.plan.trajectory if self.plan is not None else None
         for k in range(WARM_UP_STEPS):  # long enough to fill, select and check history windows
             t = k * 0.004
             state = VehicleState(t, [0.0, 0.0, -1.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0],
                                  np.zeros(3), motor_outputs=outputs)
-            self.controller.update(t, state, self.plan.trajectory.reference(t))
+            if traj is not None:
+                self.controller.update(t, state, traj.reference(t))
+            body_rate_setpoint(state.q_ned_frd, state.q_ned_frd, np.zeros(3),
+                               self.config.attitude_gains, self.config.limits.max_rate_frd_rad_s)
         self.controller.state = saved
 
-    def request_stop(self) -> None:
-        """Ctrl-C / SIGTERM: hand the vehicle back to Hold at the next state, then stop."""
-        self.stop_requested = True
-
     async def run(self) -> dict:
-        """Fly the plan; returns a summary (tracking RMSE, final estimates)."""
+        """Run until the one-shot flight ends, or until stopped; returns a summary."""
         self.warm_up()
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
@@ -157,6 +243,7 @@ class CompanionService:
             except (NotImplementedError, RuntimeError):  # not the main thread
                 pass
         await self.link.open()
+        self._last_heard = loop.time()
         heartbeat = asyncio.create_task(self._heartbeats())
         try:
             while self.phase != "done":
@@ -165,112 +252,312 @@ class CompanionService:
                 except asyncio.TimeoutError:
                     msg = None
                 if self.stop_requested:
-                    self._leave("stop requested")
+                    self._hand_back(self.config.failsafe.on_stop, "stop requested")
+                    self.phase = "done"
                     break
                 if msg is not None:
+                    self._last_heard = loop.time()
                     self._handle(msg)
+                elif (self.phase not in ("connect", "lost")
+                      and loop.time() - self._last_heard > self.config.failsafe.link_timeout_s):
+                    self._link_lost()
         finally:
             heartbeat.cancel()
             self.link.close()
             if self.run_log is not None:
                 self.run_log.close()
+            self.done.set()
         est = self.controller.estimates()
         rmse = float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else None
-        return {"completed": self.completed, "tracking_rmse_m": rmse,
-                "stale_states": self.tel.stale, "dropped_messages": self.link.dropped,
+        return {"completed": self.completed, "refusal": self.refusal, "tracking_rmse_m": rmse,
+                "dropped_messages": self.link.dropped, **self.counters,
                 "mass": None if est is None else est.mass_kg,
                 "inertia": None if est is None or est.inertia_kg_m2 is None
-                else [float(x) for x in est.inertia_kg_m2], "rejected_states": self.tel.rejected}
+                else [float(x) for x in est.inertia_kg_m2]}
 
+    def _link_lost(self) -> None:
+        self.counters["link_losses"] += 1
+        log.warning("autopilot link lost in phase %s: no setpoints; control will not resume "
+                    "without a new start command", self.phase)
+        self.goal = None
+        self.phase = "lost"
+
+    # -- incoming -------------------------------------------------------------------------------------
     def _handle(self, msg) -> None:
         kind = msg.get_type()
-        tel = self.tel
-        if kind == "HEARTBEAT" and msg.get_srcComponent() == 1:
-            if self.target is None:
-                self.target = msg.get_srcSystem()
-                for mid, hz in STREAMS_HZ.items():
-                    self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz)
-            tel.mode = ((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF)
-            tel.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if msg.get_srcComponent() != AUTOPILOT_COMPONENT or (
+                self.target is not None and msg.get_srcSystem() != self.target):
+            return
+        self.seen.add(kind)
+        if kind == "HEARTBEAT":
+            self._heartbeat(msg)
         elif kind == "LOCAL_POSITION_NED":
-            tel.p = np.array([msg.x, msg.y, msg.z])
-            tel.v = np.array([msg.vx, msg.vy, msg.vz])
-            tel.p_t = msg.time_boot_ms / 1000.0
-        elif kind == "ACTUATOR_OUTPUT_STATUS":
-            tel.outputs = np.array(msg.actuator[:msg.active or self.belief.rotor_count])
+            self.p = np.array([msg.x, msg.y, msg.z])
+            self.v = np.array([msg.vx, msg.vy, msg.vz])
+            self.p_t = msg.time_boot_ms / 1000.0
         elif kind == "EXTENDED_SYS_STATE":
-            tel.landed_state = msg.landed_state
-        elif kind == "ATTITUDE_QUATERNION" and self.target is not None and tel.p is not None:
-            self._tick(msg)
+            self.landed_state = msg.landed_state
+        elif kind == "PARAM_VALUE":
+            self.params[msg.param_id] = msg.param_value
+        elif kind == "COMMAND_ACK":
+            self.acks[msg.command] = msg.result
+            if msg.result not in (0, 5):  # accepted, in progress
+                log.warning("autopilot refused command %d (result %d) in phase %s",
+                            msg.command, msg.result, self.phase)
+        elif kind == "STATUSTEXT":
+            log.info("autopilot: %s", msg.text)
+        elif kind == "ATTITUDE_QUATERNION":
+            if self.profile is not None and self.p is not None and self.target is not None:
+                self._tick(msg)
+        elif self.profile is not None and kind == self.profile.outputs_message:
+            self.outputs = self.profile.motor_outputs(msg, self.belief.rotor_count)
+
+    def _heartbeat(self, msg) -> None:
+        if self.profile is None:
+            self.profile = profile_for_heartbeat(msg)
+            if self.profile is None:
+                log.warning("unknown autopilot type %d in HEARTBEAT: waiting", msg.autopilot)
+                return
+            log.info("autopilot: %s (--autopilot auto)", self.profile.name)
+            if self.config.mode == "torque" and not self.profile.torque_mode:
+                self._refuse(f"{self.profile.name} takes no torque setpoints; use mode: rate")
+                return
+        if self.target is None:
+            self.target = msg.get_srcSystem()
+            for mid, hz in self.profile.stream_ids.items():
+                self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz)
+            for name in self.profile.checked_params:
+                self.params.pop(name, None)
+        if msg.autopilot != self.profile.autopilot_id:
+            log.warning("HEARTBEAT says autopilot %d, flying it as %s", msg.autopilot,
+                        self.profile.name)
+        self.mode = self.profile.mode(msg)
+        self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if self.phase == "connect":
+            self.phase = "idle"
+        elif self.phase == "lost":
+            log.warning("autopilot link back (mode %s, %s): not resuming control without a "
+                        "new start command", self.mode, "armed" if self.armed else "disarmed")
+            self.phase = "done" if self.one_shot else "idle"
 
     def _tick(self, msg) -> None:
         t = msg.time_boot_ms / 1000.0
-        tel = self.tel
-        if t - tel.p_t > STALE_S:
-            # No setpoint from stale state; after the grace time in control, hand back.
-            tel.stale += 1
+        self.t_now = t
+        fs = self.config.failsafe
+        if self._streams_t is None:
+            self._streams_t = t
+        elif t - self._streams_t > STREAM_CHECK_S and self._streams_t >= 0:
+            missing = [m for m in ("LOCAL_POSITION_NED", "EXTENDED_SYS_STATE",
+                                   self.profile.outputs_message) if m not in self.seen]
+            if missing:
+                log.warning("requested telemetry not arriving: %s", ", ".join(missing))
+            self._streams_t = -1.0  # checked once
+        if t - self.p_t > fs.stale_s + 1e-9:  # times are whole milliseconds
+            self.counters["stale_states"] += 1
             if self._stale_since is None:
                 self._stale_since = t
-            if self.phase == "fly" and t - self._stale_since > STALE_GRACE_S:
-                self._leave("position telemetry stale")
+            if self.phase == "fly" and t - self._stale_since > fs.grace_s:
+                self._hand_back(fs.on_stop, "position telemetry stale")
             return
         self._stale_since = None
         try:
-            state = VehicleState(t, tel.p, tel.v, [msg.q1, msg.q2, msg.q3, msg.q4],
+            state = VehicleState(t, self.p, self.v, [msg.q1, msg.q2, msg.q3, msg.q4],
                                  [msg.rollspeed, msg.pitchspeed, msg.yawspeed],
-                                 landed=tel.landed_state == 1, motor_outputs=tel.outputs)
+                                 landed=self.landed_state == 1, motor_outputs=self.outputs)
         except (NonFiniteError, ValueError) as exc:
-            tel.rejected += 1
-            log.warning("state rejected: %s", exc)
+            self.counters["rejected_states"] += 1
+            if t - self._last_rejection_log >= 1.0:  # at most once a second in the log
+                self._last_rejection_log = t
+                log.warning("state rejected at t = %.3f s (%d so far): %s", t,
+                            self.counters["rejected_states"], exc)
             return
-        self._advance_phase(t, state)
+        self._advance(t, state)
         if self.phase == "fly":
-            ref = self.plan.trajectory.reference(t - self.t_fly)
-            cmd = self.controller.update(t, state, ref)
-            self.errors.append(float(np.linalg.norm(state.p_ned_m - ref.p_ned_m)))
-            if self.run_log is not None:
-                self.run_log.row(t, self.phase, state.p_ned_m, ref.p_ned_m,
-                                 self.controller.estimates())
-            controls = np.concatenate([np.clip(cmd.moment_frd_nm / self.authority, -1, 1),
-                                       [min(max(cmd.thrust_n / self.thrust_max, 0.0), 1.0)]])
-            self._estimates(t)
+            self._fly(t, state)
+        elif self.profile.keeps_stream and self.phase != "done":
+            self._send_hover(t)
+        self._estimates(t)
+
+    # -- the state machine ------------------------------------------------------------------------
+    def _go(self, phase: str, t: float) -> None:
+        log.info("t = %.2f s: %s -> %s", t, self.phase, phase)
+        self.phase, self.phase_t = phase, t
+        self._last_sent = -math.inf
+        self.acks.clear()
+
+    def _accepted(self, cmd: int) -> bool:
+        return self.acks.get(cmd) == mavlink.MAV_RESULT_ACCEPTED
+
+    def _retry(self, t: float, cmd: int | None = None) -> bool:
+        """True once per RETRY_S in the current phase while ``cmd`` has not been accepted:
+        time to (re)send it."""
+        if cmd is not None and self._accepted(cmd):
+            return False
+        if t - self._last_sent >= RETRY_S:
+            self._last_sent = t
+            return True
+        return False
+
+    def _advance(self, t: float, state: VehicleState) -> None:
+        ph, prof = self.phase, self.profile
+        if ph == "idle" and self.goal in ("takeoff", "fly"):
+            if any(name not in self.params for name in prof.checked_params):
+                self._go("checking", t)
+            elif not self.armed:
+                self._go("guided" if prof.modes_before_arming else "arming", t)
+            elif self.landed_state == IN_AIR:
+                self._go("airborne", t)
+        elif ph == "checking":
+            missing = [n for n in prof.checked_params if n not in self.params]
+            if not missing:
+                try:
+                    prof.check_params(self.params)
+                except ProfileError as exc:
+                    self._refuse(str(exc))
+                    return
+                self._go("idle", t)
+            elif t - self.phase_t > PARAM_TIMEOUT_S:
+                self._refuse(f"no answer for parameter(s) {', '.join(missing)} within "
+                             f"{PARAM_TIMEOUT_S:g} s")
+            elif self._retry(t):
+                for name in missing:
+                    self.link.send(mavlink.MAVLink_param_request_read_message(
+                        self.target, AUTOPILOT_COMPONENT, name.encode(), -1))
+        elif ph == "guided":
+            if self.mode == "external":
+                self._go("arming", t)
+            elif self._retry(t):
+                self._set_mode("external")
+        elif ph == "arming":
+            if self.armed:
+                self.home_z = float(state.p_ned_m[2])
+                self._go("takeoff", t)
+            elif self._retry(t):
+                self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+        elif ph == "takeoff":
+            altitude = self.home_z - float(state.p_ned_m[2])
+            if not self.armed:
+                self._go("idle", t)  # disarmed (timeout, a pilot): ask again from the start
+            elif (t - self.phase_t > RETRY_S and self.landed_state == IN_AIR
+                  and prof.takeoff_done(self.mode, altitude, self.config.takeoff_altitude_m)):
+                self._go("airborne", t)
+            elif self.landed_state != IN_AIR and self._retry(t, mavlink.MAV_CMD_NAV_TAKEOFF):
+                self._command(mavlink.MAV_CMD_NAV_TAKEOFF,
+                              *prof.takeoff_params(self.config.takeoff_altitude_m))
+        elif ph == "airborne":
+            if self.goal == "fly":
+                self._go("prestream", t)
+        elif ph == "prestream" and t - self.phase_t >= prof.prestream_s:
+            self._go("entering", t)
+        elif ph == "entering":
+            # Control starts with the accepted mode change: the heartbeat that shows the new
+            # mode comes up to a second later, and the vehicle flies our setpoints meanwhile.
+            if self.mode == "external" or self._accepted(mavlink.MAV_CMD_DO_SET_MODE):
+                self.mode = "external"
+                self.t_fly = t - self.plan_elapsed_s
+                self._divergence = self.config.failsafe.divergence()
+                self._go("fly", t)
+            elif t - self.phase_t > 3 * RETRY_S:
+                self._go("prestream", t)  # refused (no stream yet?): stream again, then ask
+            elif self._retry(t):
+                self._set_mode("external")
+        elif ph == "fly":
+            self.plan_elapsed_s = t - self.t_fly
+            if self.plan_elapsed_s >= self.plan.duration_s:
+                self.completed = True
+                self._hand_back(self.config.on_complete, "trajectory complete")
+            elif self.mode != "external":
+                log.warning("autopilot left external control at t = %.2f s (mode %s): "
+                            "stopping, not taking control back", t, self.mode)
+                self.goal = None
+                self._go("done" if self.one_shot else "airborne", t)
+        elif ph == "landing":
+            if not self.armed or self.landed_state == 1:
+                self._go("done" if self.one_shot else "idle", t)
+            elif self.mode != "land" and self._retry(t):
+                self._set_mode("land")
+        elif ph == "holding":
+            if self.one_shot:
+                self._go("done", t)
+            elif self.mode == "hold" or t - self.phase_t > 3 * RETRY_S:
+                self._go("airborne" if self.landed_state == IN_AIR else "idle", t)
+
+    def _refuse(self, why: str) -> None:
+        self.refusal = why
+        self.goal = None
+        log.error("refusing to fly: %s", why)
+        self.phase = "done" if self.one_shot else "idle"
+
+    def _hand_back(self, how: str, why: str) -> None:
+        """Give the vehicle back to the autopilot's hold (or land) when we were (about to be)
+        in control; ``how`` is ``hold`` or ``land``."""
+        if self.target is None or self.profile is None:
+            return
+        self.goal = None
+        if self.phase in ("prestream", "entering", "fly", "airborne", "takeoff"):
+            self._set_mode(how)
+            log.warning("%s: %s commanded in phase %s", why, how, self.phase)
+            self._go("landing" if how == "land" else "holding", self.t_now)
+        elif why and self.phase not in ("idle", "done"):
+            log.warning("%s in phase %s", why, self.phase)
+
+    # -- flying ----------------------------------------------------------------------------------
+    def _send_hover(self, t: float) -> None:
+        """The stream PX4 wants before OFFBOARD (level, hover thrust), ignored outside it;
+        kept up in every phase so that a lockstep vehicle's steps are answered."""
+        ms = int(t * 1000)
+        hover = self.config.thrust_curve.normalised(
+            self.controller_mass() * GRAVITY_M_S2)
+        if self.config.mode == "rate":
+            self.link.send(self.profile.rates_message(self.target, ms, np.zeros(3), hover))
         else:
-            controls = [0.0, 0.0, 0.0, self.hover]  # ignored outside OFFBOARD; keeps the stream
-        self._controls(controls)
+            self.link.send(self.profile.torque_message(self.target, ms, [0.0, 0.0, 0.0, hover]))
 
-    def _advance_phase(self, t: float, state: VehicleState) -> None:
-        tel = self.tel
-        if self.phase == "connect":
-            self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-            self.phase, self.phase_t = "arming", t
-        elif self.phase == "arming" and tel.armed:
-            self._command(mavlink.MAV_CMD_NAV_TAKEOFF)
-            self.phase, self.phase_t = "takeoff", t
-        elif self.phase == "arming" and t - self.phase_t > 1.0:
-            self.phase = "connect"  # the arm command or its effect was lost: ask again
-        elif (self.phase == "takeoff" and tel.mode == LOITER and t - self.phase_t > 1.0
-              and tel.landed_state == 2):
-            self.phase, self.phase_t = "prestream", t
-        elif self.phase == "prestream" and t - self.phase_t >= PRESTREAM_S:
-            self._command(mavlink.MAV_CMD_DO_SET_MODE, 1, *OFFBOARD)
-            self.phase, self.phase_t = "entering", t
-        elif self.phase == "entering" and tel.mode == OFFBOARD:
-            self.phase, self.t_fly = "fly", t
-            log.info("offboard at t = %.2f s", t)
-        elif self.phase == "entering" and t - self.phase_t > 2.0:
-            self.phase = "prestream"
-        elif self.phase == "fly" and t - self.t_fly >= self.plan.duration_s:
-            self._command(mavlink.MAV_CMD_DO_SET_MODE, 1, *LOITER)
-            self.phase, self.completed = "done", True
-        elif self.phase == "fly" and tel.mode != OFFBOARD:
-            # The autopilot left OFFBOARD (its failsafe, a pilot, a ground station): never
-            # take control back on our own.
-            log.warning("autopilot left OFFBOARD at t = %.2f s (mode %s): stopping", t, tel.mode)
-            self.phase = "done"
+    def controller_mass(self) -> float:
+        est = self.controller.estimates()
+        return est.mass_kg if est is not None and est.mass_kg is not None else self.belief.mass_kg
 
-    def _leave(self, why: str) -> None:
-        """Give the vehicle back: Hold if we were (about to be) in control, then stop."""
-        if self.target is not None and self.phase in ("prestream", "entering", "fly"):
-            self._command(mavlink.MAV_CMD_DO_SET_MODE, 1, *LOITER)
-        log.warning("%s: vehicle handed back in phase %s", why, self.phase)
-        self.phase = "done"
+    def _fly(self, t: float, state: VehicleState) -> None:
+        cfg, lim = self.config, self.config.limits
+        ref = self.plan.trajectory.reference(t - self.t_fly)
+        cmd = self.controller.update(t, state, ref)
+        error = float(np.linalg.norm(state.p_ned_m - ref.p_ned_m))
+        self.last_error_m = error
+        self.errors.append(error)
+        if self.run_log is not None:
+            self.run_log.row(t, self.phase, state.p_ned_m, ref.p_ned_m,
+                             self.controller.estimates())
+        if cfg.geofence is not None and (why := cfg.geofence.breached(state.p_ned_m)):
+            self.say(mavlink.MAV_SEVERITY_CRITICAL, why)
+            self._hand_back(cfg.failsafe.on_stop, why)
+            return
+        if self._divergence.diverged(t, error):
+            self.counters["divergences"] += 1
+            if self._divergence.events >= 2:
+                self.say(mavlink.MAV_SEVERITY_CRITICAL, "EST diverged twice: handing back")
+                self._hand_back(cfg.failsafe.on_stop, "divergence")
+                return
+            self.say(mavlink.MAV_SEVERITY_WARNING, "EST diverged: estimates reset to belief")
+            if hasattr(self.controller, "reset"):
+                self.controller.reset()
+        ms = int(t * 1000)
+        thrust = lim.thrust(cfg.thrust_curve.normalised(cmd.thrust_n))
+        if cfg.mode == "rate":
+            q_sp = lim.tilt(cmd.q_sp_ned_frd)
+            ff = cmd.rate_ff_frd_rad_s if cmd.rate_ff_frd_rad_s is not None else np.zeros(3)
+            rates = body_rate_setpoint(state.q_ned_frd, q_sp, ff, cfg.attitude_gains,
+                                       lim.max_rate_frd_rad_s)
+            self.link.send(self.profile.rates_message(self.target, ms, rates, thrust))
+        else:
+            moments = np.clip(cmd.moment_frd_nm / self.authority, -1.0, 1.0)
+            self.link.send(self.profile.torque_message(self.target, ms, [*moments, thrust]))
+        self.counters["setpoints"] += 1
+
+
+def _estimates_dict(est) -> dict | None:
+    if est is None:
+        return None
+    return {"mass_kg": est.mass_kg,
+            "inertia_kg_m2": None if est.inertia_kg_m2 is None
+            else [float(x) for x in est.inertia_kg_m2],
+            "excitation_inertia": est.excitation_inertia, "excitation_mass": est.excitation_mass}

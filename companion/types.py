@@ -170,15 +170,22 @@ class Command:
 
     ``thrust_n`` is the collective thrust (along body −z) and ``moment_frd_nm`` the body
     moment; together they drive a mixer (torque mode). ``q_sp_ned_frd`` is the attitude
-    setpoint the same update implies.
+    setpoint the same update implies and ``rate_ff_frd_rad_s`` the desired frame's angular
+    velocity expressed in the current body frame (``RᵀR_d Ω_d``); with them an autopilot's
+    rate loop can fly the command (rate mode, :mod:`companion.control.rate_mode`).
     """
 
     thrust_n: float
     moment_frd_nm: np.ndarray
     q_sp_ned_frd: np.ndarray | None = None
+    rate_ff_frd_rad_s: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "moment_frd_nm", _frozen_vector(self.moment_frd_nm, 3))
+        if self.rate_ff_frd_rad_s is not None:
+            object.__setattr__(self, "rate_ff_frd_rad_s",
+                               _frozen_vector(self.rate_ff_frd_rad_s, 3))
+            _check_finite("Command", rate_ff_frd_rad_s=self.rate_ff_frd_rad_s)
         if not math.isfinite(self.thrust_n):
             raise NonFiniteError(f"Command.thrust_n is not finite: {self.thrust_n}")
         _check_finite("Command", moment_frd_nm=self.moment_frd_nm)

@@ -37,7 +37,6 @@ FORWARDED = {mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, mavlink.MAVLINK_MSG_ID_NA
              mavlink.MAVLINK_MSG_ID_DEBUG, mavlink.MAVLINK_MSG_ID_DEBUG_VECT,
              mavlink.MAVLINK_MSG_ID_STATUSTEXT}
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
-MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
 MAX_MESSAGES_PER_DATAGRAM = 64
 STATE_MESSAGE = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # what lockstep waits to be answered
 SETPOINTS = {mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
@@ -310,29 +309,11 @@ class Bridge:
         self.vehicle.autopilot.say(4, f"Rejected {what}: bad values")
 
     def _attitude_target(self, msg, t: float) -> None:
-        ap = self.vehicle.autopilot
-        mask = msg.type_mask
-        thrust = float(msg.thrust)
-        if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
-            self._reject("attitude target thrust")
-            return
-        if not mask & 128:
-            q = np.array(msg.q, dtype=float)
-            if not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
-                self._reject("attitude target quaternion")
-                return
-            yaw_rate = None if mask & 4 else float(msg.body_yaw_rate)
-            ap.submit(Setpoint("attitude", t, q=q / np.linalg.norm(q), thrust=thrust,
-                               yaw_rate=yaw_rate))
-            return
-        rates = np.array([msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate], dtype=float)
-        ignored = np.array([bool(mask & 1), bool(mask & 2), bool(mask & 4)])
-        used = rates[~ignored]
-        if not np.all(np.isfinite(used)) or np.any(np.abs(used) > MAX_BODY_RATE_RAD_S):
-            self._reject("body rates")
-            return
-        rates[ignored] = math.nan  # ignored axes: hold
-        ap.submit(Setpoint("rates", t, rates=rates, thrust=thrust))
+        why = self.vehicle.autopilot.attitude_target(
+            t, msg.type_mask, msg.q, [msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate],
+            float(msg.thrust))
+        if why is not None:
+            self._reject(why)
 
     def _position_target(self, msg, t: float) -> None:
         ap = self.vehicle.autopilot
@@ -383,7 +364,7 @@ class Bridge:
                 return DENIED
             return ap.set_mode(t, int(num(p[1], 0)) & 0xFF, int(num(p[2], 0)) & 0xFF)
         if command == mavlink.MAV_CMD_NAV_TAKEOFF:
-            return ap.takeoff(t, None)
+            return ap.takeoff_command(t, [num(x, math.nan) for x in p])
         if command == mavlink.MAV_CMD_NAV_LAND:
             return ap.land(t)
         if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:

@@ -98,6 +98,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     from companion.airframes import load_airframe
     from sitl_plant.bridge import Bridge
+    from sitl_plant.firmware import PERSONALITIES
     from sitl_plant.firmware.params import Parameters
     from sitl_plant.serve import serve
     from sitl_plant.vehicle import SimulatedVehicle
@@ -106,18 +107,29 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         raise ValueError("--speed: expected a positive number")
     if not 0 <= args.instance <= 200:
         raise ValueError("--instance: expected 0..200")
+    firmware = PERSONALITIES[args.personality]
+    overrides: dict[str, float] = {}
     params = None
     if args.params and Path(args.params).exists():
-        params = Parameters.load(args.params)
+        params = Parameters.load(args.params, firmware.param_specs)
+    for assignment in args.param or []:
+        name, _, value = assignment.partition("=")
+        try:
+            number = float(value)
+        except ValueError:
+            raise ValueError(f"--param {assignment!r}: expected NAME=NUMBER") from None
+        overrides[name] = number
     if args.scenario:
         from sitl_plant.harness.scenario import load_scenario
 
         sc = load_scenario(args.scenario)
         vehicle = SimulatedVehicle(sc.airframe, sc.control_rate_hz, sc.physics_rate_hz, params,
-                                   sc.sensors, sc.seed, sc.events)
+                                   sc.sensors, sc.seed, sc.events, firmware=firmware)
     else:
         vehicle = SimulatedVehicle(load_airframe(args.airframe, "--airframe", "airframe"),
-                                   params=params)
+                                   params=params, firmware=firmware)
+    for name, value in overrides.items():
+        vehicle.autopilot.params.set(name, value)
     signing = None
     if args.signing_key:
         from sitl_plant.bridge import SigningPolicy
@@ -149,6 +161,10 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--speed", type=float, default=1.0, help="simulated seconds per wall second")
     srv.add_argument("--instance", type=int, default=0, help="N: sysid 1+N, ports offset by N")
     srv.add_argument("--params", metavar="JSON", help="parameter file (loaded, saved on request)")
+    srv.add_argument("--param", action="append", metavar="NAME=VALUE",
+                     help="set a parameter at start (repeatable), e.g. GUID_OPTIONS=8")
+    srv.add_argument("--personality", choices=("px4", "ardupilot"), default="px4",
+                     help="which autopilot the vehicle behaves as on the wire")
     srv.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
     srv.add_argument("--lockstep", action="store_true",
                      help="advance only as far as the offboard link's setpoints allow")

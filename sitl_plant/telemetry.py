@@ -14,7 +14,7 @@ import numpy as np
 import pymap3d
 
 from companion.geometry import euler_from_quat
-from companion.mavlink import MAV_AUTOPILOT_PX4, MAV_TYPE_QUADROTOR, mavlink
+from companion.mavlink import MAV_TYPE_QUADROTOR, mavlink
 
 # SYS_STATUS sensor bits: gyro, accel, mag, absolute pressure, GPS, local and global position
 # (PX4 health-check bits MAVSDK reads), pre-arm check.
@@ -30,11 +30,8 @@ CAPABILITIES = (mavlink.MAV_PROTOCOL_CAPABILITY_MAVLINK2 | mavlink.MAV_PROTOCOL_
 
 def heartbeat(v) -> mavlink.MAVLink_heartbeat_message:
     ap = v.autopilot
-    base = mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
-    if ap.armed:
-        base |= mavlink.MAV_MODE_FLAG_SAFETY_ARMED
     status = mavlink.MAV_STATE_ACTIVE if ap.armed else mavlink.MAV_STATE_STANDBY
-    return mavlink.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base,
+    return mavlink.MAVLink_heartbeat_message(MAV_TYPE_QUADROTOR, ap.autopilot_id, ap.base_mode,
                                              ap.custom_mode, status, 3)
 
 
@@ -128,6 +125,13 @@ def actuator_output_status(v):
                                                           outputs)
 
 
+def servo_output_raw(v):
+    """ArduPilot's motor outputs: PWM µs, 1000 (stopped) to 2000 (full), first 8 channels."""
+    pwm = [int(round(1000 + 1000 * min(max(u, 0.0), 1.0))) for u in v.autopilot.outputs[:8]]
+    pwm += [0] * (16 - len(pwm))
+    return mavlink.MAVLink_servo_output_raw_message(v.time_usec & 0xFFFFFFFF, 0, *pwm)
+
+
 def odometry(v):
     s = v.state
     nan21 = [math.nan] * 21
@@ -173,6 +177,7 @@ STREAMS = {
     mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: highres_imu,
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: actuator_output_status,
     mavlink.MAVLINK_MSG_ID_ODOMETRY: odometry,
+    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: servo_output_raw,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
     mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: hil_state_quaternion,  # off unless asked
 }

@@ -50,11 +50,11 @@ class SimulatedVehicle:
     def __init__(self, airframe: Airframe, control_rate_hz: float = 250.0,
                  physics_rate_hz: float = 1000.0, params: Parameters | None = None,
                  sensors: SensorConfig | None = None, seed: int = 0, events=(),
-                 home_geodetic=PX4_SITL_HOME) -> None:
+                 home_geodetic=PX4_SITL_HOME, firmware: type[Autopilot] = Autopilot) -> None:
         self.plant = Plant(airframe, physics_rate_hz)
         self.plant.reset([0.0, 0.0, 0.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0], np.zeros(3),
                          on_ground=True)
-        self.autopilot = Autopilot(airframe, params)
+        self.autopilot = firmware(airframe, params)
         self.dt_s = 1.0 / control_rate_hz
         self.steps = int(round(physics_rate_hz / control_rate_hz))
         self.sensors = Sensors(sensors or SensorConfig(), np.random.default_rng(seed), self.dt_s)

@@ -1,4 +1,5 @@
-"""End to end: `companion run` flies the served vehicle (lockstep) in torque mode with ICL.
+"""End to end: `companion run` flies the served vehicle (lockstep) with ICL, from a belief
+30 % light and 50 % off in inertia: PX4 in torque and rate mode, ArduPilot in GUIDED.
 
 The plant attaches a +25 % payload mid-flight. A separate pymavlink listener on the plant's
 ground-station port reads the companion's EST_* values, which the plant forwards from the
@@ -16,6 +17,7 @@ import time
 
 import numpy as np
 
+from companion.mavlink import mavlink
 from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, mavutil, pymavlink_link, sitl
 
 INSTANCE = 12
@@ -36,16 +38,19 @@ controller: {type: icl, belief: {mass: 0.812, inertia: [0.0195, 0.0091, 0.012]}}
 trajectory: {type: figure8, center: [0, 0, -2.5], size: [1.2, 0.6], period_s: 8,
              yaw_amplitude_deg: 30, yaw_period_s: 4}
 duration_s: 45
+on_complete: hold
 """
 
 
-def test_companion_learns_mass_and_inertia_over_mavlink(tmp_path):
+def fly_companion(tmp_path, instance, flight, plant_args=(), companion_args=()):
+    """Serve the vehicle (lockstep), run ``companion run`` against it to the end, and collect
+    the EST_* values a ground-station listener receives. Returns (process, estimates)."""
     (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
-    (tmp_path / "flight.yaml").write_text(FLIGHT)
+    (tmp_path / "flight.yaml").write_text(flight)
     estimates = []
-    with sitl(INSTANCE, 1.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml"),
-              "--duration", "80"):
-        gcs = pymavlink_link(GCS_PEER + INSTANCE)
+    with sitl(instance, 4.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml"),
+              "--duration", "90", *plant_args):
+        gcs = pymavlink_link(GCS_PEER + instance)
         stop = threading.Event()
 
         def listen():  # keep reading, or the socket fills and drops what matters
@@ -58,17 +63,23 @@ def test_companion_learns_mass_and_inertia_over_mavlink(tmp_path):
         listener.start()
         try:
             proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
-                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + INSTANCE}", "--config",
+                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}", "--config",
                                    str(tmp_path / "flight.yaml"), "--run-dir",
-                                   str(tmp_path / "run")], capture_output=True,
-                                  text=True, timeout=120)
+                                   str(tmp_path / "run"), *companion_args],
+                                  capture_output=True, text=True, timeout=120)
         finally:
             stop.set()
             listener.join(5)
             gcs.close()
+    return proc, estimates
+
+
+def check_estimates(proc, estimates, inertia_tolerance=None):
+    """The issue's figures: streamed EST_MASS within 2 % of the truth within 15 s after the
+    payload step; returns (recovery time, final mass, inertia, tracking RMSE)."""
     assert proc.returncode == 0, proc.stderr
     summary = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert summary["completed"]  # the whole plan flown in OFFBOARD
+    assert summary["completed"]  # the whole plan flown under external control
     mass = [(t, v) for t, name, v in estimates if name == "EST_MASS"]
     assert len(mass) > 100  # ~10 Hz for 45 s, forwarded to the ground station
     after = [(t, v) for t, v in mass if t >= PAYLOAD_T_S]
@@ -76,9 +87,22 @@ def test_companion_learns_mass_and_inertia_over_mavlink(tmp_path):
     outside = [t for t, v in after if abs(v / truth_after - 1) > 0.02]
     recovery = (max(outside) - PAYLOAD_T_S) if outside else 0.0
     assert recovery <= 15.0  # the issue: within 2 % within 15 s after the step
-    assert abs(after[-1][1] / truth_after - 1) < 0.005
+    assert abs(after[-1][1] / truth_after - 1) < 0.005  # and settled on it by the end
     j = np.array(summary["inertia"])
-    assert np.all(np.abs(j / TRUE_J - 1) < 0.05)  # torque mode: inertia within 5 %
+    if inertia_tolerance is not None:
+        assert np.all(np.abs(j / TRUE_J - 1) < inertia_tolerance)
+    return recovery, after[-1][1], j, summary["tracking_rmse_m"]
+
+
+def report(label, recovery, mass, j, rmse):
+    print(f"{label}: mass back within 2 % {recovery:.1f} s after the payload; final mass "
+          f"{mass:.4f} kg (truth {1.25 * TRUE_MASS:.3f}); inertia {np.round(j, 5).tolist()}; "
+          f"tracking RMSE {rmse * 100:.1f} cm")
+
+
+def test_px4_torque_mode_learns_mass_and_inertia_over_mavlink(tmp_path):
+    proc, estimates = fly_companion(tmp_path, INSTANCE, FLIGHT + "mode: torque\n")
+    figures = check_estimates(proc, estimates, inertia_tolerance=0.05)  # the issue: 5 %
     # The run directory: a standard .tlog that pymavlink reads back, and the controller CSV.
     tlog = mavutil.mavlink_connection(str(tmp_path / "run" / "flight.tlog"))
     counts = {}
@@ -89,9 +113,51 @@ def test_companion_learns_mass_and_inertia_over_mavlink(tmp_path):
     assert counts.get("NAMED_VALUE_FLOAT", 0) > 100 and counts.get("COMMAND_ACK", 0) >= 4
     rows = (tmp_path / "run" / "controller.csv").read_text().splitlines()
     assert rows[0].startswith("t_s,phase") and len(rows) > 45 * 250 * 0.9
-    print(f"companion over MAVLink: mass back within 2 % {recovery:.1f} s after the payload; "
-          f"final mass {after[-1][1]:.4f} kg (truth {truth_after:.3f}); inertia "
-          f"{np.round(j, 5).tolist()}; tracking RMSE {summary['tracking_rmse_m'] * 100:.1f} cm")
+    assert (tmp_path / "run" / "estimates.pkl").stat().st_size > 0  # for --warm-start
+    report("PX4 torque mode", *figures)
+
+
+def test_px4_rate_mode_learns_mass_and_inertia_from_motor_outputs(tmp_path):
+    proc, estimates = fly_companion(tmp_path, INSTANCE + 2, FLIGHT + "mode: rate\n")
+    # Rate mode: the inertia comes from moments rebuilt from ACTUATOR_OUTPUT_STATUS; the
+    # issue sets no bound for it, the 5 % of torque mode is checked as well.
+    figures = check_estimates(proc, estimates, inertia_tolerance=0.05)
+    tlog = mavutil.mavlink_connection(str(tmp_path / "run" / "flight.tlog"))
+    kinds = set()
+    while (msg := tlog.recv_match()) is not None:
+        kinds.add(msg.get_type())
+    assert "SET_ATTITUDE_TARGET" in kinds and "SET_ACTUATOR_CONTROL_TARGET" not in kinds
+    report("PX4 rate mode", *figures)
+
+
+def test_ardupilot_guided_rate_mode_learns_mass_and_inertia(tmp_path):
+    proc, estimates = fly_companion(tmp_path, INSTANCE + 3, FLIGHT + "mode: rate\n",
+                                    ("--personality", "ardupilot", "--param", "GUID_OPTIONS=8"),
+                                    ("--autopilot", "ardupilot"))
+    figures = check_estimates(proc, estimates, inertia_tolerance=0.05)
+    assert "checking -> idle" in proc.stderr and "guided -> arming" in proc.stderr
+    report("ArduPilot GUIDED rate mode", *figures)
+
+
+def test_ardupilot_without_thrust_bit_is_refused(tmp_path):
+    (tmp_path / "flight.yaml").write_text(FLIGHT + "mode: rate\n")
+    instance = INSTANCE + 4
+    with sitl(instance, 4.0, "--personality", "ardupilot", "--airframe", "seed000-quad"):
+        gcs = pymavlink_link(GCS_PEER + instance)
+        try:
+            proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
+                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}",
+                                   "--autopilot", "ardupilot", "--config",
+                                   str(tmp_path / "flight.yaml"), "--run-dir",
+                                   str(tmp_path / "run")], capture_output=True, text=True,
+                                  timeout=60)
+            heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+        finally:
+            gcs.close()
+    assert proc.returncode == 2
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("companion: refused: GUID_OPTIONS = 0: bit 3")
+    assert not heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # never armed
 
 
 def test_sigint_hands_the_vehicle_back_to_hold_and_closes_the_logs(tmp_path):

@@ -1,12 +1,17 @@
-"""Connection URLs and the companion CLI's bad-input handling."""
+"""Connection URLs, the TCP and serial transports over real descriptors, and the companion
+CLI's bad-input handling."""
 
 from __future__ import annotations
+
+import asyncio
+import os
 
 import pytest
 
 from companion import cli
 from companion.config import ConfigError
-from companion.link import parse_url
+from companion.link import MavlinkLink, parse_url
+from companion.mavlink import codec, encode, mavlink
 
 
 @pytest.mark.parametrize("url, expected", [
@@ -14,17 +19,88 @@ from companion.link import parse_url
     ("udpin:127.0.0.1:14550", ("udpin", "127.0.0.1", 14550)),  # pymavlink's spelling
     ("udpout://192.0.2.1:14550", ("udpout", "192.0.2.1", 14550)),
     ("udpin://:14540", ("udpin", "0.0.0.0", 14540)),
+    ("tcp://127.0.0.1:5760", ("tcp", "127.0.0.1", 5760)),
+    ("serial:///dev/ttyAMA0:921600", ("serial", "/dev/ttyAMA0", 921600)),
+    ("serial:/dev/ttyUSB0", ("serial", "/dev/ttyUSB0", 57600)),
 ])
 def test_urls_in_both_spellings(url, expected):
     assert parse_url(url) == expected
 
 
-@pytest.mark.parametrize("url", ["tcp://1.2.3.4:5760", "udpin://host", "udp://x:1",
-                                 "udpin://h:70000", ""])
+@pytest.mark.parametrize("url", ["tcp://:5760", "udpin://host", "udp://x:1", "udpin://h:70000",
+                                 "", "serial:///dev/ttyS0:12"])
 def test_bad_urls_are_one_line_config_errors(url):
     with pytest.raises(ConfigError) as info:
         parse_url(url)
     assert "\n" not in str(info.value) and "--connect" in str(info.value)
+
+
+def heartbeat_bytes(mav):
+    return encode(mav, mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3))
+
+
+def test_tcp_link_receives_sends_and_reconnects_after_the_server_drops():
+    async def scenario():
+        vehicle = codec(1, 1)
+        received = asyncio.Queue()
+
+        async def serve(reader, writer):
+            writer.write(heartbeat_bytes(vehicle))
+            await writer.drain()
+            received.put_nowait(await reader.read(1000))
+            writer.close()  # the autopilot goes away
+
+        server = await asyncio.start_server(serve, "127.0.0.1", 0)
+        port = server.sockets[0].getsockname()[1]
+        link = MavlinkLink(f"tcp://127.0.0.1:{port}", 1, 191)
+        await link.open()
+        try:
+            for _ in range(2):  # the first connection and the one after the drop
+                msg = await asyncio.wait_for(link.queue.get(), 5)
+                assert msg.get_type() == "HEARTBEAT" and msg.get_srcSystem() == 1
+                link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
+                data = await asyncio.wait_for(received.get(), 5)
+                parsed = codec(255, 0).parse_buffer(data)
+                assert parsed[0].get_type() == "HEARTBEAT" and parsed[0].get_srcComponent() == 191
+        finally:
+            link.close()
+            server.close()
+
+    asyncio.run(scenario())
+
+
+def test_serial_link_over_a_pseudo_terminal():
+    master, slave = os.openpty()
+
+    async def scenario():
+        link = MavlinkLink(f"serial://{os.ttyname(slave)}:115200", 1, 191)
+        await link.open()
+        try:
+            data = heartbeat_bytes(codec(1, 1))
+            os.write(master, data[:5])  # a UART delivers frames in pieces
+            os.write(master, data[5:] + b"\x00garbage\xfe")
+            msg = await asyncio.wait_for(link.queue.get(), 5)
+            assert msg.get_type() == "HEARTBEAT"
+            link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
+            await asyncio.sleep(0.05)
+            out = codec(255, 0).parse_buffer(os.read(master, 1000))
+            assert out[0].get_type() == "HEARTBEAT" and out[0].get_srcComponent() == 191
+        finally:
+            link.close()
+
+    try:
+        asyncio.run(scenario())
+    finally:
+        os.close(master)
+        os.close(slave)
+
+
+def test_a_missing_serial_device_is_a_one_line_error():
+    async def scenario():
+        await MavlinkLink("serial:///dev/does-not-exist:57600", 1, 191).open()
+
+    with pytest.raises(ConfigError, match="cannot open"):
+        asyncio.run(scenario())
 
 
 def test_run_with_a_bad_config_exits_2(tmp_path, capsys):
@@ -33,4 +109,33 @@ def test_run_with_a_bad_config_exits_2(tmp_path, capsys):
                    "trajectory: {type: hover, position: [0, 0, -2]}\n")
     assert cli.main(["run", "--connect", "udpin://127.0.0.1:14599", "--config", str(bad)]) == 2
     assert "duration_s: missing" in capsys.readouterr().err
-    assert cli.main(["run", "--connect", "tcp://x:1", "--config", str(bad)]) == 2
+    good = tmp_path / "good.yaml"
+    good.write_text("airframe: seed000-quad\ntrajectory: {type: hover, position: [0, 0, -2]}\n"
+                    "duration_s: 5\n")
+    assert cli.main(["run", "--connect", "udp://x:1", "--config", str(good)]) == 2
+    assert "--connect" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("extra, message", [
+    ("mode: torque\ncontroller: {type: mrac}\nthrust_curve: {expo: 2}\n", "thrust_curve.expo"),
+    ("mode: rate\ncontroller: {type: backstepping}\n", "mode: rate mode flies"),
+    ("limits: {thrust_min: 0.9, thrust_max: 0.5}\n", "limits.thrust_max"),
+    ("geofence: {type: box, low: [0, 0, 0], high: [1, 1, -1]}\n", "geofence.high"),
+    ("failsafe: {on_stop: panic}\n", "failsafe.on_stop"),
+])
+def test_each_bad_setting_names_its_key(tmp_path, capsys, extra, message):
+    path = tmp_path / "flight.yaml"
+    path.write_text("airframe: seed000-quad\ntrajectory: {type: hover, position: [0, 0, -2]}\n"
+                    "duration_s: 5\n" + extra)
+    assert cli.main(["run", "--connect", "udpin://127.0.0.1:14599", "--config", str(path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and "\n" not in err
+
+
+def test_torque_mode_on_ardupilot_is_refused_at_start(tmp_path, capsys):
+    path = tmp_path / "flight.toml"
+    path.write_text('airframe = "seed000-quad"\nmode = "torque"\nduration_s = 5\n'
+                    '[trajectory]\ntype = "hover"\nposition = [0, 0, -2]\n')
+    assert cli.main(["run", "--connect", "udpin://127.0.0.1:14599", "--config", str(path),
+                     "--autopilot", "ardupilot"]) == 2
+    assert "ardupilot takes no torque setpoints" in capsys.readouterr().err

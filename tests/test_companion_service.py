@@ -1,77 +1,215 @@
-"""The companion service's decisions, in-process: what it sends for given telemetry."""
+"""The companion service's decisions, in-process: what it sends for given telemetry.
+
+A fake link records what the service sends; the telemetry is built message by message, so
+every vehicle time is exact and each safety rule is checked against its threshold.
+"""
 
 from __future__ import annotations
 
+import logging
 import math
 
 import numpy as np
+import pytest
 
-from companion.airframes import load_airframe
-from companion.config import Section
-from companion.control import build_controller
+from companion.autopilots import ArduPilot, Px4
+from companion.flight_config import flight_config_from_mapping
 from companion.mavlink import mavlink
-from companion.service import STALE_GRACE_S, CompanionService, FlightPlan
-from companion.trajectory import Hover, YawMotion
+from companion.service import CompanionService
+
+DT = 0.004  # 250 Hz telemetry
+HOLD_PX4 = (4, 3)
 
 
 class FakeLink:
     def __init__(self):
         self.sent = []
         self.recorder = None
+        self.dropped = 0
 
     def send(self, message):
         self.sent.append(message)
 
+    def of(self, kind):
+        return [m for m in self.sent if m.get_type() == kind]
+
     def setpoints(self):
-        return [m for m in self.sent if m.get_type() == "SET_ACTUATOR_CONTROL_TARGET"]
+        return self.of("SET_ATTITUDE_TARGET") + self.of("SET_ACTUATOR_CONTROL_TARGET")
 
-    def commands(self, cmd):
-        return [m for m in self.sent if m.get_type() == "COMMAND_LONG" and m.command == cmd]
+    def mode_commands(self):
+        return [m for m in self.of("COMMAND_LONG") if m.command == mavlink.MAV_CMD_DO_SET_MODE]
 
 
-def service():
-    belief = load_airframe("seed000-quad")
-    controller = build_controller("icl", belief, Section({}, "test"))
-    plan = FlightPlan(Hover([0.0, 0.0, -2.0], YawMotion()), 60.0)
+def flight(**overrides):
+    data = {"airframe": "seed000-quad", "controller": {"type": "icl"},
+            "trajectory": {"type": "hover", "position": [0.0, 0.0, -2.0]}, "duration_s": 60.0}
+    data.update(overrides)
+    return flight_config_from_mapping(data, "test")
+
+
+def flying_service(config=None, profile=None):
+    """A service as if connected to vehicle 1 and external control had just been entered."""
     link = FakeLink()
-    svc = CompanionService(link, controller, belief, plan)
-    # As if connected to vehicle 1 and OFFBOARD had just been entered.
-    svc.target, svc.tel.mode, svc.tel.armed, svc.tel.landed_state = 1, (6, 0), True, 2
+    svc = CompanionService(link, config or flight(), "px4")
+    svc.profile = profile or Px4()
+    svc.target, svc.mode, svc.armed, svc.landed_state = 1, "external", True, 2
     svc.phase, svc.t_fly = "fly", 0.0
     return svc, link
 
 
-def position(t, z=-2.0):
-    return mavlink.MAVLink_local_position_ned_message(int(t * 1000), 0.0, 0.0, z, 0.0, 0.0, 0.0)
+def position(t, p=(0.0, 0.0, -2.0)):
+    return mavlink.MAVLink_local_position_ned_message(int(round(t * 1000)), *p, 0.0, 0.0, 0.0)
 
 
 def attitude(t, q=(1.0, 0.0, 0.0, 0.0)):
-    return mavlink.MAVLink_attitude_quaternion_message(int(t * 1000), *q, 0.0, 0.0, 0.0,
+    return mavlink.MAVLink_attitude_quaternion_message(int(round(t * 1000)), *q, 0.0, 0.0, 0.0,
                                                        [0.0] * 4)
 
 
-def test_every_fresh_state_is_answered():
-    svc, link = service()
-    for k in range(10):
-        t = 0.004 * k
-        svc._handle(position(t))
-        svc._handle(attitude(t))
-    assert len(link.setpoints()) == 10
+def feed(svc, msg):
+    """As if it came from the autopilot (system 1, component 1)."""
+    msg._header = mavlink.MAVLink_header(msg.id, srcSystem=1, srcComponent=1)
+    svc._handle(msg)
 
 
-def test_no_setpoint_from_nan_or_stale_state_and_hold_after_the_grace_time():
-    svc, link = service()
-    svc._handle(position(0.0))
-    svc._handle(attitude(0.0, (math.nan, 0.0, 0.0, 0.0)))
-    assert svc.tel.rejected == 1 and not link.setpoints()
-    svc._handle(attitude(0.004))
+def fly(svc, t0, t1, p=(0.0, 0.0, -2.0), with_position=True):
+    t = t0
+    while t < t1 - 1e-9:
+        if with_position:
+            feed(svc, position(t, p))
+        feed(svc, attitude(t))
+        t += DT
+    return t
+
+
+def test_every_fresh_state_is_answered_with_a_rate_setpoint():
+    svc, link = flying_service()
+    fly(svc, 0.0, 10 * DT)
+    sp = link.of("SET_ATTITUDE_TARGET")
+    assert len(sp) == 10
+    assert all(m.type_mask == mavlink.ATTITUDE_TARGET_TYPEMASK_ATTITUDE_IGNORE for m in sp)
+    hover = svc.belief.mass_kg * 9.80665 / svc.config.thrust_curve.max_thrust_n
+    assert sp[-1].thrust == pytest.approx(hover, rel=0.05)  # at rest on the reference: hover
+
+
+def test_torque_mode_sends_actuator_controls():
+    svc, link = flying_service(flight(mode="torque"))
+    fly(svc, 0.0, 10 * DT)
+    assert len(link.of("SET_ACTUATOR_CONTROL_TARGET")) == 10 and not link.of("SET_ATTITUDE_TARGET")
+
+
+def test_nan_attitude_is_rejected_counted_and_logged(caplog):
+    svc, link = flying_service()
+    feed(svc, position(0.0))
+    with caplog.at_level(logging.WARNING, logger="companion.service"):
+        feed(svc, attitude(0.0, (math.nan, 0.0, 0.0, 0.0)))
+    assert svc.counters["rejected_states"] == 1 and not link.setpoints()
+    assert any("state rejected" in r.message for r in caplog.records)
+    feed(svc, attitude(DT))
     assert len(link.setpoints()) == 1
-    t = 0.004
-    while t < 0.1 + STALE_GRACE_S + 0.1:  # attitude keeps coming, position stopped at t = 0
-        t += 0.004
-        svc._handle(attitude(t))
-    assert len(link.setpoints()) == 1 + int(round((0.1 - 0.004) / 0.004))
-    holds = [m for m in link.commands(176) if m.param2 == 4 and m.param3 == 3]
-    assert holds and svc.phase == "done"
-    assert svc.tel.stale > 100
-    assert np.isfinite([c for m in link.setpoints() for c in m.controls]).all()
+
+
+def test_no_setpoint_from_state_older_than_100_ms_then_hold_after_the_grace_time():
+    svc, link = flying_service()
+    stale_s, grace_s = svc.config.failsafe.stale_s, svc.config.failsafe.grace_s
+    t = fly(svc, 0.0, 1.0)  # a second of normal flight
+    last_position_t = t - DT
+    n_before = len(link.setpoints())
+    sent_at = []
+    while t < last_position_t + stale_s + grace_s + 0.1:  # attitude keeps coming, position not
+        n = len(link.setpoints())
+        feed(svc, attitude(t))
+        if len(link.setpoints()) > n:
+            sent_at.append(t)
+        t += DT
+    assert max(sent_at) - last_position_t <= stale_s + 1e-9  # none from older than 100 ms
+    assert len(sent_at) == int(round(stale_s / DT))
+    holds = [m for m in link.mode_commands() if (m.param2, m.param3) == HOLD_PX4]
+    assert holds and svc.phase in ("holding", "done")
+    assert n_before == int(round(1.0 / DT))
+
+
+def test_setpoints_respect_thrust_and_rate_limits_under_a_large_error():
+    cfg = flight(limits={"thrust_max": 0.6, "max_rate_deg_s": 90.0, "max_tilt_deg": 30.0})
+    svc, link = flying_service(cfg)
+    fly(svc, 0.0, 0.5, p=(3.0, -3.0, 1.0))  # 3 m off and below: wants full thrust and tilt
+    sp = link.of("SET_ATTITUDE_TARGET")
+    rates = np.array([[m.body_roll_rate, m.body_pitch_rate, m.body_yaw_rate] for m in sp])
+    thrust = np.array([m.thrust for m in sp])
+    assert np.all(np.abs(rates) <= math.radians(90.0) + 1e-6)
+    assert np.all((thrust >= 0.05) & (thrust <= 0.6 + 1e-12)) and thrust.max() == pytest.approx(0.6)
+    assert np.abs(rates).max() == pytest.approx(math.radians(90.0))  # the limit acted
+
+
+def test_geofence_breach_commands_hold_and_says_why():
+    cfg = flight(geofence={"type": "box", "low": [-5, -5, -10], "high": [5, 5, 0.5]})
+    svc, link = flying_service(cfg)
+    t = fly(svc, 0.0, 0.1)
+    n = len(link.setpoints())
+    fly(svc, t, t + 0.1, p=(6.0, 0.0, -2.0))
+    assert len(link.setpoints()) == n  # no setpoint once outside
+    assert [m for m in link.mode_commands() if (m.param2, m.param3) == HOLD_PX4]
+    assert any(b"geofence" in m.text.encode() if isinstance(m.text, str) else b"geofence" in m.text
+               for m in link.of("STATUSTEXT"))
+
+
+def test_divergence_resets_to_the_belief_then_hands_back():
+    cfg = flight(failsafe={"divergence_error_m": 1.0, "divergence_s": 0.5})
+    svc, link = flying_service(cfg)
+    t = fly(svc, 0.0, 0.6, p=(0.0, 0.0, -4.0))  # 2 m off for 0.6 s: first divergence
+    assert svc.counters["divergences"] == 1 and svc.phase == "fly"
+    assert svc.controller.estimates().mass_kg == pytest.approx(svc.belief.mass_kg, rel=0.01)
+    fly(svc, t, t + 0.6, p=(0.0, 0.0, -4.0))
+    assert svc.counters["divergences"] == 2 and svc.phase in ("holding", "done")
+    assert [m for m in link.mode_commands() if (m.param2, m.param3) == HOLD_PX4]
+    texts = [m.text for m in link.of("STATUSTEXT")]
+    assert any("reset to belief" in x for x in texts) and any("twice" in x for x in texts)
+
+
+def test_never_retakes_control_after_the_autopilot_leaves_offboard():
+    svc, link = flying_service()
+    t = fly(svc, 0.0, 0.1)
+    svc.mode = "hold"  # the autopilot's failsafe or a pilot took over
+    t = fly(svc, t, t + 0.1)
+    n = len(link.setpoints())
+    svc.mode = "external"
+    fly(svc, t, t + 1.0)
+    assert svc.phase == "done" and len(link.setpoints()) == n
+
+
+def test_link_loss_and_return_do_not_resume_control():
+    svc, link = flying_service()
+    svc.one_shot = False
+    fly(svc, 0.0, 0.1)
+    svc._link_lost()
+    assert svc.phase == "lost" and svc.goal is None
+    hb = mavlink.MAVLink_heartbeat_message(2, 12, 129, (6 << 16), 4, 3)
+    feed(svc, hb)
+    assert svc.phase == "idle"
+    n = len(link.setpoints())
+    fly(svc, 0.2, 1.0)
+    assert len(link.setpoints()) == n + int(round(0.8 / DT))  # PX4's neutral stream only...
+    assert all(m.body_roll_rate == 0.0 and m.body_pitch_rate == 0.0 for m in link.setpoints()[n:])
+    assert svc.phase == "idle"  # ...no flight until a new start command
+
+
+def test_ardupilot_without_the_thrust_bit_is_refused_with_the_reason():
+    link = FakeLink()
+    svc = CompanionService(link, flight(), "ardupilot")
+    feed(svc, mavlink.MAVLink_heartbeat_message(2, 3, 81, 0, 3, 3))
+    assert svc.phase == "idle" and isinstance(svc.profile, ArduPilot)
+    t = 0.0
+    while t < 0.2:
+        feed(svc, position(t, (0.0, 0.0, 0.0)))
+        feed(svc, attitude(t))
+        if t > 0.05 and not svc.params:
+            for name, value in (("GUID_OPTIONS", 0.0), ("GUID_TIMEOUT", 3.0)):
+                feed(svc, mavlink.MAVLink_param_value_message(name.encode(), value, 9, 2, 0))
+        t += DT
+    assert [m.param_id for m in link.of("PARAM_REQUEST_READ")][:2] == ["GUID_OPTIONS",
+                                                                      "GUID_TIMEOUT"]
+    assert svc.phase == "done" and "GUID_OPTIONS = 0" in svc.refusal
+    assert "bit 3" in svc.refusal and "set GUID_OPTIONS to 8" in svc.refusal
+    assert not link.setpoints()
+    assert not [m for m in link.of("COMMAND_LONG")
+                if m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]  # never armed

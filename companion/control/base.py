@@ -38,6 +38,11 @@ class Controller(abc.ABC):
     """An outer loop: position and attitude to thrust and moment (and rate setpoints)."""
 
     kind: ClassVar[str]
+    # Whether the moment this controller commands is the one flown. In rate mode the
+    # autopilot's own rate loop makes the moment, so laws driven by the attitude tracking
+    # error through the commanded moment (seed 000's inertia gradient term) must not run;
+    # regressions on the moment rebuilt from motor outputs still hold.
+    moment_applied: bool = True
 
     def __init__(self, belief: Airframe) -> None:
         self.belief = belief

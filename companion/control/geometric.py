@@ -126,4 +126,6 @@ class GeometricController(Controller):
             reference.flat_ned, reference.yaw_rad, reference.yaw_rate_rad_s,
             reference.yaw_acc_rad_s2, self.belief.mass_kg, self._inertia, self._gains,
             GRAVITY_M_S2, self._limits)
-        return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d))
+        r = quat_to_rotmat(state.q_ned_frd)
+        return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d),
+                       rate_ff_frd_rad_s=r.T @ r_d @ omega_d)

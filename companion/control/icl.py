@@ -314,7 +314,8 @@ class ICLController(Controller):
             if changed:  # a payload that changed the mass changed the inertia too
                 inertia = inertia.with_stack(inertia.stack.restarted(self.history))
             b = self.bounds
-            theta_j = adapt_inertia(theta_j, dt, y_j, e_r, e_omega, gradient_on, self._gamma_j,
+            theta_j = adapt_inertia(theta_j, dt, y_j, e_r, e_omega,
+                                    gradient_on and self.moment_applied, self._gamma_j,
                                     self.adaptation.c2, self._k_cl_j, inertia.stack.s_yy,
                                     inertia.stack.s_yb, b.inertia_min_kg_m2, b.inertia_max_kg_m2)
         else:
@@ -323,4 +324,5 @@ class ICLController(Controller):
 
         self.state = ICLState(mass, theta_j, inertia, speeds, omega, t_s, w, prod, moment, f)
         self.diagnostics = Diagnostics(e_x, e_v, e_r, e_omega, psi, adapting)
-        return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d))
+        return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d),
+                       rate_ff_frd_rad_s=omega - e_omega)  # e_Ω = Ω − RᵀR_dΩ_d

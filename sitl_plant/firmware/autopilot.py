@@ -32,7 +32,7 @@ from companion.geometry import euler_from_quat
 from companion.types import GRAVITY_M_S2, Airframe
 from sitl_plant.firmware.control import (PositionController, RateController,
                                          attitude_rate_setpoint)
-from sitl_plant.firmware.params import Parameters
+from sitl_plant.firmware.params import SPECS, Parameters
 
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
@@ -45,6 +45,7 @@ MODES: dict[str, tuple[int, int]] = {
 MODE_NAMES = {v: k for k, v in MODES.items()}
 FLYABLE = ("POSCTL", "AUTO.TAKEOFF", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD")
 TAKEOFF_REACHED_M = 0.1  # AUTO.TAKEOFF ends this close to its altitude
+MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
 IDLE = 0.0
 
 
@@ -69,11 +70,18 @@ class Setpoint:
 
 
 class Autopilot:
-    """One vehicle's firmware. ``step`` turns sensed state into normalised motor outputs."""
+    """One vehicle's firmware (PX4's behaviour). ``step`` turns sensed state into normalised
+    motor outputs. A personality (:mod:`sitl_plant.firmware.ardupilot`) overrides the mode
+    table, the setpoint rules and the hooks below."""
+
+    personality = "px4"
+    autopilot_id = 12  # MAV_AUTOPILOT_PX4
+    outputs_stream = "ACTUATOR_OUTPUT_STATUS"
+    param_specs = SPECS
 
     def __init__(self, airframe: Airframe, params: Parameters | None = None) -> None:
         self.airframe = airframe
-        self.params = params or Parameters({"MPC_THR_HOVER": self._hover_fraction(airframe)})
+        self.params = params or self.default_params(airframe)
         self.mixer = Mixer(airframe)
         self.authority_nm = torque_authority(airframe)
         self.rate_ctl = RateController(self.params)
@@ -96,6 +104,15 @@ class Autopilot:
     @staticmethod
     def _hover_fraction(airframe: Airframe) -> float:
         return min(max(airframe.mass_kg * GRAVITY_M_S2 / airframe.thrust_max_n, 0.1), 0.8)
+
+    @classmethod
+    def default_params(cls, airframe: Airframe) -> Parameters:
+        return Parameters({"MPC_THR_HOVER": cls._hover_fraction(airframe)}, cls.param_specs)
+
+    @property
+    def base_mode(self) -> int:
+        """HEARTBEAT base_mode: custom mode enabled (1), armed (128)."""
+        return 1 | (128 if self.armed else 0)
 
     # -- status ---------------------------------------------------------------------------
     @property
@@ -162,6 +179,10 @@ class Autopilot:
         self._set_mode("AUTO.TAKEOFF", t_s)
         return ACCEPTED
 
+    def takeoff_command(self, t_s: float, params: list[float]) -> int:
+        """MAV_CMD_NAV_TAKEOFF: PX4 reads param 7 as an AMSL altitude; MIS_TAKEOFF_ALT here."""
+        return self.takeoff(t_s, None)
+
     def land(self, t_s: float) -> int:
         if not self.armed:
             return DENIED
@@ -185,15 +206,12 @@ class Autopilot:
         dt = 0.0 if self._last_t is None else t_s - self._last_t
         self._last_t = t_s
         self._p, self._yaw = p.copy(), float(euler_from_quat(q)[2])
-        if self.mode == "OFFBOARD" and not self.offboard_available(t_s):
-            action = int(self.params["COM_OBL_RC_ACT"])
-            self.say(4, "Offboard lost: " + ("landing" if action == 4 else "holding"))
-            self.land(t_s) if action == 4 else self._set_mode("AUTO.LOITER", t_s)
+        self._check_setpoint_loss(t_s)
         self._update_landed(t_s, v, on_ground)
         if not self.armed:
             self.outputs = np.zeros(self.airframe.rotor_count)
             return self.outputs
-        if self.landed_state == LANDED_ON_GROUND and self.mode not in ("AUTO.TAKEOFF", "OFFBOARD"):
+        if self.landed_state == LANDED_ON_GROUND and not self._leaving_ground(t_s):
             # Armed on the ground, waiting for a take-off: rotors at idle (PX4's spool-up).
             self.outputs = np.full(self.airframe.rotor_count, IDLE)
             return self.outputs
@@ -203,8 +221,47 @@ class Autopilot:
         self.outputs = self.mixer.motor_commands(thrust_n, moment)
         return self.outputs
 
+    # -- hooks a personality overrides ----------------------------------------------------
+    def _check_setpoint_loss(self, t_s: float) -> None:
+        """PX4: OFFBOARD without a setpoint for COM_OF_LOSS_T → COM_OBL_RC_ACT."""
+        if self.mode == "OFFBOARD" and not self.offboard_available(t_s):
+            action = int(self.params["COM_OBL_RC_ACT"])
+            self.say(4, "Offboard lost: " + ("landing" if action == 4 else "holding"))
+            self.land(t_s) if action == 4 else self._set_mode("AUTO.LOITER", t_s)
+
+    def _leaving_ground(self, t_s: float) -> bool:
+        """Whether, armed on the ground, the rotors spin up (else they idle)."""
+        return self.mode in ("AUTO.TAKEOFF", "OFFBOARD")
+
+    def _taking_off(self) -> bool:
+        return self.mode == "AUTO.TAKEOFF"
+
+    def _landing(self) -> bool:
+        return self.mode == "AUTO.LAND"
+
+    def attitude_target(self, t_s: float, mask: int, q, rates, thrust: float) -> str | None:
+        """SET_ATTITUDE_TARGET with PX4's rules; returns why it is refused, or None."""
+        if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
+            return "attitude target thrust"
+        if not mask & 128:
+            q = np.array(q, dtype=float)
+            if not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
+                return "attitude target quaternion"
+            yaw_rate = None if mask & 4 else float(rates[2])
+            self.submit(Setpoint("attitude", t_s, q=q / np.linalg.norm(q), thrust=thrust,
+                                 yaw_rate=yaw_rate))
+            return None
+        rates = np.array(rates, dtype=float)
+        ignored = np.array([bool(mask & 1), bool(mask & 2), bool(mask & 4)])
+        used = rates[~ignored]
+        if not np.all(np.isfinite(used)) or np.any(np.abs(used) > MAX_BODY_RATE_RAD_S):
+            return "body rates"
+        rates[ignored] = math.nan  # ignored axes: hold
+        self.submit(Setpoint("rates", t_s, rates=rates, thrust=thrust))
+        return None
+
     def _update_landed(self, t_s: float, v: np.ndarray, on_ground: bool) -> None:
-        if self.mode == "AUTO.TAKEOFF" and self.armed and self.landed_state == LANDED_ON_GROUND:
+        if self._taking_off() and self.armed and self.landed_state == LANDED_ON_GROUND:
             self.landed_state = LANDED_TAKEOFF
         if on_ground and self.landed_state != LANDED_TAKEOFF:
             if self.landed_state != LANDED_ON_GROUND:
@@ -214,9 +271,9 @@ class Autopilot:
         elif not on_ground:
             if self.landed_state == LANDED_ON_GROUND:
                 self.landed_state = LANDED_IN_AIR
-            if self.landed_state == LANDED_TAKEOFF and self.mode != "AUTO.TAKEOFF":
+            if self.landed_state == LANDED_TAKEOFF and not self._taking_off():
                 self.landed_state = LANDED_IN_AIR
-            if self.mode == "AUTO.LAND":
+            if self._landing():
                 self.landed_state = LANDED_LANDING
             elif self.landed_state == LANDED_LANDING:
                 self.landed_state = LANDED_IN_AIR

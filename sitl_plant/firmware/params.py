@@ -76,21 +76,22 @@ class ParamError(ValueError):
 class Parameters:
     """Current values; ``set`` validates, ``save``/``load`` persist to JSON."""
 
-    def __init__(self, overrides: dict | None = None) -> None:
-        self.values = {name: spec.default for name, spec in SPECS.items()}
+    def __init__(self, overrides: dict | None = None, specs: dict | None = None) -> None:
+        self.specs = SPECS if specs is None else specs
+        self.values = {name: spec.default for name, spec in self.specs.items()}
         for name, value in (overrides or {}).items():
             self.set(name, value)
 
     @property
     def names(self) -> list[str]:
-        return list(SPECS)
+        return list(self.specs)
 
     def __getitem__(self, name: str) -> float:
         return self.values[name]
 
     def set(self, name: str, value: float) -> float:
         """Set and return the stored value (integers rounded); raises :class:`ParamError`."""
-        spec = SPECS.get(name)
+        spec = self.specs.get(name)
         if spec is None:
             raise ParamError(f"unknown parameter {name!r}")
         value = float(value)
@@ -100,13 +101,13 @@ class Parameters:
         return self.values[name]
 
     def mav_type(self, name: str) -> int:
-        return MAV_PARAM_TYPE_INT32 if SPECS[name].integer else MAV_PARAM_TYPE_REAL32
+        return MAV_PARAM_TYPE_INT32 if self.specs[name].integer else MAV_PARAM_TYPE_REAL32
 
     def save(self, path: str | Path) -> None:
         Path(path).write_text(json.dumps(self.values, indent=1, sort_keys=True) + "\n")
 
     @classmethod
-    def load(cls, path: str | Path) -> "Parameters":
+    def load(cls, path: str | Path, specs: dict | None = None) -> "Parameters":
         path = Path(path)
         try:
             data = json.loads(path.read_text())
@@ -115,6 +116,6 @@ class Parameters:
         if not isinstance(data, dict):
             raise ParamError(f"{path}: expected a JSON object of parameter values")
         try:
-            return cls(data)
+            return cls(data, specs)
         except ParamError as exc:
             raise ParamError(f"{path}: {exc}") from None

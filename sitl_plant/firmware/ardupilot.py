@@ -1,0 +1,245 @@
+"""The ArduPilot (ArduCopter) personality of the emulated autopilot.
+
+What a MAVLink client sees differ from PX4 (shared/reference/mavlink-px4-emulation.md §5,
+ArduCopter's GCS_Mavlink.cpp and mode_guided.cpp):
+
+- HEARTBEAT ``autopilot = MAV_AUTOPILOT_ARDUPILOTMEGA``, ``custom_mode`` the plain copter mode
+  number, base_mode CUSTOM_MODE | STABILIZE | MANUAL_INPUT (| GUIDED in guided-like modes,
+  | SAFETY_ARMED). Modes here: STABILIZE 0 and ALT_HOLD 2 (hold, no sticks), GUIDED 4, LOITER
+  5, LAND 9, BRAKE 17, GUIDED_NOGPS 20; others fail.
+- Arming in STABILIZE, ALT_HOLD, GUIDED, GUIDED_NOGPS or LOITER on the ground; disarmed again
+  after DISARM_DELAY on the ground without a take-off, and at touchdown in LAND.
+- MAV_CMD_NAV_TAKEOFF (param 7: altitude above home, m) only armed, landed and in GUIDED:
+  climbs at WPNAV_SPEED_UP and holds there, still in GUIDED.
+- SET_ATTITUDE_TARGET only in GUIDED / GUIDED_NOGPS; THROTTLE_IGNORE is refused; a quaternion
+  that is used must be unit length; body rates are all or none (a mix is refused); with the
+  attitude ignored it is pure rate control. ``thrust`` is a climb-rate demand (0.5 holds
+  altitude, 1 climbs at WPNAV_SPEED_UP, 0 descends at WPNAV_SPEED_DN) unless GUID_OPTIONS
+  bit 3 (8) is set, then a normalised thrust (clamped to [-1, 1], negative as 0). No new
+  target for GUID_TIMEOUT: the vehicle levels and holds its altitude (no mode change: an
+  ArduPilot in GUIDED has no offboard-loss mode switch).
+- Motor outputs as SERVO_OUTPUT_RAW (PWM µs); the parameter table adds ArduPilot's names
+  (GUID_OPTIONS, GUID_TIMEOUT, WPNAV_SPEED_UP/DN in cm/s, LAND_SPEED, DISARM_DELAY) to the
+  control loops' gains, which keep the names of the shared PX4-like loops.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sitl_plant.firmware.autopilot import (ACCEPTED, DENIED, FAILED, LANDED_ON_GROUND, Autopilot,
+                                           Setpoint)
+from sitl_plant.firmware.control import attitude_from_thrust, attitude_rate_setpoint
+from sitl_plant.firmware.params import SPECS, ParamSpec, Parameters
+
+MODE_NUMBERS = {"STABILIZE": 0, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "LAND": 9,
+                "BRAKE": 17, "GUIDED_NOGPS": 20}
+MODE_BY_NUMBER = {v: k for k, v in MODE_NUMBERS.items()}
+GUIDED_MODES = ("GUIDED", "GUIDED_NOGPS")
+HOLDING_MODES = ("STABILIZE", "ALT_HOLD", "LOITER", "BRAKE")
+ARMABLE = ("STABILIZE", "ALT_HOLD", "GUIDED", "GUIDED_NOGPS", "LOITER")
+THRUST_AS_THRUST = 8  # GUID_OPTIONS bit 3
+THROTTLE_IGNORE = 64  # SET_ATTITUDE_TARGET type_mask bit 6
+ATTITUDE_IGNORE = 128
+LAND_DISARM_S = 1.0
+
+ARDUPILOT_SPECS: dict[str, ParamSpec] = {
+    **SPECS,
+    "GUID_OPTIONS": ParamSpec(0, 0, 255, integer=True, description="guided mode options"),
+    "GUID_TIMEOUT": ParamSpec(3.0, 0.1, 5.0, description="guided attitude target timeout, s"),
+    "WPNAV_SPEED_UP": ParamSpec(250.0, 10.0, 1000.0, description="climb speed, cm/s"),
+    "WPNAV_SPEED_DN": ParamSpec(150.0, 10.0, 500.0, description="descent speed, cm/s"),
+    "LAND_SPEED": ParamSpec(50.0, 30.0, 200.0, description="final landing speed, cm/s"),
+    "DISARM_DELAY": ParamSpec(10, 0, 127, integer=True, description="auto-disarm delay, s"),
+}
+
+
+class ArduCopter(Autopilot):
+    personality = "ardupilot"
+    autopilot_id = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
+    outputs_stream = "SERVO_OUTPUT_RAW"
+    param_specs = ARDUPILOT_SPECS
+
+    def __init__(self, airframe, params: Parameters | None = None) -> None:
+        super().__init__(airframe, params)
+        self.mode = "STABILIZE"
+        self._takeoff_active = False
+        self._armed_on_ground_t: float | None = None
+        self._timed_out = False
+
+    # -- identity -------------------------------------------------------------------------
+    @property
+    def custom_mode(self) -> int:
+        return MODE_NUMBERS[self.mode]
+
+    @property
+    def base_mode(self) -> int:
+        base = 1 | 16 | 64  # CUSTOM_MODE_ENABLED | STABILIZE_ENABLED | MANUAL_INPUT_ENABLED
+        if self.mode in GUIDED_MODES or self.mode in ("LOITER", "BRAKE"):
+            base |= 8  # GUIDED_ENABLED
+        return base | (128 if self.armed else 0)
+
+    # -- commands -------------------------------------------------------------------------
+    def _set_mode(self, name: str, t_s: float) -> None:
+        if name != self.mode:
+            self._takeoff_active = False
+        super()._set_mode(name, t_s)
+        if name in HOLDING_MODES or name in GUIDED_MODES:
+            self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
+
+    def set_mode(self, t_s: float, number: int, _sub: int = 0) -> int:
+        name = MODE_BY_NUMBER.get(number)
+        if name is None:
+            self.say(4, f"Flight mode change failed: {number}")
+            return FAILED
+        if name == "LAND" and not self.armed:
+            self._set_mode(name, t_s)
+            return ACCEPTED
+        self._set_mode(name, t_s)
+        self.setpoint = None  # a new guided session starts without a target
+        return ACCEPTED
+
+    def arm(self, t_s: float, arm: bool, force: bool = False) -> int:
+        if arm and not self.armed and self.mode not in ARMABLE and not force:
+            self.say(4, f"Arm: Mode not armable ({self.mode})")
+            return FAILED
+        result = super().arm(t_s, arm, force)
+        if result == ACCEPTED and arm:
+            self._armed_on_ground_t = t_s
+        return result
+
+    def takeoff(self, t_s: float, altitude_m: float | None = None) -> int:
+        if self.mode not in GUIDED_MODES or not self.armed or \
+                self.landed_state != LANDED_ON_GROUND:
+            self.say(4, "Takeoff: not armed, landed and in GUIDED")
+            return FAILED
+        alt = 2.5 if altitude_m is None or not math.isfinite(altitude_m) or altitude_m <= 0 \
+            else altitude_m
+        target = self._p.copy()
+        target[2] = self.home_ned_m[2] - alt
+        self.takeoff_target, self.hold_yaw = target, self._yaw
+        self._takeoff_active = True
+        self.setpoint = None
+        return ACCEPTED
+
+    def takeoff_command(self, t_s: float, params: list[float]) -> int:
+        """MAV_CMD_NAV_TAKEOFF: param 7 is the altitude above home (m)."""
+        return self.takeoff(t_s, params[6])
+
+    def land(self, t_s: float) -> int:
+        if not self.armed:
+            return DENIED
+        self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
+        self._set_mode("LAND", t_s)
+        return ACCEPTED
+
+    def offboard_available(self, t_s: float) -> bool:
+        return self.setpoint is not None and t_s - self.setpoint.t_s <= self.params["GUID_TIMEOUT"]
+
+    def attitude_target(self, t_s: float, mask: int, q, rates, thrust: float) -> str | None:
+        if self.mode not in GUIDED_MODES:
+            return None  # ignored outside the guided modes (no STATUSTEXT, as ArduPilot)
+        if mask & THROTTLE_IGNORE:
+            return "attitude target: THROTTLE_IGNORE"
+        rate_bits = mask & 7
+        if rate_bits not in (0, 7):
+            return "attitude target: body rates must be all or none"
+        if not math.isfinite(thrust):
+            return "attitude target thrust"
+        q = np.array(q, dtype=float)
+        use_q = not mask & ATTITUDE_IGNORE
+        if use_q and (not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3):
+            return "attitude target quaternion"
+        rates = np.array(rates, dtype=float)
+        if rate_bits == 0 and not np.all(np.isfinite(rates)):
+            return "body rates"
+        if not use_q and rate_bits == 7:
+            return "attitude target: nothing to fly"
+        self._takeoff_active = False  # a target ends a guided take-off, as in ArduCopter
+        if use_q:
+            self.submit(Setpoint("attitude", t_s, q=q / np.linalg.norm(q), thrust=thrust,
+                                 yaw_rate=None if rate_bits else float(rates[2])))
+        else:
+            self.submit(Setpoint("rates", t_s, rates=rates, thrust=thrust))
+        self._timed_out = False
+        return None
+
+    # -- hooks ----------------------------------------------------------------------------
+    def _check_setpoint_loss(self, t_s: float) -> None:
+        sp = self.setpoint
+        if (self.mode in GUIDED_MODES and sp is not None and sp.kind in ("rates", "attitude")
+                and not self._timed_out and not self.offboard_available(t_s)):
+            self._timed_out = True
+            self.say(4, "Guided: attitude target timeout, levelling")
+        if self.armed and self.landed_state == LANDED_ON_GROUND and not self._takeoff_active \
+                and self._armed_on_ground_t is not None:
+            delay = self.params["DISARM_DELAY"]
+            if delay > 0 and t_s - self._armed_on_ground_t >= delay and \
+                    not self._leaving_ground(t_s):
+                self.say(6, "Disarming: auto-disarm")
+                self.arm(t_s, False)
+        if self.landed_state != LANDED_ON_GROUND:
+            self._armed_on_ground_t = t_s
+
+    def _leaving_ground(self, t_s: float) -> bool:
+        return self._takeoff_active or (self.mode in GUIDED_MODES and self.offboard_available(t_s)
+                                        and self.setpoint.kind in ("rates", "attitude"))
+
+    def _taking_off(self) -> bool:
+        return self._takeoff_active
+
+    def _landing(self) -> bool:
+        return self.mode == "LAND"
+
+    def _update_landed(self, t_s, v, on_ground) -> None:
+        super()._update_landed(t_s, v, on_ground)
+        if (self.mode == "LAND" and self.armed and self.landed_state == LANDED_ON_GROUND
+                and self._touchdown_t is not None and t_s - self._touchdown_t >= LAND_DISARM_S):
+            self._touchdown_t = None
+            self.arm(t_s, False)
+
+    # -- the loop -------------------------------------------------------------------------
+    def _controls(self, t_s, dt, p, v, q, omega) -> np.ndarray:
+        pr = self.params
+        if self.mode == "LAND":
+            hold = self.hold_position
+            q_sp, thrust = self.pos_ctl.update(p, v, dt, np.array([hold[0], hold[1], p[2]]),
+                                               np.array([0.0, 0.0, pr["LAND_SPEED"] / 100.0]),
+                                               None, self.hold_yaw)
+            return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr), omega, dt, thrust)
+        if self.mode in GUIDED_MODES and self._takeoff_active:
+            target = self.takeoff_target
+            if abs(p[2] - target[2]) < 0.1:
+                self._takeoff_active = False
+                self.hold_position = target.copy()
+            climb = pr["WPNAV_SPEED_UP"] / 100.0
+            q_sp, thrust = self.pos_ctl.update(p, v, dt, np.array([target[0], target[1], p[2]]),
+                                               np.array([0.0, 0.0, -climb if p[2] > target[2]
+                                                         else 0.0]), None, self.hold_yaw)
+            return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr), omega, dt, thrust)
+        sp = self.setpoint
+        if self.mode in GUIDED_MODES and sp is not None and sp.kind in ("rates", "attitude"):
+            if self.offboard_available(t_s):
+                return self._guided_target(sp, dt, p, v, q, omega)
+            # Timed out: level, hold the altitude, keep the heading.
+            q_sp, thrust = self.pos_ctl.update(p, v, dt, None, np.array([v[0], v[1], 0.0]),
+                                               None, self._yaw)
+            return self._rate_loop(attitude_rate_setpoint(q, attitude_from_thrust(
+                np.array([0.0, 0.0, -1.0]), self._yaw), pr), omega, dt, thrust)
+        return super()._controls(t_s, dt, p, v, q, omega)
+
+    def _guided_target(self, sp: Setpoint, dt, p, v, q, omega) -> np.ndarray:
+        pr = self.params
+        if int(pr["GUID_OPTIONS"]) & THRUST_AS_THRUST:
+            thrust = min(max(sp.thrust, -1.0), 1.0)
+        else:  # a climb-rate demand around 0.5
+            demand = min(max(sp.thrust, 0.0), 1.0) - 0.5
+            climb = 2.0 * demand * (pr["WPNAV_SPEED_UP"] if demand > 0 else pr["WPNAV_SPEED_DN"])
+            _, thrust = self.pos_ctl.update(p, v, dt, None, np.array([v[0], v[1], -climb / 100.0]),
+                                            None, self._yaw)
+        if sp.kind == "rates":
+            return self._rate_loop(sp.rates, omega, dt, thrust)
+        return self._rate_loop(attitude_rate_setpoint(q, sp.q, pr, sp.yaw_rate or 0.0), omega, dt,
+                               thrust)
