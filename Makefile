@@ -25,6 +25,7 @@ bench: $(STAMP)
 	$(BIN)/python tools/bench/geometry_speed.py
 	$(BIN)/python tools/bench/controller_speed.py
 	$(BIN)/python tools/bench/lockstep_speed.py
+	$(BIN)/python tools/bench/companion_latency.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

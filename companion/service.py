@@ -186,7 +186,7 @@ class CompanionService:
         if est is None or t < self._next_estimate:
             return
         self._next_estimate = t + 1.0 / self.config.estimate_rate_hz
-        ms = int(t * 1000)
+        ms = int(round(t * 1000))
         values = [("EST_MASS", est.mass_kg)]
         if est.inertia_kg_m2 is not None:
             values += [("EST_JXX", est.inertia_kg_m2[0]), ("EST_JYY", est.inertia_kg_m2[1]),
@@ -505,7 +505,7 @@ class CompanionService:
     def _send_hover(self, t: float) -> None:
         """The stream PX4 wants before OFFBOARD (level, hover thrust), ignored outside it;
         kept up in every phase so that a lockstep vehicle's steps are answered."""
-        ms = int(t * 1000)
+        ms = int(round(t * 1000))
         hover = self.config.thrust_curve.normalised(
             self.controller_mass() * GRAVITY_M_S2)
         if self.config.mode == "rate":
@@ -540,7 +540,7 @@ class CompanionService:
             self.say(mavlink.MAV_SEVERITY_WARNING, "EST diverged: estimates reset to belief")
             if hasattr(self.controller, "reset"):
                 self.controller.reset()
-        ms = int(t * 1000)
+        ms = int(round(t * 1000))
         thrust = lim.thrust(cfg.thrust_curve.normalised(cmd.thrust_n))
         if cfg.mode == "rate":
             q_sp = lim.tilt(cmd.q_sp_ned_frd)

@@ -1,0 +1,161 @@
+"""The plant's ArduPilot personality: in-process firmware rules, then a real pymavlink client
+(its ArduCopter mode mapping) over the sockets."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from companion.airframes import load_airframe
+from sitl_plant.firmware.ardupilot import ArduCopter
+from sitl_plant.firmware.autopilot import ACCEPTED, FAILED, LANDED_IN_AIR, LANDED_ON_GROUND
+from sitl_plant.physics.plant import Plant
+from tests.sitl_server import GCS_PEER, ack_for, drain, mavutil, pymavlink_link, sitl
+
+DT = 0.004
+RATES_ONLY = 128  # SET_ATTITUDE_TARGET type_mask: attitude ignored
+ALT_TOL_M = 0.1  # position hold of the PX4-like loops settles within a few cm
+INSTANCE = 10
+CLIMB_TOL_M_S = 0.1  # the PX4-like vertical velocity loop, settled after 4 s
+
+
+class Copter:
+    def __init__(self, guid_options=0):
+        self.af = load_airframe("seed000-quad")
+        self.plant = Plant(self.af)
+        self.plant.reset([0, 0, 0], np.zeros(3), [1, 0, 0, 0], np.zeros(3), on_ground=True)
+        self.ap = ArduCopter(self.af)
+        self.ap.params.set("GUID_OPTIONS", guid_options)
+        self.t = 0.0
+
+    def fly(self, seconds, target=None):
+        for _ in range(int(round(seconds / DT))):
+            if target is not None:
+                assert target(self) is None
+            u = self.ap.step(self.t, self.plant.p_ned_m, self.plant.v_ned_m_s,
+                             self.plant.q_ned_frd, self.plant.omega_frd_rad_s, self.plant.landed)
+            self.plant.step(u, 4)
+            self.t += DT
+
+    def airborne(self, altitude=3.0):
+        assert self.ap.set_mode(self.t, 4) == ACCEPTED  # GUIDED
+        assert self.ap.arm(self.t, True) == ACCEPTED
+        assert self.ap.takeoff_command(self.t, [0, 0, 0, 0, 0, 0, altitude]) == ACCEPTED
+        self.fly(altitude / 2.5 + 3.0)
+        assert abs(-self.plant.p_ned_m[2] - altitude) < ALT_TOL_M
+        assert self.ap.landed_state == LANDED_IN_AIR and self.ap.mode == "GUIDED"
+
+    def rates(self, thrust, rates=(0.0, 0.0, 0.0), mask=RATES_ONLY):
+        return self.ap.attitude_target(self.t, mask, [1, 0, 0, 0], list(rates), thrust)
+
+
+def test_heartbeat_identity_and_mode_numbers():
+    c = Copter()
+    assert c.ap.autopilot_id == 3 and c.ap.custom_mode == 0  # STABILIZE
+    c.ap.set_mode(0.0, 20)
+    assert c.ap.custom_mode == 20 and c.ap.base_mode & 8  # GUIDED_NOGPS, GUIDED_ENABLED
+    assert c.ap.set_mode(0.0, 6) == FAILED  # RTL is not emulated: refused, not ignored
+
+
+def test_takeoff_only_armed_in_guided_then_auto_disarm_on_the_ground():
+    c = Copter()
+    assert c.ap.takeoff_command(0.0, [0] * 6 + [3.0]) == FAILED  # disarmed, STABILIZE
+    c.ap.set_mode(0.0, 9)
+    assert c.ap.arm(0.0, True) == FAILED  # LAND is not armable
+    c.ap.set_mode(0.0, 4)
+    assert c.ap.arm(0.0, True) == ACCEPTED
+    c.fly(c.ap.params["DISARM_DELAY"] + 0.5)
+    assert not c.ap.armed  # no take-off within DISARM_DELAY
+
+
+def test_thrust_is_a_climb_rate_without_guid_options_bit_3():
+    c = Copter(guid_options=0)
+    c.airborne()
+    z0 = c.plant.p_ned_m[2]
+    c.fly(2.0, lambda c: c.rates(0.5))  # 0.5: hold altitude
+    assert abs(c.plant.p_ned_m[2] - z0) < ALT_TOL_M
+    c.fly(4.0, lambda c: c.rates(1.0))  # 1.0: climb at WPNAV_SPEED_UP
+    assert c.plant.v_ned_m_s[2] == pytest.approx(-c.ap.params["WPNAV_SPEED_UP"] / 100,
+                                                 abs=CLIMB_TOL_M_S)
+
+
+def test_thrust_is_a_thrust_with_guid_options_bit_3():
+    c = Copter(guid_options=8)
+    c.airborne()
+    hover = c.af.mass_kg * 9.80665 / c.af.thrust_max_n
+    c.fly(1.0, lambda c: c.rates(hover + 0.1))
+    assert c.plant.v_ned_m_s[2] < -1.0  # 10 % more than hover accelerates upwards
+    c.fly(0.5, lambda c: c.rates(hover - 0.1))
+    a = c.plant.v_ned_m_s[2]
+    c.fly(0.5, lambda c: c.rates(hover - 0.1))
+    assert c.plant.v_ned_m_s[2] > a  # and 10 % less downwards
+
+
+def test_setpoint_rules_rates_all_or_none_throttle_ignore_and_guided_only():
+    c = Copter(guid_options=8)
+    assert c.rates(0.5) is None and c.ap.setpoint is None  # STABILIZE: silently ignored
+    c.airborne()
+    assert "all or none" in c.rates(0.5, mask=RATES_ONLY | 1)
+    assert "THROTTLE_IGNORE" in c.rates(0.5, mask=RATES_ONLY | 64)
+    assert "quaternion" in c.ap.attitude_target(c.t, 7, [2, 0, 0, 0], [0, 0, 0], 0.5)
+    assert c.rates(0.5) is None and c.ap.setpoint.kind == "rates"
+
+
+def test_guid_timeout_levels_and_holds_altitude_without_a_mode_change():
+    c = Copter(guid_options=8)
+    c.airborne()
+    c.fly(0.5, lambda c: c.rates(0.5, rates=(0.5, 0.0, 0.0)))  # rolling
+    c.fly(c.ap.params["GUID_TIMEOUT"] + 3.0)  # the companion went silent
+    roll, pitch = np.degrees(np.arcsin(np.clip(c.plant.q_ned_frd[1:3] * 2, -1, 1)))
+    assert c.ap.mode == "GUIDED" and abs(roll) < 2.0 and abs(pitch) < 2.0
+    assert abs(c.plant.v_ned_m_s[2]) < 0.1
+    assert any("timeout" in text for _, text in c.ap.statustext)
+
+
+def test_land_mode_descends_and_disarms_at_touchdown():
+    c = Copter()
+    c.airborne(2.0)
+    assert c.ap.set_mode(c.t, 9) == ACCEPTED
+    c.fly(2.0 / (c.ap.params["LAND_SPEED"] / 100) + 3.0)
+    assert c.ap.landed_state == LANDED_ON_GROUND and not c.ap.armed
+
+
+def test_pymavlink_flies_the_ardupilot_personality_with_its_own_mode_names():
+    with sitl(INSTANCE, 4.0, "--personality", "ardupilot", "--airframe", "seed000-quad",
+              "--param", "GUID_OPTIONS=8"):
+        gcs = pymavlink_link(GCS_PEER + INSTANCE)
+        try:
+            hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+            assert hb.autopilot == mavutil.mavlink.MAV_AUTOPILOT_ARDUPILOTMEGA
+            assert gcs.flightmode == "STABILIZE"  # pymavlink decodes ArduCopter's numbers
+            gcs.param_fetch_one("GUID_OPTIONS")
+            value = gcs.recv_match(type="PARAM_VALUE", blocking=True, timeout=3)
+            assert value.param_id == "GUID_OPTIONS" and value.param_value == 8
+            gcs.set_mode("GUIDED")
+            assert ack_for(gcs, mavutil.mavlink.MAV_CMD_DO_SET_MODE).result == ACCEPTED
+            gcs.arducopter_arm()
+            assert ack_for(gcs, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM).result == ACCEPTED
+            gcs.mav.command_long_send(gcs.target_system, 1, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF,
+                                      0, 0, 0, 0, 0, 0, 0, 3.0)
+            assert ack_for(gcs, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF).result == ACCEPTED
+            drain(gcs)
+            gcs.mav.command_long_send(gcs.target_system, 1,
+                                      mavutil.mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                      mavutil.mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW, 1e5,
+                                      0, 0, 0, 0, 0)
+            for _ in range(10):  # the first may carry the outputs of the step before take-off
+                servo = gcs.recv_match(type="SERVO_OUTPUT_RAW", blocking=True, timeout=3)
+            assert all(1000 < getattr(servo, f"servo{i}_raw") <= 2000 for i in range(1, 5))
+            altitude = 0.0
+            for _ in range(200):  # about 4 s of vehicle time at --speed 4
+                pos = gcs.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1)
+                altitude = -pos.z
+                if abs(altitude - 3.0) < ALT_TOL_M:
+                    break
+            assert abs(altitude - 3.0) < ALT_TOL_M and gcs.flightmode == "GUIDED"
+            gcs.set_mode("LAND")
+            assert ack_for(gcs, mavutil.mavlink.MAV_CMD_DO_SET_MODE).result == ACCEPTED
+        finally:
+            gcs.close()
