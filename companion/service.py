@@ -55,6 +55,7 @@ PARAM_TIMEOUT_S = 5.0
 STREAM_CHECK_S = 3.0  # vehicle time after the requests by which every stream must arrive
 WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once
 IN_AIR = 2
+DISARM_AFTER_S = 4.0  # on the ground in ``landing`` this long, the service disarms itself
 STATE_FILE_VERSION = 1
 
 
@@ -102,6 +103,7 @@ class CompanionService:
         self.home_z = 0.0
         self.seen: set[str] = set()
         self._stale_since: float | None = None
+        self._touchdown_t: float | None = None
         self._next_estimate = 0.0
         self._last_sent = -math.inf
         self._last_rejection_log = -math.inf
@@ -383,6 +385,7 @@ class CompanionService:
         log.info("t = %.2f s: %s -> %s", t, self.phase, phase)
         self.phase, self.phase_t = phase, t
         self._last_sent = -math.inf
+        self._touchdown_t = None
         self.acks.clear()
 
     def _accepted(self, cmd: int) -> bool:
@@ -472,8 +475,14 @@ class CompanionService:
                 self.goal = None
                 self._go("done" if self.one_shot else "airborne", t)
         elif ph == "landing":
-            if not self.armed or self.landed_state == 1:
+            if not self.armed:
                 self._go("done" if self.one_shot else "idle", t)
+            elif self.landed_state == 1:
+                if self._touchdown_t is None:
+                    self._touchdown_t = t
+                elif t - self._touchdown_t > DISARM_AFTER_S and self._retry(t):
+                    # The autopilot's own auto-disarm is off or slow: disarm on the ground.
+                    self._command(mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0)
             elif self.mode != "land" and self._retry(t):
                 self._set_mode("land")
         elif ph == "holding":

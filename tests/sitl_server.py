@@ -23,13 +23,15 @@ def sitl(instance: int, speed: float = 1.0, *extra: str):
     try:
         yield proc
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            out, err = proc.communicate(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            raise
-        assert proc.returncode == 0, err
+        killed_by_test = proc.poll() == -signal.SIGKILL  # a test made the vehicle vanish
+        if not killed_by_test:
+            proc.send_signal(signal.SIGINT)
+            try:
+                out, err = proc.communicate(timeout=10)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                raise
+            assert proc.returncode == 0, err
 
 
 def pymavlink_link(port: int, timeout_s: float = 15.0):
