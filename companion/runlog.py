@@ -3,8 +3,10 @@
 - ``flight.tlog``: every MAVLink message sent and received, in the standard telemetry-log
   format (8-byte big-endian microseconds since the epoch, then the frame), readable by
   pymavlink's ``mavlogdump.py`` and MAVExplorer.
-- ``controller.csv``: per control update, vehicle time, position and reference, position
-  error, estimates and the flight phase.
+- ``controller.csv``: per control update, vehicle time, the flight phase, position and
+  reference (NED), position error, the setpoint sent (normalised thrust and body rates in rate
+  mode, or normalised roll/pitch/yaw moments in torque mode), the estimates and the health
+  of both history stacks (λ_min of the mass and inertia regressions).
 
 Both are flushed at least once a second of wall time and closed on every exit path, so a crash
 loses at most the last second.
@@ -17,7 +19,8 @@ import time
 from pathlib import Path
 
 CSV_COLUMNS = ("t_s", "phase", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", "ref_d_m",
-               "error_m", "est_mass_kg", "est_jxx", "est_jyy", "est_jzz", "excitation")
+               "error_m", "thrust_sp", "sp_x", "sp_y", "sp_z", "est_mass_kg", "est_jxx",
+               "est_jyy", "est_jzz", "excitation_mass", "excitation_inertia")
 
 
 class RunLog:
@@ -34,15 +37,18 @@ class RunLog:
         self.tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
         self._maybe_flush()
 
-    def row(self, t_s, phase, p, ref, est) -> None:
-        mass = inertia = excitation = None
-        if est is not None:
-            mass, inertia, excitation = est.mass_kg, est.inertia_kg_m2, est.excitation_inertia
-        j = [""] * 3 if inertia is None else [repr(float(x)) for x in inertia]
+    def row(self, t_s, phase, p, ref, setpoint, est) -> None:
+        """One control update; ``setpoint`` is ``[thrust, x, y, z]`` as sent."""
+        def num(x):
+            return "" if x is None else repr(float(x))
+
+        inertia = [None] * 3 if est is None or est.inertia_kg_m2 is None else est.inertia_kg_m2
         err = float(((p - ref) ** 2).sum() ** 0.5)
-        values = ([repr(float(t_s)), phase] + [repr(float(x)) for x in p]
-                  + [repr(float(x)) for x in ref] + [repr(err), "" if mass is None else repr(float(mass))]
-                  + j + ["" if excitation is None else repr(float(excitation))])
+        values = ([num(t_s), phase] + [num(x) for x in p] + [num(x) for x in ref] + [num(err)]
+                  + [num(x) for x in setpoint]
+                  + [num(None if est is None else est.mass_kg)] + [num(x) for x in inertia]
+                  + [num(None if est is None else est.excitation_mass),
+                     num(None if est is None else est.excitation_inertia)])
         self.csv.write(",".join(values) + "\n")
         self._maybe_flush()
 

@@ -533,9 +533,6 @@ class CompanionService:
         error = float(np.linalg.norm(state.p_ned_m - ref.p_ned_m))
         self.last_error_m = error
         self.errors.append(error)
-        if self.run_log is not None:
-            self.run_log.row(t, self.phase, state.p_ned_m, ref.p_ned_m,
-                             self.controller.estimates())
         if cfg.geofence is not None and (why := cfg.geofence.breached(state.p_ned_m)):
             self.say(mavlink.MAV_SEVERITY_CRITICAL, why)
             self._hand_back(cfg.failsafe.on_stop, why)
@@ -557,10 +554,15 @@ class CompanionService:
             rates = body_rate_setpoint(state.q_ned_frd, q_sp, ff, cfg.attitude_gains,
                                        lim.max_rate_frd_rad_s)
             self.link.send(self.profile.rates_message(self.target, ms, rates, thrust))
+            sent = (thrust, *rates)
         else:
             moments = np.clip(cmd.moment_frd_nm / self.authority, -1.0, 1.0)
             self.link.send(self.profile.torque_message(self.target, ms, [*moments, thrust]))
+            sent = (thrust, *moments)
         self.counters["setpoints"] += 1
+        if self.run_log is not None:
+            self.run_log.row(t, self.phase, state.p_ned_m, ref.p_ned_m, sent,
+                             self.controller.estimates())
 
 
 def _estimates_dict(est) -> dict | None:

@@ -9,6 +9,7 @@ offboard link, and checks them against the truth.
 from __future__ import annotations
 
 import json
+import pickle
 import signal
 import subprocess
 import sys
@@ -113,7 +114,8 @@ def test_px4_torque_mode_learns_mass_and_inertia_over_mavlink(tmp_path):
     assert counts.get("NAMED_VALUE_FLOAT", 0) > 100 and counts.get("COMMAND_ACK", 0) >= 4
     rows = (tmp_path / "run" / "controller.csv").read_text().splitlines()
     assert rows[0].startswith("t_s,phase") and len(rows) > 45 * 250 * 0.9
-    assert (tmp_path / "run" / "estimates.pkl").stat().st_size > 0  # for --warm-start
+    saved = pickle.loads((tmp_path / "run" / "estimates.pkl").read_bytes())  # --warm-start
+    assert saved["kind"] == "icl" and abs(saved["state"].theta_m / (1.25 * TRUE_MASS) - 1) < 0.005
     report("PX4 torque mode", *figures)
 
 
@@ -199,3 +201,40 @@ def test_sigint_hands_the_vehicle_back_to_hold_and_closes_the_logs(tmp_path):
             hold_commanded = msg.param3 == 3
     assert hold_commanded  # ...because the companion asked for it on its way out
     assert n > 1000  # written and closed: readable to the end
+
+
+def test_killed_companion_leaves_the_vehicle_to_its_offboard_loss_failsafe(tmp_path):
+    (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
+    (tmp_path / "flight.yaml").write_text(FLIGHT.replace("duration_s: 45", "duration_s: 600"))
+    instance = INSTANCE + 5
+    with sitl(instance, 1.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml")):
+        gcs = pymavlink_link(GCS_PEER + instance)
+        proc = subprocess.Popen([sys.executable, "-m", "companion", "run", "--connect",
+                                 f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}", "--config",
+                                 str(tmp_path / "flight.yaml"), "--run-dir", str(tmp_path / "run")],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            deadline = time.monotonic() + 60
+            hb = None
+            while time.monotonic() < deadline:
+                hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0)
+                if hb is not None and (hb.custom_mode >> 16) & 0xFF == 6:
+                    break
+            assert (hb.custom_mode >> 16) & 0xFF == 6  # OFFBOARD
+            proc.kill()  # no chance to hand back: the autopilot must notice on its own
+            proc.wait()
+            texts, modes = [], []
+            deadline = time.monotonic() + 10
+            while time.monotonic() < deadline and (4, 3) not in modes:
+                msg = gcs.recv_match(type=["STATUSTEXT", "HEARTBEAT"], blocking=True, timeout=1)
+                if msg is None:
+                    continue
+                if msg.get_type() == "STATUSTEXT":
+                    texts.append(msg.text)
+                else:
+                    modes.append(((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF))
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            gcs.close()
+    assert "Offboard lost: holding" in texts and (4, 3) in modes

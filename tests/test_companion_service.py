@@ -213,3 +213,29 @@ def test_ardupilot_without_the_thrust_bit_is_refused_with_the_reason():
     assert not link.setpoints()
     assert not [m for m in link.of("COMMAND_LONG")
                 if m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]  # never armed
+
+
+def test_estimates_are_saved_and_warm_started(tmp_path):
+    svc, _ = flying_service()
+    fly(svc, 0.0, 1.0)
+    learnt = svc.controller.estimates()
+    svc.controller.reset(mass_kg=1.3)  # as after a flight that learnt a heavier vehicle
+    svc.save_state(tmp_path / "estimates.pkl")
+    fresh, _ = flying_service()
+    assert fresh.controller.estimates().mass_kg == pytest.approx(svc.belief.mass_kg)
+    fresh.load_state(tmp_path / "estimates.pkl")
+    assert fresh.controller.estimates().mass_kg == pytest.approx(1.3)
+    assert learnt.inertia_kg_m2 is not None
+
+
+def test_a_bad_warm_start_file_is_a_one_line_error(tmp_path):
+    from companion.config import ConfigError
+
+    svc, _ = flying_service()
+    (tmp_path / "junk.pkl").write_bytes(b"not a pickle")
+    with pytest.raises(ConfigError, match="cannot load"):
+        svc.load_state(tmp_path / "junk.pkl")
+    other, _ = flying_service(flight(controller={"type": "geometric"}))
+    other.save_state(tmp_path / "geometric.pkl")
+    with pytest.raises(ConfigError, match="saved by a geometric controller"):
+        svc.load_state(tmp_path / "geometric.pkl")
