@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/sitl-plant sim examples/figure8.yaml --plot figure8.png
+	$(BIN)/python tools/demo.py --plot demo.png
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
