@@ -21,6 +21,7 @@ Command results use MAVLink's MAV_RESULT values.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -47,6 +48,16 @@ FLYABLE = ("POSCTL", "AUTO.TAKEOFF", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD")
 TAKEOFF_REACHED_M = 0.1  # AUTO.TAKEOFF ends this close to its altitude
 MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
 IDLE = 0.0
+
+
+@functools.lru_cache(maxsize=1)
+def _generic_rate_bandwidth() -> np.ndarray:
+    """Torque authority / inertia per axis (1/s² per unit normalised torque) of the quad
+    PX4's default rate gains are tuned for."""
+    from companion.airframes import load_airframe
+
+    generic = load_airframe("generic-quad-x")
+    return torque_authority(generic) / generic.inertia_diagonal
 
 
 def custom_mode(name: str) -> int:
@@ -107,7 +118,17 @@ class Autopilot:
 
     @classmethod
     def default_params(cls, airframe: Airframe) -> Parameters:
-        return Parameters({"MPC_THR_HOVER": cls._hover_fraction(airframe)}, cls.param_specs)
+        """The vehicle's tuned parameters: hover thrust, and rate-loop gains that give this
+        airframe the rate response PX4's defaults give the 1 kg X quad they are tuned for
+        (``generic-quad-x``), as a SITL model ships its own tuning. The rate loop's output is a
+        normalised torque, so its bandwidth scales with authority / inertia per axis."""
+        ratio = _generic_rate_bandwidth() * airframe.inertia_diagonal / torque_authority(airframe)
+        values = {"MPC_THR_HOVER": cls._hover_fraction(airframe)}
+        for axis, scale in zip(("ROLL", "PITCH", "YAW"), ratio):
+            for term in ("P", "I", "D"):
+                name = f"MC_{axis}RATE_{term}"
+                values[name] = min(SPECS[name].default * scale, SPECS[name].maximum)
+        return Parameters(values, cls.param_specs)
 
     @property
     def base_mode(self) -> int:
