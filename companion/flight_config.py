@@ -81,11 +81,15 @@ class FlightConfig:
         return controller
 
 
-def plan_from_section(section: Section, duration_key: str = "duration_s") -> FlightPlan:
-    """A trajectory mapping plus its ``duration_s`` (required unless the path has an end)."""
+def plan_from_section(section: Section, duration_s: float | None = None) -> FlightPlan:
+    """A trajectory mapping plus its ``duration_s`` (required unless the path has an end or
+    ``duration_s`` is given, as by ``--duration``, which wins)."""
+    duration_key = "duration_s"
     data = dict(section.data)
     duration = data.pop(duration_key, None)
     trajectory = trajectory_from_config(Section(data, section.source, section.path))
+    if duration_s is not None:
+        return FlightPlan(trajectory, duration_s)
     if duration is None:
         duration = getattr(trajectory, "duration_s", None)
         if duration is None:
@@ -175,17 +179,16 @@ def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
         data = dict(traj.data)
         if root.has("duration_s"):  # the top-level spelling of the foundation's scenarios
             data["duration_s"] = root.raw("duration_s")
-        cfg.plan = plan_from_section(Section(data, traj.source, traj.path))
+        if trajectory_path is None:
+            cfg.plan = plan_from_section(Section(data, traj.source, traj.path), duration_s)
     elif root.has("duration_s"):
         raise root.error("duration_s", "given without a trajectory")
     if trajectory_path is not None:
         tpath = Path(trajectory_path)
-        cfg.plan = plan_from_section(Section(load_config(tpath), str(tpath)))
-    if duration_s is not None:
-        if cfg.plan is None:
-            raise ConfigError("--duration: no trajectory to fly (give --trajectory or a "
-                              "trajectory in the config)")
-        cfg.plan.duration_s = duration_s
+        cfg.plan = plan_from_section(Section(load_config(tpath), str(tpath)), duration_s)
+    elif duration_s is not None and cfg.plan is None:
+        raise ConfigError("--duration: no trajectory to fly (give --trajectory or a "
+                          "trajectory in the config)")
     # Check the controller section now (unknown keys, bad gains), not at the first start.
     cfg.new_controller()
     root.done()

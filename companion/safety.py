@@ -45,9 +45,9 @@ class SetpointLimits:
         s, c = math.sin(self.max_tilt_rad), math.cos(self.max_tilt_rad)
         b3_new = (np.array([b3[0] / horizontal * s, b3[1] / horizontal * s, c])
                   if horizontal > 1e-9 else np.array([0.0, 0.0, 1.0]))
-        b1 = r[:, 0] - b3_new * float(r[:, 0] @ b3_new)  # the heading, made orthogonal
-        n = np.linalg.norm(b1)
-        b1 = b1 / n if n > 1e-9 else np.cross(r[:, 1], b3_new) / np.linalg.norm(np.cross(r[:, 1], b3_new))
+        # Keep the heading: body y stays horizontal-ish, as the setpoint's was.
+        b1 = np.cross(r[:, 1], b3_new)
+        b1 /= np.linalg.norm(b1)  # not parallel unless the setpoint is tilted > 90° + the limit
         b2 = np.cross(b3_new, b1)
         return rotmat_to_quat(np.column_stack([b1, b2, b3_new]))
 

@@ -139,3 +139,18 @@ def test_torque_mode_on_ardupilot_is_refused_at_start(tmp_path, capsys):
     assert cli.main(["run", "--connect", "udpin://127.0.0.1:14599", "--config", str(path),
                      "--autopilot", "ardupilot"]) == 2
     assert "ardupilot takes no torque setpoints" in capsys.readouterr().err
+
+
+def test_bad_trajectory_and_warm_start_files_exit_2(tmp_path, capsys):
+    good = tmp_path / "flight.toml"
+    good.write_text('airframe = "seed000-quad"\n')
+    (tmp_path / "t.yaml").write_text("type: figure8\ncenter: [0, 0]\nsize: [1, 1]\nperiod_s: 8\n")
+    assert cli.main(["run", "--connect", "udpin://127.0.0.1:14599", "--config", str(good),
+                     "--trajectory", str(tmp_path / "t.yaml"), "--duration", "5"]) == 2
+    assert "t.yaml: center" in capsys.readouterr().err
+    (tmp_path / "h.yaml").write_text("type: hover\nposition: [0, 0, -2]\n")
+    (tmp_path / "bad.pkl").write_bytes(b"\x80\x04junk")
+    assert cli.main(["run", "--connect", "udpin://127.0.0.1:14599", "--config", str(good),
+                     "--trajectory", str(tmp_path / "h.yaml"), "--duration", "5",
+                     "--warm-start", str(tmp_path / "bad.pkl")]) == 2
+    assert "--warm-start" in capsys.readouterr().err

@@ -239,3 +239,34 @@ def test_a_bad_warm_start_file_is_a_one_line_error(tmp_path):
     other.save_state(tmp_path / "geometric.pkl")
     with pytest.raises(ConfigError, match="saved by a geometric controller"):
         svc.load_state(tmp_path / "geometric.pkl")
+
+
+def test_auto_picks_the_profile_from_the_heartbeat():
+    for autopilot, cls in ((12, Px4), (3, ArduPilot)):
+        svc = CompanionService(FakeLink(), flight(), "auto")
+        feed(svc, mavlink.MAVLink_heartbeat_message(2, autopilot, 81, 0, 3, 3))
+        assert isinstance(svc.profile, cls) and svc.phase == "idle"
+    svc = CompanionService(FakeLink(), flight(), "auto")
+    feed(svc, mavlink.MAVLink_heartbeat_message(2, 8, 0, 0, 3, 3))  # MAV_AUTOPILOT_INVALID
+    assert svc.profile is None and svc.phase == "connect"  # waits for a real autopilot
+
+
+def test_requested_streams_that_do_not_arrive_are_reported(caplog):
+    svc, link = flying_service()
+    svc.seen = {"HEARTBEAT"}
+    with caplog.at_level(logging.WARNING, logger="companion.service"):
+        fly(svc, 0.0, 3.5)
+    missing = [r.message for r in caplog.records if "not arriving" in r.message]
+    assert len(missing) == 1 and "EXTENDED_SYS_STATE" in missing[0]
+    assert "ACTUATOR_OUTPUT_STATUS" in missing[0] and "LOCAL_POSITION_NED" not in missing[0]
+
+
+def test_trajectory_file_and_duration_override_the_config(tmp_path):
+    from companion.flight_config import load_flight_config
+
+    (tmp_path / "flight.toml").write_text('airframe = "seed000-quad"\n')
+    (tmp_path / "circle.yaml").write_text("type: circle\ncenter: [0, 0, -3]\nradius: 1\n"
+                                          "period_s: 6\n")
+    cfg = load_flight_config(tmp_path / "flight.toml", tmp_path / "circle.yaml", 12.0)
+    assert cfg.plan.trajectory.kind == "circle" and cfg.plan.duration_s == 12.0
+    assert load_flight_config(tmp_path / "flight.toml").plan is None  # nothing to fly yet
