@@ -8,6 +8,7 @@ offboard link, and checks them against the truth.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import pickle
 import signal
@@ -162,10 +163,17 @@ def test_ardupilot_without_thrust_bit_is_refused(tmp_path):
     assert not heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # never armed
 
 
-def test_sigint_hands_the_vehicle_back_to_hold_and_closes_the_logs(tmp_path):
+def px4_mode(gcs):
+    hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0)
+    return None if hb is None else ((hb.custom_mode >> 16) & 0xFF, (hb.custom_mode >> 24) & 0xFF)
+
+
+@contextlib.contextmanager
+def long_offboard_flight(tmp_path, instance):
+    """A served vehicle and a companion flying a 600 s plan; yields (process, ground-station
+    link) once the vehicle is in OFFBOARD."""
     (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
     (tmp_path / "flight.yaml").write_text(FLIGHT.replace("duration_s: 45", "duration_s: 600"))
-    instance = INSTANCE + 1
     with sitl(instance, 1.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml")):
         gcs = pymavlink_link(GCS_PEER + instance)
         proc = subprocess.Popen([sys.executable, "-m", "companion", "run", "--connect",
@@ -173,22 +181,22 @@ def test_sigint_hands_the_vehicle_back_to_hold_and_closes_the_logs(tmp_path):
                                  str(tmp_path / "flight.yaml"), "--run-dir", str(tmp_path / "run")],
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         try:
-            def mode():
-                hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0)
-                return None if hb is None else ((hb.custom_mode >> 16) & 0xFF,
-                                                (hb.custom_mode >> 24) & 0xFF)
-
             deadline = time.monotonic() + 60
-            while time.monotonic() < deadline and mode() != (6, 0):  # wait for OFFBOARD
+            while time.monotonic() < deadline and px4_mode(gcs) != (6, 0):
                 pass
-            assert mode() == (6, 0)
-            proc.send_signal(signal.SIGINT)
-            out, err = proc.communicate(timeout=20)
-            modes = [mode() for _ in range(3)]
+            assert px4_mode(gcs) == (6, 0)  # OFFBOARD
+            yield proc, gcs
         finally:
             if proc.poll() is None:
                 proc.kill()
             gcs.close()
+
+
+def test_sigint_hands_the_vehicle_back_to_hold_and_closes_the_logs(tmp_path):
+    with long_offboard_flight(tmp_path, INSTANCE + 1) as (proc, gcs):
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=20)
+        modes = [px4_mode(gcs) for _ in range(3)]
     assert proc.returncode == 1  # the flight was aborted, and said so
     assert json.loads(out.strip().splitlines()[-1])["completed"] is False
     assert (4, 3) in modes  # the vehicle is in Hold...
@@ -204,37 +212,17 @@ def test_sigint_hands_the_vehicle_back_to_hold_and_closes_the_logs(tmp_path):
 
 
 def test_killed_companion_leaves_the_vehicle_to_its_offboard_loss_failsafe(tmp_path):
-    (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
-    (tmp_path / "flight.yaml").write_text(FLIGHT.replace("duration_s: 45", "duration_s: 600"))
-    instance = INSTANCE + 5
-    with sitl(instance, 1.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml")):
-        gcs = pymavlink_link(GCS_PEER + instance)
-        proc = subprocess.Popen([sys.executable, "-m", "companion", "run", "--connect",
-                                 f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}", "--config",
-                                 str(tmp_path / "flight.yaml"), "--run-dir", str(tmp_path / "run")],
-                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-        try:
-            deadline = time.monotonic() + 60
-            hb = None
-            while time.monotonic() < deadline:
-                hb = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=2.0)
-                if hb is not None and (hb.custom_mode >> 16) & 0xFF == 6:
-                    break
-            assert (hb.custom_mode >> 16) & 0xFF == 6  # OFFBOARD
-            proc.kill()  # no chance to hand back: the autopilot must notice on its own
-            proc.wait()
-            texts, modes = [], []
-            deadline = time.monotonic() + 10
-            while time.monotonic() < deadline and (4, 3) not in modes:
-                msg = gcs.recv_match(type=["STATUSTEXT", "HEARTBEAT"], blocking=True, timeout=1)
-                if msg is None:
-                    continue
-                if msg.get_type() == "STATUSTEXT":
-                    texts.append(msg.text)
-                else:
-                    modes.append(((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF))
-        finally:
-            if proc.poll() is None:
-                proc.kill()
-            gcs.close()
+    with long_offboard_flight(tmp_path, INSTANCE + 5) as (proc, gcs):
+        proc.kill()  # no chance to hand back: the autopilot must notice on its own
+        proc.communicate()
+        texts, modes = [], []
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and (4, 3) not in modes:
+            msg = gcs.recv_match(type=["STATUSTEXT", "HEARTBEAT"], blocking=True, timeout=1)
+            if msg is None:
+                continue
+            if msg.get_type() == "STATUSTEXT":
+                texts.append(msg.text)
+            else:
+                modes.append(((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF))
     assert "Offboard lost: holding" in texts and (4, 3) in modes
