@@ -43,6 +43,7 @@ from companion.flight_config import FlightConfig, FlightPlan
 from companion.link import MavlinkLink
 from companion.mavlink import mavlink
 from companion.runlog import RunLog
+from companion.trajectory import Hover, YawMotion
 from companion.types import GRAVITY_M_S2, NonFiniteError, VehicleState
 
 log = logging.getLogger(__name__)
@@ -224,15 +225,17 @@ class CompanionService:
         """
         saved = self.controller.state
         outputs = np.full(self.belief.rotor_count, 0.5)
-        traj = self.plan.trajectory if self.plan is not None else None
+        # Any trajectory compiles the same kernels; the plan may come later (API).
+        traj = Hover([0.0, 0.0, -1.0], YawMotion())
         for k in range(WARM_UP_STEPS):  # long enough to fill, select and check history windows
             t = k * 0.004
             state = VehicleState(t, [0.0, 0.0, -1.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0],
                                  np.zeros(3), motor_outputs=outputs)
-            if traj is not None:
-                self.controller.update(t, state, traj.reference(t))
-            body_rate_setpoint(state.q_ned_frd, state.q_ned_frd, np.zeros(3),
-                               self.config.attitude_gains, self.config.limits.max_rate_frd_rad_s)
+            cmd = self.controller.update(t, state, traj.reference(t))
+            body_rate_setpoint(state.q_ned_frd, self.config.limits.tilt(cmd.q_sp_ned_frd)
+                               if cmd.q_sp_ned_frd is not None else state.q_ned_frd,
+                               np.zeros(3), self.config.attitude_gains,
+                               self.config.limits.max_rate_frd_rad_s)
         self.controller.state = saved
 
     async def run(self) -> dict:
