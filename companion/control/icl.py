@@ -65,6 +65,10 @@ Discrete-time choices, and where this departs from the seed:
   noise-free seed-000 run).
 - ``variant="adaptive"`` is the same controller with ``k_cl = 0`` (gradient terms only), the
   seed's comparison case.
+- In rate mode (``moment_applied`` False: the autopilot's rate loop makes the moment, not
+  ``M`` above) the inertia law's gradient term ``Γ_J Y_Jᵀ(e_Ω + c₂ e_R)`` is off, since its
+  derivation assumes ``M`` is applied; the ICL term alone learns θ_J from the moments rebuilt
+  from the reported motor outputs. The mass law is unchanged (the thrust is flown as sent).
 """
 
 from __future__ import annotations

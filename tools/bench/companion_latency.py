@@ -1,6 +1,6 @@
 """Companion latency and jitter: telemetry in → setpoint out, through real loopback sockets.
 
-A minimal PX4 (this script: HEARTBEAT, COMMAND_ACK, OFFBOARD on request, 250 Hz
+A scripted PX4 (:mod:`sitl_plant.harness.scripted_px4`: HEARTBEAT, COMMAND_ACK, OFFBOARD on request, 250 Hz
 LOCAL_POSITION_NED + ACTUATOR_OUTPUT_STATUS + ATTITUDE_QUATERNION on the wall clock) talks
 to a real ``companion run`` process flying ICL in rate mode. For each ATTITUDE_QUATERNION the
 time until the SET_ATTITUDE_TARGET that answers it (same time_boot_ms) arrives is the
@@ -27,7 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.mavlink import codec, encode, mavlink
+from companion.mavlink import codec
+from sitl_plant.harness.scripted_px4 import ScriptedPx4
 
 RATE_HZ = 250.0
 PORT = 14599
@@ -42,41 +43,6 @@ duration_s: %(duration)s
 """
 
 
-class FakePx4:
-    """Just enough of PX4 for the companion to reach OFFBOARD: armed, in the air, Hold."""
-
-    def __init__(self, sock: socket.socket, peer) -> None:
-        self.sock, self.peer = sock, peer
-        self.mav = codec(1, 1)
-        self.custom_mode = (3 << 24) | (4 << 16)  # AUTO.LOITER
-        self.offboard = False
-
-    def send(self, msg) -> None:
-        self.sock.sendto(encode(self.mav, msg), self.peer)
-
-    def heartbeat(self) -> None:
-        self.send(mavlink.MAVLink_heartbeat_message(2, 12, 129, self.custom_mode, 4, 3))
-
-    def telemetry(self, ms: int) -> float:
-        """One period's state; returns when the ATTITUDE_QUATERNION (the trigger) went out."""
-        self.send(mavlink.MAVLink_local_position_ned_message(ms, 0.0, 0.0, -2.5, 0, 0, 0))
-        self.send(mavlink.MAVLink_actuator_output_status_message(ms * 1000, 4,
-                                                                 [0.5] * 4 + [0.0] * 28))
-        attitude = encode(self.mav, mavlink.MAVLink_attitude_quaternion_message(
-            ms, 1, 0, 0, 0, 0, 0, 0, [0.0] * 4))
-        stamp = time.perf_counter()
-        self.sock.sendto(attitude, self.peer)
-        return stamp
-
-    def command(self, msg) -> None:
-        if msg.command == mavlink.MAV_CMD_DO_SET_MODE:
-            self.custom_mode = (int(msg.param3) << 24) | (int(msg.param2) << 16)
-            self.offboard = int(msg.param2) == 6
-        self.send(mavlink.MAVLink_command_ack_message(msg.command, 0, 0, 0, 1, 191))
-        if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
-            self.send(mavlink.MAVLink_extended_sys_state_message(0, 2))  # in the air
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seconds", type=float, default=20.0)
@@ -89,7 +55,7 @@ def main() -> None:
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setblocking(False)
-    vehicle = FakePx4(sock, ("127.0.0.1", PORT))
+    vehicle = ScriptedPx4(sock, ("127.0.0.1", PORT))
     reader = codec(255, 0)
     sent: dict[int, float] = {}
     answered: dict[int, float] = {}
