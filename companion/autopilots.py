@@ -5,7 +5,8 @@ control, the setpoint messages, the motor-output telemetry and the pre-flight ch
   second before the switch (PX4 refuses OFFBOARD otherwise); the autopilot's own failsafe
   acts after COM_OF_LOSS_T without setpoints. Take-off is AUTO.TAKEOFF to MIS_TAKEOFF_ALT,
   ending in Hold (AUTO.LOITER). Motor outputs: ACTUATOR_OUTPUT_STATUS, normalised 0..1.
-  Rate mode and torque mode (SET_ACTUATOR_CONTROL_TARGET, group 0).
+  Rate mode and torque mode (SET_ACTUATOR_CONTROL_TARGET, group 0). A real PX4 reports what
+  its output driver writes (1000-2000 for PWM ESCs): set ``motor_output_range`` to match.
 - :class:`ArduPilot`: GUIDED (4) or GUIDED_NOGPS (20), entered before arming; take-off is
   MAV_CMD_NAV_TAKEOFF with the altitude in GUIDED. SET_ATTITUDE_TARGET rules: body rates
   all or none; ``thrust`` is a climb-rate demand unless GUID_OPTIONS bit 3 (8) is set, so the
@@ -59,7 +60,10 @@ class AutopilotProfile:
         raise NotImplementedError
 
     # -- telemetry and setpoints --------------------------------------------------------------
-    def motor_outputs(self, msg, rotor_count: int) -> np.ndarray | None:
+    output_range = (0.0, 1.0)  # what the reported outputs read at stopped and full motors
+
+    def raw_outputs(self, msg, rotor_count: int) -> np.ndarray | None:
+        """The motor outputs ``msg`` reports (this profile's outputs message), as sent."""
         raise NotImplementedError
 
     def check_params(self, values: dict[str, float]) -> None:
@@ -102,9 +106,7 @@ class Px4(AutopilotProfile):
     def takeoff_done(self, mode: str, altitude_m: float, target_m: float) -> bool:
         return mode == "hold"  # AUTO.TAKEOFF hands over to Hold at its altitude
 
-    def motor_outputs(self, msg, rotor_count: int) -> np.ndarray | None:
-        if msg.get_type() != "ACTUATOR_OUTPUT_STATUS":
-            return None
+    def raw_outputs(self, msg, rotor_count: int) -> np.ndarray | None:
         return np.array(msg.actuator[:msg.active or rotor_count], dtype=float)
 
     def torque_message(self, target: int, t_ms: int, controls):
@@ -124,7 +126,7 @@ class ArduPilot(AutopilotProfile):
                   mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0}
     GUIDED, LOITER, LAND, GUIDED_NOGPS = 4, 5, 9, 20
     THRUST_AS_THRUST = 8  # GUID_OPTIONS bit 3
-    PWM_MIN_US, PWM_MAX_US = 1000.0, 2000.0
+    output_range = (1000.0, 2000.0)  # PWM µs
     TAKEOFF_REACHED_M = 0.15
 
     def __init__(self, guided_mode: int = GUIDED) -> None:
@@ -146,11 +148,8 @@ class ArduPilot(AutopilotProfile):
     def takeoff_done(self, mode: str, altitude_m: float, target_m: float) -> bool:
         return mode == "external" and altitude_m >= target_m - self.TAKEOFF_REACHED_M
 
-    def motor_outputs(self, msg, rotor_count: int) -> np.ndarray | None:
-        if msg.get_type() != "SERVO_OUTPUT_RAW":
-            return None
-        pwm = np.array([getattr(msg, f"servo{i + 1}_raw") for i in range(rotor_count)], float)
-        return (pwm - self.PWM_MIN_US) / (self.PWM_MAX_US - self.PWM_MIN_US)
+    def raw_outputs(self, msg, rotor_count: int) -> np.ndarray | None:
+        return np.array([getattr(msg, f"servo{i + 1}_raw") for i in range(rotor_count)], float)
 
     def check_params(self, values: dict[str, float]) -> None:
         options = int(values["GUID_OPTIONS"])

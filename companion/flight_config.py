@@ -12,6 +12,8 @@ Keys (all but ``airframe`` optional; every error names the key and the expected 
     geofence          type box (low, high: NED m) | cylinder (center, radius_m, max_altitude_m)
     failsafe          stale_s (0.1), grace_s (0.5), link_timeout_s (3), on_stop hold|land,
                       divergence_error_m (2), divergence_s (1)
+    motor_output_range  [stopped, full] as the autopilot reports its motor outputs (default:
+                      PX4 profile 0..1 as the SITL plant, ArduPilot 1000..2000 µs PWM)
     takeoff_altitude_m, estimate_rate_hz (10), on_complete land|hold (land)
     trajectory        a trajectory mapping (scenario syntax), with duration_s: flown on start
 """
@@ -70,6 +72,7 @@ class FlightConfig:
     takeoff_altitude_m: float = 2.5
     estimate_rate_hz: float = 10.0
     on_complete: str = "land"
+    motor_output_range: tuple[float, float] | None = None
     plan: FlightPlan | None = None
 
     def new_controller(self) -> Controller:
@@ -174,6 +177,12 @@ def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
     cfg.takeoff_altitude_m = root.float("takeoff_altitude_m", 2.5, min=0.5, max=100.0)
     cfg.estimate_rate_hz = root.float("estimate_rate_hz", 10.0, min=0.1, max=50.0)
     cfg.on_complete = root.str("on_complete", "land", choices=("land", "hold"))
+    if root.has("motor_output_range"):
+        lo, hi = root.vector("motor_output_range", 2)
+        if not lo < hi:
+            raise root.error("motor_output_range", f"expected [stopped, full] with stopped < "
+                                                   f"full, got [{lo:g}, {hi:g}]")
+        cfg.motor_output_range = (float(lo), float(hi))
     if root.has("trajectory"):
         traj = root.section("trajectory")
         data = dict(traj.data)

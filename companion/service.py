@@ -315,7 +315,9 @@ class CompanionService:
             if self.profile is not None and self.p is not None and self.target is not None:
                 self._tick(msg)
         elif self.profile is not None and kind == self.profile.outputs_message:
-            self.outputs = self.profile.motor_outputs(msg, self.belief.rotor_count)
+            lo, hi = self.config.motor_output_range or self.profile.output_range
+            raw = self.profile.raw_outputs(msg, self.belief.rotor_count)
+            self.outputs = (raw - lo) / (hi - lo)
 
     def _heartbeat(self, msg) -> None:
         if self.profile is None:

@@ -270,3 +270,14 @@ def test_trajectory_file_and_duration_override_the_config(tmp_path):
     cfg = load_flight_config(tmp_path / "flight.toml", tmp_path / "circle.yaml", 12.0)
     assert cfg.plan.trajectory.kind == "circle" and cfg.plan.duration_s == 12.0
     assert load_flight_config(tmp_path / "flight.toml").plan is None  # nothing to fly yet
+
+
+def test_motor_outputs_are_normalised_with_the_configured_range():
+    svc, _ = flying_service(flight(motor_output_range=[1000, 2000]))
+    feed(svc, mavlink.MAVLink_actuator_output_status_message(0, 4, [1500.0, 1000.0, 2000.0,
+                                                                     1250.0] + [0.0] * 28))
+    np.testing.assert_allclose(svc.outputs, [0.5, 0.0, 1.0, 0.25])
+    ardupilot, _ = flying_service(profile=ArduPilot())
+    feed(ardupilot, mavlink.MAVLink_servo_output_raw_message(0, 0, 1500, 1600, 1700, 1800,
+                                                             0, 0, 0, 0))
+    np.testing.assert_allclose(ardupilot.outputs, [0.5, 0.6, 0.7, 0.8])  # PWM by default
