@@ -39,7 +39,6 @@ class AutopilotProfile:
     outputs_message = ""
     stream_ids: dict[int, float] = {}
     prestream_s = 0.0  # setpoints streamed before asking for external control
-    keeps_stream = False  # neutral setpoints outside control are ignored (PX4), not obeyed
     modes_before_arming = False  # ArduPilot: enter the guided mode, then arm and take off
     torque_mode = False
     checked_params: tuple[str, ...] = ()
@@ -83,7 +82,6 @@ class Px4(AutopilotProfile):
     autopilot_id = mavlink.MAV_AUTOPILOT_PX4
     outputs_message = "ACTUATOR_OUTPUT_STATUS"
     prestream_s = 1.2  # > 1 s of setpoints at >= 2 Hz before OFFBOARD
-    keeps_stream = True
     torque_mode = True
     stream_ids = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 250.0,
                   mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 250.0,

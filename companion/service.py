@@ -381,7 +381,7 @@ class CompanionService:
         self._advance(t, state)
         if self.phase == "fly":
             self._fly(t, state)
-        elif self.profile.keeps_stream and self.phase != "done":
+        elif self.phase in ("prestream", "entering") and self.profile.prestream_s > 0:
             self._send_hover(t)
         self._estimates(t)
 
@@ -517,8 +517,9 @@ class CompanionService:
 
     # -- flying ----------------------------------------------------------------------------------
     def _send_hover(self, t: float) -> None:
-        """The stream PX4 wants before OFFBOARD (level, hover thrust), ignored outside it;
-        kept up in every phase so that a lockstep vehicle's steps are answered."""
+        """The stream PX4 wants before OFFBOARD (level, hover thrust), ignored until then.
+        Nothing is streamed outside these phases and the flight: a vehicle switched to
+        OFFBOARD by someone else while the service is not flying must refuse it."""
         ms = int(round(t * 1000))
         hover = self.config.thrust_curve.normalised(
             self.controller_mass() * GRAVITY_M_S2)

@@ -174,7 +174,7 @@ def long_offboard_flight(tmp_path, instance):
     link) once the vehicle is in OFFBOARD."""
     (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
     (tmp_path / "flight.yaml").write_text(FLIGHT.replace("duration_s: 45", "duration_s: 600"))
-    with sitl(instance, 1.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml")):
+    with sitl(instance, 4.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml")):
         gcs = pymavlink_link(GCS_PEER + instance)
         proc = subprocess.Popen([sys.executable, "-m", "companion", "run", "--connect",
                                  f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}", "--config",

@@ -188,9 +188,7 @@ def test_link_loss_and_return_do_not_resume_control():
     assert svc.phase == "idle"
     n = len(link.setpoints())
     fly(svc, 0.2, 1.0)
-    assert len(link.setpoints()) == n + int(round(0.8 / DT))  # PX4's neutral stream only...
-    assert all(m.body_roll_rate == 0.0 and m.body_pitch_rate == 0.0 for m in link.setpoints()[n:])
-    assert svc.phase == "idle"  # ...no flight until a new start command
+    assert len(link.setpoints()) == n and svc.phase == "idle"  # nothing until a new start
 
 
 def test_ardupilot_without_the_thrust_bit_is_refused_with_the_reason():
