@@ -20,7 +20,7 @@ import logging
 import re
 
 from companion.config import ConfigError
-from companion.mavlink import codec, encode
+from companion.mavlink import codec, drop_partial_frame, encode
 
 log = logging.getLogger(__name__)
 
@@ -72,8 +72,11 @@ class MavlinkLink:
     def close(self) -> None:
         self._transport.close()
 
-    def receive(self, data: bytes) -> None:
-        """Decode bytes from the transport into the queue."""
+    def receive(self, data: bytes, datagram: bool = False) -> None:
+        """Decode bytes from the transport into the queue. A datagram holds whole frames: what
+        a bad one left half-parsed is dropped first, so it cannot swallow the next good one."""
+        if datagram and drop_partial_frame(self.mav):
+            self.bad_frames += 1
         try:
             messages = self.mav.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
@@ -116,7 +119,7 @@ class _Udp(asyncio.DatagramProtocol):
     def datagram_received(self, data: bytes, addr) -> None:
         if self.link.kind == "udpin":
             self.peer = addr
-        self.link.receive(data)
+        self.link.receive(data, datagram=True)
 
     def error_received(self, exc) -> None:
         log.debug("link: %s", exc)

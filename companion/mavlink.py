@@ -29,3 +29,17 @@ def encode(mav: mavlink.MAVLink, message) -> bytes:
     data = message.pack(mav)
     mav.seq = (mav.seq + 1) % 256
     return data
+
+
+def drop_partial_frame(mav: mavlink.MAVLink) -> bool:
+    """Forget bytes of an unfinished frame; returns whether there were any.
+
+    Over UDP a datagram carries whole frames, so leftovers at a datagram's end are the remains
+    of a bad frame: parsed on with the next datagram they would swallow its first good one.
+    The codec's identity, sequence number and signing state are kept.
+    """
+    if not mav.buf_len():
+        return False
+    mav.buf, mav.buf_index = bytearray(), 0
+    mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+    return True

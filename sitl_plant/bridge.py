@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.mavlink import codec, encode, mavlink
+from companion.mavlink import codec, drop_partial_frame, encode, mavlink
 from sitl_plant import telemetry
 from sitl_plant.firmware.autopilot import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
 from sitl_plant.firmware.params import ParamError
@@ -67,23 +67,19 @@ class Link(asyncio.DatagramProtocol):
             self.signing.apply(mav, self.name)
         return mav
 
-    def _reset_parser(self) -> None:
-        """Drop a corrupted parser state, keeping the signing state (timestamps, counters)."""
-        signing = self.mav.signing
-        self.mav = self._new_codec()
-        self.mav.signing = signing
-        self.mav.seq = 0
 
     def connection_made(self, transport) -> None:
         self.transport = transport
 
     def datagram_received(self, data: bytes, addr) -> None:
         self.peer = addr
+        if drop_partial_frame(self.mav):  # a datagram holds whole frames
+            self.bad_frames += 1
         try:
             messages = self.mav.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
             self.bad_frames += 1
-            self._reset_parser()
+            drop_partial_frame(self.mav)
             return
         for msg in messages[:MAX_MESSAGES_PER_DATAGRAM]:
             if msg.get_type() == "BAD_DATA":

@@ -136,3 +136,20 @@ def test_ground_truth_stream_carries_the_plant_state():
     assert len(truth) == 1 and not gcs  # offboard link only
     home_alt = vehicle.home_geodetic[2]
     assert truth[0].alt == pytest.approx((home_alt + 3.0) * 1000, abs=2)
+
+
+def test_a_truncated_frame_does_not_swallow_the_next_datagram():
+    vehicle = SimulatedVehicle(load_airframe("generic-quad-x"))
+    bridge = Bridge(vehicle)
+    link = bridge.offboard
+    link.transport = Capture()
+    sender = codec(255, 190)
+    ping = encode(sender, mavlink.MAVLink_command_long_message(1, 1, 512, 0, 148, 0, 0, 0, 0,
+                                                               0, 0))  # AUTOPILOT_VERSION
+    for _ in range(20):  # each a frame cut short, then a good request in its own datagram
+        link.datagram_received(ping[:len(ping) // 2], ("127.0.0.1", 14540))
+        link.datagram_received(ping, ("127.0.0.1", 14540))
+    reader = codec(1, 1)
+    acks = [m for data in link.transport.sent for m in reader.parse_buffer(data) or []
+            if m.get_type() == "COMMAND_ACK"]
+    assert len(acks) == 20 and link.bad_frames == 20

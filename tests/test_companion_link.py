@@ -154,3 +154,27 @@ def test_bad_trajectory_and_warm_start_files_exit_2(tmp_path, capsys):
                      "--trajectory", str(tmp_path / "h.yaml"), "--duration", "5",
                      "--warm-start", str(tmp_path / "bad.pkl")]) == 2
     assert "--warm-start" in capsys.readouterr().err
+
+
+def test_udp_link_counts_garbage_and_keeps_the_good_frames():
+    async def scenario():
+        port = 14596
+        link = MavlinkLink(f"udpin://127.0.0.1:{port}", 1, 191)
+        await link.open()
+        loop = asyncio.get_running_loop()
+        sender, _ = await loop.create_datagram_endpoint(asyncio.DatagramProtocol,
+                                                        remote_addr=("127.0.0.1", port))
+        good = heartbeat_bytes(codec(1, 1))
+        bad_crc = bytearray(good)
+        bad_crc[-1] ^= 0xFF
+        for data in (b"\xfd\x09garbage", bytes(bad_crc), os.urandom(300), good):
+            sender.sendto(data)
+        try:
+            msg = await asyncio.wait_for(link.queue.get(), 5)
+            assert msg.get_type() == "HEARTBEAT" and link.queue.empty()
+            assert link.bad_frames >= 1
+        finally:
+            sender.close()
+            link.close()
+
+    asyncio.run(scenario())
