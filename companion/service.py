@@ -71,7 +71,6 @@ class CompanionService:
         link.recorder = run_log
         self.controller = config.new_controller()
         self.belief = config.belief
-        self.requested_autopilot = autopilot
         self.profile: AutopilotProfile | None = (None if autopilot == "auto"
                                                  else PROFILES[autopilot]())
         if self.profile is not None and config.mode == "torque" and not self.profile.torque_mode:
@@ -92,7 +91,7 @@ class CompanionService:
         self.acks: dict[int, int] = {}  # command → last result, cleared on each phase change
         self.counters = {"rejected_states": 0, "stale_states": 0, "setpoints": 0,
                          "divergences": 0, "link_losses": 0}
-        self.errors: list[float] = []
+        self._error_sq_sum, self._error_count = 0.0, 0  # for the RMSE: a daemon keeps no lists
         self.last_error_m = math.nan
         self.subscribers: list[asyncio.Queue] = []
         # telemetry
@@ -112,7 +111,6 @@ class CompanionService:
         self._divergence = config.failsafe.divergence()
         self.t_now = 0.0  # vehicle time of the last state
         self._last_heard = None
-        self.done = asyncio.Event()
 
     # -- requests (command line, API, signals) -------------------------------------------------
     def request(self, goal: str, plan: FlightPlan | None = None) -> str | None:
@@ -271,9 +269,9 @@ class CompanionService:
             self.link.close()
             if self.run_log is not None:
                 self.run_log.close()
-            self.done.set()
         est = self.controller.estimates()
-        rmse = float(np.sqrt(np.mean(np.square(self.errors)))) if self.errors else None
+        rmse = (math.sqrt(self._error_sq_sum / self._error_count) if self._error_count
+                else None)
         return {"completed": self.completed, "refusal": self.refusal, "tracking_rmse_m": rmse,
                 "dropped_messages": self.link.dropped, **self.counters,
                 "mass": None if est is None else est.mass_kg,
@@ -538,7 +536,8 @@ class CompanionService:
         cmd = self.controller.update(t, state, ref)
         error = float(np.linalg.norm(state.p_ned_m - ref.p_ned_m))
         self.last_error_m = error
-        self.errors.append(error)
+        self._error_sq_sum += error * error
+        self._error_count += 1
         if cfg.geofence is not None and (why := cfg.geofence.breached(state.p_ned_m)):
             self.say(mavlink.MAV_SEVERITY_CRITICAL, why)
             self._hand_back(cfg.failsafe.on_stop, why)
