@@ -421,6 +421,8 @@ class CompanionService:
                 except ProfileError as exc:
                     self._refuse(str(exc))
                     return
+                log.info("autopilot parameters: %s", ", ".join(
+                    f"{n} = {self.params[n]:g}" for n in prof.checked_params))
                 self._go("idle", t)
             elif t - self.phase_t > PARAM_TIMEOUT_S:
                 self._refuse(f"no answer for parameter(s) {', '.join(missing)} within "
