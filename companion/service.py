@@ -329,6 +329,8 @@ class CompanionService:
                 return
         if self.target is None:
             self.target = msg.get_srcSystem()
+            # A component of the vehicle: it takes the vehicle's system id (MAVLink's rule).
+            self.link.mav.srcSystem = self.target
             for mid, hz in self.profile.stream_ids.items():
                 self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz)
             for name in self.profile.checked_params:

@@ -14,7 +14,7 @@ import pytest
 
 from companion.autopilots import ArduPilot, Px4
 from companion.flight_config import flight_config_from_mapping
-from companion.mavlink import mavlink
+from companion.mavlink import codec, mavlink
 from companion.service import CompanionService
 
 DT = 0.004  # 250 Hz telemetry
@@ -26,6 +26,7 @@ class FakeLink:
         self.sent = []
         self.recorder = None
         self.dropped = 0
+        self.mav = codec(1, 191)
 
     def send(self, message):
         self.sent.append(message)
@@ -244,9 +245,18 @@ def test_auto_picks_the_profile_from_the_heartbeat():
         svc = CompanionService(FakeLink(), flight(), "auto")
         feed(svc, mavlink.MAVLink_heartbeat_message(2, autopilot, 81, 0, 3, 3))
         assert isinstance(svc.profile, cls) and svc.phase == "idle"
+
     svc = CompanionService(FakeLink(), flight(), "auto")
     feed(svc, mavlink.MAVLink_heartbeat_message(2, 8, 0, 0, 3, 3))  # MAV_AUTOPILOT_INVALID
     assert svc.profile is None and svc.phase == "connect"  # waits for a real autopilot
+
+
+def test_the_companion_takes_the_vehicle_system_id():
+    svc = CompanionService(FakeLink(), flight(), "auto")
+    hb = mavlink.MAVLink_heartbeat_message(2, 12, 81, 0, 3, 3)
+    hb._header = mavlink.MAVLink_header(hb.id, srcSystem=7, srcComponent=1)
+    svc._handle(hb)
+    assert svc.target == 7 and svc.link.mav.srcSystem == 7  # component 191 of vehicle 7
 
 
 def test_requested_streams_that_do_not_arrive_are_reported(caplog):
