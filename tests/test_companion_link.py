@@ -167,12 +167,17 @@ def test_udp_link_counts_garbage_and_keeps_the_good_frames():
         good = heartbeat_bytes(codec(1, 1))
         bad_crc = bytearray(good)
         bad_crc[-1] ^= 0xFF
-        for data in (b"\xfd\x09garbage", bytes(bad_crc), os.urandom(300), good):
+        noise = bytes((i * 37 + 11) % 256 for i in range(300))  # fixed: no chance frames
+        for data in (b"\xfd\x09garbage", bytes(bad_crc), noise, good):
             sender.sendto(data)
         try:
-            msg = await asyncio.wait_for(link.queue.get(), 5)
-            assert msg.get_type() == "HEARTBEAT" and link.queue.empty()
-            assert link.bad_frames >= 1
+            kinds = []
+            while "HEARTBEAT" not in kinds:
+                kinds.append((await asyncio.wait_for(link.queue.get(), 5)).get_type())
+            # Noise can look like frames of ids pymavlink does not know (it cannot check their
+            # CRC): they pass as UNKNOWN_n, which the service ignores. Nothing else gets in.
+            assert all(k.startswith("UNKNOWN_") for k in kinds[:-1])
+            assert link.bad_frames >= 2
         finally:
             sender.close()
             link.close()
