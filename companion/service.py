@@ -21,7 +21,8 @@ Limits on every setpoint, the geofence and the divergence check act in ``fly``. 
 autopilot leaves external control (its failsafe, a pilot, a ground station) the service never
 takes control back on its own, nor after the link is lost and comes back: a new start
 command is needed. Estimates go out as NAMED_VALUE_FLOAT (EST_MASS, EST_JXX, EST_JYY,
-EST_JZZ, EST_EXCIT) at ``estimate_rate_hz``, to the API's subscribers and to the log.
+EST_JZZ, EST_EXCIT; EST_FDN/FDE/FDD for the disturbance force of backstepping) at
+``estimate_rate_hz``, to the API's subscribers and to the log.
 """
 
 from __future__ import annotations
@@ -194,6 +195,8 @@ class CompanionService:
                        ("EST_JZZ", est.inertia_kg_m2[2])]
         if est.excitation_inertia is not None:
             values.append(("EST_EXCIT", est.excitation_inertia))
+        if est.disturbance_force_ned_n is not None:  # backstepping's b̂ (N, NED)
+            values += list(zip(("EST_FDN", "EST_FDE", "EST_FDD"), est.disturbance_force_ned_n))
         for name, value in values:
             if value is not None:
                 self.link.send(mavlink.MAVLink_named_value_float_message(ms, name.encode(),
@@ -580,4 +583,6 @@ def _estimates_dict(est) -> dict | None:
     return {"mass_kg": est.mass_kg,
             "inertia_kg_m2": None if est.inertia_kg_m2 is None
             else [float(x) for x in est.inertia_kg_m2],
-            "excitation_inertia": est.excitation_inertia, "excitation_mass": est.excitation_mass}
+            "excitation_inertia": est.excitation_inertia, "excitation_mass": est.excitation_mass,
+            "disturbance_force_ned_n": None if est.disturbance_force_ned_n is None
+            else [float(x) for x in est.disturbance_force_ned_n]}

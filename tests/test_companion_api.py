@@ -97,7 +97,7 @@ def px4_mode(gcs):
 
 
 def test_api_flies_pauses_resumes_and_lands_over_a_0600_unix_socket(tmp_path):
-    instance = 16
+    instance = 44
     sock_path = str(tmp_path / "api.sock")
     with sitl(instance, 4.0, "--lockstep", "--airframe", "seed000-quad"), \
             daemon(tmp_path, instance, "--api", f"unix:{sock_path}") as proc:
@@ -161,7 +161,7 @@ def test_tcp_api_requires_the_bearer_token(tmp_path):
 
 
 def test_link_loss_is_survived_and_control_is_not_resumed(tmp_path):
-    instance = 17
+    instance = 45
     sock_path = str(tmp_path / "api.sock")
     with daemon(tmp_path, instance, "--api", f"unix:{sock_path}") as proc:
         with sitl(instance, 2.0, "--airframe", "seed000-quad") as plant:

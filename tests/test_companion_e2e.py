@@ -18,6 +18,7 @@ import threading
 import time
 
 import numpy as np
+import pytest
 
 from companion.mavlink import mavlink
 from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, mavutil, pymavlink_link, sitl
@@ -26,6 +27,7 @@ INSTANCE = 12
 PAYLOAD_T_S = 35.0
 TRUE_MASS = 1.16
 TRUE_J = np.array([0.013, 0.013, 0.024])
+CONTROLLER_RMSE_M = 0.10  # measured 1.4-3.7 cm; 10 cm would mean a controller or mode is off
 SITL_SCENARIO = f"""
 airframe: seed000-quad
 controller: {{type: geometric}}
@@ -140,6 +142,25 @@ def test_ardupilot_guided_rate_mode_learns_mass_and_inertia(tmp_path):
     figures = check_estimates(proc, estimates, inertia_tolerance=0.05)
     assert "checking -> idle" in proc.stderr and "guided -> arming" in proc.stderr
     report("ArduPilot GUIDED rate mode", *figures)
+
+
+@pytest.mark.parametrize("offset, kind, mode", [(12, "geometric", "rate"), (13, "mrac", "torque"),
+                                               (14, "backstepping", "torque")])
+def test_every_controller_flies_through_the_daemon(tmp_path, offset, kind, mode):
+    """The other controllers from their correct beliefs (no payload before t = 35 s)."""
+    flight = (f"airframe: seed000-quad\nmode: {mode}\ncontroller: {{type: {kind}}}\n"
+              "trajectory: {type: figure8, center: [0, 0, -2.5], size: [1.2, 0.6], "
+              "period_s: 8}\nduration_s: 20\non_complete: hold\n")
+    proc, estimates = fly_companion(tmp_path, INSTANCE + offset, flight)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert summary["completed"] and summary["tracking_rmse_m"] < CONTROLLER_RMSE_M
+    names = {name for _, name, _ in estimates}
+    if kind == "mrac":
+        assert "EST_MASS" in names
+    if kind == "backstepping":
+        assert {"EST_FDN", "EST_FDE", "EST_FDD"} <= names
+    print(f"{kind} ({mode} mode): tracking RMSE {summary['tracking_rmse_m'] * 100:.1f} cm")
 
 
 def test_ardupilot_without_thrust_bit_is_refused(tmp_path):
