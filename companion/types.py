@@ -44,6 +44,11 @@ def _all_finite(a, b, c, d, e):
     return _finite(a) and _finite(b) and _finite(c) and _finite(d) and _finite(e)
 
 
+@njit(cache=True)
+def _finite2(a, b):
+    return _finite(a) and _finite(b)
+
+
 def _check_finite(owner: str, **arrays: np.ndarray) -> None:
     """Raise :class:`NonFiniteError` naming the first field holding a NaN or an infinity."""
     values = list(arrays.values())
@@ -182,13 +187,15 @@ class Command:
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "moment_frd_nm", _frozen_vector(self.moment_frd_nm, 3))
-        if self.rate_ff_frd_rad_s is not None:
-            object.__setattr__(self, "rate_ff_frd_rad_s",
-                               _frozen_vector(self.rate_ff_frd_rad_s, 3))
-            _check_finite("Command", rate_ff_frd_rad_s=self.rate_ff_frd_rad_s)
         if not math.isfinite(self.thrust_n):
             raise NonFiniteError(f"Command.thrust_n is not finite: {self.thrust_n}")
-        _check_finite("Command", moment_frd_nm=self.moment_frd_nm)
+        if self.rate_ff_frd_rad_s is None:
+            _check_finite("Command", moment_frd_nm=self.moment_frd_nm)
+            return
+        ff = _frozen_vector(self.rate_ff_frd_rad_s, 3)
+        object.__setattr__(self, "rate_ff_frd_rad_s", ff)
+        if not _finite2(self.moment_frd_nm, ff):  # one compiled call: this runs every update
+            _check_finite("Command", moment_frd_nm=self.moment_frd_nm, rate_ff_frd_rad_s=ff)
 
 
 @dataclass(frozen=True, slots=True)

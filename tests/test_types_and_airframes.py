@@ -40,6 +40,14 @@ def test_values_are_frozen_copies():
         Reference.from_derivatives([0, 0, -1], v_ned_m_s=[math.nan, 0, 0])
     with pytest.raises(NonFiniteError, match="thrust_n"):
         Command(math.nan, np.zeros(3))
+    with pytest.raises(NonFiniteError, match="rate_ff_frd_rad_s"):
+        Command(1.0, np.zeros(3), rate_ff_frd_rad_s=[0.0, math.inf, 0.0])
+    with pytest.raises(NonFiniteError, match="moment_frd_nm"):
+        Command(1.0, [math.nan, 0.0, 0.0], rate_ff_frd_rad_s=np.zeros(3))
+    ff = np.zeros(3)
+    cmd = Command(1.0, np.zeros(3), rate_ff_frd_rad_s=ff)
+    ff[0] = 5.0
+    assert cmd.rate_ff_frd_rad_s[0] == 0.0 and not cmd.rate_ff_frd_rad_s.flags.writeable
 
 
 @pytest.mark.parametrize("name", shipped_names())

@@ -81,7 +81,8 @@ class GeometricGains:
 @njit(cache=True)
 def geometric_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, mass, inertia, gains, g,
                   limits):
-    """Thrust (N), moment (N m), R_d and Ω_d of the Lee 2010 controller.
+    """Thrust (N), moment (N m), R_d and the desired rate in the body frame ``RᵀR_dΩ_d`` of
+    the Lee 2010 controller.
 
     ``flat_d`` rows: desired position, velocity, acceleration, jerk, snap (NED);
     ``gains`` rows: k_x, k_v, k_R, k_Ω; ``limits``: tan(max tilt), max position error (m).
@@ -99,7 +100,7 @@ def geometric_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, mass, inertia,
     e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
     moment = (-kr * e_r - komega * e_omega + cross(omega, inertia @ omega)
               - inertia @ omega_bar(r, omega, r_d, omega_d, omega_d_dot))
-    return f, moment, r_d, omega_d
+    return f, moment, r_d, omega - e_omega  # e_Ω = Ω − RᵀR_dΩ_d
 
 
 class GeometricController(Controller):
@@ -121,11 +122,10 @@ class GeometricController(Controller):
         self._gains = self.gains.matrix()
 
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
-        f, moment, r_d, omega_d = geometric_law(
+        f, moment, r_d, rate_ff = geometric_law(
             state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, state.omega_frd_rad_s,
             reference.flat_ned, reference.yaw_rad, reference.yaw_rate_rad_s,
             reference.yaw_acc_rad_s2, self.belief.mass_kg, self._inertia, self._gains,
             GRAVITY_M_S2, self._limits)
-        r = quat_to_rotmat(state.q_ned_frd)
         return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d),
-                       rate_ff_frd_rad_s=r.T @ r_d @ omega_d)
+                       rate_ff_frd_rad_s=rate_ff)
