@@ -44,7 +44,7 @@ from companion.flight_config import FlightConfig, FlightPlan
 from companion.link import MavlinkLink
 from companion.mavlink import mavlink
 from companion.runlog import RunLog
-from companion.trajectory import Hover, YawMotion
+from companion.trajectory import Hover, YawMotion, compile_kernels
 from companion.types import GRAVITY_M_S2, NonFiniteError, VehicleState
 
 log = logging.getLogger(__name__)
@@ -224,10 +224,11 @@ class CompanionService:
         use; doing that before connecting keeps the first real update from stalling a
         lockstep vehicle, whose guard would then treat the companion as silent.
         """
+        compile_kernels()  # every trajectory kind: a plan may come later, by the API
         saved = self.controller.state
         outputs = np.full(self.belief.rotor_count, 0.5)
-        # Any trajectory compiles the same kernels; the plan may come later (API).
-        traj = Hover([0.0, 0.0, -1.0], YawMotion())
+        traj = self.plan.trajectory if self.plan is not None else Hover([0.0, 0.0, -1.0],
+                                                                           YawMotion())
         for k in range(WARM_UP_STEPS):  # long enough to fill, select and check history windows
             t = k * 0.004
             state = VehicleState(t, [0.0, 0.0, -1.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0],
@@ -249,6 +250,7 @@ class CompanionService:
             except (NotImplementedError, RuntimeError):  # not the main thread
                 pass
         await self.link.open()
+        log.info("link open: %s (warm-up done)", self.link.url)
         self._last_heard = loop.time()
         heartbeat = asyncio.create_task(self._heartbeats())
         try:

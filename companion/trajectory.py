@@ -267,6 +267,18 @@ def _yaw_motion(section: Section, ramp_s: float) -> YawMotion:
                      period, ramp_s)
 
 
+def compile_kernels() -> None:
+    """Evaluate one trajectory of each kind, so that their compiled kernels are loaded (or, in
+    a fresh checkout, built) before a real-time loop first needs them."""
+    yaw = YawMotion(0.0, 0.1, 4.0, 1.0)
+    points = np.array([[0.0, 0.0, -1.0], [1.0, 0.0, -1.0], [1.0, 1.0, -1.5]])
+    for traj in (Figure8([0.0, 0.0, -1.0], [1.0, 1.0], 8.0, 1.0, yaw),
+                 Circle([0.0, 0.0, -1.0], 1.0, 8.0, 1.0, yaw, 0.1),
+                 PiecewisePolynomial.through_points(points, 2.0, yaw)):
+        for t in (0.0, 0.5, 3.0):
+            traj.reference(t)
+
+
 def trajectory_from_config(section: Section) -> Trajectory:
     """Build a trajectory from a scenario's ``trajectory`` mapping."""
     kind = section.str("type", choices=TYPES)

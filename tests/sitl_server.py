@@ -6,6 +6,7 @@ import contextlib
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 import companion.mavlink  # noqa: E402,F401  (selects MAVLink 2 before pymavlink loads)
@@ -59,3 +60,60 @@ def ack_for(conn, cmd: int, timeout_s: float = 1.5):
         if msg is not None and msg.command == cmd:
             return msg
     return None
+
+
+class Companion:
+    """``companion run ARGS`` as a process, its output collected by threads (a pipe nobody
+    reads fills up and blocks the writer)."""
+
+    READY = "link open:"  # logged once the compiled paths are warm and the link is open
+
+    def __init__(self, *args: str) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "companion", "run", *args],
+                                     stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self._out: list[str] = []
+        self._err: list[str] = []
+        self._threads = [threading.Thread(target=self._drain, args=(f, sink), daemon=True)
+                         for f, sink in ((self.proc.stdout, self._out),
+                                         (self.proc.stderr, self._err))]
+        for t in self._threads:
+            t.start()
+
+    @staticmethod
+    def _drain(stream, sink) -> None:
+        for line in stream:
+            sink.append(line)
+
+    def wait_ready(self, timeout_s: float = 180.0) -> None:
+        """Until the daemon has warmed up and opened its link (a cold numba cache compiles for
+        many seconds first: a vehicle started before would fly its scenario without it)."""
+        deadline = time.monotonic() + timeout_s
+        while not any(self.READY in line for line in self._err):
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"companion exited {self.proc.returncode}: {self.stderr}")
+            if time.monotonic() > deadline:
+                raise TimeoutError("companion not ready")
+            time.sleep(0.05)
+
+    def wait(self, timeout_s: float = 120.0) -> int:
+        try:
+            self.proc.wait(timeout_s)
+        finally:
+            if self.proc.poll() is None:
+                self.proc.kill()
+                self.proc.wait()
+            for t in self._threads:
+                t.join(5)
+        return self.proc.returncode
+
+    @property
+    def returncode(self):
+        return self.proc.returncode
+
+    @property
+    def stdout(self) -> str:
+        return "".join(self._out)
+
+    @property
+    def stderr(self) -> str:
+        return "".join(self._err)

@@ -21,7 +21,8 @@ import numpy as np
 import pytest
 
 from companion.mavlink import mavlink
-from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, mavutil, pymavlink_link, sitl
+from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, Companion, mavutil, pymavlink_link,
+                                sitl)
 
 INSTANCE = 12
 PAYLOAD_T_S = 35.0
@@ -47,35 +48,41 @@ on_complete: hold
 
 
 def fly_companion(tmp_path, instance, flight, plant_args=(), companion_args=()):
-    """Serve the vehicle (lockstep), run ``companion run`` against it to the end, and collect
-    the EST_* values a ground-station listener receives. Returns (process, estimates)."""
+    """Run ``companion run`` against a served vehicle (lockstep) to the end of its flight and
+    collect the EST_* values a ground-station listener receives. Returns (process, estimates).
+
+    The vehicle starts once the daemon is ready, so the scenario's payload (t = 35 s) comes in
+    flight whatever the compile time of a cold cache."""
     (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
     (tmp_path / "flight.yaml").write_text(flight)
     estimates = []
-    with sitl(instance, 4.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml"),
-              "--duration", "90", *plant_args):
-        gcs = pymavlink_link(GCS_PEER + instance)
-        stop = threading.Event()
+    daemon = Companion("--connect", f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}", "--config",
+                       str(tmp_path / "flight.yaml"), "--run-dir", str(tmp_path / "run"),
+                       *companion_args)
+    try:
+        daemon.wait_ready()
+        with sitl(instance, 4.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml"),
+                  "--duration", "90", *plant_args):
+            gcs = pymavlink_link(GCS_PEER + instance)
+            stop = threading.Event()
 
-        def listen():  # keep reading, or the socket fills and drops what matters
-            while not stop.is_set():
-                msg = gcs.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=0.2)
-                if msg is not None:
-                    estimates.append((msg.time_boot_ms / 1000.0, msg.name, msg.value))
+            def listen():  # keep reading, or the socket fills and drops what matters
+                while not stop.is_set():
+                    msg = gcs.recv_match(type="NAMED_VALUE_FLOAT", blocking=True, timeout=0.2)
+                    if msg is not None:
+                        estimates.append((msg.time_boot_ms / 1000.0, msg.name, msg.value))
 
-        listener = threading.Thread(target=listen, daemon=True)
-        listener.start()
-        try:
-            proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
-                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}", "--config",
-                                   str(tmp_path / "flight.yaml"), "--run-dir",
-                                   str(tmp_path / "run"), *companion_args],
-                                  capture_output=True, text=True, timeout=120)
-        finally:
-            stop.set()
-            listener.join(5)
-            gcs.close()
-    return proc, estimates
+            listener = threading.Thread(target=listen, daemon=True)
+            listener.start()
+            try:
+                daemon.wait(120)
+            finally:
+                stop.set()
+                listener.join(5)
+                gcs.close()
+    finally:
+        daemon.wait(10)
+    return daemon, estimates
 
 
 def check_estimates(proc, estimates, inertia_tolerance=None):

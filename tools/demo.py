@@ -43,6 +43,19 @@ def main() -> int:
     parser.add_argument("--plot", default="demo.png")
     args = parser.parse_args()
     run_dir = Path(tempfile.mkdtemp(prefix="companion-demo-"))
+    # The daemon first: in a fresh checkout it compiles its controllers for several seconds
+    # before it opens its link, and the vehicle's clock (and its payload event) must not run
+    # ahead of it meanwhile.
+    out, err = open(run_dir / "daemon.out", "w"), open(run_dir / "daemon.log", "w")
+    daemon = subprocess.Popen([sys.executable, "-m", "companion", "run", "--connect",
+                               f"udpin://127.0.0.1:{14540 + args.instance}", "--config",
+                               str(FLIGHT), "--run-dir", str(run_dir)], stdout=out, stderr=err)
+    print("companion: warming up (compiles on the first run)...", flush=True)
+    while "link open:" not in (run_dir / "daemon.log").read_text():
+        if daemon.poll() is not None:
+            print((run_dir / "daemon.log").read_text(), file=sys.stderr)
+            return daemon.returncode
+        time.sleep(0.1)
     plant = subprocess.Popen([sys.executable, "-m", "sitl_plant", "serve", "--lockstep",
                               "--speed", "4", "--instance", str(args.instance), "--scenario",
                               str(VEHICLE)], stderr=subprocess.DEVNULL)
@@ -77,11 +90,12 @@ def main() -> int:
         print(f"{'t (s)':>6}  {'EST_MASS':>9}  {'truth':>6}  {'error':>7}  "
               f"{'EST_JXX':>8} {'EST_JYY':>8} {'EST_JZZ':>8}  (truth {INERTIA})", flush=True)
         listener.start()
-        daemon = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
-                                 f"udpin://127.0.0.1:{14540 + args.instance}", "--config",
-                                 str(FLIGHT), "--run-dir", str(run_dir)],
-                                capture_output=True, text=True, timeout=300)
+        daemon.wait(300)
     finally:
+        if daemon.poll() is None:
+            daemon.kill()
+        out.close()
+        err.close()
         time.sleep(0.5)
         stop.set()
         listener.join(2)
@@ -89,15 +103,15 @@ def main() -> int:
         plant.send_signal(signal.SIGINT)
         plant.wait(10)
     if daemon.returncode != 0:
-        print(daemon.stderr, file=sys.stderr)
+        print((run_dir / "daemon.log").read_text(), file=sys.stderr)
         return daemon.returncode
-    summary = json.loads(daemon.stdout.strip().splitlines()[-1])
+    summary = json.loads((run_dir / "daemon.out").read_text().strip().splitlines()[-1])
     j = summary["inertia"]
     print(f"\nflight complete: final mass {summary['mass']:.4f} kg (truth "
           f"{MASS_KG + PAYLOAD_KG:.3f}, {100 * (summary['mass'] / (MASS_KG + PAYLOAD_KG) - 1):+.2f} %), "
           f"inertia [{j[0]:.5f}, {j[1]:.5f}, {j[2]:.5f}] (truth {list(INERTIA)}), "
           f"tracking RMSE {100 * summary['tracking_rmse_m']:.1f} cm; "
-          f"flight.tlog and controller.csv in {run_dir}")
+          f"flight.tlog, controller.csv and the daemon's log in {run_dir}")
     _plot(history, args.plot)
     return 0
 
