@@ -10,7 +10,7 @@ import subprocess
 import sys
 import time
 
-from companion.mavlink import codec, mavlink
+from companion.mavlink import mavlink
 from sitl_plant.harness.scripted_px4 import ScriptedPx4
 
 PORT = 14597
@@ -33,7 +33,7 @@ def test_position_telemetry_stops_and_setpoints_stop_within_100_ms(tmp_path):
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setblocking(False)
-    vehicle, reader = ScriptedPx4(sock, ("127.0.0.1", PORT)), codec(255, 0)
+    vehicle = ScriptedPx4(sock, ("127.0.0.1", PORT))
     answered, hold_at_ms = [], None
     offboard_at_ms = stop_at_ms = None
     try:
@@ -48,21 +48,15 @@ def test_position_telemetry_stops_and_setpoints_stop_within_100_ms(tmp_path):
             vehicle.telemetry(ms, position=position)
             select.select([sock], [], [], 0.05)
             time.sleep(0.0005)
-            while True:
-                try:
-                    data = sock.recv(4096)
-                except BlockingIOError:
-                    break
-                for msg in reader.parse_buffer(data) or []:
-                    if msg.get_type() == "SET_ATTITUDE_TARGET" and vehicle.offboard:
-                        answered.append(msg.time_boot_ms)
-                    elif msg.get_type() == "COMMAND_LONG":
-                        vehicle.command(msg)
-                        if msg.command == mavlink.MAV_CMD_DO_SET_MODE:
-                            if vehicle.offboard and offboard_at_ms is None:
-                                offboard_at_ms, stop_at_ms = ms, ms + 2000
-                            elif (msg.param2, msg.param3) == (4, 3) and stop_at_ms is not None:
-                                hold_at_ms = ms
+            for msg in vehicle.poll():
+                if msg.get_type() == "SET_ATTITUDE_TARGET" and vehicle.offboard:
+                    answered.append(msg.time_boot_ms)
+                elif (msg.get_type() == "COMMAND_LONG"
+                      and msg.command == mavlink.MAV_CMD_DO_SET_MODE):
+                    if vehicle.offboard and offboard_at_ms is None:
+                        offboard_at_ms, stop_at_ms = ms, ms + 2000
+                    elif (msg.param2, msg.param3) == (4, 3) and stop_at_ms is not None:
+                        hold_at_ms = ms
             if hold_at_ms is not None:
                 break
             ms += PERIOD_MS

@@ -20,6 +20,7 @@ class ScriptedPx4:
     def __init__(self, sock: socket.socket, peer) -> None:
         self.sock, self.peer = sock, peer
         self.mav = codec(1, 1)
+        self.reader = codec(255, 0)
         self.custom_mode = (3 << 24) | (4 << 16)  # AUTO.LOITER
         self.offboard = False
 
@@ -49,3 +50,17 @@ class ScriptedPx4:
         self.send(mavlink.MAVLink_command_ack_message(msg.command, 0, 0, 0, 1, 191))
         if msg.command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             self.send(mavlink.MAVLink_extended_sys_state_message(0, 2))  # in the air
+
+    def poll(self) -> list:
+        """Every message waiting on the (non-blocking) socket; commands among them have been
+        answered."""
+        out = []
+        while True:
+            try:
+                data = self.sock.recv(4096)
+            except BlockingIOError:
+                return out
+            for msg in self.reader.parse_buffer(data) or []:
+                if msg.get_type() == "COMMAND_LONG":
+                    self.command(msg)
+                out.append(msg)

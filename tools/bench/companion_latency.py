@@ -27,7 +27,6 @@ from pathlib import Path
 
 import numpy as np
 
-from companion.mavlink import codec
 from sitl_plant.harness.scripted_px4 import ScriptedPx4
 
 RATE_HZ = 250.0
@@ -56,7 +55,6 @@ def main() -> None:
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.setblocking(False)
     vehicle = ScriptedPx4(sock, ("127.0.0.1", PORT))
-    reader = codec(255, 0)
     sent: dict[int, float] = {}
     answered: dict[int, float] = {}
     offboard_at_ms = None
@@ -77,19 +75,11 @@ def main() -> None:
                 if not ready:
                     continue
                 stamp = time.perf_counter()
-                while True:
-                    try:
-                        data = sock.recv(4096)
-                    except BlockingIOError:
-                        break
-                    for msg in reader.parse_buffer(data) or []:
-                        kind = msg.get_type()
-                        if kind == "SET_ATTITUDE_TARGET":
-                            answered.setdefault(msg.time_boot_ms, stamp)
-                        elif kind == "COMMAND_LONG":
-                            vehicle.command(msg)
-                            if vehicle.offboard and offboard_at_ms is None:
-                                offboard_at_ms = ms
+                for msg in vehicle.poll():
+                    if msg.get_type() == "SET_ATTITUDE_TARGET":
+                        answered.setdefault(msg.time_boot_ms, stamp)
+                    elif vehicle.offboard and offboard_at_ms is None:
+                        offboard_at_ms = ms
             if k % int(RATE_HZ) == 0:
                 vehicle.heartbeat()
             sent[ms] = vehicle.telemetry(ms)
