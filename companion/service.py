@@ -90,8 +90,8 @@ class CompanionService:
         self.stop_requested = False
         self.params: dict[str, float] = {}
         self.acks: dict[int, int] = {}  # command → last result, cleared on each phase change
-        self.counters = {"rejected_states": 0, "stale_states": 0, "setpoints": 0,
-                         "divergences": 0, "link_losses": 0}
+        self.counters = {"rejected_states": 0, "rejected_outputs": 0, "stale_states": 0,
+                         "setpoints": 0, "divergences": 0, "link_losses": 0}
         self._error_sq_sum, self._error_count = 0.0, 0  # for the RMSE: a daemon keeps no lists
         self.last_error_m = math.nan
         self.subscribers: list[asyncio.Queue] = []
@@ -320,7 +320,11 @@ class CompanionService:
         elif self.profile is not None and kind == self.profile.outputs_message:
             lo, hi = self.config.motor_output_range or self.profile.output_range
             raw = self.profile.raw_outputs(msg, self.belief.rotor_count)
-            self.outputs = (raw - lo) / (hi - lo)
+            if np.all(np.isfinite(raw)):
+                self.outputs = (raw - lo) / (hi - lo)
+            else:  # fly on; the estimator falls back to the commanded wrench meanwhile
+                self.outputs = None
+                self.counters["rejected_outputs"] += 1
 
     def _heartbeat(self, msg) -> None:
         if self.profile is None:

@@ -289,3 +289,13 @@ def test_motor_outputs_are_normalised_with_the_configured_range():
     feed(ardupilot, mavlink.MAVLink_servo_output_raw_message(0, 0, 1500, 1600, 1700, 1800,
                                                              0, 0, 0, 0))
     np.testing.assert_allclose(ardupilot.outputs, [0.5, 0.6, 0.7, 0.8])  # PWM by default
+
+
+def test_nan_motor_outputs_are_dropped_not_flown_on():
+    svc, link = flying_service()
+    bad = mavlink.MAVLink_actuator_output_status_message(0, 4, [0.5, math.nan, 0.5, 0.5]
+                                                         + [0.0] * 28)
+    feed(svc, bad)
+    assert svc.outputs is None and svc.counters["rejected_outputs"] == 1
+    fly(svc, 0.0, 10 * DT)
+    assert len(link.setpoints()) == 10  # control goes on without them
