@@ -108,7 +108,8 @@ class CompanionService:
         self._next_estimate = 0.0
         self._last_sent = -math.inf
         self._last_rejection_log = -math.inf
-        self._streams_t: float | None = None
+        self._streams_from: float | None = None  # the first state's time
+        self._streams_checked = False
         self._divergence = config.failsafe.divergence()
         self.t_now = 0.0  # vehicle time of the last state
         self._last_heard = None
@@ -184,8 +185,10 @@ class CompanionService:
         self.link.send(mavlink.MAVLink_statustext_message(severity, text[:50].encode()))
 
     def _estimates(self, t: float) -> None:
+        if t < self._next_estimate:  # every state passes here: decide before building anything
+            return
         est = self.controller.estimates()
-        if est is None or t < self._next_estimate:
+        if est is None:
             return
         self._next_estimate = t + 1.0 / self.config.estimate_rate_hz
         ms = int(round(t * 1000))
@@ -360,14 +363,14 @@ class CompanionService:
         t = msg.time_boot_ms / 1000.0
         self.t_now = t
         fs = self.config.failsafe
-        if self._streams_t is None:
-            self._streams_t = t
-        elif t - self._streams_t > STREAM_CHECK_S and self._streams_t >= 0:
+        if self._streams_from is None:
+            self._streams_from = t
+        elif not self._streams_checked and t - self._streams_from > STREAM_CHECK_S:
             missing = [m for m in ("LOCAL_POSITION_NED", "EXTENDED_SYS_STATE",
                                    self.profile.outputs_message) if m not in self.seen]
             if missing:
                 log.warning("requested telemetry not arriving: %s", ", ".join(missing))
-            self._streams_t = -1.0  # checked once
+            self._streams_checked = True
         if t - self.p_t > fs.stale_s + 1e-9:  # times are whole milliseconds
             self.counters["stale_states"] += 1
             if self._stale_since is None:

@@ -94,9 +94,6 @@ class ArduCopter(Autopilot):
         if name is None:
             self.say(4, f"Flight mode change failed: {number}")
             return FAILED
-        if name == "LAND" and not self.armed:
-            self._set_mode(name, t_s)
-            return ACCEPTED
         self._set_mode(name, t_s)
         self.setpoint = None  # a new guided session starts without a target
         return ACCEPTED
@@ -167,7 +164,8 @@ class ArduCopter(Autopilot):
         return None
 
     # -- hooks ----------------------------------------------------------------------------
-    def _check_setpoint_loss(self, t_s: float) -> None:
+    def _supervise(self, t_s: float) -> None:
+        """GUID_TIMEOUT (levelling, announced once) and DISARM_DELAY on the ground."""
         sp = self.setpoint
         if (self.mode in GUIDED_MODES and sp is not None and sp.kind in ("rates", "attitude")
                 and not self._timed_out and not self.offboard_available(t_s)):

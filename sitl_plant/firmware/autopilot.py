@@ -227,7 +227,7 @@ class Autopilot:
         dt = 0.0 if self._last_t is None else t_s - self._last_t
         self._last_t = t_s
         self._p, self._yaw = p.copy(), float(euler_from_quat(q)[2])
-        self._check_setpoint_loss(t_s)
+        self._supervise(t_s)
         self._update_landed(t_s, v, on_ground)
         if not self.armed:
             self.outputs = np.zeros(self.airframe.rotor_count)
@@ -243,8 +243,9 @@ class Autopilot:
         return self.outputs
 
     # -- hooks a personality overrides ----------------------------------------------------
-    def _check_setpoint_loss(self, t_s: float) -> None:
-        """PX4: OFFBOARD without a setpoint for COM_OF_LOSS_T → COM_OBL_RC_ACT."""
+    def _supervise(self, t_s: float) -> None:
+        """Per-step failsafes. PX4: OFFBOARD without a setpoint for COM_OF_LOSS_T →
+        COM_OBL_RC_ACT."""
         if self.mode == "OFFBOARD" and not self.offboard_available(t_s):
             action = int(self.params["COM_OBL_RC_ACT"])
             self.say(4, "Offboard lost: " + ("landing" if action == 4 else "holding"))
