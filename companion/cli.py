@@ -61,6 +61,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration: expected a positive number of seconds, got {args.duration}")
     config = load_flight_config(args.config, args.trajectory, args.duration)
+    if args.check:
+        plan = (f"{type(config.plan.trajectory).__name__} for {config.plan.duration_s:g} s"
+                if config.plan is not None else "none (API)")
+        print(f"{args.config}: ok: {config.controller_kind} in {config.mode} mode, belief "
+              f"{config.belief.name} {config.belief.mass_kg:.4g} kg, trajectory {plan}")
+        return EXIT_OK
     link = MavlinkLink(args.connect, 1, COMPONENT_ID)
     one_shot = config.plan is not None and not args.serve
     if not one_shot and args.api is None:
@@ -123,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--api-token-file", help="file holding the API's bearer token (TCP)")
     run.add_argument("--serve", action="store_true",
                      help="stay up for API commands instead of flying the configured trajectory")
+    run.add_argument("--check", action="store_true",
+                     help="validate the configuration and trajectory, then exit (0 or 2)")
     run.set_defaults(func=_cmd_run)
     return parser
 

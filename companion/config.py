@@ -57,7 +57,16 @@ def load_config(path: str | Path) -> Any:
         raise ConfigError(f"{path}: TOML syntax error: {exc}") from None
 
 
-def _describe(value: Any) -> str:
+def key_text(key: Any) -> str:
+    """A key as an error message names it: plain when it is a printable word, else its repr
+    (a key holding a line break must not break the one-line message)."""
+    if isinstance(key, str) and key and key.isprintable() and key.strip() == key:
+        return key
+    return repr(key)
+
+
+def describe(value: Any) -> str:
+    """A value as an error message quotes it: its repr, cut to 60 characters."""
     text = repr(value)
     return text if len(text) <= 60 else text[:57] + "..."
 
@@ -71,13 +80,13 @@ class Section:
         self.source = source
         self.path = path
         if not isinstance(data, dict):
-            raise self.error(None, f"expected a mapping, got {_describe(data)}")
+            raise self.error(None, f"expected a mapping, got {describe(data)}")
         self.data = data
         self._read: set[str] = set()
 
     # -- errors -------------------------------------------------------------------------
     def where(self, key: str | None) -> str:
-        dotted = ".".join(part for part in (self.path, key) if part)
+        dotted = ".".join(part for part in (self.path, key_text(key) if key else None) if part)
         return f"{self.source}: {dotted}" if dotted else self.source
 
     def error(self, key: str | None, message: str) -> ConfigError:
@@ -121,7 +130,7 @@ class Section:
             return default
         value = self.raw(key)
         if isinstance(value, bool) or not isinstance(value, int):
-            raise self.error(key, f"expected an integer, got {_describe(value)}")
+            raise self.error(key, f"expected an integer, got {describe(value)}")
         if (min is not None and value < min) or (max is not None and value > max):
             raise self.error(key, f"expected an integer in [{min}, {max}], got {value}")
         return value
@@ -131,7 +140,7 @@ class Section:
             return default
         value = self.raw(key)
         if not isinstance(value, bool):
-            raise self.error(key, f"expected true or false, got {_describe(value)}")
+            raise self.error(key, f"expected true or false, got {describe(value)}")
         return value
 
     def str(self, key: str, default: Any = _REQUIRED, *, choices: tuple[str, ...] | None = None) -> str:
@@ -139,7 +148,7 @@ class Section:
             return default
         value = self.raw(key)
         if not isinstance(value, str):
-            raise self.error(key, f"expected a string, got {_describe(value)}")
+            raise self.error(key, f"expected a string, got {describe(value)}")
         if choices is not None and value not in choices:
             raise self.error(key, f"expected one of {', '.join(choices)}, got {value!r}")
         return value
@@ -155,14 +164,14 @@ class Section:
     def list(self, key: str, default: Any = _REQUIRED) -> list:
         value = self.raw(key, default)
         if not isinstance(value, list):
-            raise self.error(key, f"expected a list, got {_describe(value)}")
+            raise self.error(key, f"expected a list, got {describe(value)}")
         return value
 
     # -- checks usable on values from lists ---------------------------------------------
     def check_number(self, key: str, value: Any, *, min: float | None = None,
                      max: float | None = None, min_exclusive: bool = False) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.error(key, f"expected a number, got {_describe(value)}")
+            raise self.error(key, f"expected a number, got {describe(value)}")
         value = float(value)
         if not math.isfinite(value):
             raise self.error(key, f"expected a finite number, got {value}")
@@ -179,13 +188,13 @@ class Section:
             return np.full(n, self.check_number(key, value, min=min, min_exclusive=min_exclusive))
         if not isinstance(value, (list, tuple)) or len(value) != n:
             alt = " or one number" if scalar_ok else ""
-            raise self.error(key, f"expected a list of {n} numbers{alt}, got {_describe(value)}")
+            raise self.error(key, f"expected a list of {n} numbers{alt}, got {describe(value)}")
         return np.array([self.check_number(f"{key}[{i}]", v, min=min, min_exclusive=min_exclusive)
                          for i, v in enumerate(value)])
 
     def done(self) -> None:
         """Reject keys that were never read: they are typos or unsupported settings."""
-        unknown = sorted(set(self.data) - self._read)
+        unknown = sorted(set(self.data) - self._read, key=str)  # YAML keys may be numbers
         if unknown:
             known = ", ".join(sorted(self._read)) or "none"
-            raise self.error(str(unknown[0]), f"unknown key (known here: {known})")
+            raise self.error(unknown[0], f"unknown key (known here: {known})")

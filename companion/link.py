@@ -109,7 +109,12 @@ class _Udp(asyncio.DatagramProtocol):
         loop = asyncio.get_running_loop()
         addr = (self.link.host, self.link.port)
         if self.link.kind == "udpin":
-            await loop.create_datagram_endpoint(lambda: self, local_addr=addr)
+            try:
+                await loop.create_datagram_endpoint(lambda: self, local_addr=addr)
+            except OSError as exc:
+                raise OSError(f"{self.link.url}: cannot listen on UDP port "
+                                         f"{self.link.port}: {exc.strerror} (another "
+                                         f"companion or ground station on it?)") from None
         else:
             await loop.create_datagram_endpoint(lambda: self, remote_addr=addr)
 

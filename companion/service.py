@@ -20,7 +20,10 @@ stale for ``grace_s`` in control, the vehicle is handed back (``on_stop``: hold 
 Limits on every setpoint, the geofence and the divergence check act in ``fly``. When the
 autopilot leaves external control (its failsafe, a pilot, a ground station) the service never
 takes control back on its own, nor after the link is lost and comes back: a new start
-command is needed. Estimates go out as NAMED_VALUE_FLOAT (EST_MASS, EST_JXX, EST_JYY,
+command is needed. A link gap before the service has armed or taken control (``connect`` to
+``guided``) only delays the flight asked for: when the autopilot is back, the service asks for
+its streams and checks its parameters again, and goes on. While no autopilot is heard it says
+so every few seconds. Estimates go out as NAMED_VALUE_FLOAT (EST_MASS, EST_JXX, EST_JYY,
 EST_JZZ, EST_EXCIT; EST_FDN/FDE/FDD for the disturbance force of backstepping) at
 ``estimate_rate_hz``, to the API's subscribers and to the log.
 """
@@ -32,12 +35,14 @@ import logging
 import math
 import pickle
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
 
 from companion.allocation import torque_authority
 from companion.autopilots import PROFILES, AutopilotProfile, ProfileError, profile_for_heartbeat
+from companion.compiled import kernel_signatures, report_compiled_in_flight
 from companion.config import ConfigError
 from companion.control.rate_mode import body_rate_setpoint
 from companion.flight_config import FlightConfig, FlightPlan
@@ -58,6 +63,12 @@ STREAM_CHECK_S = 3.0  # vehicle time after the requests by which every stream mu
 WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once
 IN_AIR = 2
 DISARM_AFTER_S = 4.0  # on the ground in ``landing`` this long, the service disarms itself
+WAITING_LOG_S = 5.0  # wall time between "waiting for the autopilot" lines
+# Phases in which the service has armed the vehicle or has (or is taking) control: a link lost
+# in one of them ends the request, and control never resumes on its own. Before them (idle,
+# checking, guided: nothing armed, no setpoint) a gap only delays the flight asked for.
+ENGAGED_PHASES = ("arming", "takeoff", "airborne", "prestream", "entering", "fly", "landing",
+                  "holding")
 STATE_FILE_VERSION = 1
 
 
@@ -113,6 +124,8 @@ class CompanionService:
         self._divergence = config.failsafe.divergence()
         self.t_now = 0.0  # vehicle time of the last state
         self._last_heard = None
+        self._lost_in: str | None = None  # the phase in which the link was last lost
+        self._last_wait_log = -math.inf
 
     # -- requests (command line, API, signals) -------------------------------------------------
     def request(self, goal: str, plan: FlightPlan | None = None) -> str | None:
@@ -234,18 +247,22 @@ class CompanionService:
                                                                            YawMotion())
         for k in range(WARM_UP_STEPS):  # long enough to fill, select and check history windows
             t = k * 0.004
+            # On the ground first (adaptation frozen), then a stretch without motor outputs
+            # (the estimator's commanded-wrench path), as a real flight can have.
             state = VehicleState(t, [0.0, 0.0, -1.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0],
-                                 np.zeros(3), motor_outputs=outputs)
+                                 np.zeros(3), landed=k < WARM_UP_STEPS // 20,
+                                 motor_outputs=None if k % 500 > 400 else outputs)
             cmd = self.controller.update(t, state, traj.reference(t))
-            body_rate_setpoint(state.q_ned_frd, self.config.limits.tilt(cmd.q_sp_ned_frd)
-                               if cmd.q_sp_ned_frd is not None else state.q_ned_frd,
-                               np.zeros(3), self.config.attitude_gains,
-                               self.config.limits.max_rate_frd_rad_s)
+            if cmd.q_sp_ned_frd is not None:
+                self._body_rates(state, cmd)
         self.controller.state = saved
 
     async def run(self) -> dict:
         """Run until the one-shot flight ends, or until stopped; returns a summary."""
+        started = time.perf_counter()
         self.warm_up()
+        warm = kernel_signatures()
+        log.debug("warm-up done in %.1f s", time.perf_counter() - started)
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
             try:
@@ -272,11 +289,17 @@ class CompanionService:
                 elif (self.phase not in ("connect", "lost")
                       and loop.time() - self._last_heard > self.config.failsafe.link_timeout_s):
                     self._link_lost()
+                if self.phase in ("connect", "lost") and \
+                        loop.time() - self._last_wait_log >= WAITING_LOG_S:
+                    self._last_wait_log = loop.time()
+                    log.info("waiting for a HEARTBEAT on %s%s", self.link.url,
+                             "" if self.phase == "connect" else " (link lost)")
         finally:
             heartbeat.cancel()
             self.link.close()
             if self.run_log is not None:
                 self.run_log.close()
+            report_compiled_in_flight(warm, "companion run")
         est = self.controller.estimates()
         rmse = (math.sqrt(self._error_sq_sum / self._error_count) if self._error_count
                 else None)
@@ -288,9 +311,15 @@ class CompanionService:
 
     def _link_lost(self) -> None:
         self.counters["link_losses"] += 1
-        log.warning("autopilot link lost in phase %s: no setpoints; control will not resume "
-                    "without a new start command", self.phase)
-        self.goal = None
+        if self.phase in ENGAGED_PHASES:
+            log.warning("autopilot link lost in phase %s: no setpoints; control will not resume "
+                        "without a new start command", self.phase)
+            self.goal = None
+        else:  # nothing armed or controlled yet: the flight asked for still stands
+            log.warning("autopilot link lost in phase %s, before arming: the %s goes on from "
+                        "its checks when the autopilot is back", self.phase,
+                        f"'{self.goal}' request" if self.goal else "service")
+        self._lost_in = self.phase
         self.phase = "lost"
 
     # -- incoming -------------------------------------------------------------------------------------
@@ -343,10 +372,7 @@ class CompanionService:
             self.target = msg.get_srcSystem()
             # A component of the vehicle: it takes the vehicle's system id (MAVLink's rule).
             self.link.mav.srcSystem = self.target
-            for mid, hz in self.profile.stream_ids.items():
-                self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz)
-            for name in self.profile.checked_params:
-                self.params.pop(name, None)
+            self._request_streams()
         if msg.autopilot != self.profile.autopilot_id:
             log.warning("HEARTBEAT says autopilot %d, flying it as %s", msg.autopilot,
                         self.profile.name)
@@ -354,10 +380,23 @@ class CompanionService:
         self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
         if self.phase == "connect":
             self.phase = "idle"
-        elif self.phase == "lost":
+        elif self.phase == "lost" and self._lost_in in ENGAGED_PHASES:
             log.warning("autopilot link back (mode %s, %s): not resuming control without a "
                         "new start command", self.mode, "armed" if self.armed else "disarmed")
             self.phase = "done" if self.one_shot else "idle"
+        elif self.phase == "lost":
+            # It may have rebooted meanwhile: streams and parameters are asked for again.
+            log.info("autopilot link back (mode %s, %s): carrying on from the checks",
+                     self.mode, "armed" if self.armed else "disarmed")
+            self._request_streams()
+            self.phase = "idle"
+
+    def _request_streams(self) -> None:
+        """The telemetry the service needs, and its parameter checks made again."""
+        for mid, hz in self.profile.stream_ids.items():
+            self._command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz)
+        for name in self.profile.checked_params:
+            self.params.pop(name, None)
 
     def _tick(self, msg) -> None:
         t = msg.time_boot_ms / 1000.0
@@ -570,10 +609,7 @@ class CompanionService:
         ms = int(round(t * 1000))
         thrust = lim.thrust(cfg.thrust_curve.normalised(cmd.thrust_n))
         if cfg.mode == "rate":
-            q_sp = lim.tilt(cmd.q_sp_ned_frd)
-            ff = cmd.rate_ff_frd_rad_s if cmd.rate_ff_frd_rad_s is not None else np.zeros(3)
-            rates = body_rate_setpoint(state.q_ned_frd, q_sp, ff, cfg.attitude_gains,
-                                       lim.max_rate_frd_rad_s)
+            rates = self._body_rates(state, cmd)
             self.link.send(self.profile.rates_message(self.target, ms, rates, thrust))
             sent = (thrust, *rates)
         else:
@@ -584,6 +620,14 @@ class CompanionService:
         if self.run_log is not None:
             self.run_log.row(t, self.phase, state.p_ned_m, ref.p_ned_m, sent,
                              self.controller.estimates())
+
+
+    def _body_rates(self, state: VehicleState, cmd) -> np.ndarray:
+        """Rate mode: the body-rate setpoint toward the (tilt-limited) attitude setpoint."""
+        lim = self.config.limits
+        ff = cmd.rate_ff_frd_rad_s if cmd.rate_ff_frd_rad_s is not None else np.zeros(3)
+        return body_rate_setpoint(state.q_ned_frd, lim.tilt(cmd.q_sp_ned_frd), ff,
+                                  self.config.attitude_gains, lim.max_rate_frd_rad_s)
 
 
 def _estimates_dict(est) -> dict | None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
 import numpy as np
 
@@ -34,8 +35,11 @@ def _cmd_preview(args: argparse.Namespace) -> int:
     root = Section(doc, args.file)
     section = root.section("trajectory") if root.has("trajectory") else Section(doc, args.file)
     traj = trajectory_from_config(section)
-    airframe_spec = args.airframe or (doc.get("airframe") if isinstance(doc, dict) else None)
-    airframe = load_airframe(airframe_spec or "generic-quad-x", args.file, "airframe")
+    if args.airframe:  # a path on the command line is relative to where it was typed
+        airframe = load_airframe(args.airframe, "--airframe", "airframe")
+    else:  # one in the file, to the file
+        airframe = load_airframe(root.raw("airframe", "generic-quad-x"), args.file, "airframe",
+                                 Path(args.file).parent)
     if args.duration is not None:
         duration = args.duration
     elif isinstance(traj, PiecewisePolynomial):

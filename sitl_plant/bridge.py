@@ -60,6 +60,7 @@ class Link(asyncio.DatagramProtocol):
         self.next_due: dict[int, float] = {}
         self.transport: asyncio.DatagramTransport | None = None
         self.bad_frames = 0
+        self.heard = False  # a decodable message has arrived
 
     def _new_codec(self):
         mav = codec(self.bridge.system_id, 1)
@@ -88,6 +89,7 @@ class Link(asyncio.DatagramProtocol):
                 else:
                     self.bad_frames += 1
                 continue
+            self.heard = True
             try:
                 self.bridge.handle(self, msg)
             except Exception:  # noqa: BLE001 - a handler bug must not stop the vehicle
@@ -194,8 +196,17 @@ class Bridge:
     async def open(self) -> None:
         loop = asyncio.get_running_loop()
         for link, port in ((self.offboard, OFFBOARD_PORT), (self.gcs, GCS_PORT)):
-            await loop.create_datagram_endpoint(lambda link=link: link,
-                                                local_addr=("127.0.0.1", port + self.instance))
+            try:
+                await loop.create_datagram_endpoint(lambda link=link: link,
+                                                    local_addr=("127.0.0.1", port + self.instance))
+            except OSError as exc:
+                for opened in self.links:
+                    if opened.transport is not None:
+                        opened.transport.close()
+                raise OSError(f"UDP port {port + self.instance} ({link.name} link of "
+                                         f"instance {self.instance}): {exc.strerror}; another "
+                                         f"vehicle may be running there: choose another "
+                                         f"--instance") from None
 
     def counters(self) -> dict:
         """Rejections so far: signatures (unsigned, forged, replayed), undecodable frames,

@@ -70,6 +70,11 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     from sitl_plant.harness.scenario import load_scenario
 
     scenario = load_scenario(args.scenario)
+    if args.check:
+        print(f"{args.scenario}: ok: {scenario.airframe.name} {scenario.airframe.mass_kg:.4g} kg, "
+              f"{scenario.controller_type}, {scenario.duration_s:g} s, "
+              f"{len(scenario.events)} events")
+        return EXIT_OK
     progress = _Progress(scenario.duration_s)
     try:
         result = run(scenario, progress=progress)
@@ -154,6 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     sim.add_argument("--timeseries", metavar="CSV", help="write one row per control step")
     sim.add_argument("--plot", metavar="PNG", help="write position, error and estimate plots")
+    sim.add_argument("--check", action="store_true",
+                     help="validate the scenario, then exit (0 or 2) without running it")
     sim.set_defaults(func=_cmd_sim)
     srv = sub.add_parser("serve", help="run the vehicle as a MAVLink 2 endpoint (PX4 SITL ports)")
     srv.add_argument("--airframe", default="generic-quad-x", help="shipped name or .yaml file")

@@ -13,6 +13,7 @@ import companion.mavlink  # noqa: E402,F401  (selects MAVLink 2 before pymavlink
 from pymavlink import mavutil  # noqa: E402
 
 OFFBOARD_PEER, GCS_PEER = 14540, 14550
+COMPILED_IN_FLIGHT = "compiled in flight"  # companion.compiled's warning: a warm-up gap
 
 
 @contextlib.contextmanager
@@ -33,6 +34,7 @@ def sitl(instance: int, speed: float = 1.0, *extra: str):
                 proc.kill()
                 raise
             assert proc.returncode == 0, err
+            assert COMPILED_IN_FLIGHT not in err, err  # the vehicle's warm-up missed a path
 
 
 def pymavlink_link(port: int, timeout_s: float = 15.0):
@@ -104,6 +106,7 @@ class Companion:
                 self.proc.wait()
             for t in self._threads:
                 t.join(5)
+        assert COMPILED_IN_FLIGHT not in self.stderr, self.stderr  # the warm-up missed a path
         return self.proc.returncode
 
     @property

@@ -299,3 +299,45 @@ def test_nan_motor_outputs_are_dropped_not_flown_on():
     assert svc.outputs is None and svc.counters["rejected_outputs"] == 1
     fly(svc, 0.0, 10 * DT)
     assert len(link.setpoints()) == 10  # control goes on without them
+
+
+def _commands(link, command):
+    return [m for m in link.of("COMMAND_LONG") if m.command == command]
+
+
+def test_a_link_gap_before_arming_delays_the_flight_and_checks_again():
+    """The vehicle heartbeats, then goes silent (a cold first run compiling): the flight asked
+    for still stands, and when the vehicle is back the service asks for its streams again and
+    goes on to arm it."""
+    link = FakeLink()
+    svc = CompanionService(link, flight(), "px4")
+    disarmed = mavlink.MAVLink_heartbeat_message(2, 12, 81, 0, 3, 3)
+    feed(svc, disarmed)
+    assert svc.phase == "idle" and svc.goal == "fly"
+    requests = len(_commands(link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL))
+    svc._link_lost()
+    assert svc.phase == "lost" and svc.goal == "fly"
+    feed(svc, disarmed)
+    assert svc.phase == "idle"
+    assert len(_commands(link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL)) == 2 * requests
+    fly(svc, 0.0, 0.1, p=(0.0, 0.0, 0.0))
+    assert svc.phase == "arming" and _commands(link, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+
+
+def test_a_link_gap_after_arming_ends_the_flight_without_resuming():
+    link = FakeLink()
+    svc = CompanionService(link, flight(), "px4")
+    feed(svc, mavlink.MAVLink_heartbeat_message(2, 12, 81, 0, 3, 3))
+    fly(svc, 0.0, 0.1, p=(0.0, 0.0, 0.0))
+    armed = mavlink.MAVLink_heartbeat_message(2, 12, 81 | 128, 0, 4, 3)
+    feed(svc, armed)
+    fly(svc, 0.1, 0.2, p=(0.0, 0.0, 0.0))
+    assert svc.phase == "takeoff"
+    svc._link_lost()
+    assert svc.phase == "lost" and svc.goal is None
+    feed(svc, armed)
+    sent = len(link.sent)
+    fly(svc, 0.2, 2.0, p=(0.0, 0.0, 0.0))
+    assert svc.phase == "done"  # one-shot: the flight is over, nothing resumed
+    assert not [m for m in link.sent[sent:] if m.get_type() in
+                ("COMMAND_LONG", "SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")]

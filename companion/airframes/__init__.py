@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.config import ConfigError, Section, load_yaml
+from companion.config import ConfigError, Section, describe as _describe, load_yaml
 from companion.types import Airframe, DcMotor, MotorModel
 
 GEOMETRIES = ("quad_x", "quad_plus", "hexa_x")
@@ -61,8 +61,20 @@ def _shipped_document(name: str, source: str, key: str) -> tuple[dict, str]:
     return load_yaml(Path(str(path))), f"airframe {name}"
 
 
-def _resolve(spec: Any, source: str, key: str, base_dir: Path | None) -> tuple[dict, str]:
-    """The airframe document a spec names, and where it came from."""
+MAX_BASE_DEPTH = 8  # files naming bases naming bases: deeper is a loop
+
+
+def _resolve(spec: Any, source: str, key: str, base_dir: Path | None,
+             depth: int = 0) -> tuple[dict, str]:
+    """The airframe document a spec names (its ``base`` chain merged), and where it came from.
+
+    The same two forms everywhere, inline or in a file: the full set of fields, or ``base``
+    (a shipped name or a .yaml path, relative to the file or document naming it) plus the
+    fields that differ from it.
+    """
+    if depth > MAX_BASE_DEPTH:
+        raise ConfigError(f"{source}: {key}: more than {MAX_BASE_DEPTH} levels of 'base' (a "
+                          f"file that is its own base?)")
     if isinstance(spec, str):
         if spec.endswith((".yaml", ".yml")):
             path = Path(spec)
@@ -71,16 +83,27 @@ def _resolve(spec: Any, source: str, key: str, base_dir: Path | None) -> tuple[d
             doc = load_yaml(path)
             if not isinstance(doc, dict):
                 raise ConfigError(f"{path}: expected a mapping of airframe fields")
+            if "base" in doc:
+                return _with_base(doc, str(path), "", path.parent, depth)
             return doc, str(path)
         return _shipped_document(spec, source, key)
     if isinstance(spec, dict):
         if "base" not in spec:
             raise ConfigError(f"{source}: {key}: an airframe mapping needs 'base' (a shipped "
                               f"name or a .yaml path)")
-        base, _ = _resolve(spec["base"], source, f"{key}.base", base_dir)
-        return merge_fields(base, {k: v for k, v in spec.items() if k != "base"}), source
+        return _with_base(spec, source, key, base_dir, depth)
     raise ConfigError(f"{source}: {key}: expected an airframe name, a .yaml path or a mapping, "
-                      f"got {spec!r}")
+                      f"got {_describe(spec)}")
+
+
+def _with_base(doc: dict, source: str, key: str, base_dir: Path | None,
+               depth: int) -> tuple[dict, str]:
+    base_key = ".".join(p for p in (key, "base") if p)
+    if not isinstance(doc["base"], str):
+        raise ConfigError(f"{source}: {base_key}: expected a shipped airframe name or a .yaml "
+                          f"path, got {_describe(doc['base'])}")
+    base, _ = _resolve(doc["base"], source, base_key, base_dir, depth + 1)
+    return merge_fields(base, {k: v for k, v in doc.items() if k != "base"}), source
 
 
 def merge_fields(base: dict, override: dict) -> dict:
@@ -179,5 +202,8 @@ def airframe_from_section(section: Section) -> Airframe:
 def with_fields(airframe_spec: Any, fields: dict, source: str, key: str,
                 base_dir: Path | None = None) -> Airframe:
     """The airframe ``airframe_spec`` with some fields replaced (a controller's belief)."""
+    if not isinstance(fields, dict):
+        raise ConfigError(f"{source}: {key}: expected a mapping of airframe fields, got "
+                          f"{_describe(fields)}")
     doc, _ = _resolve(airframe_spec, source, "airframe", base_dir)
     return airframe_from_section(Section(merge_fields(doc, fields), source, key))

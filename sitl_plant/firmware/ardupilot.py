@@ -61,6 +61,8 @@ class ArduCopter(Autopilot):
     autopilot_id = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
     outputs_stream = "SERVO_OUTPUT_RAW"
     param_specs = ARDUPILOT_SPECS
+    external_mode = "GUIDED"
+    warm_up_params = ({"GUID_OPTIONS": 0}, {"GUID_OPTIONS": THRUST_AS_THRUST})
 
     def __init__(self, airframe, params: Parameters | None = None) -> None:
         super().__init__(airframe, params)

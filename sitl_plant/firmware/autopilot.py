@@ -89,6 +89,8 @@ class Autopilot:
     autopilot_id = 12  # MAV_AUTOPILOT_PX4
     outputs_stream = "ACTUATOR_OUTPUT_STATUS"
     param_specs = SPECS
+    external_mode = "OFFBOARD"  # where the firmware flies a companion's setpoints
+    warm_up_params: tuple[dict[str, float], ...] = ({},)  # settings that change code paths
 
     def __init__(self, airframe: Airframe, params: Parameters | None = None) -> None:
         self.airframe = airframe
