@@ -154,8 +154,7 @@ def test_daemon_waits_through_a_silent_vehicle_then_flies_it(tmp_path):
 def test_serve_takes_an_airframe_file_in_the_base_form(tmp_path):
     (tmp_path / "heavy.yaml").write_text("base: seed000-quad\nmass: 1.3\n")
     truth = tmp_path / "truth.csv"
-    with sitl(66, 20.0, "--airframe", str(tmp_path / "heavy.yaml"), "--truth-log", str(truth),
-              "--duration", "1"):
+    with sitl(66, 1.0, "--airframe", str(tmp_path / "heavy.yaml"), "--truth-log", str(truth)):
         deadline = time.monotonic() + 60
         while not truth.exists() or truth.read_text().count("\n") < 3:
             assert time.monotonic() < deadline
