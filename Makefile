@@ -26,6 +26,7 @@ bench: $(STAMP)
 	$(BIN)/python tools/bench/controller_speed.py
 	$(BIN)/python tools/bench/lockstep_speed.py
 	$(BIN)/python tools/bench/companion_latency.py
+	$(BIN)/python tools/bench/cold_start.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache
