@@ -6,7 +6,8 @@
 - ``controller.csv``: per control update, vehicle time, the flight phase, position and
   reference (NED), position error, the setpoint sent (normalised thrust and body rates in rate
   mode, or normalised roll/pitch/yaw moments in torque mode), the estimates and the health
-  of both history stacks (λ_min of the mass and inertia regressions).
+  of both history stacks (λ_min of the mass and inertia regressions), and the estimated
+  centre of mass (x, y from the rotor-plane centre, FRD) where the controller estimates it.
 
 Both are flushed at least once a second of wall time and closed on every exit path, so a crash
 loses at most the last second.
@@ -20,7 +21,8 @@ from pathlib import Path
 
 CSV_COLUMNS = ("t_s", "phase", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", "ref_d_m",
                "error_m", "thrust_sp", "sp_x", "sp_y", "sp_z", "est_mass_kg", "est_jxx",
-               "est_jyy", "est_jzz", "excitation_mass", "excitation_inertia")
+               "est_jyy", "est_jzz", "excitation_mass", "excitation_inertia", "est_com_x_m",
+               "est_com_y_m")
 
 
 class RunLog:
@@ -43,12 +45,15 @@ class RunLog:
             return "" if x is None else repr(float(x))
 
         inertia = [None] * 3 if est is None or est.inertia_kg_m2 is None else est.inertia_kg_m2
+        com = ([None] * 2 if est is None or est.com_offset_xy_frd_m is None
+               else est.com_offset_xy_frd_m)
         err = float(((p - ref) ** 2).sum() ** 0.5)
         values = ([num(t_s), phase] + [num(x) for x in p] + [num(x) for x in ref] + [num(err)]
                   + [num(x) for x in setpoint]
                   + [num(None if est is None else est.mass_kg)] + [num(x) for x in inertia]
                   + [num(None if est is None else est.excitation_mass),
-                     num(None if est is None else est.excitation_inertia)])
+                     num(None if est is None else est.excitation_inertia)]
+                  + [num(x) for x in com])
         self.csv.write(",".join(values) + "\n")
         self._maybe_flush()
 

@@ -24,7 +24,8 @@ command is needed. A link gap before the service has armed or taken control (``c
 ``guided``) only delays the flight asked for: when the autopilot is back, the service asks for
 its streams and checks its parameters again, and goes on. While no autopilot is heard it says
 so every few seconds. Estimates go out as NAMED_VALUE_FLOAT (EST_MASS, EST_JXX, EST_JYY,
-EST_JZZ, EST_EXCIT; EST_FDN/FDE/FDD for the disturbance force of backstepping) at
+EST_JZZ, EST_EXCIT, EST_COMX/EST_COMY for the centre of mass; EST_FDN/FDE/FDD for the
+disturbance force of backstepping) at
 ``estimate_rate_hz``, to the API's subscribers and to the log.
 """
 
@@ -69,7 +70,7 @@ WAITING_LOG_S = 5.0  # wall time between "waiting for the autopilot" lines
 # checking, guided: nothing armed, no setpoint) a gap only delays the flight asked for.
 ENGAGED_PHASES = ("arming", "takeoff", "airborne", "prestream", "entering", "fly", "landing",
                   "holding")
-STATE_FILE_VERSION = 1
+STATE_FILE_VERSION = 2  # 2: the ICL state holds full inertia and the centre of mass
 
 
 class CompanionService:
@@ -211,6 +212,8 @@ class CompanionService:
                        ("EST_JZZ", est.inertia_kg_m2[2])]
         if est.excitation_inertia is not None:
             values.append(("EST_EXCIT", est.excitation_inertia))
+        if est.com_offset_xy_frd_m is not None:  # m, FRD, from the rotor-plane centre
+            values += list(zip(("EST_COMX", "EST_COMY"), est.com_offset_xy_frd_m))
         if est.disturbance_force_ned_n is not None:  # backstepping's b̂ (N, NED)
             values += list(zip(("EST_FDN", "EST_FDE", "EST_FDD"), est.disturbance_force_ned_n))
         for name, value in values:
@@ -307,7 +310,9 @@ class CompanionService:
                 "dropped_messages": self.link.dropped, **self.counters,
                 "mass": None if est is None else est.mass_kg,
                 "inertia": None if est is None or est.inertia_kg_m2 is None
-                else [float(x) for x in est.inertia_kg_m2]}
+                else [float(x) for x in est.inertia_kg_m2],
+                "com_offset_xy_m": None if est is None or est.com_offset_xy_frd_m is None
+                else [float(x) for x in est.com_offset_xy_frd_m]}
 
     def _link_lost(self) -> None:
         self.counters["link_losses"] += 1
@@ -638,4 +643,8 @@ def _estimates_dict(est) -> dict | None:
             else [float(x) for x in est.inertia_kg_m2],
             "excitation_inertia": est.excitation_inertia, "excitation_mass": est.excitation_mass,
             "disturbance_force_ned_n": None if est.disturbance_force_ned_n is None
-            else [float(x) for x in est.disturbance_force_ned_n]}
+            else [float(x) for x in est.disturbance_force_ned_n],
+            "com_offset_xy_frd_m": None if est.com_offset_xy_frd_m is None
+            else [float(x) for x in est.com_offset_xy_frd_m],
+            "inertia_products_kg_m2": None if est.inertia_products_kg_m2 is None
+            else [float(x) for x in est.inertia_products_kg_m2]}

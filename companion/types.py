@@ -207,6 +207,8 @@ class Estimates:
     excitation_mass: float | None = None  # λ_min of the mass regression's history stack
     excitation_inertia: float | None = None  # λ_min of the inertia regression's stack
     disturbance_force_ned_n: np.ndarray | None = None
+    com_offset_xy_frd_m: np.ndarray | None = None  # centre of mass (x, y) from the rotor-plane centre
+    inertia_products_kg_m2: np.ndarray | None = None  # [Jxy, Jxz, Jyz], FRD
 
 
 @dataclass(frozen=True)

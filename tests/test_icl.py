@@ -12,7 +12,9 @@ from companion.allocation import Mixer
 from companion.config import Section
 from companion.control import build_controller
 from companion.control.geometric import GeometricController
-from companion.control.icl import AdaptationGains, ICLController, rotational_regressor
+from companion.control.icl import (N_ROT, AdaptationGains, ICLController, inertia_from_parameters,
+                                  offset_moment, rate_quadratics, rotational_increments,
+                                  rotational_regressor)
 from companion.estimation.history import HistoryConfig, HistoryStack
 from companion.estimation.projection import project_inertia
 from companion.geometry import cross
@@ -67,12 +69,40 @@ def states_and_refs():
 
 
 def test_rotational_regressor_reproduces_the_nominal_feedforward():
+    """``Y_J θ_J = J Ω̄ − Ω × JΩ`` for any symmetric J, products of inertia included."""
     rng = np.random.default_rng(1)
     for _ in range(100):
-        omega, obar, theta = rng.standard_normal(3), rng.standard_normal(3), rng.random(3) + 0.1
-        j = np.diag(theta)
+        omega, obar = rng.standard_normal(3), rng.standard_normal(3)
+        theta = np.concatenate([rng.random(3) + 0.1, 0.05 * rng.standard_normal(3)])
+        j = inertia_from_parameters(theta)
         expected = j @ obar - cross(omega, j @ omega)
         np.testing.assert_allclose(rotational_regressor(omega, obar) @ theta, expected, atol=EXACT)
+
+
+def test_rotational_increments_integrate_the_rigid_body_and_the_offset_moment():
+    """Over one interval of a torque-free-plus-constant-moment motion, ``y_rot θ_rot`` equals
+    ``∫ M`` with the applied moment about a centre of mass offset by ``c`` (exact to the
+    trapezoidal rule's error on the rate quadratics: a fine step makes it small)."""
+    rng = np.random.default_rng(2)
+    theta_j = np.array([0.013, 0.015, 0.024, 0.0004, -0.0006, 0.0003])
+    j, c, f = inertia_from_parameters(theta_j), np.array([0.012, -0.007]), 14.0
+    m_c = np.array([0.02, -0.01, 0.005])  # moment about the centre of mass, held
+    w, h = rng.standard_normal(3), 1e-5
+    total = np.zeros(3 * N_ROT + 3)
+    for _ in range(1000):  # 10 ms in 10 µs steps, RK4
+        def deriv(x):
+            return np.linalg.solve(j, m_c - cross(x, j @ x))
+        k1 = deriv(w)
+        k2 = deriv(w + 0.5 * h * k1)
+        k3 = deriv(w + 0.5 * h * k2)
+        k4 = deriv(w + h * k3)
+        w_next = w + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
+        applied = m_c - offset_moment(f, c)  # what the rotors give about the belief's centre
+        total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
+                                       applied, f)
+        w = w_next
+    y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
+    np.testing.assert_allclose(y @ np.concatenate([theta_j, c]), b, rtol=1e-8, atol=1e-12)
 
 
 def test_icl_at_the_truth_equals_the_geometric_controller(states_and_refs):
@@ -89,7 +119,8 @@ def test_icl_at_the_truth_equals_the_geometric_controller(states_and_refs):
 
 
 def test_lyapunov_function_is_non_increasing_with_exact_data():
-    """Seed 000's V = V1 + V2 along a closed loop with exact, noise-free data.
+    """Seed 000's V = V1 + V2 along a closed loop with exact, noise-free data, for the law as
+    published (``adaptation.model: seed``: diagonal inertia, fixed ICL gain, no offset).
 
     Near-ideal actuators (1 ms rotor lag, which the controller's wrench model knows exactly),
     control at 1 kHz, physics at 4 kHz, scalar gains; c1 = c2 = 0.1 meet the seed's bounds
@@ -100,7 +131,8 @@ def test_lyapunov_function_is_non_increasing_with_exact_data():
                             **WRONG_BELIEF})
     kx, kv, kr, kw = 9.31, 6.86, 3.0, 0.5
     ctl = build_controller("icl", belief, Section({"gains": {"kx": kx, "kv": kv, "kr": kr,
-                                                             "komega": kw}}, "test"))
+                                                             "komega": kw},
+                                                   "adaptation": {"model": "seed"}}, "test"))
     mixer = Mixer(belief)
     traj = Figure8([0, 0, -2], [1.2, 0.6], 8.0, 8.0, YawMotion(0.0, 0.5, 4.0, 4.0))
     plant = Plant(truth, 4000.0)
@@ -115,7 +147,7 @@ def test_lyapunov_function_is_non_increasing_with_exact_data():
                              plant.omega_frd_rad_s, motor_outputs=u)
         cmd = ctl.update(t, state, traj.reference(t))
         d, s = ctl.diagnostics, ctl.state
-        tm, tj = m - s.theta_m, TRUE_J - s.theta_j
+        tm, tj = m - s.theta_m, TRUE_J - s.theta_j[:3]
         values.append(0.5 * kx * d.e_x @ d.e_x + 0.5 * m * d.e_v @ d.e_v
                       + a.c1 * m * d.e_x @ d.e_v + 0.5 * tm * tm / a.gamma_m
                       + 0.5 * d.e_omega @ j @ d.e_omega + kr * d.psi
@@ -228,12 +260,13 @@ def test_history_stack_restarts_after_a_change_but_not_before():
         stack, changed = stack.offer(y, (y * 1.16)[:, 0], float(k), cfg)
         assert not changed
     flags = []
-    for k in range(10, 13):
-        stack, changed = stack.offer(y, (y * 1.45)[:, 0], float(k), cfg)
+    # The change falls inside window 10: it mixes the two vehicles (1.3 kg on average).
+    for k, mass in zip(range(10, 13), (1.3, 1.45, 1.45)):
+        stack, changed = stack.offer(y, (y * mass)[:, 0], float(k), cfg)
         flags.append(changed)
     assert flags == [False, False, True]
-    assert stack.count == 3
-    assert stack.s_yb[0] / stack.s_yy[0, 0] == pytest.approx(1.45)
+    assert stack.count == cfg.flush_windows - 1  # the mixed first window is not kept
+    assert stack.s_yb[0] / stack.s_yy[0, 0] == pytest.approx(1.45, rel=1e-12)
 
 
 def test_reset_and_restore_state():

@@ -18,7 +18,7 @@ from companion.config import Section
 from companion.control.backstepping import BacksteppingController, BacksteppingGains
 from companion.control.base import Controller
 from companion.control.geometric import GeometricController, GeometricGains
-from companion.control.icl import AdaptationGains, Bounds, ICLController
+from companion.control.icl import MODELS, AdaptationGains, Bounds, ICLController
 from companion.control.mrac import MracController, MracGains, lqr_position_gains
 from companion.estimation.history import HistoryConfig
 from companion.types import Airframe
@@ -54,7 +54,9 @@ def _adaptation(section: Section) -> AdaptationGains:
         gamma_j=a.vector("gamma_j", 3, d.gamma_j, scalar_ok=True, min=0.0),
         c1=a.float("c1", d.c1, min=0.0), c2=a.float("c2", d.c2, min=0.0),
         k_cl_m=a.float("k_cl_m", d.k_cl_m, min=0.0),
-        k_cl_j=a.vector("k_cl_j", 3, d.k_cl_j, scalar_ok=True, min=0.0))
+        k_cl_j=a.vector("k_cl_j", 3, d.k_cl_j, scalar_ok=True, min=0.0),
+        model=a.str("model", d.model, choices=MODELS),
+        rate_j=a.float("rate_j", d.rate_j, min=0.0, max=50.0))
     a.done()
     return out
 

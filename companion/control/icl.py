@@ -65,6 +65,21 @@ Discrete-time choices, and where this departs from the seed:
   noise-free seed-000 run).
 - ``variant="adaptive"`` is the same controller with ``k_cl = 0`` (gradient terms only), the
   seed's comparison case.
+- ``adaptation.model: extended`` (the default) goes beyond the seed's vehicle, because a
+  payload is rarely on the centre of mass. (1) Full inertia: ``θ_J`` holds the products
+  ``J_xy, J_xz, J_yz`` too (an off-centre payload creates them; with yaw motion a 2 %
+  product biased J_xx by 10 %), with ``Y_J`` and ``y_J`` extended to match (derived in
+  :func:`rotational_regressor` and :func:`rotational_increments`, checked against the rigid
+  body numerically). (2) The centre-of-mass offset ``c = (c_x, c_y)`` from the belief's:
+  about the centre of mass the rotors give ``M + f (c × e3)``, so the regression gains two
+  columns ``[[0, −∫f], [∫f, 0], [0, 0]]``, ``ĉ`` is the stack's least-squares value given
+  ``θ̂_J``, and the commanded moment has ``f (ĉ × e3)`` taken off (the law's moment is about
+  the centre of mass; the rotors are allocated about the belief's). The vertical offset
+  gives no moment with the thrust along the body axis and is not observable here. (3) The
+  inertia's ICL term is normalised, ``rate_j (S̄ + δI)⁻¹ r`` with ``S̄`` the Schur complement
+  of the offset (:func:`adapt_rotational`): the same convergence rate on a 30 g and a 25 kg
+  vehicle, and after a restart from two windows. ``model: seed`` is the law as published
+  (diagonal inertia, no offset, ``Γ_J k_cl``): the Lyapunov test runs it.
 - In rate mode (``moment_applied`` False: the autopilot's rate loop makes the moment, not
   ``M`` above) the inertia law's gradient term ``Γ_J Y_Jᵀ(e_Ω + c₂ e_R)`` is off, since its
   derivation assumes ``M`` is applied; the ICL term alone learns θ_J from the moments rebuilt
@@ -96,6 +111,9 @@ from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Referenc
 
 
 
+MODELS = ("extended", "seed")
+
+
 @dataclass(frozen=True)
 class AdaptationGains:
     gamma_m: float = 0.1  # seed 000 firmware
@@ -104,6 +122,14 @@ class AdaptationGains:
     c2: float = 0.1
     k_cl_m: float = 0.05
     k_cl_j: np.ndarray = dataclasses.field(default_factory=lambda: np.full(3, 1000.0))
+    # extended: full inertia and centre-of-mass offset, inertia ICL at rate_j; seed: the
+    # published law (diagonal inertia, no offset, ICL gain k_cl_j Γ_J).
+    model: str = "extended"
+    rate_j: float = 2.0  # 1/s: approach to the stack's least-squares inertia (extended)
+
+    def __post_init__(self) -> None:
+        if self.model not in MODELS:
+            raise ValueError(f"adaptation model must be one of {', '.join(MODELS)}")
 
 
 @dataclass(frozen=True)
@@ -111,13 +137,16 @@ class Bounds:
     mass_kg: tuple[float, float]
     inertia_min_kg_m2: np.ndarray
     inertia_max_kg_m2: np.ndarray
+    com_offset_max_m: float = math.inf  # |c_x|, |c_y| from the belief's centre of mass
 
     @classmethod
     def around(cls, belief: Airframe) -> "Bounds":
-        """Default bounds: a quarter to four times the belief's mass and a fifth to five times
-        its inertia, wide enough for any payload a multirotor can lift."""
+        """Default bounds: a quarter to four times the belief's mass, a fifth to five times
+        its inertia, wide enough for any payload a multirotor can lift, and a centre of mass
+        within half an arm of the belief's (beyond that the rotors cannot hold it level)."""
         j = belief.inertia_diagonal
-        return cls((0.25 * belief.mass_kg, 4.0 * belief.mass_kg), 0.2 * j, 5.0 * j)
+        return cls((0.25 * belief.mass_kg, 4.0 * belief.mass_kg), 0.2 * j, 5.0 * j,
+                   0.5 * belief.arm_length_m)
 
 
 @dataclass(frozen=True)
@@ -125,13 +154,14 @@ class ICLState:
     """Everything the controller remembers; replaced (never mutated) by each update."""
 
     mass: MassEstimate
-    theta_j: np.ndarray
-    inertia: RegressionWindow
+    theta_j: np.ndarray  # [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz], kg m², FRD
+    theta_c: np.ndarray  # centre-of-mass offset (x, y) from the belief's, FRD, m
+    inertia: RegressionWindow  # of θ_rot = [θ_J, θ_c]
     rotor_speeds_rad_s: np.ndarray
     omega_hat_frd_rad_s: np.ndarray
     t_prev_s: float  # NaN before the first sample
     omega_prev_frd_rad_s: np.ndarray  # the gyro rate at the previous sample
-    products_prev: np.ndarray  # (Ω₂Ω₃, Ω₁Ω₃, Ω₁Ω₂) at the previous sample
+    quadratics_prev: np.ndarray  # rate_quadratics at the previous sample
     last_moment_frd_nm: np.ndarray
     last_thrust_n: float
 
@@ -152,31 +182,76 @@ class Diagnostics:
     adapting: bool
 
 
+N_J = 6  # θ_J = [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz] (FRD, about the centre of mass)
+N_ROT = 8  # θ_rot = [θ_J, c_x, c_y]
+PRODUCT_FRACTION_MAX = 0.3  # |J_ij| <= 0.3 √(J_ii J_jj): keeps Ĵ positive definite
+
+
+@njit(cache=True)
+def inertia_from_parameters(theta_j):
+    """The symmetric inertia matrix of ``θ_J`` (six values)."""
+    j = np.empty((3, 3))
+    j[0, 0], j[1, 1], j[2, 2] = theta_j[0], theta_j[1], theta_j[2]
+    j[0, 1] = j[1, 0] = theta_j[3]
+    j[0, 2] = j[2, 0] = theta_j[4]
+    j[1, 2] = j[2, 1] = theta_j[5]
+    return j
+
+
+@njit(cache=True)
+def rate_quadratics(w):
+    """``(Ω₂Ω₃, Ω₁Ω₃, Ω₁Ω₂, Ω₁², Ω₂², Ω₃²)``: what ``Ω × JΩ`` is linear in."""
+    out = np.empty(6)
+    out[0], out[1], out[2] = w[1] * w[2], w[0] * w[2], w[0] * w[1]
+    out[3], out[4], out[5] = w[0] * w[0], w[1] * w[1], w[2] * w[2]
+    return out
+
+
 @njit(cache=True)
 def rotational_regressor(omega, omega_bar_vec):
-    """``Y_J`` with ``Y_J θ_J = J Ω̄ − Ω × JΩ`` for ``J = diag(θ_J)``."""
-    y = np.empty((3, 3))
+    """``Y_J`` (3×6) with ``Y_J θ_J = J Ω̄ − Ω × JΩ`` for the symmetric ``J`` of ``θ_J``."""
+    y = np.empty((3, N_J))
     w1, w2, w3 = omega[0], omega[1], omega[2]
-    y[0, 0], y[0, 1], y[0, 2] = omega_bar_vec[0], w2 * w3, -w2 * w3
-    y[1, 0], y[1, 1], y[1, 2] = -w1 * w3, omega_bar_vec[1], w1 * w3
-    y[2, 0], y[2, 1], y[2, 2] = w1 * w2, -w1 * w2, omega_bar_vec[2]
+    b1, b2, b3 = omega_bar_vec[0], omega_bar_vec[1], omega_bar_vec[2]
+    y[0, 0], y[0, 1], y[0, 2] = b1, w2 * w3, -w2 * w3
+    y[0, 3], y[0, 4], y[0, 5] = b2 + w1 * w3, b3 - w1 * w2, w3 * w3 - w2 * w2
+    y[1, 0], y[1, 1], y[1, 2] = -w1 * w3, b2, w1 * w3
+    y[1, 3], y[1, 4], y[1, 5] = b1 - w2 * w3, w1 * w1 - w3 * w3, b3 + w1 * w2
+    y[2, 0], y[2, 1], y[2, 2] = w1 * w2, -w1 * w2, b3
+    y[2, 3], y[2, 4], y[2, 5] = w2 * w2 - w1 * w1, b1 + w2 * w3, b2 - w1 * w3
     return y
 
 
 @njit(cache=True)
-def rotational_increments(dt, w_prev, w, prod_prev, prod, m_mean):
-    """``[y_J (3×3 row-major), M̄ (3)]`` over one interval.
+def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean):
+    """``[y_rot (3×8 row-major), M̄ (3)]`` over one interval: ``y_rot θ_rot = ∫ M``.
 
-    ΔΩ is exact, the rate products trapezoidal, ``∫ M`` the exact mean applied moment times
-    ``dt``. ``Y_J^cl = [[Ω̇₁, −Ω₂Ω₃, Ω₂Ω₃], [Ω₁Ω₃, Ω̇₂, −Ω₁Ω₃], [−Ω₁Ω₂, Ω₁Ω₂, Ω̇₃]]``.
+    ``∫(JΩ̇ + Ω × JΩ) = ∫ M_c`` about the centre of mass, and the applied moment (about the
+    belief's centre of mass, rebuilt from the motor outputs) is ``M = M_c − f (c × e3)``:
+    the offset's columns are ``[[0, −∫f], [∫f, 0], [0, 0]]``. ΔΩ is exact, the rate
+    quadratics trapezoidal, ``∫ M`` and ``∫ f`` the exact mean applied moment and thrust
+    times ``dt``.
     """
-    out = np.empty(12)
-    ip = 0.5 * (prod_prev + prod) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂
-    out[0], out[1], out[2] = w[0] - w_prev[0], -ip[0], ip[0]
-    out[3], out[4], out[5] = ip[1], w[1] - w_prev[1], -ip[1]
-    out[6], out[7], out[8] = -ip[2], ip[2], w[2] - w_prev[2]
+    out = np.empty(3 * N_ROT + 3)
+    iq = 0.5 * (quad_prev + quad) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂, ∫Ω₁², ∫Ω₂², ∫Ω₃²
+    d1, d2, d3 = w[0] - w_prev[0], w[1] - w_prev[1], w[2] - w_prev[2]
+    fi = f_mean * dt
+    row = (d1, -iq[0], iq[0], d2 - iq[1], d3 + iq[2], iq[4] - iq[5], 0.0, -fi,
+           iq[1], d2, -iq[1], d1 + iq[0], iq[5] - iq[3], d3 - iq[2], fi, 0.0,
+           -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0)
+    for i in range(3 * N_ROT):
+        out[i] = row[i]
     for i in range(3):
-        out[9 + i] = m_mean[i] * dt
+        out[3 * N_ROT + i] = m_mean[i] * dt
+    return out
+
+
+@njit(cache=True)
+def offset_moment(f, c):
+    """``f (c × e3)``: the moment about the centre of mass of thrust ``f`` through a point
+    ``c = (c_x, c_y)`` off it (FRD)."""
+    out = np.empty(3)
+    out[0], out[1], out[2] = f * c[1], -f * c[0], 0.0
     return out
 
 
@@ -202,13 +277,55 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, ga
 
 
 @njit(cache=True)
-def adapt_inertia(theta_j, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2, k_cl_j, s_yy, s_yb,
-                  j_lo, j_hi):
-    """One forward-Euler step of the inertia law, then projection."""
-    rate = k_cl_j * gamma_j * (s_yb - s_yy @ theta_j)
+def adapt_rotational(theta_j, theta_c, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2, k_cl_j,
+                     rate_j, extended, s_yy, s_yb, j_lo, j_hi, c_max):
+    """One step of the inertia and centre-of-mass laws (forward Euler), then projection.
+
+    ``extended``: the offset is not integrated: given θ̂_J it is the stack's least-squares
+    value ``ĉ = (s_yb,c − S_cJ θ̂_J) / S_cc`` (``S_cc = Σ(∫f)² I`` exactly, by the regressor's
+    form). The inertia's ICL term is then ``r = s_yb,J − S_JJ θ̂_J − S_Jc ĉ = S̄ θ̃_J``, ``S̄``
+    the Schur complement, so the offset, whose columns are a hundred times the inertia's,
+    never drags the inertia through their cross-correlation while it converges. ``r`` is
+    scaled by ``(S̄ + δI)⁻¹`` (``δ`` 0.1 % of its mean eigenvalue): θ̂_J then approaches the
+    stack's least-squares fit at ``rate_j`` (1/s) whatever the vehicle's size and the
+    excitation, which a fixed gain cannot do (its rate is ``Γ k_cl λ(S)``). Otherwise (the
+    seed as published): diagonal inertia, no offset, the fixed gain ``Γ_J k_cl``.
+    """
+    theta_c = theta_c.copy()
+    s_cc = s_yy[N_J, N_J]
+    if extended and s_cc > 0.0:
+        for i in range(2):
+            value = s_yb[N_J + i]
+            for k in range(N_J):
+                value -= s_yy[N_J + i, k] * theta_j[k]
+            theta_c[i] = min(max(value / s_cc, -c_max), c_max)
+    residual = s_yb[:N_J].copy()
+    s_bar = np.empty((N_J, N_J))
+    for i in range(N_J):
+        for k in range(N_J):
+            residual[i] -= s_yy[i, k] * theta_j[k]
+            s_bar[i, k] = s_yy[i, k]
+            if s_cc > 0.0:
+                s_bar[i, k] -= (s_yy[i, N_J] * s_yy[k, N_J]
+                                + s_yy[i, N_J + 1] * s_yy[k, N_J + 1]) / s_cc
+        residual[i] -= s_yy[i, N_J] * theta_c[0] + s_yy[i, N_J + 1] * theta_c[1]
+    rate = np.zeros(N_J)
+    if extended:
+        delta = 1e-3 * np.trace(s_bar) / N_J
+        if delta > 0.0:
+            rate += rate_j * np.linalg.solve(s_bar + delta * np.eye(N_J), residual)
+    else:
+        rate[:3] = k_cl_j * gamma_j[:3] * residual[:3]
     if gradient_on:
-        rate += gamma_j * (y_j.T @ (e_omega + c2 * e_r))
-    return project_inertia(theta_j + dt * rate, j_lo, j_hi)
+        grad = gamma_j * (y_j.T @ (e_omega + c2 * e_r))
+        rate += grad if extended else np.concatenate((grad[:3], np.zeros(3)))
+    theta_new = theta_j + dt * rate
+    out = np.empty(N_J)
+    out[:3] = project_inertia(theta_new[:3], j_lo, j_hi)
+    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+        limit = PRODUCT_FRACTION_MAX * math.sqrt(out[i] * out[j]) if extended else 0.0
+        out[3 + k] = min(max(theta_new[3 + k], -limit), limit)
+    return out, theta_c
 
 
 class ICLController(Controller):
@@ -237,7 +354,9 @@ class ICLController(Controller):
         a = self.adaptation
         learn = variant == "icl"
         self._k_cl_j = np.asarray(a.k_cl_j, dtype=float) if learn else np.zeros(3)
-        self._gamma_j = np.asarray(a.gamma_j, dtype=float)
+        g = np.asarray(a.gamma_j, dtype=float)  # products: the geometric mean of their axes
+        self._gamma_j = np.concatenate([g, np.sqrt([g[0] * g[1], g[0] * g[2], g[1] * g[2]])])
+        self._rate_j = a.rate_j if learn else 0.0
         self._mass = MassICL(a.gamma_m, a.c1, a.k_cl_m if learn else 0.0, self.bounds.mass_kg,
                              self.history, GRAVITY_M_S2)
         self._motors = MotorOutputModel(belief)
@@ -249,27 +368,34 @@ class ICLController(Controller):
         """A fresh state with the given estimates (projected onto the bounds), empty stacks."""
         b = self.bounds
         mass = self._mass.initial(mass_kg)
-        theta_j = project_inertia(np.asarray(inertia_diag, dtype=float), b.inertia_min_kg_m2,
-                                  b.inertia_max_kg_m2)
+        theta_j = np.zeros(N_J)
+        theta_j[:3] = project_inertia(np.asarray(inertia_diag, dtype=float),
+                                      b.inertia_min_kg_m2, b.inertia_max_kg_m2)
         hover = mass.mass_kg * GRAVITY_M_S2 / self.belief.rotor_count
         speeds = np.full(self.belief.rotor_count,
                          math.sqrt(hover / self.belief.motor.k_f_n_s2))
         nan3 = np.full(3, np.nan)
-        return ICLState(mass, theta_j, RegressionWindow.empty(self.history, 3, 3), speeds, nan3,
-                        math.nan, nan3, nan3, np.zeros(3), mass.mass_kg * GRAVITY_M_S2)
+        return ICLState(mass, theta_j, np.zeros(2),
+                        RegressionWindow.empty(self.history, 3, N_ROT), speeds, nan3, math.nan,
+                        nan3, np.full(6, np.nan), np.zeros(3), mass.mass_kg * GRAVITY_M_S2)
 
     def reset(self, mass_kg: float | None = None, inertia_diag: np.ndarray | None = None) -> None:
-        """Start estimating again from the given values (default: the belief), forgetting the
-        recorded data: after a known change of vehicle, or to warm-start from a saved run."""
+        """Start estimating again from the given values (default: the belief; the centre of
+        mass the belief's), forgetting the recorded data: after a known change of vehicle,
+        or to warm-start from a saved run."""
         self.state = self.initial_state(
             self.belief.mass_kg if mass_kg is None else mass_kg,
             self.belief.inertia_diagonal if inertia_diag is None else inertia_diag)
 
     def estimates(self) -> Estimates:
         s = self.state
-        return Estimates(mass_kg=float(s.theta_m), inertia_kg_m2=s.theta_j.copy(),
+        extended = self.adaptation.model == "extended"
+        return Estimates(mass_kg=float(s.theta_m), inertia_kg_m2=s.theta_j[:3].copy(),
                          excitation_mass=s.mass.excitation,
-                         excitation_inertia=s.inertia.stack.excitation)
+                         excitation_inertia=s.inertia.stack.excitation,
+                         com_offset_xy_frd_m=(self.belief.com_offset_frd_m[:2] + s.theta_c
+                                              if extended else None),
+                         inertia_products_kg_m2=s.theta_j[3:].copy() if extended else None)
 
     # -- the update -----------------------------------------------------------------------
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
@@ -289,8 +415,10 @@ class ICLController(Controller):
         omega_meas = state.omega_frd_rad_s
         if self.rate_observer_gain is None:
             omega = omega_meas
-        elif interval_ok:
-            omega = observe_rates(s.omega_hat_frd_rad_s, m_applied, s.theta_j, dt, omega_meas,
+        elif interval_ok:  # the model's moment is about the estimated centre of mass
+            omega = observe_rates(s.omega_hat_frd_rad_s,
+                                  m_applied + offset_moment(f_applied, s.theta_c),
+                                  inertia_from_parameters(s.theta_j), dt, omega_meas,
                                   self.rate_observer_gain)
         else:
             omega = omega_meas.copy()
@@ -306,27 +434,32 @@ class ICLController(Controller):
         # observer's output: that output follows the model with the current Ĵ and pulls the
         # estimate toward it (7 % off, noise-free, on the seed-000 run).
         w = omega_meas
-        prod = np.array([w[1] * w[2], w[0] * w[2], w[0] * w[1]])
-        theta_j, inertia = s.theta_j, s.inertia
+        quad = rate_quadratics(w)
+        theta_j, theta_c, inertia = s.theta_j, s.theta_c, s.inertia
         if adapting:
             mass, changed = self._mass.step(s.mass, dt, t_s, state.v_ned_m_s, b3, f_applied,
                                             y_m, e_x, e_v, gradient_on)
-            increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w, s.products_prev,
-                                               prod, m_applied)
+            increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w,
+                                               s.quadratics_prev, quad, m_applied, f_applied)
             inertia, _ = inertia.advance(increments, dt, t_s, self.history,
                                          record=self.variant == "icl")
             if changed:  # a payload that changed the mass changed the inertia too
                 inertia = inertia.with_stack(inertia.stack.restarted(self.history))
             b = self.bounds
-            theta_j = adapt_inertia(theta_j, dt, y_j, e_r, e_omega,
-                                    gradient_on and self.moment_applied, self._gamma_j,
-                                    self.adaptation.c2, self._k_cl_j, inertia.stack.s_yy,
-                                    inertia.stack.s_yb, b.inertia_min_kg_m2, b.inertia_max_kg_m2)
+            theta_j, theta_c = adapt_rotational(
+                theta_j, theta_c, dt, y_j, e_r, e_omega, gradient_on and self.moment_applied,
+                self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j,
+                self.adaptation.model == "extended", inertia.stack.s_yy, inertia.stack.s_yb, b.inertia_min_kg_m2, b.inertia_max_kg_m2,
+                b.com_offset_max_m)
         else:
             mass = self._mass.hold(s.mass, state.v_ned_m_s, b3)
             inertia = inertia.restarted_window()  # a gap or ground contact breaks the integrals
 
-        self.state = ICLState(mass, theta_j, inertia, speeds, omega, t_s, w, prod, moment, f)
+        # The law's moment is about the centre of mass; the rotors are allocated about the
+        # belief's, so the thrust's lever arm through the estimated offset is taken off.
+        moment = moment - offset_moment(f, s.theta_c)
+        self.state = ICLState(mass, theta_j, theta_c, inertia, speeds, omega, t_s, w, quad,
+                              moment, f)
         self.diagnostics = Diagnostics(e_x, e_v, e_r, e_omega, psi, adapting)
         return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d),
                        rate_ff_frd_rad_s=omega - e_omega)  # e_Ω = Ω − RᵀR_dΩ_d

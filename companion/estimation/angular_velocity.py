@@ -15,13 +15,16 @@ the price of a lag of about Δt (1 − K_Ω)/K_Ω behind model errors.
 
 from __future__ import annotations
 
+import numpy as np
 from numba import njit
 
 from companion.geometry import cross
 
 
 @njit(cache=True)
-def observe_rates(omega_hat, moment_frd_nm, inertia_diag, dt, omega_meas, gain):
-    j_omega = inertia_diag * omega_hat
-    predicted = omega_hat + dt * (moment_frd_nm - cross(omega_hat, j_omega)) / inertia_diag
+def observe_rates(omega_hat, moment_frd_nm, inertia_kg_m2, dt, omega_meas, gain):
+    """One observer step; ``inertia_kg_m2`` is the (symmetric) inertia matrix estimate."""
+    j_omega = inertia_kg_m2 @ omega_hat
+    predicted = omega_hat + dt * np.linalg.solve(inertia_kg_m2,
+                                                 moment_frd_nm - cross(omega_hat, j_omega))
     return predicted + gain * (omega_meas - predicted)

@@ -142,9 +142,12 @@ class HistoryStack:
         return float(lambda_min(self.s_yy)) if self.count else 0.0
 
     def restarted(self, config: HistoryConfig) -> "HistoryStack":
-        """The stack holding only its most recent windows (after a detected change)."""
+        """The stack holding only its most recent windows (after a detected change), less the
+        oldest of them: the first window to disagree began before the change (unless it fell
+        on a window boundary) and mixes two vehicles. One such window of an off-centre
+        payload's moment outweighed the inertia's whole signal."""
         r, n = config.flush_windows, config.size
-        keep = min(self.recent_count, n)
+        keep = max(min(self.recent_count, n) - 1, 0)
         ys = np.zeros_like(self.ys)
         bs = np.zeros_like(self.bs)
         times = np.full(n, -np.inf)

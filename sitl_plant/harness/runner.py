@@ -42,7 +42,8 @@ COLUMNS = (["t_s"] + [f"p_{a}_m" for a in "ned"] + [f"p_ref_{a}_m" for a in "ned
            + ["thrust_n"] + [f"moment_{a}_nm" for a in "xyz"]
            + ["est_mass_kg"] + [f"est_j{a}_kg_m2" for a in ("xx", "yy", "zz")]
            + ["truth_mass_kg"] + [f"truth_j{a}_kg_m2" for a in ("xx", "yy", "zz")]
-           + [f"est_b_{a}_n" for a in "ned"])
+           + [f"est_b_{a}_n" for a in "ned"]
+           + [f"est_com_{a}_m" for a in "xy"] + [f"truth_com_{a}_m" for a in "xy"])
 _COL = {name: i for i, name in enumerate(COLUMNS)}
 
 
@@ -56,6 +57,7 @@ class RunResult:
     estimates: dict | None
     tracking: dict
     timeseries: np.ndarray  # rows of COLUMNS, one per control step actually run
+    truth_com_offset_xy_m: list[float] | None = None  # from the rotor-plane centre, FRD
 
     def column(self, name: str) -> np.ndarray:
         return self.timeseries[:, _COL[name]]
@@ -65,7 +67,8 @@ class RunResult:
             "status": self.status,
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
-            "truth": {"mass": self.truth_mass_kg, "inertia": self.truth_inertia_kg_m2},
+            "truth": {"mass": self.truth_mass_kg, "inertia": self.truth_inertia_kg_m2,
+                      "com_offset_xy_m": self.truth_com_offset_xy_m},
             "estimates": self.estimates,
             "tracking": self.tracking,
         }
@@ -181,6 +184,9 @@ def run(scenario: Scenario, controller: Controller | None = None,
                 row[25:28] = est.inertia_kg_m2
             if est.disturbance_force_ned_n is not None:
                 row[32:35] = est.disturbance_force_ned_n
+            if est.com_offset_xy_frd_m is not None:
+                row[_COL["est_com_x_m"]:_COL["est_com_y_m"] + 1] = est.com_offset_xy_frd_m
+        row[_COL["truth_com_x_m"]:_COL["truth_com_y_m"] + 1] = plant.com_offset_frd_m[:2]
         k_done = k + 1
 
         if delay_steps == 0:
@@ -219,6 +225,8 @@ def run(scenario: Scenario, controller: Controller | None = None,
                      "inertia": None if est.inertia_kg_m2 is None else list(map(float, est.inertia_kg_m2))}
         if est.disturbance_force_ned_n is not None:
             estimates["disturbance_force_n"] = list(map(float, est.disturbance_force_ned_n))
+        if est.com_offset_xy_frd_m is not None:
+            estimates["com_offset_xy_m"] = list(map(float, est.com_offset_xy_frd_m))
         for key in ("excitation_mass", "excitation_inertia"):
             if getattr(est, key) is not None:
                 estimates[key] = getattr(est, key)
@@ -229,4 +237,5 @@ def run(scenario: Scenario, controller: Controller | None = None,
                      truth_inertia_kg_m2=[float(v) for v in truth.inertia_diagonal],
                      estimates=estimates,
                      tracking=tracking_metrics(t_col, error, scenario.metrics_from_s),
-                     timeseries=rows)
+                     timeseries=rows,
+                     truth_com_offset_xy_m=[float(v) for v in truth.com_offset_frd_m[:2]])
