@@ -81,6 +81,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         from companion.api import ControlApi
 
         api = ControlApi(service, args.api, args.api_token_file)
+    service.warm_up()  # blocks for seconds on a cold cache: before the API listens
     service.run_log = RunLog(run_dir)
     link.recorder = service.run_log
 

@@ -127,6 +127,7 @@ class CompanionService:
         self._last_heard = None
         self._lost_in: str | None = None  # the phase in which the link was last lost
         self._last_wait_log = -math.inf
+        self._warm_signatures: frozenset | None = None  # kernels loaded by the warm-up
 
     # -- requests (command line, API, signals) -------------------------------------------------
     def request(self, goal: str, plan: FlightPlan | None = None) -> str | None:
@@ -241,8 +242,10 @@ class CompanionService:
 
         The compiled kernels load (or, in a fresh checkout, compile for seconds) on first
         use; doing that before connecting keeps the first real update from stalling a
-        lockstep vehicle, whose guard would then treat the companion as silent.
+        lockstep vehicle, whose guard would then treat the companion as silent. It blocks:
+        call it before anything else (the API) listens; :meth:`run` calls it otherwise.
         """
+        started = time.perf_counter()
         compile_kernels()  # every trajectory kind: a plan may come later, by the API
         saved = self.controller.state
         outputs = np.full(self.belief.rotor_count, 0.5)
@@ -259,13 +262,14 @@ class CompanionService:
             if cmd.q_sp_ned_frd is not None:
                 self._body_rates(state, cmd)
         self.controller.state = saved
+        self._warm_signatures = kernel_signatures()
+        log.debug("warm-up done in %.1f s", time.perf_counter() - started)
 
     async def run(self) -> dict:
         """Run until the one-shot flight ends, or until stopped; returns a summary."""
-        started = time.perf_counter()
-        self.warm_up()
-        warm = kernel_signatures()
-        log.debug("warm-up done in %.1f s", time.perf_counter() - started)
+        if self._warm_signatures is None:
+            self.warm_up()
+        warm = self._warm_signatures
         loop = asyncio.get_running_loop()
         for sig in (signal.SIGINT, signal.SIGTERM):
             try:

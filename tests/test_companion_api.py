@@ -82,7 +82,7 @@ def daemon(tmp_path, instance, *api_args):
         proc.out, proc.err = proc.communicate(timeout=20)
 
 
-def wait_for_path(path, timeout_s=20.0):
+def wait_for_path(path, timeout_s=180.0):  # the API listens after the warm-up (cold: long)
     deadline = time.monotonic() + timeout_s
     while not os.path.exists(path):
         assert time.monotonic() < deadline, f"{path} never appeared"

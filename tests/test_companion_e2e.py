@@ -47,13 +47,14 @@ on_complete: hold
 """
 
 
-def fly_companion(tmp_path, instance, flight, plant_args=(), companion_args=()):
+def fly_companion(tmp_path, instance, flight, plant_args=(), companion_args=(),
+                  sitl_scenario=SITL_SCENARIO):
     """Run ``companion run`` against a served vehicle (lockstep) to the end of its flight and
     collect the EST_* values a ground-station listener receives. Returns (process, estimates).
 
     The vehicle starts once the daemon is ready, so the scenario's payload (t = 35 s) comes in
     flight whatever the compile time of a cold cache."""
-    (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
+    (tmp_path / "sitl.yaml").write_text(sitl_scenario)
     (tmp_path / "flight.yaml").write_text(flight)
     estimates = []
     daemon = Companion("--connect", f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}", "--config",
@@ -151,6 +152,41 @@ def test_ardupilot_guided_rate_mode_learns_mass_and_inertia(tmp_path):
     report("ArduPilot GUIDED rate mode", *figures)
 
 
+OFF_CENTRE_PAYLOAD = {"mass": 0.58, "offset": [0.03, -0.02, 0.03]}  # tools/reproduce/payload.py
+COM_AFTER_M = (0.58 * 0.03 / 1.74, 0.58 * -0.02 / 1.74)  # the centre of mass it moves to
+COM_TOLERANCE_M = 0.005  # issue 11
+RMSE_AFTER_M = 0.03  # issue 11: tracking 10-20 s after the payload, rate mode
+
+
+def test_rate_mode_learns_an_off_centre_payload_and_its_centre_of_mass(tmp_path):
+    """Issue 11 through the daemon: +50 % at (0.03, -0.02, 0.03) m at t = 35 s, rate mode, ICL
+    from the wrong belief, the seed's waypoint loop with yaw motion; EST_COMX/EST_COMY read
+    on the ground-station port."""
+    scenario = SITL_SCENARIO.replace(f"{{mass: {0.25 * TRUE_MASS}}}", str(OFF_CENTRE_PAYLOAD))
+    flight = ("airframe: seed000-quad\nmode: rate\n"
+              "controller: {type: icl, belief: {mass: 0.812, inertia: [0.0195, 0.0091, 0.012]}}\n"
+              "trajectory: {type: waypoints, segment_s: 2.5, repeat: 7, yaw_amplitude_deg: 30,"
+              " yaw_period_s: 4, points: [[0, 0, -2.5], [0.6, -0.6, -2.5], [0, 0.6, -2.5],"
+              " [-0.6, -0.6, -2.5], [0, 0, -2.5]]}\n"
+              "duration_s: 60\non_complete: hold\n")
+    proc, estimates = fly_companion(tmp_path, INSTANCE + 15, flight, sitl_scenario=scenario)
+    assert proc.returncode == 0, proc.stderr
+    com = {name: [(t, v) for t, n, v in estimates if n == name and t >= PAYLOAD_T_S + 10]
+           for name in ("EST_COMX", "EST_COMY")}
+    assert all(len(series) > 50 for series in com.values())  # 10 Hz on the ground station
+    worst = [max(abs(v - truth) for _, v in com[name])
+             for name, truth in zip(("EST_COMX", "EST_COMY"), COM_AFTER_M)]
+    assert max(worst) <= COM_TOLERANCE_M
+    rows = [line.split(",") for line in
+            (tmp_path / "run" / "controller.csv").read_text().splitlines()[1:]]
+    errors = np.array([float(r[8]) for r in rows
+                       if PAYLOAD_T_S + 10 <= float(r[0]) < PAYLOAD_T_S + 20 and r[1] == "fly"])
+    rmse = float(np.sqrt(np.mean(errors ** 2)))
+    assert len(errors) > 9 * 250 and rmse <= RMSE_AFTER_M
+    print(f"off-centre payload, rate mode: EST_COM within {np.round(np.array(worst) * 1000, 2)}"
+          f" mm 10 s after and later; tracking RMSE 10-20 s after {rmse * 100:.2f} cm")
+
+
 @pytest.mark.parametrize("offset, kind, mode", [(12, "geometric", "rate"), (13, "mrac", "torque"),
                                                (14, "backstepping", "torque")])
 def test_every_controller_flies_through_the_daemon(tmp_path, offset, kind, mode):
@@ -200,7 +236,7 @@ def px4_mode(gcs):
 def long_offboard_flight(tmp_path, instance):
     """A served vehicle and a companion flying a 600 s plan; yields (process, ground-station
     link) once the vehicle is in OFFBOARD."""
-    (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
+    (tmp_path / "sitl.yaml").write_text(sitl_scenario)
     (tmp_path / "flight.yaml").write_text(FLIGHT.replace("duration_s: 45", "duration_s: 600"))
     with sitl(instance, 4.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml")):
         gcs = pymavlink_link(GCS_PEER + instance)

@@ -1,0 +1,47 @@
+"""Estimation on physics the seed's model leaves out, in the harness: an off-centre payload.
+
+The case is tools/reproduce/payload.py's (docs/results/payload.md): +50 % mass at
+(0.03, -0.02, 0.03) m FRD at t = 30 s, the examples' IMU noise, a waypoint loop with yaw.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from sitl_plant.harness.metrics import stretch
+from sitl_plant.harness.runner import run
+from sitl_plant.harness.scenario import scenario_from_mapping
+from tools.reproduce.payload import PAYLOAD_T_S, payload_scenario
+
+# Issue 11's targets for 10-20 s after the payload.
+RMSE_M = 0.02
+MASS_REL = 0.01
+MASS_REL_10_S = 0.02
+INERTIA_REL = 0.10
+COM_M = 0.005
+
+
+@pytest.fixture(scope="module")
+def extended():
+    return run(scenario_from_mapping(payload_scenario({"type": "icl"}), "payload:icl"))
+
+
+def test_icl_tracks_and_learns_an_off_centre_payload(extended):
+    assert extended.status == "ok"
+    s = stretch(extended, PAYLOAD_T_S + 10, PAYLOAD_T_S + 20)
+    at10 = stretch(extended, PAYLOAD_T_S + 10, PAYLOAD_T_S + 10.01)
+    assert s.rmse_m <= RMSE_M
+    assert s.mass_rel <= MASS_REL and at10.mass_rel <= MASS_REL_10_S
+    assert np.all(s.inertia_rel <= INERTIA_REL)
+    assert np.all(s.com_m <= COM_M)
+    print(f"off-centre payload, 10-20 s after: {s.row()}")
+
+
+def test_the_published_law_is_what_leaves_the_offset():
+    """The same case with ``adaptation.model: seed``: the steady offset the extension removes
+    (measured 18.9 cm RMSE, inertia 68-70 % off on x and y)."""
+    seed = run(scenario_from_mapping(payload_scenario(
+        {"type": "icl", "adaptation": {"model": "seed"}}), "payload:seed"))
+    s = stretch(seed, PAYLOAD_T_S + 10, PAYLOAD_T_S + 20)
+    assert s.rmse_m > 5 * RMSE_M and s.com_m is None
