@@ -22,7 +22,7 @@ from pathlib import Path
 CSV_COLUMNS = ("t_s", "phase", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", "ref_d_m",
                "error_m", "thrust_sp", "sp_x", "sp_y", "sp_z", "est_mass_kg", "est_jxx",
                "est_jyy", "est_jzz", "excitation_mass", "excitation_inertia", "est_com_x_m",
-               "est_com_y_m")
+               "est_com_y_m", "wrench_source")
 
 
 class RunLog:
@@ -53,7 +53,8 @@ class RunLog:
                   + [num(None if est is None else est.mass_kg)] + [num(x) for x in inertia]
                   + [num(None if est is None else est.excitation_mass),
                      num(None if est is None else est.excitation_inertia)]
-                  + [num(x) for x in com])
+                  + [num(x) for x in com]
+                  + ["" if est is None or est.wrench_source is None else est.wrench_source])
         self.csv.write(",".join(values) + "\n")
         self._maybe_flush()
 

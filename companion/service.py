@@ -64,6 +64,11 @@ STREAM_CHECK_S = 3.0  # vehicle time after the requests by which every stream mu
 WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once
 IN_AIR = 2
 DISARM_AFTER_S = 4.0  # on the ground in ``landing`` this long, the service disarms itself
+WRENCH_SOURCES = {"reported": "the reported motor outputs",
+                  "commanded": "the commanded wrench through the motor model (no motor "
+                               "outputs reported)",
+                  "none": "the thrust only (no motor outputs reported in rate mode: inertia "
+                          "learning holds)"}
 WAITING_LOG_S = 5.0  # wall time between "waiting for the autopilot" lines
 # Phases in which the service has armed the vehicle or has (or is taking) control: a link lost
 # in one of them ends the request, and control never resumes on its own. Before them (idle,
@@ -128,6 +133,7 @@ class CompanionService:
         self._lost_in: str | None = None  # the phase in which the link was last lost
         self._last_wait_log = -math.inf
         self._warm_signatures: frozenset | None = None  # kernels loaded by the warm-up
+        self._wrench_source: str | None = None
 
     # -- requests (command line, API, signals) -------------------------------------------------
     def request(self, goal: str, plan: FlightPlan | None = None) -> str | None:
@@ -206,6 +212,10 @@ class CompanionService:
         if est is None:
             return
         self._next_estimate = t + 1.0 / self.config.estimate_rate_hz
+        if est.wrench_source != self._wrench_source:
+            log.info("estimates learn from %s", WRENCH_SOURCES.get(est.wrench_source,
+                                                                  est.wrench_source))
+            self._wrench_source = est.wrench_source
         ms = int(round(t * 1000))
         values = [("EST_MASS", est.mass_kg)]
         if est.inertia_kg_m2 is not None:
@@ -651,4 +661,5 @@ def _estimates_dict(est) -> dict | None:
             "com_offset_xy_frd_m": None if est.com_offset_xy_frd_m is None
             else [float(x) for x in est.com_offset_xy_frd_m],
             "inertia_products_kg_m2": None if est.inertia_products_kg_m2 is None
-            else [float(x) for x in est.inertia_products_kg_m2]}
+            else [float(x) for x in est.inertia_products_kg_m2],
+            "wrench_source": est.wrench_source}

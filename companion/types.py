@@ -209,6 +209,10 @@ class Estimates:
     disturbance_force_ned_n: np.ndarray | None = None
     com_offset_xy_frd_m: np.ndarray | None = None  # centre of mass (x, y) from the rotor-plane centre
     inertia_products_kg_m2: np.ndarray | None = None  # [Jxy, Jxz, Jyz], FRD
+    # Where the applied wrench in the regressions came from: "reported" motor outputs,
+    # "commanded" (none reported: the last command through the mixer and the motor lag) or
+    # "none" (none reported in rate mode: the moment is the autopilot's, inertia learning holds).
+    wrench_source: str | None = None
 
 
 @dataclass(frozen=True)

@@ -1,6 +1,7 @@
-"""Estimation on physics the seed's model leaves out, in the harness: an off-centre payload.
+"""Estimation on physics the seed's model leaves out, in the harness: an off-centre payload,
+a vehicle that reports no motor outputs.
 
-The case is tools/reproduce/payload.py's (docs/results/payload.md): +50 % mass at
+The payload case is tools/reproduce/payload.py's (docs/results/payload.md): +50 % mass at
 (0.03, -0.02, 0.03) m FRD at t = 30 s, the examples' IMU noise, a waypoint loop with yaw.
 """
 
@@ -45,3 +46,24 @@ def test_the_published_law_is_what_leaves_the_offset():
         {"type": "icl", "adaptation": {"model": "seed"}}), "payload:seed"))
     s = stretch(seed, PAYLOAD_T_S + 10, PAYLOAD_T_S + 20)
     assert s.rmse_m > 5 * RMSE_M and s.com_m is None
+
+
+NO_OUTPUTS_LAG_S = 0.02  # issue 11: 20 ms motors, no outputs reported
+NO_OUTPUTS_INERTIA_REL = 0.10  # issue 11 (measured 0.4 % with the examples' noise)
+
+
+def test_inertia_is_learnt_without_reported_motor_outputs():
+    """The state carries no motor outputs: the regressions take the commanded wrench through
+    the belief's mixer and its 20 ms motor lag (without the lag model J_xx was 36 % high at
+    5 ms)."""
+    doc = payload_scenario({"type": "icl", "belief": {"mass": 0.812,
+                                                      "inertia": [0.0195, 0.0091, 0.012]}},
+                           sensors={"gyro_noise_std": 0.005, "accel_noise_std": 0.05,
+                                    "motor_outputs": False}, duration_s=60.0)
+    doc["events"] = []
+    doc["airframe"] = {"base": "seed000-quad", "motor": {"time_constant": NO_OUTPUTS_LAG_S}}
+    result = run(scenario_from_mapping(doc, "no-outputs"))
+    assert result.status == "ok"
+    s = stretch(result, 40.0, 60.0)
+    assert np.all(s.inertia_rel <= NO_OUTPUTS_INERTIA_REL)
+    print(f"no motor outputs, 20 ms lag, 40-60 s: {s.row()}")

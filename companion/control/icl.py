@@ -36,7 +36,10 @@ Discrete-time choices, and where this departs from the seed:
 - ``f`` and ``M`` in the regressors are the ones actually applied, rebuilt from the motor
   outputs the autopilot reports through the belief's thrust curve, lag and allocation
   (:mod:`companion.estimation.actuators`); the firmware used its own command, one step
-  misaligned with Δv. Without reported outputs the last command is used.
+  misaligned with Δv. Without reported outputs the last command goes through the belief's
+  mixer and the same lag model (torque mode); in rate mode the moment is the autopilot's,
+  so the inertia regression holds and the mass learns from the thrust sent.
+  ``Estimates.wrench_source`` says which (reported, commanded, none).
 - Integrals are trapezoidal over each control interval (``R e3`` and the rate products at
   both ends; the applied wrench is the exact mean over the interval); Δv and ΔΩ are exact.
 - Each interval's increments (both sides of both regressions) pass through the same
@@ -95,6 +98,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
+from companion.allocation import Mixer
 from companion.control.base import Controller, valid_interval
 from companion.control.geometric import (DEFAULT_MAX_POSITION_ERROR_M, DEFAULT_MAX_TILT_RAD,
                                          GeometricGains)
@@ -360,6 +364,8 @@ class ICLController(Controller):
         self._mass = MassICL(a.gamma_m, a.c1, a.k_cl_m if learn else 0.0, self.bounds.mass_kg,
                              self.history, GRAVITY_M_S2)
         self._motors = MotorOutputModel(belief)
+        self._mixer = Mixer(belief)
+        self.wrench_source: str | None = None
         self.diagnostics: Diagnostics | None = None
         self.state = self.initial_state(belief.mass_kg, belief.inertia_diagonal)
 
@@ -395,14 +401,22 @@ class ICLController(Controller):
                          excitation_inertia=s.inertia.stack.excitation,
                          com_offset_xy_frd_m=(self.belief.com_offset_frd_m[:2] + s.theta_c
                                               if extended else None),
-                         inertia_products_kg_m2=s.theta_j[3:].copy() if extended else None)
+                         inertia_products_kg_m2=s.theta_j[3:].copy() if extended else None,
+                         wrench_source=self.wrench_source)
 
     # -- the update -----------------------------------------------------------------------
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
         s = self.state
         dt = t_s - s.t_prev_s  # NaN on the first sample
         interval_ok = valid_interval(dt)
-        outputs = state.motor_outputs
+        outputs, source = state.motor_outputs, "reported"
+        if outputs is None and self.moment_applied:
+            # No outputs reported: the rotors follow what was commanded, through the same
+            # mixer and lag model (without the lag J_xx came out 36 % high at 5 ms).
+            outputs, source = self._mixer.motor_commands(s.last_thrust_n,
+                                                         s.last_moment_frd_nm), "commanded"
+        elif outputs is None:
+            source = "none"  # rate mode: the autopilot makes the moment; nothing to learn from
         if interval_ok and outputs is not None:
             speeds, f_applied, m_applied, saturated = self._motors.applied(
                 s.rotor_speeds_rad_s, outputs, dt)
@@ -439,18 +453,22 @@ class ICLController(Controller):
         if adapting:
             mass, changed = self._mass.step(s.mass, dt, t_s, state.v_ned_m_s, b3, f_applied,
                                             y_m, e_x, e_v, gradient_on)
-            increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w,
-                                               s.quadratics_prev, quad, m_applied, f_applied)
-            inertia, _ = inertia.advance(increments, dt, t_s, self.history,
-                                         record=self.variant == "icl")
+            if source == "none":  # the mass learns from the thrust sent; the inertia holds
+                inertia = inertia.restarted_window()
+            else:
+                increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w,
+                                                   s.quadratics_prev, quad, m_applied, f_applied)
+                inertia, _ = inertia.advance(increments, dt, t_s, self.history,
+                                             record=self.variant == "icl")
             if changed:  # a payload that changed the mass changed the inertia too
                 inertia = inertia.with_stack(inertia.stack.restarted(self.history))
-            b = self.bounds
-            theta_j, theta_c = adapt_rotational(
-                theta_j, theta_c, dt, y_j, e_r, e_omega, gradient_on and self.moment_applied,
-                self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j,
-                self.adaptation.model == "extended", inertia.stack.s_yy, inertia.stack.s_yb, b.inertia_min_kg_m2, b.inertia_max_kg_m2,
-                b.com_offset_max_m)
+            if source != "none":
+                b = self.bounds
+                theta_j, theta_c = adapt_rotational(
+                    theta_j, theta_c, dt, y_j, e_r, e_omega, gradient_on and self.moment_applied,
+                    self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j,
+                    self.adaptation.model == "extended", inertia.stack.s_yy, inertia.stack.s_yb,
+                    b.inertia_min_kg_m2, b.inertia_max_kg_m2, b.com_offset_max_m)
         else:
             mass = self._mass.hold(s.mass, state.v_ned_m_s, b3)
             inertia = inertia.restarted_window()  # a gap or ground contact breaks the integrals
@@ -460,6 +478,7 @@ class ICLController(Controller):
         moment = moment - offset_moment(f, s.theta_c)
         self.state = ICLState(mass, theta_j, theta_c, inertia, speeds, omega, t_s, w, quad,
                               moment, f)
+        self.wrench_source = source
         self.diagnostics = Diagnostics(e_x, e_v, e_r, e_omega, psi, adapting)
         return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d),
                        rate_ff_frd_rad_s=omega - e_omega)  # e_Ω = Ω − RᵀR_dΩ_d

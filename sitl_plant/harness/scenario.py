@@ -135,7 +135,8 @@ def _sensors(section: Section) -> SensorConfig:
         accelerometer=section.bool("accelerometer", False) or section.has("accel_noise_std")
         or section.has("accel_bias_walk"),
         imu_rate_hz=section.float("imu_rate_hz", None, min=0.0, min_exclusive=True),
-        position_rate_hz=section.float("position_rate_hz", None, min=0.0, min_exclusive=True))
+        position_rate_hz=section.float("position_rate_hz", None, min=0.0, min_exclusive=True),
+        motor_outputs=section.bool("motor_outputs", True))
     section.done()
     return cfg
 

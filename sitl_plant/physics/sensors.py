@@ -38,6 +38,7 @@ class SensorConfig:
     accelerometer: bool = False  # report the specific force in the state
     imu_rate_hz: float | None = None  # None: every control step
     position_rate_hz: float | None = None
+    motor_outputs: bool = True  # the state carries the motor outputs (as an autopilot reports)
 
 
 class _Held:
@@ -104,4 +105,5 @@ class Sensors:
                                 self._noisy_copy(v, cfg.velocity_noise_std)))
             self.p, self.v = self._fixes[0]
         return VehicleState(t_s, self.p, self.v, self.q, self.omega, landed,
-                            self.accel if specific_force is not None else None, motor_outputs)
+                            self.accel if specific_force is not None else None,
+                            motor_outputs if cfg.motor_outputs else None)
