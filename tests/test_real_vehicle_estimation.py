@@ -67,3 +67,35 @@ def test_inertia_is_learnt_without_reported_motor_outputs():
     s = stretch(result, 40.0, 60.0)
     assert np.all(s.inertia_rel <= NO_OUTPUTS_INERTIA_REL)
     print(f"no motor outputs, 20 ms lag, 40-60 s: {s.row()}")
+
+
+# Issue 11's scale targets (belief 30 % light, inertia +50/-30/-50 %, waypoint loop with yaw).
+SCALE_MASS_REL, SCALE_INERTIA_REL = 0.01, 0.05  # noise-free
+SCALE_MASS_REL_NOISY, SCALE_INERTIA_REL_NOISY = 0.02, 0.10  # the examples' IMU noise
+
+
+@pytest.mark.parametrize("airframe, lag_s", [("crazyflie", 0.015), ("crazyflie", 0.072),
+                                             ("heavy-quad-25kg", 0.08)])
+@pytest.mark.parametrize("noisy", [False, True], ids=["noise-free", "noisy"])
+def test_one_configuration_learns_a_30_g_and_a_25_kg_vehicle(airframe, lag_s, noisy):
+    """Default gains, windows and bounds, all relative to the belief: the same (empty)
+    controller configuration on both ends of the range. The loop flies 3 m up: a 25 kg
+    vehicle told it weighs 30 % less sinks before it learns."""
+    from companion.airframes import load_airframe
+
+    truth = load_airframe({"base": airframe, "motor": {"time_constant": lag_s}})
+    j = truth.inertia_diagonal
+    belief = {"mass": 0.7 * truth.mass_kg, "inertia": [1.5 * j[0], 0.7 * j[1], 0.5 * j[2]]}
+    sensors = {"gyro_noise_std": 0.005, "accel_noise_std": 0.05} if noisy else {}
+    doc = payload_scenario({"type": "icl", "belief": belief}, sensors=sensors, duration_s=60.0,
+                           altitude_m=3.0)
+    doc["events"] = []
+    doc["airframe"] = {"base": airframe, "motor": {"time_constant": lag_s}}
+    result = run(scenario_from_mapping(doc, f"scale:{airframe}"))
+    assert result.status == "ok"
+    s = stretch(result, 40.0, 60.0)
+    mass_tol, inertia_tol = ((SCALE_MASS_REL_NOISY, SCALE_INERTIA_REL_NOISY) if noisy
+                             else (SCALE_MASS_REL, SCALE_INERTIA_REL))
+    assert s.mass_rel <= mass_tol and np.all(s.inertia_rel <= inertia_tol)
+    print(f"{airframe}, {lag_s * 1e3:.0f} ms motors, {'noisy' if noisy else 'noise-free'}, "
+          f"40-60 s: {s.row()}")

@@ -27,6 +27,7 @@ motor.dc.*      resistance (ohm), inductance (H), torque_constant (N m/A),
 
 from __future__ import annotations
 
+import logging
 import math
 from importlib import resources
 from pathlib import Path
@@ -37,7 +38,10 @@ import numpy as np
 from companion.config import ConfigError, Section, describe as _describe, load_yaml
 from companion.types import Airframe, DcMotor, MotorModel
 
+log = logging.getLogger(__name__)
+
 GEOMETRIES = ("quad_x", "quad_plus", "hexa_x")
+TRIANGLE_TOLERANCE = 0.02  # J1 + J2 may fall this far short of J3 (rounded published figures)
 
 # (azimuth from body +x toward +y in degrees, spin: +1 counter-clockwise seen from above),
 # in PX4's motor order (PX4 airframe reference and CA_ROTORn_* defaults).
@@ -136,10 +140,18 @@ def inertia_matrix(section: Section, key: str, value: Any) -> np.ndarray:
     eig = np.linalg.eigvalsh(j)
     if eig[0] <= 0.0:
         raise section.error(key, f"expected a positive-definite inertia, eigenvalues {eig.tolist()}")
-    # A rigid body's principal moments obey the triangle inequality J1 + J2 >= J3.
-    if eig[0] + eig[1] < eig[2] * (1.0 - 1e-9):
-        raise section.error(key, f"principal moments {eig.tolist()} violate J1 + J2 >= J3 "
-                                 f"(no rigid body has them)")
+    # A rigid body's principal moments obey the triangle inequality J1 + J2 >= J3. Published
+    # figures are rounded (a flat body sits on the boundary): a shortfall within
+    # TRIANGLE_TOLERANCE is accepted, with a warning naming it.
+    shortfall = 1.0 - (eig[0] + eig[1]) / eig[2]
+    if shortfall > TRIANGLE_TOLERANCE:
+        raise section.error(key, f"principal moments {eig.tolist()} violate J1 + J2 >= J3 by "
+                                 f"{100 * shortfall:.2g} % (no rigid body has them; "
+                                 f"{100 * TRIANGLE_TOLERANCE:g} % is accepted as rounding)")
+    if shortfall > 1e-9:
+        log.warning("%s: principal moments %s are %.2g %% short of J1 + J2 >= J3: accepted as "
+                    "a rounding of published figures", section.where(key), eig.tolist(),
+                    100 * shortfall)
     return j
 
 

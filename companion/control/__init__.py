@@ -46,8 +46,8 @@ def _geometric(belief: Airframe, section: Section, gyro_noisy: bool) -> Controll
     return controller
 
 
-def _adaptation(section: Section) -> AdaptationGains:
-    d = AdaptationGains()
+def _adaptation(belief: Airframe, section: Section) -> AdaptationGains:
+    d = AdaptationGains.scaled_for(belief)
     a = section.section("adaptation")
     out = AdaptationGains(
         gamma_m=a.float("gamma_m", d.gamma_m, min=0.0),
@@ -102,7 +102,7 @@ def _rate_observer(section: Section, gyro_noisy: bool) -> float | None:
 
 def _icl_builder(variant: str) -> Callable[[Airframe, Section, bool], Controller]:
     def build(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
-        controller = ICLController(belief, _gains(belief, section), _adaptation(section),
+        controller = ICLController(belief, _gains(belief, section), _adaptation(belief, section),
                                    _history(section), _bounds(belief, section),
                                    _rate_observer(section, gyro_noisy), variant,
                                    **_limits(section))
@@ -134,7 +134,7 @@ def _mrac(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
                            lqr.float("q_velocity", 1.0, min=0.0),
                            lqr.float("r", 1.0, min=0.0, min_exclusive=True))
     lqr.done()
-    a = _adaptation(section)
+    a = _adaptation(belief, section)
     bounds = _bounds(belief, section)
     controller = MracController(belief, gains, k, (a.gamma_m, a.c1, a.k_cl_m), _history(section),
                                 bounds.mass_kg, (bounds.inertia_min_kg_m2, bounds.inertia_max_kg_m2),

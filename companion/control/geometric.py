@@ -50,6 +50,15 @@ SEED000_KX = np.array([9.31, 11.27, 8.53])  # N/m
 SEED000_KV = np.array([6.86, 7.84, 3.92])  # N s/m
 SEED000_KR = np.array([2.95, 2.95, 28.4])  # N m/rad
 SEED000_KOMEGA = np.array([0.36, 0.36, 1.96])  # N m s/rad
+# The attitude loop's natural frequency (roll: sqrt(k_R / J) = 15 rad/s at the seed's gains)
+# times the motor time constant stays below this: with a first-order rotor lag the loop
+# J s² (τ s + 1) + k_Ω s + k_R is stable only for ω τ < 2ζ (about 1.8 here), and 0.4 keeps a
+# phase margin. Seed 000's 20 ms motors give 0.30 (unchanged up to 26 ms); a 72 ms nano
+# quadrotor's 1.1 diverged.
+MAX_ATTITUDE_BANDWIDTH_LAG = 0.4
+# Slowed down, the position loop stays at least this many times slower than the attitude loop
+# (the seed's gains: 2.8 and 15 rad/s, 5.3 times), no slower than that needs.
+MIN_LOOP_SEPARATION = 3.0
 
 
 @dataclass(frozen=True)
@@ -65,11 +74,19 @@ class GeometricGains:
 
     @classmethod
     def scaled_for(cls, belief: Airframe) -> "GeometricGains":
-        """Seed 000's firmware gains scaled to ``belief``'s mass and inertia."""
+        """Seed 000's firmware gains scaled to ``belief``'s mass and inertia (the same closed-
+        loop frequencies and damping), and slowed, attitude and position loops alike, where
+        the motors are too slow for them (:data:`MAX_ATTITUDE_BANDWIDTH_LAG`)."""
         mass_ratio = belief.mass_kg / SEED000_MASS_KG
         inertia_ratio = belief.inertia_diagonal / SEED000_INERTIA_KG_M2
-        return cls(SEED000_KX * mass_ratio, SEED000_KV * mass_ratio,
-                   SEED000_KR * inertia_ratio, SEED000_KOMEGA * inertia_ratio)
+        omega_roll = math.sqrt(SEED000_KR[0] / SEED000_INERTIA_KG_M2[0])
+        omega_x = math.sqrt(SEED000_KX[0] / SEED000_MASS_KG)
+        s = min(1.0, MAX_ATTITUDE_BANDWIDTH_LAG / (omega_roll * belief.motor.time_constant_s))
+        sp = min(1.0, s * omega_roll / (MIN_LOOP_SEPARATION * omega_x))
+        # Frequencies scale by s (attitude) and sp (position): stiffness by the square,
+        # damping by the factor, so the damping ratios stay.
+        return cls(SEED000_KX * mass_ratio * sp * sp, SEED000_KV * mass_ratio * sp,
+                   SEED000_KR * inertia_ratio * s * s, SEED000_KOMEGA * inertia_ratio * s)
 
     @classmethod
     def from_values(cls, default: "GeometricGains", **values) -> "GeometricGains":

@@ -101,6 +101,7 @@ from numba import njit
 from companion.allocation import Mixer
 from companion.control.base import Controller, valid_interval
 from companion.control.geometric import (DEFAULT_MAX_POSITION_ERROR_M, DEFAULT_MAX_TILT_RAD,
+                                         SEED000_INERTIA_KG_M2, SEED000_MASS_KG,
                                          GeometricGains)
 from companion.control.se3 import (attitude_errors, desired_attitude, force_vector_derivatives,
                                    omega_bar)
@@ -134,6 +135,16 @@ class AdaptationGains:
     def __post_init__(self) -> None:
         if self.model not in MODELS:
             raise ValueError(f"adaptation model must be one of {', '.join(MODELS)}")
+
+    @classmethod
+    def scaled_for(cls, belief: Airframe) -> "AdaptationGains":
+        """The defaults, with the adaptation gains Γ_m, Γ_J in proportion to the belief's mass
+        and inertia (the seed's values at its 1.16 kg): the estimates then move at the same
+        relative rate, gradient and ICL terms alike, on a 30 g or a 25 kg vehicle."""
+        d = cls()
+        return dataclasses.replace(
+            d, gamma_m=d.gamma_m * belief.mass_kg / SEED000_MASS_KG,
+            gamma_j=d.gamma_j * belief.inertia_diagonal / SEED000_INERTIA_KG_M2)
 
 
 @dataclass(frozen=True)
@@ -349,7 +360,7 @@ class ICLController(Controller):
             raise ValueError(f"rate observer gain must be in (0, 1], got {rate_observer_gain}")
         self.variant = variant
         self.gains = gains or GeometricGains.scaled_for(belief)
-        self.adaptation = adaptation or AdaptationGains()
+        self.adaptation = adaptation or AdaptationGains.scaled_for(belief)
         self.history = history or HistoryConfig()
         self.bounds = bounds or Bounds.around(belief)
         self.rate_observer_gain = rate_observer_gain

@@ -37,15 +37,18 @@ NOISE = {"gyro_noise_std": 0.005, "accel_noise_std": 0.05}  # examples/demo-vehi
 PAYLOAD = {"mass": 0.58, "offset": [0.03, -0.02, 0.03]}
 
 
-def payload_scenario(controller: dict, sensors=None, duration_s: float = DURATION_S) -> dict:
-    """The off-centre payload case, for ``controller`` (a scenario controller mapping)."""
+def payload_scenario(controller: dict, sensors=None, duration_s: float = DURATION_S,
+                     altitude_m: float = 1.0) -> dict:
+    """The off-centre payload case, for ``controller`` (a scenario controller mapping); the
+    loop is seed 000's, at ``altitude_m``."""
     loops = int(math.ceil(duration_s / 10.0)) + 1
+    z = -altitude_m
     return {
         "airframe": "seed000-quad",
         "controller": controller,
         "trajectory": {"type": "waypoints", "segment_s": 2.5, "repeat": loops,
-                       "points": [[0, 0, -1], [0.6, -0.6, -1], [0, 0.6, -1], [-0.6, -0.6, -1],
-                                  [0, 0, -1]],
+                       "points": [[0, 0, z], [0.6, -0.6, z], [0, 0.6, z], [-0.6, -0.6, z],
+                                  [0, 0, z]],
                        "yaw_amplitude_deg": 30, "yaw_period_s": 4.0},
         "sensors": NOISE if sensors is None else sensors,
         "events": [{"t": PAYLOAD_T_S, "payload": PAYLOAD}],

@@ -1,0 +1,24 @@
+# crazyflie: a Crazyflie 2.x class nano quadrotor (about 30 g), as parameterised in RotorPy
+#   (Folk et al., "RotorPy: A Python-based Multirotor Simulator with Aerodynamics", 2023,
+#   rotorpy/vehicles/crazyflie_params.py), whose rotor constants cite Förster, "System
+#   Identification of the Crazyflie 2.0 Nano Quadrocopter", ETH Zurich, 2015.
+# Mass 0.03 kg; inertia diag(1.43e-5, 1.43e-5, 2.89e-5) kg m^2 as published (J_xx + J_yy is 1 %
+#   below J_zz, a rounding: accepted with a warning); X configuration; motor to centre 4.6 cm
+#   (Bitcraze: 92 mm motor to motor on the diagonal).
+# Rotors: k_f = 2.3e-8 N/(rad/s)^2, k_m = 7.8e-10 N m/(rad/s)^2, 0..2500 rad/s (thrust-to-weight
+#   1.95); spin-up 15 ms here (brushed coreless motors with light props; RotorPy's 72 ms is the
+#   slow case the tests fly too).
+name: crazyflie
+mass: 0.03
+inertia: [1.43e-5, 1.43e-5, 2.89e-5]
+com_offset: [0.0, 0.0, 0.0]
+geometry: quad_x
+arm_length: 0.046
+drag: [0.0, 0.0, 0.0]
+motor:
+  model: first_order
+  k_f: 2.3e-8
+  k_m: 7.8e-10
+  speed_min: 0.0
+  speed_max: 2500.0
+  time_constant: 0.015
