@@ -213,6 +213,38 @@ class Estimates:
     # "commanded" (none reported: the last command through the mixer and the motor lag) or
     # "none" (none reported in rate mode: the moment is the autopilot's, inertia learning holds).
     wrench_source: str | None = None
+    drag_frd_n_s_m: np.ndarray | None = None  # estimated linear drag per body axis
+    rate_damping_frd_nm_s: np.ndarray | None = None  # estimated aerodynamic rate damping
+
+
+@dataclass(frozen=True)
+class Aerodynamics:
+    """Rotor and frame aerodynamics beyond ``k_f ω²`` (all zero: the ideal rotor of the seeds).
+
+    Per rotor, with ``v_i`` its air-relative velocity in body axes (the body's plus Ω × r_i)
+    and ``ω_i`` its speed (after RotorPy, Folk et al. 2023, and Förster 2015):
+
+    - rotor drag (H-force) ``−k_d ω_i (v_ix, v_iy)`` in the rotor plane;
+    - axial inflow ``−k_z ω_i v_iz`` along the rotor axis (less thrust climbing);
+    - translational lift ``+k_h (v_ix² + v_iy²)`` of thrust;
+    - blade flapping, a moment ``k_flap ω_i (e3 × v_i)`` (nose up into the relative wind);
+    - ground effect, thrust times ``1 / (1 − (R / 4h)²)`` at height ``h`` (``h ≥ R``) for
+      rotor radius ``R`` (0: off);
+
+    and the frame's quadratic parasitic drag ``−c_D ⊙ v_b ‖v_b‖`` (body axes).
+    """
+
+    rotor_drag: float = 0.0  # k_d, N/(rad/s · m/s)
+    inflow: float = 0.0  # k_z, N/(rad/s · m/s)
+    translational_lift: float = 0.0  # k_h, N/(m/s)²
+    flapping: float = 0.0  # k_flap, N m/(rad/s · m/s)
+    parasitic_drag: tuple[float, float, float] = (0.0, 0.0, 0.0)  # c_D, N/(m/s)² per body axis
+    ground_effect_rotor_radius_m: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        return any((self.rotor_drag, self.inflow, self.translational_lift, self.flapping,
+                    *self.parasitic_drag, self.ground_effect_rotor_radius_m))
 
 
 @dataclass(frozen=True)
@@ -312,6 +344,7 @@ class Airframe:
     rotor_spin: np.ndarray
     motor: MotorModel
     drag_frd_n_s_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    aerodynamics: Aerodynamics = field(default_factory=Aerodynamics)
 
     def __post_init__(self) -> None:
         for name in ("inertia_kg_m2", "com_offset_frd_m", "rotor_positions_frd_m", "rotor_spin",

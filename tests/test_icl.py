@@ -80,29 +80,30 @@ def test_rotational_regressor_reproduces_the_nominal_feedforward():
 
 
 def test_rotational_increments_integrate_the_rigid_body_and_the_offset_moment():
-    """Over one interval of a torque-free-plus-constant-moment motion, ``y_rot θ_rot`` equals
-    ``∫ M`` with the applied moment about a centre of mass offset by ``c`` (exact to the
-    trapezoidal rule's error on the rate quadratics: a fine step makes it small)."""
+    """Over an interval of motion under a constant rotor moment and a rate damping,
+    ``y_rot θ_rot`` equals ``∫ M`` with the applied moment about a centre of mass offset by
+    ``c`` (exact to the trapezoidal rule's error: a fine step makes it small)."""
     rng = np.random.default_rng(2)
     theta_j = np.array([0.013, 0.015, 0.024, 0.0004, -0.0006, 0.0003])
     j, c, f = inertia_from_parameters(theta_j), np.array([0.012, -0.007]), 14.0
-    m_c = np.array([0.02, -0.01, 0.005])  # moment about the centre of mass, held
+    q = np.array([0.004, 0.006, 0.003])  # aerodynamic rate damping, N m s
+    m_c0 = np.array([0.02, -0.01, 0.005])  # rotor moment about the centre of mass, held
     w, h = rng.standard_normal(3), 1e-5
     total = np.zeros(3 * N_ROT + 3)
     for _ in range(1000):  # 10 ms in 10 µs steps, RK4
         def deriv(x):
-            return np.linalg.solve(j, m_c - cross(x, j @ x))
+            return np.linalg.solve(j, m_c0 - q * x - cross(x, j @ x))
         k1 = deriv(w)
         k2 = deriv(w + 0.5 * h * k1)
         k3 = deriv(w + 0.5 * h * k2)
         k4 = deriv(w + h * k3)
         w_next = w + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
-        applied = m_c - offset_moment(f, c)  # what the rotors give about the belief's centre
+        applied = m_c0 - offset_moment(f, c)  # what the rotors give about the belief's centre
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
                                        applied, f)
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
-    np.testing.assert_allclose(y @ np.concatenate([theta_j, c]), b, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q]), b, rtol=1e-8, atol=1e-12)
 
 
 def test_icl_at_the_truth_equals_the_geometric_controller(states_and_refs):

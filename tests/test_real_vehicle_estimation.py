@@ -83,14 +83,18 @@ def test_one_configuration_learns_a_30_g_and_a_25_kg_vehicle(airframe, lag_s, no
     vehicle told it weighs 30 % less sinks before it learns."""
     from companion.airframes import load_airframe
 
-    truth = load_airframe({"base": airframe, "motor": {"time_constant": lag_s}})
+    # The ideal rotor (the crazyflie's published aerodynamics off): size alone is tested here,
+    # the aerodynamics in test_icl_with_rotor_aerodynamics.
+    spec = {"base": airframe, "motor": {"time_constant": lag_s},
+            "aerodynamics": {"rotor_drag": 0.0, "inflow": 0.0}}
+    truth = load_airframe(spec)
     j = truth.inertia_diagonal
     belief = {"mass": 0.7 * truth.mass_kg, "inertia": [1.5 * j[0], 0.7 * j[1], 0.5 * j[2]]}
     sensors = {"gyro_noise_std": 0.005, "accel_noise_std": 0.05} if noisy else {}
     doc = payload_scenario({"type": "icl", "belief": belief}, sensors=sensors, duration_s=60.0,
                            altitude_m=3.0)
     doc["events"] = []
-    doc["airframe"] = {"base": airframe, "motor": {"time_constant": lag_s}}
+    doc["airframe"] = spec
     result = run(scenario_from_mapping(doc, f"scale:{airframe}"))
     assert result.status == "ok"
     s = stretch(result, 40.0, 60.0)
@@ -99,3 +103,41 @@ def test_one_configuration_learns_a_30_g_and_a_25_kg_vehicle(airframe, lag_s, no
     assert s.mass_rel <= mass_tol and np.all(s.inertia_rel <= inertia_tol)
     print(f"{airframe}, {lag_s * 1e3:.0f} ms motors, {'noisy' if noisy else 'noise-free'}, "
           f"40-60 s: {s.row()}")
+
+
+# Issue 11's aerodynamics targets, 40-60 s of a figure-eight at up to 1.6 m/s with yaw motion.
+AERO_MASS_REL, AERO_INERTIA_REL, AERO_RMSE_M = 0.01, 0.10, 0.015
+
+
+def _aero_run(adaptation: dict):
+    from companion.airframes import load_airframe
+
+    truth = load_airframe("crazyflie")  # published rotor drag and inflow on
+    j = truth.inertia_diagonal
+    belief = {"mass": 0.7 * truth.mass_kg, "inertia": [1.5 * j[0], 0.7 * j[1], 0.5 * j[2]],
+              "aerodynamics": {"rotor_drag": 0.0, "inflow": 0.0}}  # the controller's ideal rotor
+    doc = {"airframe": "crazyflie",
+           "controller": {"type": "icl", "belief": belief, "adaptation": adaptation},
+           "trajectory": {"type": "figure8", "center": [0, 0, -2], "size": [2.0, 1.0],
+                          "period_s": 5.5, "yaw_amplitude_deg": 30, "yaw_period_s": 4},
+           "sensors": {"gyro_noise_std": 0.005, "accel_noise_std": 0.05},
+           "duration_s": 60.0, "seed": 7}
+    result = run(scenario_from_mapping(doc, "aero"))
+    assert result.status == "ok"
+    speed = np.linalg.norm(np.stack([result.column(f"v_ref_{a}_m_s") for a in "ned"], axis=1),
+                           axis=1)
+    assert speed.max() >= 1.5  # the issue: a peak speed of at least 1.5 m/s
+    return stretch(result, 40.0, 60.0)
+
+
+def test_icl_with_rotor_aerodynamics():
+    """Rotor drag and inflow the controller does not model: the drag/wind term of the mass
+    regression carries the tracking (measured 1.24 cm; 4.00 cm without it) and keeps the mass
+    unbiased (0.6 %; 1.3 % without)."""
+    with_term = _aero_run({})
+    without = _aero_run({"disturbance": False})
+    assert with_term.rmse_m <= AERO_RMSE_M and with_term.mass_rel <= AERO_MASS_REL
+    assert np.all(with_term.inertia_rel <= AERO_INERTIA_REL)
+    assert without.rmse_m > 2 * with_term.rmse_m  # the term is what does it
+    print(f"aerodynamics, 40-60 s: with the disturbance term {with_term.row()}, "
+          f"without {without.row()}")

@@ -22,6 +22,11 @@ motor.time_constant  first-order spin-up lag                          s
 motor.dc.*      resistance (ohm), inductance (H), torque_constant (N m/A),
                 back_emf_constant (V s/rad), viscous_friction (N m s/rad),
                 rotor_inertia (kg m^2), supply_voltage (V)
+aerodynamics.*  optional, all 0 by default (:class:`companion.types.Aerodynamics`):
+                rotor_drag k_d (N/(rad/s m/s)), inflow k_z (N/(rad/s m/s)),
+                translational_lift k_h (N/(m/s)^2), flapping k_flap
+                (N m/(rad/s m/s)), parasitic_drag c_D [3] (N/(m/s)^2),
+                ground_effect_rotor_radius (m)
 =============== ===================================================== ==============
 """
 
@@ -36,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from companion.config import ConfigError, Section, describe as _describe, load_yaml
-from companion.types import Airframe, DcMotor, MotorModel
+from companion.types import Aerodynamics, Airframe, DcMotor, MotorModel
 
 log = logging.getLogger(__name__)
 
@@ -192,6 +197,20 @@ def _motor(section: Section) -> MotorModel:
     return motor
 
 
+def _aerodynamics(section: Section) -> Aerodynamics:
+    def coefficient(key: str) -> float:
+        return section.float(key, 0.0, min=0.0)
+
+    aero = Aerodynamics(
+        rotor_drag=coefficient("rotor_drag"), inflow=coefficient("inflow"),
+        translational_lift=coefficient("translational_lift"), flapping=coefficient("flapping"),
+        parasitic_drag=tuple(float(v) for v in section.vector("parasitic_drag", 3, [0.0] * 3,
+                                                              scalar_ok=True, min=0.0)),
+        ground_effect_rotor_radius_m=coefficient("ground_effect_rotor_radius"))
+    section.done()
+    return aero
+
+
 def airframe_from_section(section: Section) -> Airframe:
     name = section.str("name", "custom")
     mass = section.float("mass", min=0.0, min_exclusive=True)
@@ -201,6 +220,7 @@ def airframe_from_section(section: Section) -> Airframe:
     arm = section.float("arm_length", min=0.0, min_exclusive=True)
     drag = section.vector("drag", 3, [0.0, 0.0, 0.0], scalar_ok=True, min=0.0)
     motor = _motor(section.section("motor"))
+    aero = _aerodynamics(section.section("aerodynamics", None))
     section.done()
     layout = _LAYOUTS[geometry]
     positions = np.array([[arm * math.cos(math.radians(a)), arm * math.sin(math.radians(a)), 0.0]
@@ -208,7 +228,7 @@ def airframe_from_section(section: Section) -> Airframe:
     spin = np.array([float(s) for _, s in layout])
     return Airframe(name=name, mass_kg=mass, inertia_kg_m2=inertia, com_offset_frd_m=com,
                     geometry=geometry, arm_length_m=arm, rotor_positions_frd_m=positions,
-                    rotor_spin=spin, motor=motor, drag_frd_n_s_m=drag)
+                    rotor_spin=spin, motor=motor, drag_frd_n_s_m=drag, aerodynamics=aero)
 
 
 def with_fields(airframe_spec: Any, fields: dict, source: str, key: str,

@@ -8,6 +8,10 @@
 # Rotors: k_f = 2.3e-8 N/(rad/s)^2, k_m = 7.8e-10 N m/(rad/s)^2, 0..2500 rad/s (thrust-to-weight
 #   1.95); spin-up 15 ms here (brushed coreless motors with light props; RotorPy's 72 ms is the
 #   slow case the tests fly too).
+# Aerodynamics, as RotorPy publishes them for this vehicle: rotor drag (H-force)
+#   k_d = 10.2506e-7 N/(rad/s m/s) and induced inflow k_z = 7.553e-7 N/(rad/s m/s); no
+#   translational lift, flapping or parasitic drag given. At hover (1790 rad/s) and 1.5 m/s the
+#   H-force is 11 mN, 3.7 % of the weight.
 name: crazyflie
 mass: 0.03
 inertia: [1.43e-5, 1.43e-5, 2.89e-5]
@@ -22,3 +26,6 @@ motor:
   speed_min: 0.0
   speed_max: 2500.0
   time_constant: 0.015
+aerodynamics:
+  rotor_drag: 10.2506e-7
+  inflow: 7.553e-7

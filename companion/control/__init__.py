@@ -56,7 +56,8 @@ def _adaptation(belief: Airframe, section: Section) -> AdaptationGains:
         k_cl_m=a.float("k_cl_m", d.k_cl_m, min=0.0),
         k_cl_j=a.vector("k_cl_j", 3, d.k_cl_j, scalar_ok=True, min=0.0),
         model=a.str("model", d.model, choices=MODELS),
-        rate_j=a.float("rate_j", d.rate_j, min=0.0, max=50.0))
+        rate_j=a.float("rate_j", d.rate_j, min=0.0, max=50.0),
+        disturbance=a.bool("disturbance", d.disturbance))
     a.done()
     return out
 
@@ -83,7 +84,9 @@ def _bounds(belief: Airframe, section: Section) -> Bounds:
     mass = b.vector("mass", 2, list(d.mass_kg), min=0.0)
     out = Bounds((float(mass[0]), float(mass[1])),
                  b.vector("inertia_min", 3, d.inertia_min_kg_m2, min=0.0),
-                 b.vector("inertia_max", 3, d.inertia_max_kg_m2, min=0.0))
+                 b.vector("inertia_max", 3, d.inertia_max_kg_m2, min=0.0),
+                 b.float("com_offset_max_m", d.com_offset_max_m, min=0.0),
+                 b.vector("damping_max", 3, d.damping_max_nm_s, min=0.0))
     if not 0.0 < out.mass_kg[0] < out.mass_kg[1]:
         raise b.error("mass", f"expected 0 < min < max, got {mass.tolist()}")
     if not np.all((out.inertia_min_kg_m2 > 0.0) & (out.inertia_min_kg_m2 < out.inertia_max_kg_m2)):

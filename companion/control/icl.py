@@ -131,6 +131,7 @@ class AdaptationGains:
     # published law (diagonal inertia, no offset, ICL gain k_cl_j Γ_J).
     model: str = "extended"
     rate_j: float = 2.0  # 1/s: approach to the stack's least-squares inertia (extended)
+    disturbance: bool = True  # extended: estimate and compensate drag and steady wind force
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -153,15 +154,18 @@ class Bounds:
     inertia_min_kg_m2: np.ndarray
     inertia_max_kg_m2: np.ndarray
     com_offset_max_m: float = math.inf  # |c_x|, |c_y| from the belief's centre of mass
+    damping_max_nm_s: np.ndarray = dataclasses.field(
+        default_factory=lambda: np.full(3, np.inf))  # aerodynamic rate damping, per axis
 
     @classmethod
     def around(cls, belief: Airframe) -> "Bounds":
         """Default bounds: a quarter to four times the belief's mass, a fifth to five times
-        its inertia, wide enough for any payload a multirotor can lift, and a centre of mass
-        within half an arm of the belief's (beyond that the rotors cannot hold it level)."""
+        its inertia, wide enough for any payload a multirotor can lift, a centre of mass
+        within half an arm of the belief's (beyond that the rotors cannot hold it level) and
+        a rate damping up to DAMPING_MAX_PER_S times the inertia."""
         j = belief.inertia_diagonal
         return cls((0.25 * belief.mass_kg, 4.0 * belief.mass_kg), 0.2 * j, 5.0 * j,
-                   0.5 * belief.arm_length_m)
+                   0.5 * belief.arm_length_m, DAMPING_MAX_PER_S * j)
 
 
 @dataclass(frozen=True)
@@ -170,7 +174,7 @@ class ICLState:
 
     mass: MassEstimate
     theta_j: np.ndarray  # [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz], kg m², FRD
-    theta_c: np.ndarray  # centre-of-mass offset (x, y) from the belief's, FRD, m
+    theta_nu: np.ndarray  # [c_x, c_y] offset from the belief's CoM (m, FRD), [q] rate damping (N m s)
     inertia: RegressionWindow  # of θ_rot = [θ_J, θ_c]
     rotor_speeds_rad_s: np.ndarray
     omega_hat_frd_rad_s: np.ndarray
@@ -198,7 +202,9 @@ class Diagnostics:
 
 
 N_J = 6  # θ_J = [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz] (FRD, about the centre of mass)
-N_ROT = 8  # θ_rot = [θ_J, c_x, c_y]
+N_NU = 5  # ν = [c_x, c_y, q_x, q_y, q_z]: centre-of-mass offset, aerodynamic rate damping
+N_ROT = N_J + N_NU  # θ_rot = [θ_J, ν]
+DAMPING_MAX_PER_S = 20.0  # q_i <= 20 J_ii (1/s): no damping time constant below 50 ms
 PRODUCT_FRACTION_MAX = 0.3  # |J_ij| <= 0.3 √(J_ii J_jj): keeps Ĵ positive definite
 
 
@@ -239,21 +245,25 @@ def rotational_regressor(omega, omega_bar_vec):
 
 @njit(cache=True)
 def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean):
-    """``[y_rot (3×8 row-major), M̄ (3)]`` over one interval: ``y_rot θ_rot = ∫ M``.
+    """``[y_rot (3×11 row-major), M̄ (3)]`` over one interval: ``y_rot θ_rot = ∫ M``.
 
-    ``∫(JΩ̇ + Ω × JΩ) = ∫ M_c`` about the centre of mass, and the applied moment (about the
-    belief's centre of mass, rebuilt from the motor outputs) is ``M = M_c − f (c × e3)``:
-    the offset's columns are ``[[0, −∫f], [∫f, 0], [0, 0]]``. ΔΩ is exact, the rate
-    quadratics trapezoidal, ``∫ M`` and ``∫ f`` the exact mean applied moment and thrust
-    times ``dt``.
+    ``∫(JΩ̇ + Ω × JΩ) = ∫ M_c`` about the centre of mass, and ``M_c = M + f (c × e3) −
+    diag(q) Ω`` with ``M`` the applied moment (about the belief's centre of mass, rebuilt
+    from the motor outputs) and ``q`` the rotors' aerodynamic rate damping (rotor drag on
+    the rotors' own motion for yaw, axial inflow for roll and pitch: both linear in Ω at a
+    given rotor speed). So the offset's columns are ``[[0, −∫f], [∫f, 0], [0, 0]]`` and the
+    damping's ``diag(∫Ω)``. ΔΩ is exact, the rate quadratics and ∫Ω trapezoidal, ``∫ M``
+    and ``∫ f`` the exact mean applied moment and thrust times ``dt``.
     """
     out = np.empty(3 * N_ROT + 3)
     iq = 0.5 * (quad_prev + quad) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂, ∫Ω₁², ∫Ω₂², ∫Ω₃²
     d1, d2, d3 = w[0] - w_prev[0], w[1] - w_prev[1], w[2] - w_prev[2]
     fi = f_mean * dt
-    row = (d1, -iq[0], iq[0], d2 - iq[1], d3 + iq[2], iq[4] - iq[5], 0.0, -fi,
-           iq[1], d2, -iq[1], d1 + iq[0], iq[5] - iq[3], d3 - iq[2], fi, 0.0,
-           -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0)
+    i1, i2, i3 = (0.5 * (w_prev[0] + w[0]) * dt, 0.5 * (w_prev[1] + w[1]) * dt,
+                  0.5 * (w_prev[2] + w[2]) * dt)
+    row = (d1, -iq[0], iq[0], d2 - iq[1], d3 + iq[2], iq[4] - iq[5], 0.0, -fi, i1, 0.0, 0.0,
+           iq[1], d2, -iq[1], d1 + iq[0], iq[5] - iq[3], d3 - iq[2], fi, 0.0, 0.0, i2, 0.0,
+           -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0, 0.0, 0.0, i3)
     for i in range(3 * N_ROT):
         out[i] = row[i]
     for i in range(3):
@@ -271,8 +281,11 @@ def offset_moment(f, c):
 
 
 @njit(cache=True)
-def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, gains, limits, g):
-    """Thrust, moment and the regressors of the ICL controller at one sample."""
+def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, f_dist, gains,
+            limits, g):
+    """Thrust, moment and the regressors of the ICL controller at one sample; ``f_dist`` is
+    the estimated disturbance force (NED), compensated in the thrust vector (its own
+    derivatives are left out of Ȧ, Ä: it changes slowly next to the reference)."""
     kx, kv, kr, komega = gains[0], gains[1], gains[2], gains[3]
     r = quat_to_rotmat(q)
     e_x = p - flat_d[0]
@@ -280,7 +293,7 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, ga
     y_m = -flat_d[2].copy()
     y_m[2] += g
     a_vec, a_dot, a_ddot, f, limited = force_vector_derivatives(
-        e_x, e_v, r, flat_d[3], flat_d[4], y_m * theta_m, kx, kv, theta_m, g, limits[0],
+        e_x, e_v, r, flat_d[3], flat_d[4], y_m * theta_m + f_dist, kx, kv, theta_m, g, limits[0],
         limits[1])
     r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
     e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
@@ -292,55 +305,57 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, ga
 
 
 @njit(cache=True)
-def adapt_rotational(theta_j, theta_c, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2, k_cl_j,
-                     rate_j, extended, s_yy, s_yb, j_lo, j_hi, c_max):
-    """One step of the inertia and centre-of-mass laws (forward Euler), then projection.
+def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2,
+                     k_cl_j, rate_j, extended, s_yy, s_yb, j_lo, j_hi, c_max, q_max):
+    """One step of the inertia law (forward Euler) and the nuisance fit, then projection.
 
-    ``extended``: the offset is not integrated: given θ̂_J it is the stack's least-squares
-    value ``ĉ = (s_yb,c − S_cJ θ̂_J) / S_cc`` (``S_cc = Σ(∫f)² I`` exactly, by the regressor's
-    form). The inertia's ICL term is then ``r = s_yb,J − S_JJ θ̂_J − S_Jc ĉ = S̄ θ̃_J``, ``S̄``
-    the Schur complement, so the offset, whose columns are a hundred times the inertia's,
-    never drags the inertia through their cross-correlation while it converges. ``r`` is
-    scaled by ``(S̄ + δI)⁻¹`` (``δ`` 0.1 % of its mean eigenvalue): θ̂_J then approaches the
-    stack's least-squares fit at ``rate_j`` (1/s) whatever the vehicle's size and the
-    excitation, which a fixed gain cannot do (its rate is ``Γ k_cl λ(S)``). Otherwise (the
-    seed as published): diagonal inertia, no offset, the fixed gain ``Γ_J k_cl``.
+    ``extended``: the nuisance parameters ν (offset, damping) are not integrated: given θ̂_J
+    they are the stack's least-squares values ``ν̂ = (S_νν + Δ)⁻¹(s_ν − S_νJ θ̂_J)`` (``Δ``
+    a 1e-6 relative ridge on the diagonal, for a stack that does not yet determine them).
+    The inertia's ICL term is then ``r = s_J − S_JJ θ̂_J − S_Jν ν̂ = S̄ θ̃_J``, ``S̄`` the Schur
+    complement, so the offset, whose columns are a hundred times the inertia's, never drags
+    the inertia through their cross-correlation while it converges. ``r`` is scaled by
+    ``(S̄ + δI)⁻¹`` (``δ`` 0.1 % of its mean eigenvalue): θ̂_J then approaches the stack's
+    least-squares fit at ``rate_j`` (1/s) whatever the vehicle's size and the excitation,
+    which a fixed gain cannot do (its rate is ``Γ k_cl λ(S)``). Otherwise (the seed as
+    published): diagonal inertia, no nuisance parameters, the fixed gain ``Γ_J k_cl``.
     """
-    theta_c = theta_c.copy()
-    s_cc = s_yy[N_J, N_J]
-    if extended and s_cc > 0.0:
+    if not extended:  # the stack holds the three diagonal columns only
+        rate3 = k_cl_j * gamma_j[:3] * (s_yb - s_yy @ theta_j[:3])
+        if gradient_on:
+            rate3 += gamma_j[:3] * (np.ascontiguousarray(y_j[:, :3].T) @ (e_omega + c2 * e_r))
+        out = np.zeros(N_J)
+        out[:3] = project_inertia(theta_j[:3] + dt * rate3, j_lo, j_hi)
+        return out, theta_nu.copy()
+    nu = theta_nu.copy()
+    s_jj = np.ascontiguousarray(s_yy[:N_J, :N_J])
+    s_jn = np.ascontiguousarray(s_yy[:N_J, N_J:])
+    s_bar = s_jj.copy()
+    if s_yy[N_J, N_J] > 0.0:
+        s_nn = np.ascontiguousarray(s_yy[N_J:, N_J:])
+        for i in range(N_NU):
+            s_nn[i, i] += 1e-6 * s_nn[i, i] + 1e-300
+        rhs = s_yb[N_J:] - np.ascontiguousarray(s_yy[N_J:, :N_J]) @ theta_j
+        nu = np.linalg.solve(s_nn, rhs)
         for i in range(2):
-            value = s_yb[N_J + i]
-            for k in range(N_J):
-                value -= s_yy[N_J + i, k] * theta_j[k]
-            theta_c[i] = min(max(value / s_cc, -c_max), c_max)
-    residual = s_yb[:N_J].copy()
-    s_bar = np.empty((N_J, N_J))
-    for i in range(N_J):
-        for k in range(N_J):
-            residual[i] -= s_yy[i, k] * theta_j[k]
-            s_bar[i, k] = s_yy[i, k]
-            if s_cc > 0.0:
-                s_bar[i, k] -= (s_yy[i, N_J] * s_yy[k, N_J]
-                                + s_yy[i, N_J + 1] * s_yy[k, N_J + 1]) / s_cc
-        residual[i] -= s_yy[i, N_J] * theta_c[0] + s_yy[i, N_J + 1] * theta_c[1]
+            nu[i] = min(max(nu[i], -c_max), c_max)
+        for i in range(2, N_NU):
+            nu[i] = min(max(nu[i], 0.0), q_max[i - 2])
+        s_bar = s_jj - s_jn @ np.linalg.solve(s_nn, np.ascontiguousarray(s_jn.T))
+    residual = s_yb[:N_J] - s_jj @ theta_j - s_jn @ nu
     rate = np.zeros(N_J)
-    if extended:
-        delta = 1e-3 * np.trace(s_bar) / N_J
-        if delta > 0.0:
-            rate += rate_j * np.linalg.solve(s_bar + delta * np.eye(N_J), residual)
-    else:
-        rate[:3] = k_cl_j * gamma_j[:3] * residual[:3]
+    delta = 1e-3 * np.trace(s_bar) / N_J
+    if delta > 0.0:
+        rate += rate_j * np.linalg.solve(s_bar + delta * np.eye(N_J), residual)
     if gradient_on:
-        grad = gamma_j * (y_j.T @ (e_omega + c2 * e_r))
-        rate += grad if extended else np.concatenate((grad[:3], np.zeros(3)))
+        rate += gamma_j * (y_j.T @ (e_omega + c2 * e_r))
     theta_new = theta_j + dt * rate
     out = np.empty(N_J)
     out[:3] = project_inertia(theta_new[:3], j_lo, j_hi)
     for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
-        limit = PRODUCT_FRACTION_MAX * math.sqrt(out[i] * out[j]) if extended else 0.0
+        limit = PRODUCT_FRACTION_MAX * math.sqrt(out[i] * out[j])
         out[3 + k] = min(max(theta_new[3 + k], -limit), limit)
-    return out, theta_c
+    return out, nu
 
 
 class ICLController(Controller):
@@ -372,11 +387,15 @@ class ICLController(Controller):
         g = np.asarray(a.gamma_j, dtype=float)  # products: the geometric mean of their axes
         self._gamma_j = np.concatenate([g, np.sqrt([g[0] * g[1], g[0] * g[2], g[1] * g[2]])])
         self._rate_j = a.rate_j if learn else 0.0
+        # Columns of the rotational regression this model records (the seed: J's diagonal).
+        self._rot_columns = (np.arange(N_ROT) if a.model == "extended" else np.arange(3))
         self._mass = MassICL(a.gamma_m, a.c1, a.k_cl_m if learn else 0.0, self.bounds.mass_kg,
-                             self.history, GRAVITY_M_S2)
+                             self.history, GRAVITY_M_S2,
+                             disturbance=a.model == "extended" and a.disturbance)
         self._motors = MotorOutputModel(belief)
         self._mixer = Mixer(belief)
         self.wrench_source: str | None = None
+        self._f_dist: np.ndarray | None = None  # the disturbance force of the last update
         self.diagnostics: Diagnostics | None = None
         self.state = self.initial_state(belief.mass_kg, belief.inertia_diagonal)
 
@@ -392,8 +411,9 @@ class ICLController(Controller):
         speeds = np.full(self.belief.rotor_count,
                          math.sqrt(hover / self.belief.motor.k_f_n_s2))
         nan3 = np.full(3, np.nan)
-        return ICLState(mass, theta_j, np.zeros(2),
-                        RegressionWindow.empty(self.history, 3, N_ROT), speeds, nan3, math.nan,
+        return ICLState(mass, theta_j, np.zeros(N_NU),
+                        RegressionWindow.empty(self.history, 3, self._rot_columns.size),
+                        speeds, nan3, math.nan,
                         nan3, np.full(6, np.nan), np.zeros(3), mass.mass_kg * GRAVITY_M_S2)
 
     def reset(self, mass_kg: float | None = None, inertia_diag: np.ndarray | None = None) -> None:
@@ -410,10 +430,14 @@ class ICLController(Controller):
         return Estimates(mass_kg=float(s.theta_m), inertia_kg_m2=s.theta_j[:3].copy(),
                          excitation_mass=s.mass.excitation,
                          excitation_inertia=s.inertia.stack.excitation,
-                         com_offset_xy_frd_m=(self.belief.com_offset_frd_m[:2] + s.theta_c
+                         com_offset_xy_frd_m=(self.belief.com_offset_frd_m[:2] + s.theta_nu[:2]
                                               if extended else None),
                          inertia_products_kg_m2=s.theta_j[3:].copy() if extended else None,
-                         wrench_source=self.wrench_source)
+                         wrench_source=self.wrench_source,
+                         disturbance_force_ned_n=self._f_dist,
+                         drag_frd_n_s_m=(None if s.mass.disturbance is None
+                                         else s.mass.disturbance[:3].copy()),
+                         rate_damping_frd_nm_s=s.theta_nu[2:].copy() if extended else None)
 
     # -- the update -----------------------------------------------------------------------
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
@@ -442,16 +466,22 @@ class ICLController(Controller):
             omega = omega_meas
         elif interval_ok:  # the model's moment is about the estimated centre of mass
             omega = observe_rates(s.omega_hat_frd_rad_s,
-                                  m_applied + offset_moment(f_applied, s.theta_c),
+                                  m_applied + offset_moment(f_applied, s.theta_nu[:2])
+                                  - s.theta_nu[2:] * s.omega_hat_frd_rad_s,
                                   inertia_from_parameters(s.theta_j), dt, omega_meas,
                                   self.rate_observer_gain)
         else:
             omega = omega_meas.copy()
 
+        r_now = quat_to_rotmat(state.q_ned_frd)
+        f_dist = self._mass.force(s.mass, r_now, state.v_ned_m_s)
+        self._f_dist = f_dist
+        if f_dist is None:
+            f_dist = np.zeros(3)
         (f, moment, r_d, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, b3) = icl_law(
             state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, omega, reference.flat_ned,
             reference.yaw_rad, reference.yaw_rate_rad_s, reference.yaw_acc_rad_s2, s.theta_m,
-            s.theta_j, self._gains, self._limits, GRAVITY_M_S2)
+            s.theta_j, f_dist, self._gains, self._limits, GRAVITY_M_S2)
 
         adapting = interval_ok and not state.landed
         gradient_on = not (saturated or limited)
@@ -460,34 +490,39 @@ class ICLController(Controller):
         # estimate toward it (7 % off, noise-free, on the seed-000 run).
         w = omega_meas
         quad = rate_quadratics(w)
-        theta_j, theta_c, inertia = s.theta_j, s.theta_c, s.inertia
+        theta_j, theta_nu, inertia = s.theta_j, s.theta_nu, s.inertia
         if adapting:
             mass, changed = self._mass.step(s.mass, dt, t_s, state.v_ned_m_s, b3, f_applied,
-                                            y_m, e_x, e_v, gradient_on)
+                                            y_m, e_x, e_v, gradient_on, r_now)
             if source == "none":  # the mass learns from the thrust sent; the inertia holds
                 inertia = inertia.restarted_window()
             else:
                 increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w,
                                                    s.quadratics_prev, quad, m_applied, f_applied)
+                if self._rot_columns.size < N_ROT:
+                    y = increments[:3 * N_ROT].reshape(3, N_ROT)[:, self._rot_columns]
+                    increments = np.concatenate([y.ravel(), increments[3 * N_ROT:]])
                 inertia, _ = inertia.advance(increments, dt, t_s, self.history,
                                              record=self.variant == "icl")
             if changed:  # a payload that changed the mass changed the inertia too
                 inertia = inertia.with_stack(inertia.stack.restarted(self.history))
             if source != "none":
                 b = self.bounds
-                theta_j, theta_c = adapt_rotational(
-                    theta_j, theta_c, dt, y_j, e_r, e_omega, gradient_on and self.moment_applied,
+                theta_j, theta_nu = adapt_rotational(
+                    theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on and self.moment_applied,
                     self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j,
                     self.adaptation.model == "extended", inertia.stack.s_yy, inertia.stack.s_yb,
-                    b.inertia_min_kg_m2, b.inertia_max_kg_m2, b.com_offset_max_m)
+                    b.inertia_min_kg_m2, b.inertia_max_kg_m2, b.com_offset_max_m,
+                    b.damping_max_nm_s)
         else:
-            mass = self._mass.hold(s.mass, state.v_ned_m_s, b3)
+            mass = self._mass.hold(s.mass, state.v_ned_m_s, b3, r_now)
             inertia = inertia.restarted_window()  # a gap or ground contact breaks the integrals
 
         # The law's moment is about the centre of mass; the rotors are allocated about the
-        # belief's, so the thrust's lever arm through the estimated offset is taken off.
-        moment = moment - offset_moment(f, s.theta_c)
-        self.state = ICLState(mass, theta_j, theta_c, inertia, speeds, omega, t_s, w, quad,
+        # belief's, so the thrust's lever arm through the estimated offset is taken off, and
+        # the aerodynamic damping the rotors meet is added.
+        moment = moment - offset_moment(f, s.theta_nu[:2]) + s.theta_nu[2:] * omega
+        self.state = ICLState(mass, theta_j, theta_nu, inertia, speeds, omega, t_s, w, quad,
                               moment, f)
         self.wrench_source = source
         self.diagnostics = Diagnostics(e_x, e_v, e_r, e_omega, psi, adapting)

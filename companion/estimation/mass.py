@@ -6,6 +6,22 @@ with ``Y_m = g e3 − a_d`` and, over each window, ``y_m = g ΔT e3 − Δv`` an
 ``F = ∫ f R e3 dτ`` (``f R e3 = m (g e3 − v̇)`` in NED). Used by the ICL controller and, for
 the adaptive mass of its position loop, by the MRAC controller (seed 003's future work).
 Forward Euler at the measured Δt, then projection onto the mass bounds.
+
+With ``disturbance`` (the ICL controller's extended model) the translational dynamics carry
+what drag and wind leave, ``m v̇ = m g e3 − f R e3 + F_d`` with
+
+    F_d = −R D R^T v + (b_N, b_E, 0),    D = diag(d_x, d_y, d_z) ≥ 0 (body axes)
+
+a linear drag in body axes (rotor H-force and inflow are linear in the airspeed at a given
+rotor speed) and a constant horizontal force (a steady wind). The regression becomes
+``F = y_m m − ∫ R diag(Rᵀv) dτ · d + ΔT (b_N, b_E, 0)``, six parameters. A constant *vertical*
+force is left out on purpose: it is indistinguishable from weight (the column ``ΔT e3`` is
+``y_m``'s own in steady flight), so estimating it would trade mass for it; left out, the mass
+stays the quantity the thrust has to carry. The disturbance parameters ``ψ`` are the stack's
+least-squares values given ``m̂`` (``ψ̂ = (S_ψψ + δI)⁻¹(s_ψ − S_ψm m̂)``, like the centre of
+mass in :func:`companion.control.icl.adapt_rotational`), and the mass law's ICL term uses the
+residual with ``ψ̂`` in (the Schur complement): velocity-correlated drag no longer leaks into
+the mass (1.3 % on a Crazyflie with rotor drag at 1.6 m/s before).
 """
 
 from __future__ import annotations
@@ -31,12 +47,69 @@ def translational_increments(dt, g, v_prev, v, b3_prev, b3, f_mean):
     return out
 
 
+N_DISTURBANCE = 5  # ψ = [d_x, d_y, d_z (N/(m/s)), b_N, b_E (N)]
+DRAG_MAX_PER_KG = 2.0  # d <= 2 m (1/s): a drag time constant no shorter than 0.5 s
+WIND_FORCE_MAX_G = 0.5  # |b| <= half the (largest admissible) weight
+
+
+@njit(cache=True)
+def drag_regressor(r, v):
+    """``R diag(Rᵀ v)``: its columns times D give ``R D Rᵀ v``."""
+    out = np.empty((3, 3))
+    for k in range(3):
+        vb = r[0, k] * v[0] + r[1, k] * v[1] + r[2, k] * v[2]
+        for i in range(3):
+            out[i, k] = r[i, k] * vb
+    return out
+
+
+@njit(cache=True)
+def disturbance_increments(dt, drag_prev, drag_now):
+    """The five disturbance columns over one interval (3×5 row-major): ``−∫R diag(Rᵀv)``
+    (trapezoidal) and ``ΔT e_N``, ``ΔT e_E``."""
+    out = np.zeros(15)
+    for i in range(3):
+        for k in range(3):
+            out[5 * i + k] = -0.5 * (drag_prev[i, k] + drag_now[i, k]) * dt
+    out[3] = dt
+    out[5 + 4] = dt
+    return out
+
+
+@njit(cache=True)
+def disturbance_fit(theta_m, s_yy, s_yb, d_max, b_max):
+    """``ψ̂`` given ``m̂``: the stack's least squares, the drag projected onto [0, d_max]."""
+    n = N_DISTURBANCE
+    a = s_yy[1:, 1:].copy()
+    rhs = s_yb[1:] - s_yy[1:, 0] * theta_m
+    delta = 1e-6 * (np.trace(a) / n) + 1e-300
+    for i in range(n):
+        a[i, i] += delta
+    psi = np.linalg.solve(a, rhs)
+    for i in range(3):
+        psi[i] = min(max(psi[i], 0.0), d_max)
+    for i in range(3, n):
+        psi[i] = min(max(psi[i], -b_max), b_max)
+    return psi
+
+
+@njit(cache=True)
+def disturbance_force(r, v, psi):
+    """``F̂_d = −R D̂ Rᵀ v + (b̂_N, b̂_E, 0)`` (N, NED)."""
+    out = -drag_regressor(r, v) @ psi[:3]
+    out[0] += psi[3]
+    out[1] += psi[4]
+    return out
+
+
 @dataclass(frozen=True)
 class MassEstimate:
     mass_kg: float
     regression: RegressionWindow
     v_prev_ned_m_s: np.ndarray
     b3_prev: np.ndarray  # R e3 at the previous sample
+    disturbance: np.ndarray | None = None  # ψ̂ (extended model), else None
+    drag_prev: np.ndarray | None = None  # R diag(Rᵀv) at the previous sample
 
     @property
     def excitation(self) -> float:
@@ -47,34 +120,63 @@ class MassICL:
     """The law's gains, bounds and window settings; estimates are :class:`MassEstimate`."""
 
     def __init__(self, gamma_m: float, c1: float, k_cl_m: float, bounds_kg: tuple[float, float],
-                 history: HistoryConfig, g: float) -> None:
+                 history: HistoryConfig, g: float, disturbance: bool = False) -> None:
         self.gamma_m, self.c1, self.k_cl_m = gamma_m, c1, k_cl_m
         self.lo, self.hi = bounds_kg
         self.history = history
         self.g = g
+        self.disturbance = disturbance
+        self.p = 1 + (N_DISTURBANCE if disturbance else 0)
 
     def initial(self, mass_kg: float) -> MassEstimate:
         nan3 = np.full(3, np.nan)
         return MassEstimate(min(max(float(mass_kg), self.lo), self.hi),
-                            RegressionWindow.empty(self.history, 3, 1), nan3, nan3)
+                            RegressionWindow.empty(self.history, 3, self.p), nan3, nan3,
+                            np.zeros(N_DISTURBANCE) if self.disturbance else None)
 
-    def hold(self, est: MassEstimate, v: np.ndarray, b3: np.ndarray) -> MassEstimate:
+    def hold(self, est: MassEstimate, v: np.ndarray, b3: np.ndarray,
+             r: np.ndarray | None = None) -> MassEstimate:
         """No adaptation this sample; the window in progress is dropped."""
-        return MassEstimate(est.mass_kg, est.regression.restarted_window(), v.copy(), b3)
+        return MassEstimate(est.mass_kg, est.regression.restarted_window(), v.copy(), b3,
+                            est.disturbance, self._drag(r, v))
+
+    def _drag(self, r, v):
+        return drag_regressor(r, v) if self.disturbance and r is not None else None
+
+    def force(self, est: MassEstimate, r: np.ndarray, v: np.ndarray) -> np.ndarray | None:
+        """The estimated disturbance force now (N, NED), or None without the extension."""
+        if est.disturbance is None:
+            return None
+        return disturbance_force(r, v, est.disturbance)
 
     def step(self, est: MassEstimate, dt: float, t_s: float, v: np.ndarray, b3: np.ndarray,
              f_applied: float, y_m: np.ndarray, e_x: np.ndarray, e_v: np.ndarray,
-             gradient_on: bool) -> tuple[MassEstimate, bool]:
+             gradient_on: bool, r: np.ndarray | None = None) -> tuple[MassEstimate, bool]:
         """One sample: integrate the window, then one Euler step of the law. Returns the new
-        estimate and whether the stack detected a change of vehicle."""
+        estimate and whether the stack detected a change of vehicle. ``r`` (the attitude
+        matrix) is needed with the disturbance extension."""
         increments = translational_increments(dt, self.g, est.v_prev_ned_m_s, v, est.b3_prev,
                                               b3, f_applied)
+        drag_now = self._drag(r, v)
+        psi = est.disturbance
+        if self.disturbance:
+            columns = (disturbance_increments(dt, est.drag_prev, drag_now)
+                       if est.drag_prev is not None else np.zeros(3 * N_DISTURBANCE))
+            # [y (3×6 row-major), F (3)]: the mass column, then the disturbance's.
+            y = np.concatenate([increments[:3, None], columns.reshape(3, N_DISTURBANCE)],
+                               axis=1)
+            increments = np.concatenate([y.ravel(), increments[3:]])
         regression, changed = est.regression.advance(increments, dt, t_s, self.history,
                                                      record=self.k_cl_m > 0.0,
                                                      detect_change=True)
         stack = regression.stack
-        rate = self.k_cl_m * self.gamma_m * (stack.s_yb[0] - stack.s_yy[0, 0] * est.mass_kg)
+        residual = stack.s_yb[0] - stack.s_yy[0, 0] * est.mass_kg
+        if self.disturbance and stack.count:
+            psi = disturbance_fit(est.mass_kg, stack.s_yy, stack.s_yb, DRAG_MAX_PER_KG * self.hi,
+                                  WIND_FORCE_MAX_G * self.hi * self.g)
+            residual -= float(stack.s_yy[0, 1:] @ psi)
+        rate = self.k_cl_m * self.gamma_m * residual
         if gradient_on:
             rate += self.gamma_m * float(y_m @ (e_v + self.c1 * e_x))
         mass = min(max(est.mass_kg + dt * rate, self.lo), self.hi)
-        return MassEstimate(mass, regression, v.copy(), b3), changed
+        return MassEstimate(mass, regression, v.copy(), b3, psi, drag_now), changed

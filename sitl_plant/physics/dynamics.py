@@ -12,10 +12,14 @@ State vector ``x`` (float64), with ``n`` rotors::
 Equations (NED, body FRD, centre of mass as the body origin):
 
     ṗ = v
-    m v̇ = m g e3 + R (F_rotor + F_drag) + F_ext,   F_rotor = (0, 0, −Σ ε_i k_f ω_i²)
+    m v̇ = m g e3 + R (F_rotor + F_drag + F_aero) + F_ext,   F_rotor = (0, 0, −Σ ε_i k_f ω_i²)
     q̇ = ½ q ⊗ (0, Ω)
     J Ω̇ = M − Ω × J Ω,   M = Σ r_i × (0, 0, −ε_i k_f ω_i²) + (0, 0, Σ s_i ε_i k_m ω_i²)
     F_drag = −D Rᵀ (v − v_wind)                 (linear drag, body axes)
+
+``F_aero`` and its moments (rotor drag, axial inflow, translational lift, blade flapping,
+parasitic drag, ground effect) are the airframe's :class:`companion.types.Aerodynamics`,
+each rotor's force acting at the rotor (``r_i × f_i``); all zero by default.
 
 with ε_i the rotor efficiency (1 healthy; a failed motor 0), s_i its spin sign and r_i its
 position from the centre of mass. Rotors follow either a first-order lag toward the commanded
@@ -58,7 +62,14 @@ P_DC_KE = 10
 P_DC_B = 11
 P_DC_JR = 12
 P_DC_VMAX = 13
-N_PRM = 14
+P_AERO = 14  # 1: the aerodynamic terms below are on
+P_KD = 15  # rotor drag (H-force)
+P_KZ = 16  # axial inflow
+P_KH = 17  # translational lift
+P_KFLAP = 18  # blade flapping moment
+P_CD = 19  # parasitic drag, three values (body x, y, z)
+P_GE_R = 22  # rotor radius for ground effect (0: off)
+N_PRM = 23
 
 STATE_BASE = 13
 
@@ -87,26 +98,53 @@ def _derivative(x, rotor_target, prm, motor_model, j, j_inv, r_rotor, spin, eff,
     r21 = 2.0 * (qy * qz + qw * qx)
     r22 = 1.0 - 2.0 * (qx * qx + qy * qy)
 
-    thrust_total = 0.0
-    mx = 0.0
-    my = 0.0
-    mz = 0.0
-    for i in range(n):
-        w = x[STATE_BASE + i]
-        t_i = eff[i] * kf * w * w
-        thrust_total += t_i
-        # r_i × (0, 0, −T) = (−y T, x T, 0)
-        mx -= r_rotor[i, 1] * t_i
-        my += r_rotor[i, 0] * t_i
-        mz += spin[i] * eff[i] * km * w * w
-
-    # Air-relative velocity in body axes (Rᵀ v_air), linear drag, back to NED.
+    # Air-relative velocity in body axes (Rᵀ v_air).
     ax_ = x[3] - wind_v[0]
     ay_ = x[4] - wind_v[1]
     az_ = x[5] - wind_v[2]
-    fbx = -drag[0] * (r00 * ax_ + r10 * ay_ + r20 * az_)
-    fby = -drag[1] * (r01 * ax_ + r11 * ay_ + r21 * az_)
-    fbz = -drag[2] * (r02 * ax_ + r12 * ay_ + r22 * az_) - thrust_total
+    vbx = r00 * ax_ + r10 * ay_ + r20 * az_
+    vby = r01 * ax_ + r11 * ay_ + r21 * az_
+    vbz = r02 * ax_ + r12 * ay_ + r22 * az_
+
+    fbx = -drag[0] * vbx
+    fby = -drag[1] * vby
+    fbz = -drag[2] * vbz
+    mx = 0.0
+    my = 0.0
+    mz = 0.0
+    aero = prm[P_AERO] > 0.0
+    ground_gain = _ground_effect(x, prm) if aero else 1.0
+    for i in range(n):
+        w = x[STATE_BASE + i]
+        rx, ry, rz = r_rotor[i, 0], r_rotor[i, 1], r_rotor[i, 2]
+        t_i = eff[i] * kf * w * w * ground_gain
+        f_x = 0.0
+        f_y = 0.0
+        f_z = 0.0
+        if aero:  # the rotor's own air-relative velocity, v_b + Ω × r_i
+            vx = vbx + wy * rz - wz * ry
+            vy = vby + wz * rx - wx * rz
+            vz = vbz + wx * ry - wy * rx
+            t_i += prm[P_KH] * (vx * vx + vy * vy)
+            f_x = -prm[P_KD] * w * vx
+            f_y = -prm[P_KD] * w * vy
+            f_z = -prm[P_KZ] * w * vz
+            k = prm[P_KFLAP] * w  # e3 × v = (−v_y, v_x, 0)
+            mx -= k * vy
+            my += k * vx
+        f_z -= t_i
+        fbx += f_x
+        fby += f_y
+        fbz += f_z
+        # r_i × f_i
+        mx += ry * f_z - rz * f_y
+        my += rz * f_x - rx * f_z
+        mz += rx * f_y - ry * f_x + spin[i] * eff[i] * km * w * w
+    if aero:
+        speed = math.sqrt(vbx * vbx + vby * vby + vbz * vbz)
+        fbx -= prm[P_CD] * vbx * speed
+        fby -= prm[P_CD + 1] * vby * speed
+        fbz -= prm[P_CD + 2] * vbz * speed
 
     out[0] = x[3]
     out[1] = x[4]
@@ -144,14 +182,27 @@ def _derivative(x, rotor_target, prm, motor_model, j, j_inv, r_rotor, spin, eff,
 
 
 @njit(cache=True)
+def _ground_effect(x, prm):
+    """Thrust gain in ground effect (Cheeseman and Bennett): 1 / (1 − (R / 4h)²), h >= R."""
+    radius = prm[P_GE_R]
+    if radius <= 0.0:
+        return 1.0
+    h = max(-x[2], radius)
+    ratio = radius / (4.0 * h)
+    return 1.0 / (1.0 - ratio * ratio)
+
+
+@njit(cache=True)
 def _net_down_force(x, prm, eff, drag, wind_v, f_ext):
-    """Vertical (down-positive) net force on the vehicle at state ``x``."""
+    """Vertical (down-positive) net force on the vehicle at state ``x`` (at rest: the
+    aerodynamic terms but ground effect vanish)."""
     n = eff.shape[0]
     r = quat_to_rotmat(x[6:10])
     thrust = 0.0
+    gain = _ground_effect(x, prm) if prm[P_AERO] > 0.0 else 1.0
     for i in range(n):
         w = x[STATE_BASE + i]
-        thrust += eff[i] * prm[P_KF] * w * w
+        thrust += eff[i] * prm[P_KF] * w * w * gain
     v_air_b = r.T @ (x[3:6] - wind_v)
     f_body = np.empty(3)
     f_body[0] = -drag[0] * v_air_b[0]

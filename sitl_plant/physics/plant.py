@@ -53,6 +53,15 @@ class Plant:
             self.prm[dyn.P_DC_B] = d.viscous_friction_nm_s_rad
             self.prm[dyn.P_DC_JR] = d.rotor_inertia_kg_m2
             self.prm[dyn.P_DC_VMAX] = d.supply_voltage_v
+        aero = airframe.aerodynamics
+        if aero.active:
+            self.prm[dyn.P_AERO] = 1.0
+            self.prm[dyn.P_KD] = aero.rotor_drag
+            self.prm[dyn.P_KZ] = aero.inflow
+            self.prm[dyn.P_KH] = aero.translational_lift
+            self.prm[dyn.P_KFLAP] = aero.flapping
+            self.prm[dyn.P_CD:dyn.P_CD + 3] = aero.parasitic_drag
+            self.prm[dyn.P_GE_R] = aero.ground_effect_rotor_radius_m
         self.spin = np.array(airframe.rotor_spin, dtype=float)
         self.efficiency = np.ones(self.n_rotors)
         self.drag = np.array(airframe.drag_frd_n_s_m, dtype=float)
