@@ -2,6 +2,8 @@
 
 ``companion airframes [NAME]`` lists the shipped airframes, or shows one with the figures a
 controller derives from it (hover command, thrust-to-weight, allocation matrix).
+``companion run`` flies; ``companion identify RUN_DIR --mass KG`` fits the thrust curve and
+motor lag from a flight's log (:mod:`companion.identify`).
 """
 
 from __future__ import annotations
@@ -104,6 +106,41 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return EXIT_OK if summary["completed"] or not one_shot else EXIT_FLIGHT_ABORTED
 
 
+def _cmd_identify(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from companion.identify import fit_thrust_curve, read_tlog
+
+    run_dir = Path(args.run_dir)
+    log = run_dir / "flight.tlog" if run_dir.is_dir() else run_dir
+    airframe, output_range = None, None
+    if args.config:
+        from companion.flight_config import load_flight_config
+
+        config = load_flight_config(args.config)
+        airframe, output_range = config.belief, config.motor_output_range
+    fit = fit_thrust_curve(read_tlog(log), args.mass, airframe, output_range)
+    if args.json:
+        print(json.dumps({"max_thrust_n": fit.max_thrust_n, "expo": fit.expo,
+                          "time_constant_s": fit.time_constant_s,
+                          "residual_rms_n": fit.residual_rms_n, "windows": fit.windows,
+                          "thrust_range": list(fit.thrust_range),
+                          "lag_source": fit.lag_source}))
+        return EXIT_OK
+    lo, hi = fit.thrust_range
+    print(f"# {log}: {fit.windows} windows, normalised thrust {lo:.2f}-{hi:.2f}, residual "
+          f"{fit.residual_rms_n:.3g} N rms; motor lag from the {fit.lag_source}; paste into "
+          f"the flight configuration:")
+    if fit.lag_source == "setpoints":
+        print("# (give --config to fit the lag on the reported motor outputs instead of the "
+              "setpoints, whose lag includes the autopilot's)")
+    if hi - lo < 0.1:
+        print("# the thrust hardly varied: expo is poorly determined (fly climbs and descents)")
+    print(fit.toml(), end="")
+    return EXIT_OK
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="companion", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -133,6 +170,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--check", action="store_true",
                      help="validate the configuration and trajectory, then exit (0 or 2)")
     run.set_defaults(func=_cmd_run)
+    ident = sub.add_parser("identify", help="fit the thrust curve and motor lag from a run "
+                                            "directory's flight.tlog (known mass)")
+    ident.add_argument("run_dir", help="run directory of a rate-mode flight (or its flight.tlog)")
+    ident.add_argument("--mass", type=float, required=True, help="the vehicle's mass (kg)")
+    ident.add_argument("--config", help="the flight configuration flown: its belief's rotor "
+                                         "speeds let the motor lag be fitted on the reported "
+                                         "motor outputs")
+    ident.add_argument("--json", action="store_true", help="print one JSON object")
+    ident.set_defaults(func=_cmd_identify)
     return parser
 
 

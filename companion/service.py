@@ -263,12 +263,17 @@ class CompanionService:
                                                                            YawMotion())
         for k in range(WARM_UP_STEPS):  # long enough to fill, select and check history windows
             t = k * 0.004
-            # On the ground first (adaptation frozen), then a stretch without motor outputs
-            # (the estimator's commanded-wrench path), as a real flight can have.
-            state = VehicleState(t, [0.0, 0.0, -1.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0],
-                                 np.zeros(3), landed=k < WARM_UP_STEPS // 20,
+            ref = traj.reference(t)
+            # On the plan, with some rotation, so that every regression is excited and the
+            # stacks reach their selection and change checks; on the ground first (adaptation
+            # frozen), then a stretch without motor outputs (the commanded-wrench path).
+            wobble = 0.05 * math.sin(2.0 * t)
+            # Arrays and lists as _tick builds them (numba compiles per argument type).
+            state = VehicleState(t, np.array(ref.p_ned_m), ref.flat_ned[1] + wobble,
+                                 [math.cos(wobble), math.sin(wobble), 0.0, 0.0],
+                                 [wobble, -wobble, 2.0 * wobble], landed=k < WARM_UP_STEPS // 20,
                                  motor_outputs=None if k % 500 > 400 else outputs)
-            cmd = self.controller.update(t, state, traj.reference(t))
+            cmd = self.controller.update(t, state, ref)
             if cmd.q_sp_ned_frd is not None:
                 self._body_rates(state, cmd)
         self.controller.state = saved

@@ -130,3 +130,14 @@ def test_mission_preview_flags_an_infeasible_trajectory(tmp_path, capsys):
     assert "NOT feasible" in capsys.readouterr().out
     assert mission_cli.main(["preview", write(tmp_path, "trajectory: {type: hover}\n")]) == 2
     assert "trajectory.position: missing" in capsys.readouterr().err
+
+
+def test_identify_refuses_what_is_not_a_flight_log(tmp_path, capsys):
+    from companion.cli import main
+
+    (tmp_path / "flight.tlog").write_bytes(b"\x00" * 64)
+    assert main(["identify", str(tmp_path), "--mass", "1.2"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "flight.tlog" in err[0]
+    assert main(["identify", str(tmp_path / "missing"), "--mass", "1.2"]) == 2
+    assert "no such flight log" in capsys.readouterr().err

@@ -290,3 +290,29 @@ def test_killed_companion_leaves_the_vehicle_to_its_offboard_loss_failsafe(tmp_p
             else:
                 modes.append(((msg.custom_mode >> 16) & 0xFF, (msg.custom_mode >> 24) & 0xFF))
     assert "Offboard lost: holding" in texts and (4, 3) in modes
+
+
+IDENTIFY_T_MAX_REL = 0.02  # the plant's 4 k_f w_max² = 22.752 N (seed000-quad)
+IDENTIFY_LAG_S = 0.005  # the plant's 20 ms motors: two steps of the fit's 2.5 ms grid (17.5 ms)
+IDENTIFY_EXPO = 0.05  # the emulated autopilot linearises its thrust: expo 0
+
+
+def test_identify_fits_the_thrust_curve_and_motor_lag_of_a_sitl_flight(tmp_path):
+    """A rate-mode flight of known mass with climbs and descents, then `companion identify`
+    on its run directory: the plant's true maximum thrust and motor time constant."""
+    scenario = SITL_SCENARIO.split("events:")[0] + "duration_s: 100\n"
+    flight = ("airframe: seed000-quad\nmode: rate\ncontroller: {type: geometric}\n"
+              "trajectory: {type: waypoints, segment_s: 2.0, repeat: 4, points: [[0, 0, -2.5],"
+              " [0, 0, -4.5], [0.5, 0, -2.0], [0, 0, -5.0], [0, 0, -2.5]]}\non_complete: hold\n")
+    proc, _ = fly_companion(tmp_path, INSTANCE + 16, flight, sitl_scenario=scenario)
+    assert proc.returncode == 0, proc.stderr
+    result = subprocess.run([sys.executable, "-m", "companion", "identify", str(tmp_path / "run"),
+                             "--mass", str(TRUE_MASS), "--config", str(tmp_path / "flight.yaml"),
+                             "--json"], capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    fit = json.loads(result.stdout)
+    assert fit["max_thrust_n"] == pytest.approx(22.752, rel=IDENTIFY_T_MAX_REL)
+    assert abs(fit["time_constant_s"] - 0.02) <= IDENTIFY_LAG_S
+    assert fit["expo"] <= IDENTIFY_EXPO and fit["lag_source"] == "motor outputs"
+    print(f"identify: T_max {fit['max_thrust_n']:.3f} N (truth 22.752), expo {fit['expo']:.3f}, "
+          f"tau {fit['time_constant_s'] * 1e3:.1f} ms (truth 20), {fit['windows']} windows")
