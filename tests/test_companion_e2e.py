@@ -236,7 +236,7 @@ def px4_mode(gcs):
 def long_offboard_flight(tmp_path, instance):
     """A served vehicle and a companion flying a 600 s plan; yields (process, ground-station
     link) once the vehicle is in OFFBOARD."""
-    (tmp_path / "sitl.yaml").write_text(sitl_scenario)
+    (tmp_path / "sitl.yaml").write_text(SITL_SCENARIO)
     (tmp_path / "flight.yaml").write_text(FLIGHT.replace("duration_s: 45", "duration_s: 600"))
     with sitl(instance, 4.0, "--lockstep", "--scenario", str(tmp_path / "sitl.yaml")):
         gcs = pymavlink_link(GCS_PEER + instance)
