@@ -306,19 +306,20 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, f_
 
 @njit(cache=True)
 def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2,
-                     k_cl_j, rate_j, extended, s_yy, s_yb, j_lo, j_hi, c_max, q_max):
+                     k_cl_j, rate_j, extended, s_yy, s_yb, nu0, n_nu, s_bar_inv, j_lo, j_hi,
+                     c_max, q_max):
     """One step of the inertia law (forward Euler) and the nuisance fit, then projection.
 
     ``extended``: the nuisance parameters ν (offset, damping) are not integrated: given θ̂_J
-    they are the stack's least-squares values ``ν̂ = (S_νν + Δ)⁻¹(s_ν − S_νJ θ̂_J)`` (``Δ``
-    a 1e-6 relative ridge on the diagonal, for a stack that does not yet determine them).
-    The inertia's ICL term is then ``r = s_J − S_JJ θ̂_J − S_Jν ν̂ = S̄ θ̃_J``, ``S̄`` the Schur
-    complement, so the offset, whose columns are a hundred times the inertia's, never drags
-    the inertia through their cross-correlation while it converges. ``r`` is scaled by
-    ``(S̄ + δI)⁻¹`` (``δ`` 0.1 % of its mean eigenvalue): θ̂_J then approaches the stack's
-    least-squares fit at ``rate_j`` (1/s) whatever the vehicle's size and the excitation,
-    which a fixed gain cannot do (its rate is ``Γ k_cl λ(S)``). Otherwise (the seed as
-    published): diagonal inertia, no nuisance parameters, the fixed gain ``Γ_J k_cl``.
+    they are the stack's least-squares values ``ν̂ = ν₀ − N θ̂_J``
+    (:meth:`~companion.estimation.history.HistoryStack.partial_fit`). The inertia's ICL term
+    is then ``r = s_J − S_JJ θ̂_J − S_Jν ν̂ = S̄ θ̃_J``, ``S̄`` the Schur complement, so the
+    offset, whose columns are a hundred times the inertia's, never drags the inertia through
+    their cross-correlation while it converges. ``r`` is scaled by ``(S̄ + δI)⁻¹`` (``δ``
+    0.1 % of its mean eigenvalue): θ̂_J then approaches the stack's least-squares fit at
+    ``rate_j`` (1/s) whatever the vehicle's size and the excitation, which a fixed gain
+    cannot do (its rate is ``Γ k_cl λ(S)``). Otherwise (the seed as published): diagonal
+    inertia, no nuisance parameters, the fixed gain ``Γ_J k_cl``.
     """
     if not extended:  # the stack holds the three diagonal columns only
         rate3 = k_cl_j * gamma_j[:3] * (s_yb - s_yy @ theta_j[:3])
@@ -328,25 +329,17 @@ def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamm
         out[:3] = project_inertia(theta_j[:3] + dt * rate3, j_lo, j_hi)
         return out, theta_nu.copy()
     nu = theta_nu.copy()
-    s_jj = np.ascontiguousarray(s_yy[:N_J, :N_J])
-    s_jn = np.ascontiguousarray(s_yy[:N_J, N_J:])
-    s_bar = s_jj.copy()
     if s_yy[N_J, N_J] > 0.0:
-        s_nn = np.ascontiguousarray(s_yy[N_J:, N_J:])
-        for i in range(N_NU):
-            s_nn[i, i] += 1e-6 * s_nn[i, i] + 1e-300
-        rhs = s_yb[N_J:] - np.ascontiguousarray(s_yy[N_J:, :N_J]) @ theta_j
-        nu = np.linalg.solve(s_nn, rhs)
+        nu = nu0 - n_nu @ theta_j
         for i in range(2):
             nu[i] = min(max(nu[i], -c_max), c_max)
         for i in range(2, N_NU):
             nu[i] = min(max(nu[i], 0.0), q_max[i - 2])
-        s_bar = s_jj - s_jn @ np.linalg.solve(s_nn, np.ascontiguousarray(s_jn.T))
-    residual = s_yb[:N_J] - s_jj @ theta_j - s_jn @ nu
-    rate = np.zeros(N_J)
-    delta = 1e-3 * np.trace(s_bar) / N_J
-    if delta > 0.0:
-        rate += rate_j * np.linalg.solve(s_bar + delta * np.eye(N_J), residual)
+    residual = s_yb[:N_J].copy()
+    for i in range(N_J):
+        for k in range(N_ROT):
+            residual[i] -= s_yy[i, k] * (theta_j[k] if k < N_J else nu[k - N_J])
+    rate = rate_j * (s_bar_inv @ residual)
     if gradient_on:
         rate += gamma_j * (y_j.T @ (e_omega + c2 * e_r))
     theta_new = theta_j + dt * rate
@@ -389,6 +382,7 @@ class ICLController(Controller):
         self._rate_j = a.rate_j if learn else 0.0
         # Columns of the rotational regression this model records (the seed: J's diagonal).
         self._rot_columns = (np.arange(N_ROT) if a.model == "extended" else np.arange(3))
+        self._no_partial = (np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J)))
         self._mass = MassICL(a.gamma_m, a.c1, a.k_cl_m if learn else 0.0, self.bounds.mass_kg,
                              self.history, GRAVITY_M_S2,
                              disturbance=a.model == "extended" and a.disturbance)
@@ -508,12 +502,15 @@ class ICLController(Controller):
                 inertia = inertia.with_stack(inertia.stack.restarted(self.history))
             if source != "none":
                 b = self.bounds
+                stack = inertia.stack
+                extended = self._rot_columns.size == N_ROT
+                nu0, n_nu, s_bar_inv = (stack.partial_fit(N_J) if extended
+                                        else self._no_partial)
                 theta_j, theta_nu = adapt_rotational(
                     theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on and self.moment_applied,
-                    self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j,
-                    self.adaptation.model == "extended", inertia.stack.s_yy, inertia.stack.s_yb,
-                    b.inertia_min_kg_m2, b.inertia_max_kg_m2, b.com_offset_max_m,
-                    b.damping_max_nm_s)
+                    self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j, extended,
+                    stack.s_yy, stack.s_yb, nu0, n_nu, s_bar_inv, b.inertia_min_kg_m2,
+                    b.inertia_max_kg_m2, b.com_offset_max_m, b.damping_max_nm_s)
         else:
             mass = self._mass.hold(s.mass, state.v_ned_m_s, b3, r_now)
             inertia = inertia.restarted_window()  # a gap or ground contact breaks the integrals

@@ -29,13 +29,17 @@ OUTPUT_LIMIT_EPS = 1e-6  # an output this close to 0 or 1 counts as saturated
 
 @njit(cache=True)
 def advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau):
-    """New rotor speeds after holding ``outputs`` for ``h`` s, and the mean thrusts (N)."""
+    """New rotor speeds after holding ``outputs`` for ``h`` s, the mean thrusts (N), and
+    whether any output sat at a limit."""
     n = speeds.shape[0]
     new_speeds = np.empty(n)
     mean_thrust = np.empty(n)
     e1 = math.exp(-h / tau)
     e2 = e1 * e1
+    saturated = False
     for i in range(n):
+        if outputs[i] <= OUTPUT_LIMIT_EPS or outputs[i] >= 1.0 - OUTPUT_LIMIT_EPS:
+            saturated = True
         u = min(max(outputs[i], 0.0), 1.0)
         c = w_min + u * (w_max - w_min)
         b = speeds[i] - c
@@ -45,7 +49,7 @@ def advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau):
         else:
             mean_sq = speeds[i] * speeds[i]
         mean_thrust[i] = k_f * mean_sq
-    return new_speeds, mean_thrust
+    return new_speeds, mean_thrust, saturated
 
 
 class MotorOutputModel:
@@ -67,9 +71,7 @@ class MotorOutputModel:
                 ) -> tuple[np.ndarray, float, np.ndarray, bool]:
         """Rotor speeds after an interval of ``dt`` with ``outputs`` held, the mean thrust (N)
         and moment (N m) over it, and whether any output sat at a limit."""
-        speeds, thrusts = advance_rotors(speeds, outputs, dt, self.k_f, self.w_min, self.w_max,
-                                         self.tau)
+        speeds, thrusts, saturated = advance_rotors(speeds, outputs, dt, self.k_f, self.w_min,
+                                                    self.w_max, self.tau)
         wrench = self.b @ thrusts
-        saturated = bool(np.any(outputs <= OUTPUT_LIMIT_EPS)
-                         or np.any(outputs >= 1.0 - OUTPUT_LIMIT_EPS))
         return speeds, float(wrench[0]), wrench[1:], saturated

@@ -141,6 +141,26 @@ class HistoryStack:
         """``λ_min(Σ yᵀy)``: zero until the stack determines every parameter."""
         return float(lambda_min(self.s_yy)) if self.count else 0.0
 
+    def partial_fit(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For ``θ = [α (k values), ν (the rest)]``: ``ν̂(α) = ν₀ − N α``, the stack's least-squares
+        nuisance values given α (a 1e-6 relative ridge on S_νν's diagonal, for a stack that
+        does not yet determine them), and the inverse of the reduced information matrix
+        ``S̄ = S_αα − S_αν N`` (plus 0.1 % of its mean eigenvalue on the diagonal). Computed once
+        per stack (the stack is immutable; the controllers ask every step)."""
+        key = f"_partial_{k}"
+        if key not in self.__dict__:
+            s_nn = self.s_yy[k:, k:].copy()
+            s_nn[np.diag_indices_from(s_nn)] *= 1.0 + 1e-6
+            s_nn[np.diag_indices_from(s_nn)] += 1e-300
+            nu0 = np.linalg.solve(s_nn, self.s_yb[k:])
+            n = np.linalg.solve(s_nn, self.s_yy[k:, :k])
+            s_bar = self.s_yy[:k, :k] - self.s_yy[:k, k:] @ n
+            delta = 1e-3 * np.trace(s_bar) / k
+            s_bar_inv = (np.linalg.inv(s_bar + delta * np.eye(k)) if delta > 0.0
+                         else np.zeros((k, k)))
+            self.__dict__[key] = (nu0, np.ascontiguousarray(n), s_bar_inv)
+        return self.__dict__[key]
+
     def restarted(self, config: HistoryConfig) -> "HistoryStack":
         """The stack holding only its most recent windows (after a detected change), less the
         oldest of them: the first window to disagree began before the change (unless it fell

@@ -64,31 +64,30 @@ def drag_regressor(r, v):
 
 
 @njit(cache=True)
-def disturbance_increments(dt, drag_prev, drag_now):
-    """The five disturbance columns over one interval (3×5 row-major): ``−∫R diag(Rᵀv)``
-    (trapezoidal) and ``ΔT e_N``, ``ΔT e_E``."""
-    out = np.zeros(15)
+def disturbance_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, drag_prev, drag_now):
+    """``[y (3×6 row-major), F (3)]`` over one interval with the disturbance columns:
+    ``y_m``, ``−∫R diag(Rᵀv)`` (trapezoidal), ``ΔT e_N``, ``ΔT e_E``."""
+    base = translational_increments(dt, g, v_prev, v, b3_prev, b3, f_mean)
+    p = 1 + N_DISTURBANCE
+    out = np.zeros(3 * p + 3)
     for i in range(3):
+        out[p * i] = base[i]
         for k in range(3):
-            out[5 * i + k] = -0.5 * (drag_prev[i, k] + drag_now[i, k]) * dt
-    out[3] = dt
-    out[5 + 4] = dt
+            out[p * i + 1 + k] = -0.5 * (drag_prev[i, k] + drag_now[i, k]) * dt
+        out[3 * p + i] = base[3 + i]
+    out[4] = dt
+    out[p + 5] = dt
     return out
 
 
 @njit(cache=True)
-def disturbance_fit(theta_m, s_yy, s_yb, d_max, b_max):
-    """``ψ̂`` given ``m̂``: the stack's least squares, the drag projected onto [0, d_max]."""
-    n = N_DISTURBANCE
-    a = s_yy[1:, 1:].copy()
-    rhs = s_yb[1:] - s_yy[1:, 0] * theta_m
-    delta = 1e-6 * (np.trace(a) / n) + 1e-300
-    for i in range(n):
-        a[i, i] += delta
-    psi = np.linalg.solve(a, rhs)
+def disturbance_fit(theta_m, nu0, n_nu, d_max, b_max):
+    """``ψ̂ = ψ₀ − N m̂`` (:meth:`HistoryStack.partial_fit`), the drag projected onto
+    [0, d_max], the wind force onto [−b_max, b_max]."""
+    psi = nu0 - n_nu[:, 0] * theta_m
     for i in range(3):
         psi[i] = min(max(psi[i], 0.0), d_max)
-    for i in range(3, n):
+    for i in range(3, N_DISTURBANCE):
         psi[i] = min(max(psi[i], -b_max), b_max)
     return psi
 
@@ -155,24 +154,23 @@ class MassICL:
         """One sample: integrate the window, then one Euler step of the law. Returns the new
         estimate and whether the stack detected a change of vehicle. ``r`` (the attitude
         matrix) is needed with the disturbance extension."""
-        increments = translational_increments(dt, self.g, est.v_prev_ned_m_s, v, est.b3_prev,
-                                              b3, f_applied)
         drag_now = self._drag(r, v)
         psi = est.disturbance
         if self.disturbance:
-            columns = (disturbance_increments(dt, est.drag_prev, drag_now)
-                       if est.drag_prev is not None else np.zeros(3 * N_DISTURBANCE))
-            # [y (3×6 row-major), F (3)]: the mass column, then the disturbance's.
-            y = np.concatenate([increments[:3, None], columns.reshape(3, N_DISTURBANCE)],
-                               axis=1)
-            increments = np.concatenate([y.ravel(), increments[3:]])
+            increments = disturbance_increments(
+                dt, self.g, est.v_prev_ned_m_s, v, est.b3_prev, b3, f_applied,
+                drag_now if est.drag_prev is None else est.drag_prev, drag_now)
+        else:
+            increments = translational_increments(dt, self.g, est.v_prev_ned_m_s, v,
+                                                  est.b3_prev, b3, f_applied)
         regression, changed = est.regression.advance(increments, dt, t_s, self.history,
                                                      record=self.k_cl_m > 0.0,
                                                      detect_change=True)
         stack = regression.stack
         residual = stack.s_yb[0] - stack.s_yy[0, 0] * est.mass_kg
         if self.disturbance and stack.count:
-            psi = disturbance_fit(est.mass_kg, stack.s_yy, stack.s_yb, DRAG_MAX_PER_KG * self.hi,
+            nu0, n_nu, _ = stack.partial_fit(1)
+            psi = disturbance_fit(est.mass_kg, nu0, n_nu, DRAG_MAX_PER_KG * self.hi,
                                   WIND_FORCE_MAX_G * self.hi * self.g)
             residual -= float(stack.s_yy[0, 1:] @ psi)
         rate = self.k_cl_m * self.gamma_m * residual
