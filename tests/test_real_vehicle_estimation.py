@@ -49,7 +49,7 @@ def test_the_published_law_is_what_leaves_the_offset():
 
 
 NO_OUTPUTS_LAG_S = 0.02  # issue 11: 20 ms motors, no outputs reported
-NO_OUTPUTS_INERTIA_REL = 0.10  # issue 11 (measured 0.4 % with the examples' noise)
+NO_OUTPUTS_INERTIA_REL = 0.10  # issue 11 (measured 3.0 % with the examples' noise)
 
 
 def test_inertia_is_learnt_without_reported_motor_outputs():
