@@ -175,7 +175,7 @@ class ICLState:
     mass: MassEstimate
     theta_j: np.ndarray  # [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz], kg m², FRD
     theta_nu: np.ndarray  # [c_x, c_y] offset from the belief's CoM (m, FRD), [q] rate damping (N m s)
-    inertia: RegressionWindow  # of θ_rot = [θ_J, θ_c]
+    inertia: RegressionWindow  # of θ_rot = [θ_J, ν] (the seed's model: J's diagonal only)
     rotor_speeds_rad_s: np.ndarray
     omega_hat_frd_rad_s: np.ndarray
     t_prev_s: float  # NaN before the first sample
@@ -380,12 +380,11 @@ class ICLController(Controller):
         g = np.asarray(a.gamma_j, dtype=float)  # products: the geometric mean of their axes
         self._gamma_j = np.concatenate([g, np.sqrt([g[0] * g[1], g[0] * g[2], g[1] * g[2]])])
         self._rate_j = a.rate_j if learn else 0.0
-        # Columns of the rotational regression this model records (the seed: J's diagonal).
-        self._rot_columns = (np.arange(N_ROT) if a.model == "extended" else np.arange(3))
+        self._extended = a.model == "extended"  # else the seed's stack: J's diagonal columns
         self._no_partial = (np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J)))
         self._mass = MassICL(a.gamma_m, a.c1, a.k_cl_m if learn else 0.0, self.bounds.mass_kg,
                              self.history, GRAVITY_M_S2,
-                             disturbance=a.model == "extended" and a.disturbance)
+                             disturbance=self._extended and a.disturbance)
         self._motors = MotorOutputModel(belief)
         self._mixer = Mixer(belief)
         self.wrench_source: str | None = None
@@ -406,7 +405,7 @@ class ICLController(Controller):
                          math.sqrt(hover / self.belief.motor.k_f_n_s2))
         nan3 = np.full(3, np.nan)
         return ICLState(mass, theta_j, np.zeros(N_NU),
-                        RegressionWindow.empty(self.history, 3, self._rot_columns.size),
+                        RegressionWindow.empty(self.history, 3, N_ROT if self._extended else 3),
                         speeds, nan3, math.nan,
                         nan3, np.full(6, np.nan), np.zeros(3), mass.mass_kg * GRAVITY_M_S2)
 
@@ -420,7 +419,7 @@ class ICLController(Controller):
 
     def estimates(self) -> Estimates:
         s = self.state
-        extended = self.adaptation.model == "extended"
+        extended = self._extended
         return Estimates(mass_kg=float(s.theta_m), inertia_kg_m2=s.theta_j[:3].copy(),
                          excitation_mass=s.mass.excitation,
                          excitation_inertia=s.inertia.stack.excitation,
@@ -493,8 +492,8 @@ class ICLController(Controller):
             else:
                 increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w,
                                                    s.quadratics_prev, quad, m_applied, f_applied)
-                if self._rot_columns.size < N_ROT:
-                    y = increments[:3 * N_ROT].reshape(3, N_ROT)[:, self._rot_columns]
+                if not self._extended:
+                    y = increments[:3 * N_ROT].reshape(3, N_ROT)[:, :3]
                     increments = np.concatenate([y.ravel(), increments[3 * N_ROT:]])
                 inertia, _ = inertia.advance(increments, dt, t_s, self.history,
                                              record=self.variant == "icl")
@@ -503,12 +502,11 @@ class ICLController(Controller):
             if source != "none":
                 b = self.bounds
                 stack = inertia.stack
-                extended = self._rot_columns.size == N_ROT
-                nu0, n_nu, s_bar_inv = (stack.partial_fit(N_J) if extended
+                nu0, n_nu, s_bar_inv = (stack.partial_fit(N_J) if self._extended
                                         else self._no_partial)
                 theta_j, theta_nu = adapt_rotational(
                     theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on and self.moment_applied,
-                    self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j, extended,
+                    self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j, self._extended,
                     stack.s_yy, stack.s_yb, nu0, n_nu, s_bar_inv, b.inertia_min_kg_m2,
                     b.inertia_max_kg_m2, b.com_offset_max_m, b.damping_max_nm_s)
         else:
