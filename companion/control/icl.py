@@ -109,7 +109,7 @@ from companion.estimation.actuators import MotorOutputModel
 from companion.estimation.angular_velocity import observe_rates
 from companion.estimation.history import HistoryConfig
 from companion.estimation.icl import RegressionWindow
-from companion.estimation.mass import MassEstimate, MassICL
+from companion.estimation.mass import MassEstimate, MassICL, disturbance_force
 from companion.estimation.projection import project_inertia
 from companion.geometry import quat_to_rotmat, rotmat_to_quat
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
@@ -281,13 +281,21 @@ def offset_moment(f, c):
 
 
 @njit(cache=True)
-def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, f_dist, gains,
-            limits, g):
-    """Thrust, moment and the regressors of the ICL controller at one sample; ``f_dist`` is
-    the estimated disturbance force (NED), compensated in the thrust vector (its own
-    derivatives are left out of Ȧ, Ä: it changes slowly next to the reference)."""
+def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, theta_nu, psi_d,
+            gains, limits, g):
+    """Thrust, moment, attitude setpoint and the regressors of the ICL controller at one
+    sample, in one compiled call (it runs every control step).
+
+    ``psi_d`` are the disturbance parameters (:mod:`companion.estimation.mass`; empty without
+    the extension): their force ``F̂_d`` (NED) is compensated in the thrust vector (its own
+    derivatives are left out of Ȧ, Ä: it changes slowly next to the reference). The law's
+    moment is about the centre of mass; the rotors are allocated about the belief's, so the
+    thrust's lever arm through the estimated offset ``ν[:2]`` is taken off and the
+    aerodynamic damping ``ν[2:] Ω`` the rotors meet is added.
+    """
     kx, kv, kr, komega = gains[0], gains[1], gains[2], gains[3]
     r = quat_to_rotmat(q)
+    f_dist = disturbance_force(r, v, psi_d) if psi_d.shape[0] > 0 else np.zeros(3)
     e_x = p - flat_d[0]
     e_v = v - flat_d[1]
     y_m = -flat_d[2].copy()
@@ -298,10 +306,12 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, f_
     r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
     e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
     y_j = rotational_regressor(omega, omega_bar(r, omega, r_d, omega_d, omega_d_dot))
-    moment = -kr * e_r - komega * e_omega - y_j @ theta_j
+    moment = (-kr * e_r - komega * e_omega - y_j @ theta_j - offset_moment(f, theta_nu[:2])
+              + theta_nu[2:] * omega)
     m = r_d.T @ r
     psi = 0.5 * (3.0 - m[0, 0] - m[1, 1] - m[2, 2])
-    return f, moment, r_d, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r[:, 2].copy()
+    return (f, moment, rotmat_to_quat(r_d), omega - e_omega, e_x, e_v, e_r, e_omega, psi, y_m,
+            y_j, limited, r, f_dist)
 
 
 @njit(cache=True)
@@ -381,6 +391,7 @@ class ICLController(Controller):
         self._gamma_j = np.concatenate([g, np.sqrt([g[0] * g[1], g[0] * g[2], g[1] * g[2]])])
         self._rate_j = a.rate_j if learn else 0.0
         self._extended = a.model == "extended"  # else the seed's stack: J's diagonal columns
+        self._no_disturbance = np.zeros(0)
         self._no_partial = (np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J)))
         self._mass = MassICL(a.gamma_m, a.c1, a.k_cl_m if learn else 0.0, self.bounds.mass_kg,
                              self.history, GRAVITY_M_S2,
@@ -466,15 +477,15 @@ class ICLController(Controller):
         else:
             omega = omega_meas.copy()
 
-        r_now = quat_to_rotmat(state.q_ned_frd)
-        f_dist = self._mass.force(s.mass, r_now, state.v_ned_m_s)
-        self._f_dist = f_dist
-        if f_dist is None:
-            f_dist = np.zeros(3)
-        (f, moment, r_d, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, b3) = icl_law(
-            state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, omega, reference.flat_ned,
-            reference.yaw_rad, reference.yaw_rate_rad_s, reference.yaw_acc_rad_s2, s.theta_m,
-            s.theta_j, f_dist, self._gains, self._limits, GRAVITY_M_S2)
+        psi_d = s.mass.disturbance
+        (f, moment, q_sp, rate_ff, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r_now,
+         f_dist) = icl_law(state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, omega,
+                           reference.flat_ned, reference.yaw_rad, reference.yaw_rate_rad_s,
+                           reference.yaw_acc_rad_s2, s.theta_m, s.theta_j, s.theta_nu,
+                           self._no_disturbance if psi_d is None else psi_d, self._gains,
+                           self._limits, GRAVITY_M_S2)
+        self._f_dist = None if psi_d is None else f_dist
+        b3 = r_now[:, 2].copy()
 
         adapting = interval_ok and not state.landed
         gradient_on = not (saturated or limited)
@@ -513,13 +524,9 @@ class ICLController(Controller):
             mass = self._mass.hold(s.mass, state.v_ned_m_s, b3, r_now)
             inertia = inertia.restarted_window()  # a gap or ground contact breaks the integrals
 
-        # The law's moment is about the centre of mass; the rotors are allocated about the
-        # belief's, so the thrust's lever arm through the estimated offset is taken off, and
-        # the aerodynamic damping the rotors meet is added.
-        moment = moment - offset_moment(f, s.theta_nu[:2]) + s.theta_nu[2:] * omega
         self.state = ICLState(mass, theta_j, theta_nu, inertia, speeds, omega, t_s, w, quad,
                               moment, f)
         self.wrench_source = source
         self.diagnostics = Diagnostics(e_x, e_v, e_r, e_omega, psi, adapting)
-        return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=rotmat_to_quat(r_d),
-                       rate_ff_frd_rad_s=omega - e_omega)  # e_Ω = Ω − RᵀR_dΩ_d
+        return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=q_sp,
+                       rate_ff_frd_rad_s=rate_ff)  # Ω − e_Ω = RᵀR_dΩ_d

@@ -18,8 +18,24 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from companion.estimation.history import HistoryConfig, HistoryStack
+
+
+@njit(cache=True)
+def accumulate(filtered, window, increments, dt, filter_s):
+    """The filter's and the window's new state after one interval's ``increments``: one
+    compiled call, since every control step makes two (mass and inertia)."""
+    alpha = dt / (filter_s + dt)
+    n = filtered.shape[0]
+    new_filtered = np.empty(n)
+    new_window = np.empty(n + 1)
+    for i in range(n):
+        new_filtered[i] = filtered[i] + alpha * (increments[i] - filtered[i])
+        new_window[i] = window[i] + new_filtered[i]
+    new_window[n] = window[n] + dt
+    return new_filtered, new_window
 
 
 @dataclass(frozen=True)
@@ -47,11 +63,8 @@ class RegressionWindow:
                 ) -> tuple["RegressionWindow", bool]:
         """Add one interval's increments ``[y (k·p), b (k)]``; ``record`` offers completed
         windows to the stack. Returns the new state and whether the stack saw a change."""
-        alpha = dt / (config.regressor_filter_s + dt)
-        filtered = self.filtered + alpha * (increments - self.filtered)
-        window = self.window.copy()
-        window[:-1] += filtered
-        window[-1] += dt
+        filtered, window = accumulate(self.filtered, self.window, increments, dt,
+                                      config.regressor_filter_s)
         stack, changed = self.stack, False
         if window[-1] >= config.window_s - 1e-9:
             if record:

@@ -101,6 +101,25 @@ def disturbance_force(r, v, psi):
     return out
 
 
+@njit(cache=True)
+def mass_law(mass, dt, s_yy, s_yb, nu0, n_nu, fit, d_max, b_max, k_cl_gamma, gamma, gradient_on,
+             y_m, e_v, e_x, c1, lo, hi):
+    """One forward-Euler step of the mass law, projected onto [lo, hi], and ψ̂ (when ``fit``,
+    the disturbance's least-squares values given m̂, whose share the ICL residual leaves out;
+    otherwise ``nu0`` unchanged)."""
+    residual = s_yb[0] - s_yy[0, 0] * mass
+    psi = nu0.copy()
+    if fit:
+        psi = disturbance_fit(mass, nu0, n_nu, d_max, b_max)
+        for k in range(psi.shape[0]):
+            residual -= s_yy[0, 1 + k] * psi[k]
+    rate = k_cl_gamma * residual
+    if gradient_on:
+        for i in range(3):
+            rate += gamma * y_m[i] * (e_v[i] + c1 * e_x[i])
+    return min(max(mass + dt * rate, lo), hi), psi
+
+
 @dataclass(frozen=True)
 class MassEstimate:
     mass_kg: float
@@ -126,6 +145,8 @@ class MassICL:
         self.g = g
         self.disturbance = disturbance
         self.p = 1 + (N_DISTURBANCE if disturbance else 0)
+        self._no_fit = (np.zeros(self.p - 1), np.zeros((self.p - 1, 1)), None)
+        self._d_max, self._b_max = DRAG_MAX_PER_KG * self.hi, WIND_FORCE_MAX_G * self.hi * g
 
     def initial(self, mass_kg: float) -> MassEstimate:
         nan3 = np.full(3, np.nan)
@@ -141,12 +162,6 @@ class MassICL:
 
     def _drag(self, r, v):
         return drag_regressor(r, v) if self.disturbance and r is not None else None
-
-    def force(self, est: MassEstimate, r: np.ndarray, v: np.ndarray) -> np.ndarray | None:
-        """The estimated disturbance force now (N, NED), or None without the extension."""
-        if est.disturbance is None:
-            return None
-        return disturbance_force(r, v, est.disturbance)
 
     def step(self, est: MassEstimate, dt: float, t_s: float, v: np.ndarray, b3: np.ndarray,
              f_applied: float, y_m: np.ndarray, e_x: np.ndarray, e_v: np.ndarray,
@@ -167,14 +182,12 @@ class MassICL:
                                                      record=self.k_cl_m > 0.0,
                                                      detect_change=True)
         stack = regression.stack
-        residual = stack.s_yb[0] - stack.s_yy[0, 0] * est.mass_kg
-        if self.disturbance and stack.count:
-            nu0, n_nu, _ = stack.partial_fit(1)
-            psi = disturbance_fit(est.mass_kg, nu0, n_nu, DRAG_MAX_PER_KG * self.hi,
-                                  WIND_FORCE_MAX_G * self.hi * self.g)
-            residual -= float(stack.s_yy[0, 1:] @ psi)
-        rate = self.k_cl_m * self.gamma_m * residual
-        if gradient_on:
-            rate += self.gamma_m * float(y_m @ (e_v + self.c1 * e_x))
-        mass = min(max(est.mass_kg + dt * rate, self.lo), self.hi)
+        fit = self.disturbance and stack.count > 0
+        nu0, n_nu, _ = stack.partial_fit(1) if fit else self._no_fit
+        mass, psi_fit = mass_law(est.mass_kg, dt, stack.s_yy, stack.s_yb, nu0, n_nu, fit,
+                                 self._d_max, self._b_max,
+                                 self.k_cl_m * self.gamma_m, self.gamma_m, gradient_on, y_m,
+                                 e_v, e_x, self.c1, self.lo, self.hi)
+        if fit:
+            psi = psi_fit
         return MassEstimate(mass, regression, v.copy(), b3, psi, drag_now), changed
