@@ -276,6 +276,8 @@ class CompanionService:
             cmd = self.controller.update(t, state, ref)
             if cmd.q_sp_ned_frd is not None:
                 self._body_rates(state, cmd)
+            if k % 50 == 49:
+                self.controller.estimates()  # as the status stream reads them in flight
         self.controller.state = saved
         self._warm_signatures = kernel_signatures()
         log.debug("warm-up done in %.1f s", time.perf_counter() - started)

@@ -141,3 +141,22 @@ def test_icl_with_rotor_aerodynamics():
     assert without.rmse_m > 2 * with_term.rmse_m  # the term is what does it
     print(f"aerodynamics, 40-60 s: with the disturbance term {with_term.row()}, "
           f"without {without.row()}")
+
+
+OUTLIER_INERTIA_REL = 0.10  # issue 11's inertia target, held through brief unmodelled events
+
+
+def test_outlier_windows_are_kept_out_of_the_inertia():
+    """Three 0.1 s half-thrust glitches of one rotor (tools/reproduce/outliers.py) before the
+    payload: with the rule the inertia stays within target over 20-30 s (measured 1.4 %);
+    without it the glitch windows, which look exciting, enter the stack (measured 296 %)."""
+    from tools.reproduce.outliers import glitch_scenario
+
+    errors = {}
+    for reject in (True, False):
+        result = run(scenario_from_mapping(glitch_scenario("motor", reject, duration_s=30.0),
+                                           f"glitches:{reject}"))
+        assert result.status == "ok"
+        errors[reject] = np.max(stretch(result, 20.0, 30.0).inertia_rel)
+    assert errors[True] <= OUTLIER_INERTIA_REL
+    assert errors[False] > OUTLIER_INERTIA_REL

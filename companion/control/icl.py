@@ -43,16 +43,17 @@ Discrete-time choices, and where this departs from the seed:
 - Integrals are trapezoidal over each control interval (``R e3`` and the rate products at
   both ends; the applied wrench is the exact mean over the interval); Δv and ΔΩ are exact.
 - Each interval's increments (both sides of both regressions) pass through the same
-  first-order low-pass filter (``history.regressor_filter_s``, default 50 ms) before they
+  first-order low-pass filter (``history.regressor_filter_s``, default 0.1 s) before they
   are summed into windows. A linear time-invariant filter applied to every term keeps
   ``Σ F(M̄ dt) = J Σ F(ΔΩ) + Σ F(∫Ω×JΩ)`` exact, while the differenced gyro noise in ΔΩ, which
   is almost all high-frequency, drops about 25-fold in variance: the errors-in-variables bias
   that drove the seed's inertia estimate 75 % low goes with it.
-- Windows last ``history.window_s`` (default 0.2 s, not one sample): the gyro noise in ΔΩ is
+- Windows last ``history.window_s`` (default 0.5 s, not one sample): the gyro noise in ΔΩ is
   that of two samples whatever the window's length while the signal grows with it, which
   removes most of the errors-in-variables bias that made the seed's inertia estimate
-  converge 75 % low. The stack is selected, aged and flushed on change
-  (:mod:`companion.estimation.history`); ``selection: fifo`` with ``window_s`` = one control
+  converge 75 % low. The stacks are selected, aged, kept free of outlier windows and
+  restarted on change, each on its own residuals; a change of the mass restarts the inertia
+  too (:mod:`companion.estimation.history`); ``selection: fifo`` with ``window_s`` = one control
   period and ``size: 10`` is the firmware's.
 - θ̂ is integrated by forward Euler at the measured Δt (as the firmware), then projected onto
   the configured bounds and the inertia triangle inequalities
@@ -506,8 +507,10 @@ class ICLController(Controller):
                 if not self._extended:
                     y = increments[:3 * N_ROT].reshape(3, N_ROT)[:, :3]
                     increments = np.concatenate([y.ravel(), increments[3 * N_ROT:]])
-                inertia, _ = inertia.advance(increments, dt, t_s, self.history,
-                                             record=self.variant == "icl")
+                inertia, inertia_changed = inertia.advance(
+                    increments, dt, t_s, self.history, record=self.variant == "icl",
+                    detect_change=True)
+                changed = changed and not inertia_changed  # restarted already
             if changed:  # a payload that changed the mass changed the inertia too
                 inertia = inertia.with_stack(inertia.stack.restarted(self.history))
             if source != "none":

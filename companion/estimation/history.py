@@ -13,16 +13,30 @@ changed.
   ``size`` windows, as seed 000's firmware does (ten one-sample windows).
 - **Ageing**: an entry older than ``max_age_s`` is replaced first, whatever its value, so the
   stack keeps describing the vehicle as it flies now.
-- **Change detection** (on the regressions that ask for it: the controller asks the mass
-  regression, whose windows are nearly noise-free, and restarts the inertia stack with it,
-  because a payload that changes one changes the other): each new window is checked
-  against the current estimate. Its relative prediction error ``ε = ‖b − y θ̂‖/‖y θ̂‖`` is
-  compared with the stack's own at the same ``θ̂``. After ``flush_windows`` consecutive
-  windows that disagree (``ε`` above both ``flush_ratio`` times the stack's and
-  ``flush_min``), the vehicle has changed: the stack restarts from those recent windows.
-  A wrong estimate alone (at start-up) flushes nothing: the stack's fit does not depend on
-  it. Per-window inertia residuals are dominated by gyro noise
-  (5-30 % at 0.01 rad/s), which is why they are not used to detect change.
+- **Outliers and change** (one test, two outcomes): each new window is checked against the
+  stack's own least-squares fit ``θ_fit`` (not the controller's moving estimate: after a
+  change that moves toward the new data and would soon disagree with old and new windows
+  alike). The window *disagrees* when its residual ``‖b − y θ_fit‖`` exceeds both
+  ``flush_ratio`` times the stack's RMS residual at ``θ_fit`` and ``flush_min`` times the
+  stack's RMS prediction ``‖y_j θ_fit‖``. The first bound is the stack's own noise and
+  model-error level, whatever the regression (gyro noise dominates the inertia's windows,
+  5-30 % of a window's moment at 0.01 rad/s, nearly nothing the mass's); the second keeps a
+  near-exact stack from calling every window an outlier. A disagreeing window is held out
+  of the stack (``reject_outliers``, on by default) while the streak decides:
+
+  - after ``flush_windows`` consecutive disagreeing windows the vehicle has changed (on the
+    regressions that ask for change detection): the stack restarts from those recent
+    windows, less the first, which straddles the change;
+  - a streak that ends sooner was an event the model does not have (a knock, a gust, a motor
+    or sensor glitch, a touch of the ground): its windows are dropped.
+
+  Rejection, not down-weighting: such a window's error has no bound (a 0.1 s half-power
+  motor glitch puts more moment into one window than the whole inertia signal of the
+  stack), and the max-min-eigenvalue selection prefers exactly those windows, since a
+  disturbance makes them look exciting; any weight above zero lets a few of them decide
+  the estimate for ``max_age_s``. Measured (tools/reproduce/outliers.py): the inertia
+  estimate after five such glitches came out 248 % off without the rule.
+  A wrong estimate alone (at start-up) flags nothing: the stack's fit does not depend on it.
 - The excitation measure reported with the estimates is ``λ_min(S)``.
 """
 
@@ -45,6 +59,7 @@ class HistoryConfig:
     flush_ratio: float = 3.0
     flush_min: float = 0.03
     flush_windows: int = 3
+    reject_outliers: bool = True  # hold disagreeing windows out of the stack
 
     def __post_init__(self) -> None:
         if self.window_s <= 0.0 or self.size < 1 or self.max_age_s <= 0.0:
@@ -98,17 +113,54 @@ def _choose_slot(ys, times, count, y_new, t_new, s_yy, max_age, fifo):
 
 
 @njit(cache=True)
-def _relative_residual(ys, bs, count, theta):
+def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
+    """How far the window ``(y, b)`` is from the fit of the stack's windows other than
+    ``skip`` (−1: all of them), as a multiple of the threshold: above 1 it disagrees.
+
+    The threshold is ``max(ratio × ρ, floor × π)``, with ``ρ`` those windows' RMS residual at
+    their least-squares θ (per window, for its degrees of freedom) and ``π`` their RMS
+    prediction ``‖y_j θ‖``. 0 when those windows cannot judge: fewer equations than twice the
+    parameters (a stack that just determines θ fits itself exactly and would call every new
+    window an outlier) or a parameter they do not determine (``λ_min`` below 1e-12 of the
+    trace)."""
+    k, p = ys.shape[1], ys.shape[2]
+    s_yy = np.zeros((p, p))
+    s_yb = np.zeros(p)
+    used = 0
+    for j in range(count):
+        if j != skip:
+            s_yy += ys[j].T @ ys[j]
+            s_yb += ys[j].T @ bs[j]
+            used += 1
+    if used * k < 2 * p:
+        return 0.0
+    if lambda_min(s_yy) <= 1e-12 * np.trace(s_yy):
+        return 0.0
+    theta = np.linalg.solve(s_yy, s_yb)
     num = 0.0
     den = 0.0
     for j in range(count):
-        pred = ys[j] @ theta
-        r = bs[j] - pred
-        num += r @ r
-        den += pred @ pred
-    if den <= 0.0:
+        if j != skip:
+            pred = ys[j] @ theta
+            r = bs[j] - pred
+            num += r @ r
+            den += pred @ pred
+    threshold = max(ratio * np.sqrt(num / (used - p / k)), floor * np.sqrt(den / used))
+    if threshold <= 0.0:
         return 0.0
-    return np.sqrt(num / den)
+    r_new = b - y @ theta
+    return np.sqrt(r_new @ r_new) / threshold
+
+
+@njit(cache=True)
+def worst_window(ys, bs, count, ratio, floor):
+    """The stack's window that disagrees most with the fit of the others, and its score."""
+    worst, worst_score = -1, 0.0
+    for j in range(count):
+        score = outlier_score(ys, bs, count, j, ys[j], bs[j], ratio, floor)
+        if score > worst_score:
+            worst, worst_score = j, score
+    return worst, worst_score
 
 
 @dataclass(frozen=True)
@@ -128,6 +180,7 @@ class HistoryStack:
     s_yy: np.ndarray  # Σ yᵀy (p×p)
     s_yb: np.ndarray  # Σ yᵀb (p)
     flushes: int = 0
+    outliers: int = 0  # windows dropped from the stack as outliers (held-out ones not counted)
 
     @classmethod
     def empty(cls, config: HistoryConfig, k: int, p: int) -> "HistoryStack":
@@ -177,7 +230,7 @@ class HistoryStack:
         s_yy, s_yb = _sums(ys, bs, keep)
         return HistoryStack(ys, bs, times, keep, self.recent_ys, self.recent_bs,
                             self.recent_times, self.recent_count, 0, s_yy, s_yb,
-                            self.flushes + 1)
+                            self.flushes + 1, self.outliers)
 
     def offer(self, y: np.ndarray, b: np.ndarray, t_s: float, config: HistoryConfig,
               detect_change: bool = True) -> tuple["HistoryStack", bool]:
@@ -191,30 +244,36 @@ class HistoryStack:
         recent_count = min(self.recent_count + 1, r)
 
         disagreeing = 0
-        if detect_change and self.count >= r and self.excitation > 0.0:
-            # Judge the new window against the stack's own least-squares fit, not against the
-            # controller's moving estimate: after a change the estimate moves toward the new
-            # data and would soon disagree with old and new windows alike.
-            theta_fit = np.linalg.solve(self.s_yy, self.s_yb)
-            pred = y @ theta_fit
-            eps_new = float(np.linalg.norm(b - pred) / max(np.linalg.norm(pred), 1e-12))
-            eps_stack = float(_relative_residual(self.ys, self.bs, self.count, theta_fit))
-            disagrees = eps_new > max(config.flush_ratio * eps_stack, config.flush_min)
-            disagreeing = self.disagreeing + 1 if disagrees else 0
-        if disagreeing >= r:
-            moved = replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
-                            recent_times=recent_times, recent_count=recent_count)
+        if self.count >= r:
+            score = outlier_score(self.ys, self.bs, self.count, -1, y, b, config.flush_ratio,
+                                  config.flush_min)
+            disagreeing = self.disagreeing + 1 if score > 1.0 else 0
+        moved = replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
+                        recent_times=recent_times, recent_count=recent_count,
+                        disagreeing=disagreeing)
+        if detect_change and disagreeing >= r:
             return moved.restarted(config), True
+        if config.reject_outliers and 0 < disagreeing < r:
+            return moved, False  # held out until the streak decides (see the module's notes)
 
         slot = _choose_slot(self.ys, self.times, self.count, y, t_s, self.s_yy,
                             config.max_age_s, config.selection == "fifo")
         if slot < 0:
-            return replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
-                           recent_times=recent_times, recent_count=recent_count,
-                           disagreeing=disagreeing), False
+            return moved, False
         ys, bs, times = self.ys.copy(), self.bs.copy(), self.times.copy()
         ys[slot], bs[slot], times[slot] = y, b, t_s
         count = max(self.count, slot + 1)
+        outliers = self.outliers
+        if config.reject_outliers and count > r:
+            # What entered while the stack could not judge (right after a restart, when a
+            # ground touch or a knock looks like any other window) is found once it can.
+            worst, score = worst_window(ys, bs, count, config.flush_ratio, config.flush_min)
+            if score > 1.0:
+                last = count - 1
+                ys[worst], bs[worst], times[worst] = ys[last], bs[last], times[last]
+                ys[last], bs[last], times[last] = 0.0, 0.0, -np.inf
+                count, outliers = last, outliers + 1
         s_yy, s_yb = _sums(ys, bs, count)
         return HistoryStack(ys, bs, times, count, recent_ys, recent_bs, recent_times,
-                            recent_count, disagreeing, s_yy, s_yb, self.flushes), False
+                            recent_count, disagreeing, s_yy, s_yb, self.flushes,
+                            outliers), False

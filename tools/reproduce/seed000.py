@@ -37,11 +37,12 @@ IMU_NOISE = {"gyro_noise_std": 0.01, "accel_noise_std": 0.1, "position_noise_std
              "velocity_noise_std": 0.02}
 NO_ESTIMATOR = {"rate_observer": {"enabled": False}, "history": {"regressor_filter_s": 0.0}}
 # Seed 000's firmware (ncrl-flight-control 1ac2354): 400 Hz, ten one-sample windows in a FIFO,
-# Γ_m = 0.1, Γ_J = 8, k_cl,m = 7.5, k_cl,J = 5, no estimator; its law as published (model: seed).
+# Γ_m = 0.1, Γ_J = 8, k_cl,m = 7.5, k_cl,J = 5, no estimator; its law as published (model: seed),
+# every window taken (no outlier rule).
 FIRMWARE = {"adaptation": {"gamma_m": 0.1, "gamma_j": 8.0, "k_cl_m": 7.5, "k_cl_j": 5.0,
                            "model": "seed"},
             "history": {"window_s": 0.0025, "size": 10, "selection": "fifo",
-                        "regressor_filter_s": 0.0},
+                        "regressor_filter_s": 0.0, "reject_outliers": False},
             "rate_observer": {"enabled": False}}
 
 

@@ -1,0 +1,102 @@
+"""The history stack's outlier rule (companion/estimation/history.py): a window far from the
+fit of the others is held out, and dropped unless more follow (then the vehicle changed);
+one that entered before the stack could judge is screened out once it can.
+
+The regression here is a small noisy one, ``b = y θ + n`` with ``y`` 3×2 and Gaussian ``n``:
+the rule sees only windows, so its statistics are those of any regression.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from companion.estimation.history import HistoryConfig, HistoryStack
+
+THETA = np.array([1.5, -0.7])
+NOISE_STD = 0.01
+GROSS = 50 * NOISE_STD  # an event the model does not have: 50 σ, ten times the threshold's reach
+
+
+def window(rng, error=0.0):
+    y = rng.standard_normal((3, 2))
+    b = y @ THETA + NOISE_STD * rng.standard_normal(3)
+    b[0] += error
+    return y, b
+
+
+def filled(cfg, rng, n=20):
+    stack = HistoryStack.empty(cfg, 3, 2)
+    for k in range(n):
+        stack, _ = stack.offer(*window(rng), float(k), cfg)
+    return stack
+
+
+def fit(stack):
+    return np.linalg.solve(stack.s_yy, stack.s_yb)
+
+
+def test_a_gross_window_is_held_out_and_dropped():
+    cfg = HistoryConfig(size=20, selection="fifo")
+    rng = np.random.default_rng(4)
+    stack = filled(cfg, rng)
+    before = stack.s_yb.copy()
+    stack, changed = stack.offer(*window(rng, GROSS), 20.0, cfg)
+    assert not changed and stack.disagreeing == 1
+    np.testing.assert_array_equal(stack.s_yb, before)  # not in the stack
+    stack, changed = stack.offer(*window(rng), 21.0, cfg)
+    assert not changed and stack.disagreeing == 0 and stack.flushes == 0
+    assert 20.0 not in stack.times  # dropped for good: the next window replaced the oldest
+    assert 21.0 in stack.times
+
+
+def test_without_the_rule_the_gross_window_enters_and_biases_the_fit():
+    rng_on, rng_off = np.random.default_rng(5), np.random.default_rng(5)
+    on = HistoryConfig(size=20, selection="fifo")
+    off = HistoryConfig(size=20, selection="fifo", reject_outliers=False)
+    kept, taken = filled(on, rng_on), filled(off, rng_off)
+    kept, _ = kept.offer(*window(rng_on, GROSS), 20.0, on)
+    taken, _ = taken.offer(*window(rng_off, GROSS), 20.0, off)
+    err_on = np.max(np.abs(fit(kept) - THETA))
+    err_off = np.max(np.abs(fit(taken) - THETA))
+    assert 20.0 in taken.times and 20.0 not in kept.times
+    assert err_off > 3 * err_on
+
+
+def test_clean_noisy_windows_are_rarely_held_out():
+    """False alarms: with Gaussian noise a window's residual exceeds three times the stack's
+    RMS in about 1e-4 of windows (χ² with 3 degrees of freedom above 27, with the fitted
+    stack's scale); allow 1 % over 2000 windows."""
+    cfg = HistoryConfig(size=20, selection="fifo")
+    rng = np.random.default_rng(6)
+    stack = filled(cfg, rng)
+    held = 0
+    for k in range(2000):
+        stack, changed = stack.offer(*window(rng), 20.0 + k, cfg)
+        assert not changed
+        held += stack.disagreeing > 0
+    assert held <= 20
+
+
+def test_a_window_that_entered_before_the_stack_could_judge_is_screened_out():
+    """Right after a restart the stack holds two windows and cannot tell a bad one (a ground
+    touch, a knock) from a good one; once it can, the bad one goes."""
+    cfg = HistoryConfig(size=20)
+    rng = np.random.default_rng(7)
+    stack = HistoryStack.empty(cfg, 3, 2)
+    stack, _ = stack.offer(*window(rng, GROSS), 0.0, cfg)
+    for k in range(1, 10):
+        stack, _ = stack.offer(*window(rng), float(k), cfg)
+    assert stack.outliers == 1 and 0.0 not in stack.times
+    np.testing.assert_allclose(fit(stack), THETA, atol=5 * NOISE_STD)
+
+
+def test_a_lasting_change_still_restarts_the_stack():
+    cfg = HistoryConfig(size=20, selection="fifo", flush_windows=3)
+    rng = np.random.default_rng(8)
+    stack = filled(cfg, rng)
+    flags = []
+    for k in range(3):
+        stack, changed = stack.offer(*window(rng, GROSS), 20.0 + k, cfg)
+        flags.append(changed)
+    assert flags == [False, False, True]
+    assert stack.flushes == 1 and stack.count == cfg.flush_windows - 1
