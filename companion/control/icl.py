@@ -207,6 +207,10 @@ N_NU = 5  # ν = [c_x, c_y, q_x, q_y, q_z]: centre-of-mass offset, aerodynamic r
 N_ROT = N_J + N_NU  # θ_rot = [θ_J, ν]
 DAMPING_MAX_PER_S = 20.0  # q_i <= 20 J_ii (1/s): no damping time constant below 50 ms
 PRODUCT_FRACTION_MAX = 0.3  # |J_ij| <= 0.3 √(J_ii J_jj): keeps Ĵ positive definite
+# The inertia believed to within this fraction (1σ) before any data: the ridge of the
+# normalised ICL term (HistoryStack.partial_fit), so that what the stack knows no better
+# than its noise does not move the estimate.
+INERTIA_PRIOR_FRACTION = 0.5
 
 
 @njit(cache=True)
@@ -393,6 +397,8 @@ class ICLController(Controller):
         self._rate_j = a.rate_j if learn else 0.0
         self._extended = a.model == "extended"  # else the seed's stack: J's diagonal columns
         self._no_disturbance = np.zeros(0)
+        self._inertia_prior_std = INERTIA_PRIOR_FRACTION * float(
+            np.linalg.norm(belief.inertia_diagonal))
         self._no_partial = (np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J)))
         self._mass = MassICL(a.gamma_m, a.c1, a.k_cl_m if learn else 0.0, self.bounds.mass_kg,
                              self.history, GRAVITY_M_S2,
@@ -516,8 +522,8 @@ class ICLController(Controller):
             if source != "none":
                 b = self.bounds
                 stack = inertia.stack
-                nu0, n_nu, s_bar_inv = (stack.partial_fit(N_J) if self._extended
-                                        else self._no_partial)
+                nu0, n_nu, s_bar_inv = (stack.partial_fit(N_J, self._inertia_prior_std)
+                                        if self._extended else self._no_partial)
                 theta_j, theta_nu = adapt_rotational(
                     theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on and self.moment_applied,
                     self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j, self._extended,

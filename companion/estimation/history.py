@@ -42,6 +42,7 @@ changed.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 from functools import cached_property
 
@@ -84,11 +85,13 @@ def _sums(ys, bs, count):
     p = ys.shape[2]
     s_yy = np.zeros((p, p))
     s_yb = np.zeros(p)
+    s_bb = 0.0
     for j in range(count):
         y = ys[j]
         s_yy += y.T @ y
         s_yb += y.T @ bs[j]
-    return s_yy, s_yb
+        s_bb += bs[j] @ bs[j]
+    return s_yy, s_yb, s_bb
 
 
 @njit(cache=True)
@@ -181,6 +184,7 @@ class HistoryStack:
     s_yb: np.ndarray  # Σ yᵀb (p)
     flushes: int = 0
     outliers: int = 0  # windows dropped from the stack as outliers (held-out ones not counted)
+    s_bb: float = 0.0  # Σ bᵀb
 
     @classmethod
     def empty(cls, config: HistoryConfig, k: int, p: int) -> "HistoryStack":
@@ -194,13 +198,30 @@ class HistoryStack:
         """``λ_min(Σ yᵀy)``: zero until the stack determines every parameter."""
         return float(lambda_min(self.s_yy)) if self.count else 0.0
 
-    def partial_fit(self, k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def residual_variance(self) -> float:
+        """The stack's residual variance per equation at its least-squares θ (``inf`` until
+        it has more equations than parameters)."""
+        k, p = self.ys.shape[1], self.ys.shape[2]
+        dof = self.count * k - p
+        if dof <= 0:
+            return math.inf
+        theta = np.linalg.lstsq(self.s_yy, self.s_yb, rcond=1e-12)[0]
+        return max(self.s_bb - float(theta @ self.s_yb), 0.0) / dof
+
+    def partial_fit(self, k: int, prior_std: float | None = None
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For ``θ = [α (k values), ν (the rest)]``: ``ν̂(α) = ν₀ − N α``, the stack's least-squares
         nuisance values given α (a 1e-6 relative ridge on S_νν's diagonal, for a stack that
-        does not yet determine them), and the inverse of the reduced information matrix
-        ``S̄ = S_αα − S_αν N`` (plus 0.1 % of its mean eigenvalue on the diagonal). Computed once
-        per stack (the stack is immutable; the controllers ask every step)."""
-        key = f"_partial_{k}"
+        does not yet determine them), and ``(S̄ + δI)⁻¹`` with ``S̄ = S_αα − S_αν N`` the reduced
+        information matrix. ``δ`` is 0.1 % of S̄'s mean eigenvalue, or with ``prior_std`` (the
+        spread of α believed before any data) ``σ²/prior_std²`` if larger, ``σ²`` the stack's
+        residual variance: the ridge of a Gaussian prior on α around the current estimate.
+        Directions the stack determines no better than the noise then barely move, instead
+        of being driven by it (the inverse of a nearly singular S̄ amplified noise from the
+        first hover windows into bound-to-bound jumps of the inertia); a stack with no more
+        equations than parameters gives zero. Computed once per stack (the stack is
+        immutable; the controllers ask every step)."""
+        key = f"_partial_{k}_{prior_std}"
         if key not in self.__dict__:
             s_nn = self.s_yy[k:, k:].copy()
             s_nn[np.diag_indices_from(s_nn)] *= 1.0 + 1e-6
@@ -209,8 +230,10 @@ class HistoryStack:
             n = np.linalg.solve(s_nn, self.s_yy[k:, :k])
             s_bar = self.s_yy[:k, :k] - self.s_yy[:k, k:] @ n
             delta = 1e-3 * np.trace(s_bar) / k
-            s_bar_inv = (np.linalg.inv(s_bar + delta * np.eye(k)) if delta > 0.0
-                         else np.zeros((k, k)))
+            if prior_std is not None:
+                delta = max(delta, self.residual_variance() / prior_std ** 2)
+            s_bar_inv = (np.linalg.inv(s_bar + delta * np.eye(k))
+                         if 0.0 < delta < math.inf else np.zeros((k, k)))
             self.__dict__[key] = (nu0, np.ascontiguousarray(n), s_bar_inv)
         return self.__dict__[key]
 
@@ -227,10 +250,10 @@ class HistoryStack:
         ys[:keep] = self.recent_ys[r - keep:]
         bs[:keep] = self.recent_bs[r - keep:]
         times[:keep] = self.recent_times[r - keep:]
-        s_yy, s_yb = _sums(ys, bs, keep)
+        s_yy, s_yb, s_bb = _sums(ys, bs, keep)
         return HistoryStack(ys, bs, times, keep, self.recent_ys, self.recent_bs,
                             self.recent_times, self.recent_count, 0, s_yy, s_yb,
-                            self.flushes + 1, self.outliers)
+                            self.flushes + 1, self.outliers, s_bb)
 
     def offer(self, y: np.ndarray, b: np.ndarray, t_s: float, config: HistoryConfig,
               detect_change: bool = True) -> tuple["HistoryStack", bool]:
@@ -273,7 +296,7 @@ class HistoryStack:
                 ys[worst], bs[worst], times[worst] = ys[last], bs[last], times[last]
                 ys[last], bs[last], times[last] = 0.0, 0.0, -np.inf
                 count, outliers = last, outliers + 1
-        s_yy, s_yb = _sums(ys, bs, count)
+        s_yy, s_yb, s_bb = _sums(ys, bs, count)
         return HistoryStack(ys, bs, times, count, recent_ys, recent_bs, recent_times,
                             recent_count, disagreeing, s_yy, s_yb, self.flushes,
-                            outliers), False
+                            outliers, s_bb), False
