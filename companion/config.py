@@ -41,10 +41,32 @@ def load_yaml(path: str | Path) -> Any:
         raise ConfigError(f"{path}: YAML syntax error{where}: {problem}") from None
 
 
-def load_config(path: str | Path) -> Any:
-    """A ``.toml`` file through tomllib, anything else as YAML; one-line errors either way."""
+def load_json(path: str | Path) -> Any:
+    """Parse a JSON file; any I/O or syntax problem becomes a one-line :class:`ConfigError`."""
+    import json
+
     path = Path(path)
-    if path.suffix.lower() != ".toml":
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
+    except UnicodeDecodeError:
+        raise ConfigError(f"{path}: not UTF-8 text") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise ConfigError(f"{path}: JSON syntax error at line {exc.lineno}, column "
+                          f"{exc.colno}: {exc.msg}") from None
+
+
+def load_config(path: str | Path) -> Any:
+    """A ``.toml`` file through tomllib, ``.json`` through json (YAML 1.1 would read ``1e-05``
+    as a string), anything else as YAML; one-line errors either way."""
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".json":
+        return load_json(path)
+    if suffix != ".toml":
         return load_yaml(path)
     import tomllib
 

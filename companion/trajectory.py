@@ -21,15 +21,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import scipy.interpolate as si
 from numba import njit
 
-from companion.config import Section
+from companion.config import Section, load_config
 from companion.types import Reference
 
-TYPES = ("hover", "circle", "figure8", "waypoints")  # circle + climb_m_s is a helix
+TYPES = ("hover", "circle", "figure8", "waypoints", "polynomial")  # circle + climb_m_s is a helix
 
 
 @njit(cache=True)
@@ -105,7 +106,8 @@ def _circle_path(phi, center, radius, dz_dphi):
 
 @njit(cache=True)
 def piecewise_eval(breaks, coeffs, t):
-    """Derivatives 0..4 (rows) of a piecewise polynomial at ``t``, clamped to its span.
+    """Derivatives 0..4 (rows) of a piecewise polynomial at ``t`` (columns: its axes), clamped
+    to its span.
 
     ``coeffs[seg, axis, k]`` multiplies ``(t − breaks[seg])**k``.
     """
@@ -118,8 +120,9 @@ def piecewise_eval(breaks, coeffs, t):
         seg = np.searchsorted(breaks, t, side="right") - 1
         tau = t - breaks[seg]
     order = coeffs.shape[2]
-    out = np.zeros((5, 3))
-    for axis in range(3):
+    n_axes = coeffs.shape[1]
+    out = np.zeros((5, n_axes))
+    for axis in range(n_axes):
         for der in range(5):
             acc = 0.0
             for k in range(order - 1, der - 1, -1):
@@ -128,6 +131,15 @@ def piecewise_eval(breaks, coeffs, t):
                     fall *= k - j
                 acc = acc * tau + coeffs[seg, axis, k] * fall
             out[der, axis] = acc
+    return out
+
+
+@njit(cache=True)
+def piecewise_sample(breaks, coeffs, times):
+    """:func:`piecewise_eval` at each of ``times``: shape (len(times), 5, axes)."""
+    out = np.empty((times.shape[0], 5, coeffs.shape[1]))
+    for i in range(times.shape[0]):
+        out[i] = piecewise_eval(breaks, coeffs, times[i])
     return out
 
 
@@ -149,17 +161,44 @@ class YawMotion:
         return (self.yaw_rad + a * s, a * c * ph[1], -a * s * ph[1] ** 2 + a * c * ph[2])
 
 
+class PiecewiseYaw:
+    """Yaw as a piecewise polynomial in local time (``coeffs[seg, power]``, rad), as planned
+    through waypoint headings; clamped to its span like the position."""
+
+    def __init__(self, breaks_s: np.ndarray, coeffs: np.ndarray) -> None:
+        self.breaks = np.ascontiguousarray(breaks_s, dtype=float)
+        c = np.asarray(coeffs, dtype=float)
+        self.coeffs = np.ascontiguousarray(c.reshape(c.shape[0], 1, c.shape[-1]))
+
+    def at(self, t_s: float) -> tuple[float, float, float]:
+        d = piecewise_eval(self.breaks, self.coeffs, t_s)
+        return float(d[0, 0]), float(d[1, 0]), float(d[2, 0])
+
+    def sample(self, times_s: np.ndarray) -> np.ndarray:
+        """(len(times), 3): yaw, yaw rate, yaw acceleration."""
+        return piecewise_sample(self.breaks, self.coeffs,
+                                np.ascontiguousarray(times_s, dtype=float))[:, :3, 0]
+
+
 class Trajectory:
     """Base: ``reference(t_s)`` gives the :class:`Reference` at vehicle time ``t_s``."""
 
     kind = "base"
 
-    def __init__(self, yaw: YawMotion) -> None:
+    def __init__(self, yaw: YawMotion | PiecewiseYaw) -> None:
         self.yaw = yaw
 
     def derivatives(self, t_s: float) -> np.ndarray:
         """Rows: position, velocity, acceleration, jerk, snap (NED)."""
         raise NotImplementedError
+
+    def sample(self, times_s) -> tuple[np.ndarray, np.ndarray]:
+        """Vectorised over ``times_s``: derivatives (n, 5, 3) as :meth:`derivatives` and yaw
+        (n, 3): yaw, rate, acceleration."""
+        times = np.asarray(times_s, dtype=float).reshape(-1)
+        d = np.array([self.derivatives(t) for t in times]).reshape(len(times), 5, 3)
+        yaw = np.array([self.yaw.at(t) for t in times]).reshape(len(times), 3)
+        return d, yaw
 
     def reference(self, t_s: float) -> Reference:
         d = self.derivatives(t_s)
@@ -223,14 +262,26 @@ class Circle(Trajectory):
 
 
 class PiecewisePolynomial(Trajectory):
-    """Position as polynomials in local time per segment (``coeffs[seg, axis, power]``)."""
+    """Position as polynomials in local time per segment (``coeffs[seg, axis, power]``, power
+    ascending, local time ``t − breaks[seg]`` in s); yaw an oscillation or a
+    :class:`PiecewiseYaw`. :meth:`to_mapping` and the ``polynomial`` trajectory type write and
+    read it back exactly (floats as JSON writes them: shortest round-trip repr)."""
 
     kind = "piecewise"
 
-    def __init__(self, breaks_s: np.ndarray, coeffs: np.ndarray, yaw: YawMotion) -> None:
+    def __init__(self, breaks_s: np.ndarray, coeffs: np.ndarray,
+                 yaw: YawMotion | PiecewiseYaw, info: dict | None = None) -> None:
         super().__init__(yaw)
         self.breaks = np.ascontiguousarray(breaks_s, dtype=float)
         self.coeffs = np.ascontiguousarray(coeffs, dtype=float)
+        if (self.breaks.ndim != 1 or self.coeffs.ndim != 3 or self.coeffs.shape[1] != 3
+                or len(self.breaks) != self.coeffs.shape[0] + 1):
+            raise ValueError(f"piecewise polynomial: {len(self.breaks)} breaks for coefficients "
+                             f"of shape {self.coeffs.shape} (expected segments + 1 breaks, "
+                             f"(segments, 3, powers))")
+        if not np.all(np.diff(self.breaks) > 0.0):
+            raise ValueError("piecewise polynomial: breaks must increase strictly")
+        self.info = dict(info or {})  # what planned it (kept through the file, not flown)
 
     @property
     def duration_s(self) -> float:
@@ -238,6 +289,26 @@ class PiecewisePolynomial(Trajectory):
 
     def derivatives(self, t_s: float) -> np.ndarray:
         return piecewise_eval(self.breaks, self.coeffs, t_s)
+
+    def sample(self, times_s) -> tuple[np.ndarray, np.ndarray]:
+        times = np.ascontiguousarray(np.asarray(times_s, dtype=float).reshape(-1))
+        d = piecewise_sample(self.breaks, self.coeffs, times)
+        if isinstance(self.yaw, PiecewiseYaw):
+            return d, self.yaw.sample(times)
+        return d, np.array([self.yaw.at(t) for t in times]).reshape(len(times), 3)
+
+    def to_mapping(self) -> dict:
+        """The ``polynomial`` trajectory mapping of this trajectory (JSON-ready)."""
+        out: dict = {"type": "polynomial", "breaks_s": self.breaks.tolist(),
+                     "coeffs": self.coeffs.tolist()}
+        if isinstance(self.yaw, PiecewiseYaw):
+            out["yaw"] = {"breaks_s": self.yaw.breaks.tolist(),
+                          "coeffs": self.yaw.coeffs[:, 0, :].tolist()}
+        else:
+            out["yaw_deg"] = math.degrees(self.yaw.yaw_rad)
+        if self.info:
+            out["info"] = self.info
+        return out
 
     @classmethod
     def through_points(cls, points_ned_m: np.ndarray, segment_s: float,
@@ -256,6 +327,55 @@ class PiecewisePolynomial(Trajectory):
         # PPoly stores descending powers; ours are ascending.
         coeffs = np.stack([c[::-1].T for _, c in per_axis], axis=1)
         return cls(breaks, coeffs, yaw)
+
+
+def _polynomial(section: Section) -> PiecewisePolynomial:
+    """The ``polynomial`` type: ``breaks_s`` (segments + 1, s), ``coeffs`` [segment][axis N, E,
+    D][power, ascending] in local time, and ``yaw`` ({breaks_s, coeffs [segment][power]}, rad)
+    or ``yaw_deg``; or ``file``: a JSON file holding that mapping (``mission plan -o``)."""
+    if section.has("file"):
+        path = Path(section.str("file"))
+        if not path.is_absolute() and section.source and Path(section.source).exists():
+            path = Path(section.source).parent / path
+        section.done()
+        data = load_config(path)
+        inner = Section(data, str(path))
+        if inner.str("type", "polynomial", choices=("polynomial",)) != "polynomial":
+            raise inner.error("type", "expected polynomial")
+        return _polynomial(inner)
+    breaks = _array(section, "breaks_s", 1)
+    coeffs = _array(section, "coeffs", 3)
+    if coeffs.shape[1:2] != (3,) or len(breaks) != coeffs.shape[0] + 1:
+        raise section.error("coeffs", f"expected [segment][3 axes][powers] for "
+                                      f"{len(breaks) - 1} segments, got shape {coeffs.shape}")
+    if not np.all(np.diff(breaks) > 0.0):
+        raise section.error("breaks_s", "expected strictly increasing times")
+    if section.has("yaw"):
+        y = section.section("yaw")
+        yaw_breaks, yaw_coeffs = _array(y, "breaks_s", 1), _array(y, "coeffs", 2)
+        if len(yaw_breaks) != yaw_coeffs.shape[0] + 1 or not np.all(np.diff(yaw_breaks) > 0):
+            raise y.error("coeffs", f"expected one row of powers per segment of breaks_s "
+                                    f"({len(yaw_breaks) - 1}), got {yaw_coeffs.shape[0]}")
+        y.done()
+        yaw: YawMotion | PiecewiseYaw = PiecewiseYaw(yaw_breaks, yaw_coeffs)
+    else:
+        yaw = YawMotion(math.radians(section.float("yaw_deg", 0.0)))
+    info = section.raw("info", {})
+    return PiecewisePolynomial(breaks, coeffs, yaw, info if isinstance(info, dict) else {})
+
+
+def _array(section: Section, key: str, ndim: int) -> np.ndarray:
+    raw = section.raw(key)
+    try:
+        arr = np.array(raw, dtype=float)
+    except (TypeError, ValueError):
+        raise section.error(key, f"expected a {ndim}-D array of numbers (equal-length rows)") \
+            from None
+    if arr.ndim != ndim or arr.size == 0:
+        raise section.error(key, f"expected a {ndim}-D array of numbers, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise section.error(key, "expected finite numbers")
+    return arr
 
 
 def _yaw_motion(section: Section, ramp_s: float) -> YawMotion:
@@ -282,8 +402,12 @@ def compile_kernels() -> None:
 def trajectory_from_config(section: Section) -> Trajectory:
     """Build a trajectory from a scenario's ``trajectory`` mapping."""
     kind = section.str("type", choices=TYPES)
+    if kind == "polynomial":
+        traj: Trajectory = _polynomial(section)
+        section.done()
+        return traj
     if kind == "hover":
-        traj: Trajectory = Hover(section.vector("position", 3),
+        traj = Hover(section.vector("position", 3),
                                  _yaw_motion(section, section.float("ramp_s", 0.0, min=0.0)))
     elif kind in ("circle", "figure8"):
         period = section.float("period_s", min=0.0, min_exclusive=True)
