@@ -23,7 +23,6 @@ import argparse
 import contextlib
 import json
 import signal
-import subprocess
 import sys
 import tempfile
 import threading
@@ -33,6 +32,8 @@ from pathlib import Path
 import companion.mavlink  # noqa: F401  (selects MAVLink 2 before pymavlink loads)
 from pymavlink import mavutil
 
+from sitl_plant.launch import Process
+
 ROOT = Path(__file__).resolve().parent.parent
 VEHICLE = ROOT / "examples" / "demo-vehicle.yaml"
 FLIGHT = ROOT / "examples" / "demo-flight.toml"
@@ -41,7 +42,6 @@ INERTIA = (0.013, 0.013, 0.024)  # the payload is at the centre of mass: inertia
 PRINT_EVERY_S = 4.0
 START_TIMEOUT_S = 300.0  # wall time for both processes to warm up (a slow machine, cold cache)
 FLIGHT_TIMEOUT_S = 300.0
-STOP_TIMEOUT_S = 10.0
 EXIT_FAILED, EXIT_START, EXIT_INTERRUPTED = 1, 2, 130
 
 
@@ -55,37 +55,6 @@ class DemoError(Exception):
 
 def truth_mass(t_s: float) -> float:
     return MASS_KG + (PAYLOAD_KG if t_s >= PAYLOAD_T_S else 0.0)
-
-
-class Process:
-    """A child process whose stderr goes to a file; stopped (SIGINT, then SIGKILL) on exit."""
-
-    def __init__(self, name: str, args: list[str], log_path: Path, stdout=None) -> None:
-        self.name, self.log_path = name, log_path
-        self._log = open(log_path, "w")
-        self.proc = subprocess.Popen([sys.executable, "-m", *args], stderr=self._log,
-                                     stdout=stdout or subprocess.DEVNULL)
-
-    @property
-    def pid(self) -> int:
-        return self.proc.pid
-
-    def log_text(self) -> str:
-        return self.log_path.read_text()
-
-    def last_line(self) -> str:
-        lines = [ln for ln in self.log_text().splitlines() if ln.strip()]
-        return lines[-1] if lines else f"{self.name} exited {self.proc.returncode}"
-
-    def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGINT)
-            try:
-                self.proc.wait(STOP_TIMEOUT_S)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self._log.close()
 
 
 def _listen_ground_station(port: int):

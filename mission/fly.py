@@ -1,0 +1,394 @@
+"""``mission fly``: plan a mission and fly it, on the SITL plant or through a running daemon.
+
+``--sim`` (the embedded default) starts ``sitl-plant serve`` (lockstep, a free SITL instance,
+the true state logged to ``truth.csv``) and ``companion run`` (ICL in rate mode, the plan as
+its trajectory, a local API for progress) as processes, flies take-off, the plan and
+landing, and stops both on every exit path (the flight's end, an error, Ctrl-C, SIGTERM).
+The plan starts where the take-off leaves the vehicle, above home at the first waypoint's
+altitude: when the first waypoint is elsewhere, the path to it is planned too.
+
+``--connect unix:PATH`` (or ``tcp://127.0.0.1:PORT`` with ``--api-token-file``) hands the
+plan to a running daemon (``companion run --serve --api ...``) through its local API
+(``load``, then ``start``) and follows it until it lands or holds.
+
+The result (``--json``: one object) has ``status`` (``ok``, ``failed``), ``tracking``
+(``rmse_m``, ``max_error_m`` over the flown plan), ``waypoint_errors_m`` (closest approach of
+the flown path to each waypoint), ``estimates`` and, with ``--sim``, ``truth``. Exit status 0
+when the plan was flown, 1 when the flight failed, 2 for bad input, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import json
+import math
+import signal
+import socket
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from companion.airframes import load_airframe
+from companion.config import ConfigError, load_config
+from mission.planner import Waypoint, plan
+
+EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
+START_TIMEOUT_S = 300.0  # both processes warm up (a cold numba cache compiles for a while)
+FLIGHT_MARGIN_S = 240.0  # wall time beyond the plan's own duration (take-off, landing)
+POLL_S = 0.5
+START_TOLERANCE_M = 0.05  # a first waypoint this close to the take-off point is the start
+GEOFENCE_MARGIN_M = 10.0
+
+
+class FlightError(Exception):
+    """Why the flight cannot go on (one line) and the exit status it ends with."""
+
+    def __init__(self, message: str, status: int = EXIT_FAILED) -> None:
+        super().__init__(message)
+        self.status = status
+
+
+def add_fly_parser(sub) -> None:
+    fly = sub.add_parser("fly", help="fly a mission (SITL, or a running daemon)")
+    fly.add_argument("file", help="mission .yaml or QGroundControl .plan")
+    how = fly.add_mutually_exclusive_group(required=True)
+    how.add_argument("--sim", action="store_true",
+                     help="start the SITL plant and the companion here, fly, stop both")
+    how.add_argument("--connect", metavar="API",
+                     help="a running daemon's local API: unix:PATH or tcp://127.0.0.1:PORT")
+    fly.add_argument("--api-token-file", help="the API's token (TCP)")
+    fly.add_argument("--airframe", default="seed000-quad",
+                     help="--sim: the simulated vehicle (shipped name or .yaml)")
+    fly.add_argument("--config", help="--sim: companion flight configuration to start from "
+                                      "(default: ICL in rate mode on the airframe)")
+    fly.add_argument("--speed", type=float, default=4.0,
+                     help="--sim: simulated seconds per wall second at most (lockstep)")
+    fly.add_argument("--instance", type=int, help="--sim: SITL instance (default: a free one)")
+    fly.add_argument("--run-dir", help="where the logs go (default: a new temporary directory)")
+    fly.add_argument("--json", action="store_true", help="print one JSON object")
+    fly.add_argument("--v-max", type=float, help="speed limit, m/s (overrides the file's)")
+    fly.add_argument("--a-max", type=float, help="acceleration limit, m/s^2")
+    fly.set_defaults(func=cmd_fly)
+
+
+def cmd_fly(args: argparse.Namespace) -> int:
+    from mission.cli import plan_mission, write_trajectory
+
+    mission, result, _ = plan_mission(args.file, args.v_max, args.a_max)
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise ConfigError("--speed: expected a positive number")
+    run_dir = Path(args.run_dir) if args.run_dir else Path(
+        tempfile.mkdtemp(prefix="mission-fly-"))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    takeoff_m = -float(result.waypoints_ned_m[0, 2])
+    if args.sim:
+        result, takeoff_m = _from_takeoff_point(mission, result)
+    write_trajectory(result, mission, run_dir / "trajectory.json")
+    previous = signal.signal(signal.SIGTERM, _interrupted)
+    progress = _Progress(sys.stderr.isatty() and not args.json)
+    try:
+        with contextlib.ExitStack() as stack:
+            if args.sim:
+                outcome = _fly_sim(args, run_dir, takeoff_m, result, stack, progress)
+            else:
+                outcome = _fly_connected(args, run_dir, result, progress)
+    except FlightError as exc:
+        progress.end()
+        print(f"mission: {exc} (logs in {run_dir})", file=sys.stderr)
+        return exc.status
+    except KeyboardInterrupt:
+        progress.end()
+        print(f"mission: interrupted; everything started is stopped (logs in {run_dir})",
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    progress.end()
+    outcome.update(_flown(run_dir, result.waypoints_ned_m))
+    outcome.update(mission=mission.source, run_dir=str(run_dir), planned_duration_s=result.duration_s)
+    if args.json:
+        print(json.dumps(outcome))
+    else:
+        _print_outcome(outcome)
+    return EXIT_OK if outcome["status"] == "ok" else EXIT_FAILED
+
+
+def _interrupted(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+def _from_takeoff_point(mission, result):
+    """The plan from above home at the first waypoint's altitude (where the take-off ends)."""
+    first = result.waypoints_ned_m[0]
+    takeoff_m = -float(first[2])
+    if takeoff_m < 0.5:
+        raise ConfigError(f"{mission.source}: the first waypoint is {takeoff_m:.2f} m above "
+                          f"home; the take-off needs it at 0.5 m or more")
+    if np.linalg.norm(first[:2]) <= START_TOLERANCE_M:
+        return result, takeoff_m
+    start = Waypoint(np.array([0.0, 0.0, first[2]]), mission.waypoints[0].yaw_rad)
+    return plan([start, *mission.waypoints], mission.limits, mission.planner,
+                mission.time_allocation), takeoff_m
+
+
+def _flight_config(args, run_dir: Path, takeoff_m: float, waypoints: np.ndarray) -> Path:
+    """The companion's configuration: the given one (or ICL in rate mode on the airframe),
+    with the take-off altitude of the plan and a geofence around it."""
+    airframe = load_airframe(args.airframe, "--airframe", "airframe")
+    if args.config:
+        config = load_config(args.config)
+        if not isinstance(config, dict):
+            raise ConfigError(f"{args.config}: expected a mapping")
+        config = {k: v for k, v in config.items() if k not in ("trajectory", "duration_s")}
+    else:
+        config = {"airframe": args.airframe, "mode": "rate", "on_complete": "land",
+                  "controller": {"type": "icl"},
+                  "thrust_curve": {"max_thrust_n": airframe.thrust_max_n, "expo": 0.0}}
+    reach = float(np.max(np.linalg.norm(waypoints[:, :2], axis=1)))
+    config["takeoff_altitude_m"] = takeoff_m
+    config.setdefault("geofence", {"type": "cylinder", "center": [0.0, 0.0, 0.0],
+                                   "radius_m": reach + GEOFENCE_MARGIN_M,
+                                   "max_altitude_m": float(-waypoints[:, 2].min())
+                                   + GEOFENCE_MARGIN_M})
+    path = run_dir / "flight.json"
+    path.write_text(json.dumps(config) + "\n")
+    return path
+
+
+def _fly_sim(args, run_dir: Path, takeoff_m: float, result, stack: contextlib.ExitStack,
+             progress: "_Progress") -> dict:
+    from sitl_plant.launch import Process, free_instance, ports_free
+
+    instance = args.instance if args.instance is not None else free_instance()
+    if not ports_free(instance):
+        raise FlightError(f"the ports of SITL instance {instance} are in use: choose another "
+                          f"--instance", 2)
+    config = _flight_config(args, run_dir, takeoff_m, result.waypoints_ned_m)
+    airframe = load_airframe(args.airframe, "--airframe", "airframe")
+    api = run_dir / "api.sock"
+    out = open(run_dir / "daemon.out", "w")
+    stack.callback(out.close)
+    daemon = Process("companion", ["companion", "run", "--connect",
+                                   f"udpin://127.0.0.1:{14540 + instance}", "--config",
+                                   str(config), "--trajectory", str(run_dir / "trajectory.json"),
+                                   "--run-dir", str(run_dir), "--api", f"unix:{api}"],
+                     run_dir / "daemon.log", stdout=out)
+    stack.callback(daemon.stop)
+    plant = Process("vehicle", ["sitl_plant", "serve", "--lockstep", "--speed", str(args.speed),
+                                "--instance", str(instance), "--airframe", str(args.airframe),
+                                # PX4 takes off to MIS_TAKEOFF_ALT: where the plan starts
+                                "--param", f"MIS_TAKEOFF_ALT={takeoff_m!r}",
+                                "--truth-log", str(run_dir / "truth.csv")],
+                    run_dir / "vehicle.log")
+    stack.callback(plant.stop)
+    (run_dir / "pids").write_text(f"{daemon.pid} {plant.pid}\n")
+    progress.say("companion and vehicle: warming up (a first run compiles for a while)")
+    deadline = time.monotonic() + START_TIMEOUT_S
+    while "link open:" not in daemon.log_text():
+        _check_alive(daemon, plant)
+        if time.monotonic() > deadline:
+            raise FlightError(f"the companion was not ready after {START_TIMEOUT_S:.0f} s")
+        time.sleep(0.1)
+    client = ApiClient(f"unix:{api}")
+    stack.callback(client.close)
+    deadline = time.monotonic() + result.duration_s / min(args.speed, 1.0) + FLIGHT_MARGIN_S
+    while daemon.proc.poll() is None:
+        _check_alive(daemon, plant)
+        status = client.status()
+        if status is not None:
+            progress.show(status, result.duration_s)
+        if time.monotonic() > deadline:
+            raise FlightError("the flight did not end in time")
+        time.sleep(POLL_S)
+    out.flush()
+    lines = (run_dir / "daemon.out").read_text().strip().splitlines()
+    if daemon.proc.returncode != 0 or not lines:
+        raise FlightError(f"companion exited {daemon.proc.returncode}: {daemon.last_line()}")
+    summary = json.loads(lines[-1])
+    outcome = {"status": "ok" if summary.get("completed") else "failed",
+               "estimates": _estimates_of(summary), "instance": instance,
+               "airframe": airframe.name, "daemon": summary}
+    truth = _truth(run_dir / "truth.csv")
+    if truth is not None:
+        outcome["truth"] = truth
+    return outcome
+
+
+def _check_alive(daemon, plant) -> None:
+    if plant.proc.poll() is not None:
+        raise FlightError(f"vehicle exited {plant.proc.returncode}: {plant.last_line()}")
+    if daemon.proc.poll() is not None and daemon.proc.returncode != 0:
+        raise FlightError(f"companion exited {daemon.proc.returncode}: {daemon.last_line()}")
+
+
+def _fly_connected(args, run_dir: Path, result, progress: "_Progress") -> dict:
+    client = ApiClient(args.connect, args.api_token_file)
+    try:
+        answer = client.request({"cmd": "load", "trajectory": result.trajectory.to_mapping()})
+        if not answer.get("ok"):
+            raise FlightError(f"the daemon refused the plan: {answer.get('error')}")
+        answer = client.request({"cmd": "start"})
+        if not answer.get("ok"):
+            raise FlightError(f"the daemon refused to start: {answer.get('error')}")
+        started = False
+        status: dict = {}
+        deadline = time.monotonic() + result.duration_s * 20 + FLIGHT_MARGIN_S
+        while time.monotonic() < deadline:
+            status = client.status() or status
+            progress.show(status, result.duration_s)
+            phase = status.get("phase")
+            started = started or phase == "fly"
+            if started and phase != "fly" and status.get("goal") is None:
+                break
+            if status.get("refusal"):
+                raise FlightError(f"the daemon refused to fly: {status['refusal']}")
+            time.sleep(POLL_S)
+        else:
+            raise FlightError("the flight did not end in time")
+    finally:
+        client.close()
+    return {"status": "ok" if status.get("completed") else "failed",
+            "estimates": status.get("estimates"), "daemon": status}
+
+
+class ApiClient:
+    """One connection to the daemon's local API (JSON lines)."""
+
+    def __init__(self, spec: str, token_file: str | None = None) -> None:
+        try:
+            if spec.startswith("unix:"):
+                self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+                self.sock.connect(spec[5:])
+            elif spec.startswith("tcp://"):
+                host, _, port = spec[6:].rpartition(":")
+                self.sock = socket.create_connection((host.strip("[]"), int(port)), timeout=5)
+            else:
+                raise ConfigError(f"--connect: expected unix:PATH or tcp://127.0.0.1:PORT, got "
+                                  f"{spec!r}")
+        except (OSError, ValueError) as exc:
+            raise FlightError(f"cannot reach the daemon's API at {spec}: {exc}", 2) from None
+        self.sock.settimeout(5.0)
+        self.file = self.sock.makefile("rw", encoding="utf-8")
+        if token_file is not None:
+            try:
+                token = Path(token_file).read_text().strip()
+            except OSError as exc:
+                raise ConfigError(f"--api-token-file {token_file}: {exc.strerror}") from None
+            if not self.request({"token": token}).get("ok"):
+                raise FlightError("the daemon's API refused the token", 2)
+
+    def request(self, message: dict) -> dict:
+        try:
+            self.file.write(json.dumps(message) + "\n")
+            self.file.flush()
+            line = self.file.readline()
+        except OSError as exc:
+            raise FlightError(f"the daemon's API connection failed: {exc}") from None
+        if not line:
+            raise FlightError("the daemon closed its API connection")
+        return json.loads(line)
+
+    def status(self) -> dict | None:
+        try:
+            answer = self.request({"cmd": "status"})
+        except FlightError:
+            return None  # the daemon is ending: its exit status says how
+        return answer.get("status")
+
+    def close(self) -> None:
+        with contextlib.suppress(OSError):
+            self.file.close()
+            self.sock.close()
+
+
+class _Progress:
+    """A live line on a terminal: phase, plan time, tracking error, mass estimate."""
+
+    def __init__(self, live: bool) -> None:
+        self.live = live
+        self.shown = False
+
+    def say(self, text: str) -> None:
+        if self.live:
+            print(text, file=sys.stderr, flush=True)
+
+    def show(self, status: dict, duration_s: float) -> None:
+        if not self.live or not status:
+            return
+        err = status.get("tracking_error_m")
+        mass = (status.get("estimates") or {}).get("mass_kg")
+        line = (f"{status.get('phase', '?'):>9}  t {status.get('plan_elapsed_s', 0.0):6.1f}/"
+                f"{duration_s:.1f} s  error {'-' if err is None else f'{100 * err:5.1f} cm'}  "
+                f"mass {'-' if mass is None else f'{mass:.3f} kg'}")
+        print("\r" + line.ljust(70), end="", file=sys.stderr, flush=True)
+        self.shown = True
+
+    def end(self) -> None:
+        if self.shown:
+            print(file=sys.stderr)
+            self.shown = False
+
+
+def _estimates_of(summary: dict) -> dict:
+    """The daemon's final estimates, under the API status's keys."""
+    return {"mass_kg": summary.get("mass"), "inertia_kg_m2": summary.get("inertia"),
+            "com_offset_xy_frd_m": summary.get("com_offset_xy_m")}
+
+
+def _truth(path: Path) -> dict | None:
+    if not path.exists():
+        return None
+    with open(path, newline="") as f:
+        rows = list(csv.DictReader(f))
+    if not rows:
+        return None
+    last = rows[-1]
+    return {"mass_kg": float(last["mass_kg"]),
+            "inertia_kg_m2": [float(last[k]) for k in ("jxx", "jyy", "jzz")]}
+
+
+def flown_track(run_dir: Path) -> dict[str, np.ndarray]:
+    """The ``fly`` phase of ``controller.csv``: time, position and reference (NED)."""
+    path = run_dir / "controller.csv"
+    if not path.exists():
+        raise FlightError(f"{path}: missing (the daemon wrote no control log)")
+    with open(path, newline="") as f:
+        rows = [r for r in csv.DictReader(f) if r["phase"] == "fly"]
+    cols = ("t_s", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", "ref_d_m", "error_m")
+    data = {c: np.array([float(r[c]) for r in rows]) for c in cols}
+    return data
+
+
+def _flown(run_dir: Path, waypoints: np.ndarray) -> dict:
+    track = flown_track(run_dir)
+    if len(track["t_s"]) == 0:
+        return {"tracking": {"rmse_m": None, "max_error_m": None},
+                "waypoint_errors_m": [None] * len(waypoints)}
+    p = np.column_stack([track["p_n_m"], track["p_e_m"], track["p_d_m"]])
+    err = track["error_m"]
+    closest = [float(np.min(np.linalg.norm(p - w, axis=1))) for w in waypoints]
+    return {"tracking": {"rmse_m": float(np.sqrt(np.mean(err ** 2))),
+                         "max_error_m": float(err.max()),
+                         "flown_s": float(track["t_s"][-1] - track["t_s"][0])},
+            "waypoint_errors_m": closest, "max_waypoint_error_m": max(closest)}
+
+
+def _print_outcome(o: dict) -> None:
+    t = o["tracking"]
+    print(f"mission {o['mission']}: {o['status']}")
+    if t["rmse_m"] is not None:
+        print(f"tracking      RMSE {100 * t['rmse_m']:.1f} cm, max {100 * t['max_error_m']:.1f} cm "
+              f"over {t['flown_s']:.1f} s")
+        print("waypoints     closest approach " + ", ".join(
+            f"{100 * e:.1f}" for e in o["waypoint_errors_m"]) + " cm")
+    est = o.get("estimates") or {}
+    if est.get("mass_kg") is not None:
+        truth = o.get("truth")
+        tail = f" (truth {truth['mass_kg']:.3f} kg)" if truth else ""
+        print(f"estimates     mass {est['mass_kg']:.3f} kg{tail}")
+    print(f"logs          {o['run_dir']}")

@@ -1,0 +1,433 @@
+"""Trajectories through waypoints, scaled in time to the vehicle's limits. No I/O here.
+
+Planners (``PLANNERS``):
+
+- ``minsnap`` / ``minjerk`` (seed 000, Experiments, "Trajectory Generation": piecewise
+  polynomials through waypoints as a QP; Mellinger & Kumar, ICRA 2011). Per axis (north,
+  east, down, yaw) a polynomial of degree ``2r − 1`` per segment (r = 4 snap, 3 jerk),
+  minimising ``Σ_i ∫ (dʳp/dtʳ)² dt`` subject to passing every waypoint, continuity of the
+  derivatives up to snap at interior waypoints and rest (velocity, acceleration, jerk zero:
+  derivatives 1..r−1) at both ends. The equality-constrained QP is solved in closed form
+  from its KKT system ``[[2Q, Aᵀ], [A, 0]] [c; λ] = [0; b]`` with a sparse LU (one
+  factorisation, four right-hand sides). Each segment's polynomial is written in its own
+  normalised time ``τ = (t − t_i)/T_i ∈ [0, 1]`` and every continuity row is scaled by
+  ``T_i^j`` so that the system's entries stay O(1) whatever the segment lengths: 200
+  waypoints solve to round-off. The optimum is C⁶ for snap (C⁴ imposed; the natural
+  conditions of the free derivatives give the rest), C⁴ for jerk.
+- ``spline43`` (seed 004, 2.3.1, eq. 2.12-2.14): quartic first and last segments, cubic inner
+  ones, positions, velocities and accelerations continuous at every inner point, at rest at
+  both ends, through timed teach-in points. A square linear system, solved the same way. With
+  two points only it is the rest-to-rest quintic (the seed's scheme needs three).
+
+Timing (seed 004, eq. 2.15-2.16, generalised): the planned ``q(t)`` is flown as ``q(Kt)``, so
+velocity scales with K, acceleration with K², jerk with K³ (seed-notes: 2.16's K_a must use
+the acceleration limit, as ``sqrt``). ``K = min(V/max|v|, sqrt(A/max|a|), cbrt(J/max|j|),
+Ψ̇/max|ψ̇|)``, the maxima of the speed, acceleration and jerk norms (and the yaw rate) found
+exactly, from the real roots in each segment of the derivative of the squared norm (a
+polynomial) plus the segment ends; the limiting quantity then touches its limit. The
+initial segment times (before K) are those of a rest-to-rest trapezoidal speed profile over
+each segment's length at V and A (and of the yaw change at Ψ̇), or the teach-in times for
+``spline43`` when the waypoints carry them. Scaling every segment by the same K leaves the
+normalised polynomials unchanged (the QP's constraints and cost scale uniformly), so this
+is exact, not a re-plan.
+
+``time_allocation: refined`` (min-snap and min-jerk) then adjusts the segment-time *ratios*
+before K: it minimises the time-scale-free cost ``J(T) (Σ T)^{2r−1}`` (unchanged by uniform
+scaling, so only the ratios matter) over ``log T`` with scipy's L-BFGS-B, as Richter, Bry &
+Roy (ISRR 2013) do with their cost-plus-time objective; K then sets the overall speed. It
+typically shortens the mission 10-25 % for the same limits, at 10-100× the planning time.
+
+A waypoint with ``hold_s`` splits the mission into legs that each end at rest there (the
+vehicle stops, holds, and goes on); each leg has its own K. Yaw: a waypoint without a
+heading keeps the previous one's (the first defaults to 0); headings are unwrapped so the
+vehicle turns the short way.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.optimize as so
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from companion.trajectory import PiecewisePolynomial, PiecewiseYaw
+
+PLANNERS = ("minsnap", "minjerk", "spline43")
+TIME_ALLOCATIONS = ("trapezoid", "refined")
+ORDER = {"minsnap": 4, "minjerk": 3}  # r: the derivative whose square is minimised
+CONTINUITY = 4  # derivatives 1..4 continuous at interior waypoints (up to snap)
+N_COEFFS = 8  # coefficients per segment in the trajectory (degree 7)
+DEFAULT_YAW_RATE_RAD_S = math.radians(60.0)
+
+
+class PlanningError(ValueError):
+    """The waypoints and limits cannot be planned (named in the message)."""
+
+
+@dataclass(frozen=True)
+class Waypoint:
+    ned_m: np.ndarray  # local NED from home, m
+    yaw_rad: float | None = None  # None: keep the previous heading
+    hold_s: float = 0.0  # stop here and hold this long
+    time_s: float | None = None  # teach-in time (spline43), s from the leg's first point
+
+
+@dataclass(frozen=True)
+class Limits:
+    speed_m_s: float
+    accel_m_s2: float
+    jerk_m_s3: float | None = None
+    yaw_rate_rad_s: float = DEFAULT_YAW_RATE_RAD_S
+
+    def __post_init__(self) -> None:
+        for name in ("speed_m_s", "accel_m_s2", "jerk_m_s3", "yaw_rate_rad_s"):
+            value = getattr(self, name)
+            if value is not None and not (math.isfinite(value) and value > 0.0):
+                raise PlanningError(f"limits: {name} must be a positive number, got {value}")
+
+
+@dataclass(frozen=True)
+class Leg:
+    """One rest-to-rest piece of the mission: waypoints ``first..last`` (mission indices)."""
+
+    first: int
+    last: int
+    time_scale: float  # K
+    limiting: str  # which limit K comes from: speed, acceleration, jerk or yaw rate
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class Plan:
+    trajectory: PiecewisePolynomial
+    legs: tuple[Leg, ...]
+    waypoints_ned_m: np.ndarray  # (n, 3)
+    waypoint_times_s: np.ndarray  # when the reference is at each waypoint (arrival)
+    planner: str
+    peaks: dict = field(default_factory=dict)  # speed, accel, jerk: norm and per axis
+
+    @property
+    def duration_s(self) -> float:
+        return self.trajectory.duration_s
+
+    @property
+    def segments(self) -> int:
+        return int(self.trajectory.coeffs.shape[0])
+
+
+# -- polynomial algebra in normalised time ------------------------------------------------
+def _derivative_row(n_coeffs: int, der: int, tau: float) -> np.ndarray:
+    """Row ``D`` with ``D · c = dᵈᵉʳ/dτᵈᵉʳ Σ c_k τᵏ`` at ``tau``."""
+    row = np.zeros(n_coeffs)
+    for k in range(der, n_coeffs):
+        row[k] = math.perm(k, der) * tau ** (k - der)
+    return row
+
+
+def _cost_matrix(n_coeffs: int, r: int) -> np.ndarray:
+    """``H`` with ``cᵀ H c = ∫₀¹ (dʳp/dτʳ)² dτ``."""
+    h = np.zeros((n_coeffs, n_coeffs))
+    for k in range(r, n_coeffs):
+        for m in range(r, n_coeffs):
+            h[k, m] = math.perm(k, r) * math.perm(m, r) / (k + m - 2 * r + 1)
+    return h
+
+
+def _solve_min_derivative(points: np.ndarray, times: np.ndarray, r: int,
+                          with_cost: bool = False):
+    """Normalised coefficients (segments, axes, 2r) of the minimum-``r`` polynomial through
+    ``points`` (n, axes) with segment durations ``times``, at rest at both ends; with
+    ``with_cost`` also the cost ``Σ ∫ (dʳp/dtʳ)²`` summed over axes."""
+    n_seg, n_axes = len(times), points.shape[1]
+    nc = 2 * r
+    nv = n_seg * nc
+    rows, cols, vals = [], [], []
+    rhs = []
+    row_index = 0
+
+    def add(seg: int, coeff_row: np.ndarray, scale: float = 1.0) -> None:
+        nz = np.nonzero(coeff_row)[0]
+        rows.extend([row_index] * len(nz))
+        cols.extend((seg * nc + nz).tolist())
+        vals.extend((scale * coeff_row[nz]).tolist())
+
+    zero = np.zeros(n_axes)
+    at0 = [_derivative_row(nc, j, 0.0) for j in range(nc)]
+    at1 = [_derivative_row(nc, j, 1.0) for j in range(nc)]
+    for i in range(n_seg):  # positions at both ends of every segment
+        add(i, at0[0])
+        rhs.append(points[i])
+        row_index += 1
+        add(i, at1[0])
+        rhs.append(points[i + 1])
+        row_index += 1
+    for i in range(n_seg - 1):  # continuity of derivatives 1..4 at interior waypoints
+        ratio = times[i] / times[i + 1]
+        for j in range(1, CONTINUITY + 1):
+            add(i, at1[j])
+            add(i + 1, at0[j], -ratio ** j)
+            rhs.append(zero)
+            row_index += 1
+    for j in range(1, r):  # at rest at both ends
+        add(0, at0[j])
+        rhs.append(zero)
+        row_index += 1
+        add(n_seg - 1, at1[j])
+        rhs.append(zero)
+        row_index += 1
+    n_con = row_index
+    a = sp.csr_matrix((vals, (rows, cols)), shape=(n_con, nv))
+    h = _cost_matrix(nc, r)
+    t_ref = float(np.mean(times))
+    # Segment i's cost in t is T_i^{1−2r} cᵀHc; scaled by the mean T^{2r−1} it stays O(1).
+    weights = (times / t_ref) ** (1 - 2 * r)
+    q = sp.block_diag([w * h for w in weights], format="csr")
+    kkt = sp.bmat([[2.0 * q, a.T], [a, None]], format="csc")
+    b = np.zeros((nv + n_con, n_axes))
+    b[nv:] = np.array(rhs)
+    try:
+        sol = spla.splu(kkt).solve(b)
+    except RuntimeError as exc:  # a singular system: repeated points with no time between
+        raise PlanningError(f"the waypoints give a singular system ({exc})") from None
+    coeffs = sol[:nv].reshape(n_seg, nc, n_axes).transpose(0, 2, 1)
+    if not with_cost:
+        return coeffs
+    cost = 0.0
+    for i in range(n_seg):
+        for axis in range(n_axes):
+            c = coeffs[i, axis]
+            cost += times[i] ** (1 - 2 * r) * float(c @ h @ c)
+    return coeffs, cost
+
+
+def _solve_spline43(points: np.ndarray, times: np.ndarray) -> np.ndarray:
+    """Seed 004's 4-3-…-3-4 spline (normalised coefficients, 5 per segment)."""
+    n_seg, n_axes = len(times), points.shape[1]
+    if n_seg == 1:  # two points: the seed's scheme needs three; the rest-to-rest quintic
+        return _solve_min_derivative(points, times, 3)
+    nc = 5
+    nv = n_seg * nc
+    m = np.zeros((nv, nv))
+    rhs = np.zeros((nv, n_axes))
+    row = 0
+    at0 = [_derivative_row(nc, j, 0.0) for j in range(3)]
+    at1 = [_derivative_row(nc, j, 1.0) for j in range(3)]
+    for i in range(n_seg):
+        m[row, i * nc:(i + 1) * nc] = at0[0]
+        rhs[row] = points[i]
+        m[row + 1, i * nc:(i + 1) * nc] = at1[0]
+        rhs[row + 1] = points[i + 1]
+        row += 2
+    for i in range(n_seg - 1):
+        ratio = times[i] / times[i + 1]
+        for j in (1, 2):
+            m[row, i * nc:(i + 1) * nc] = at1[j]
+            m[row, (i + 1) * nc:(i + 2) * nc] = -ratio ** j * at0[j]
+            row += 1
+    for j in (1, 2):
+        m[row, :nc] = at0[j]
+        m[row + 1, (n_seg - 1) * nc:] = at1[j]
+        row += 2
+    for i in range(1, n_seg - 1):  # the inner segments are cubic
+        m[row, i * nc + 4] = 1.0
+        row += 1
+    sol = spla.spsolve(sp.csc_matrix(m), rhs).reshape(nv, n_axes)
+    return sol.reshape(n_seg, nc, n_axes).transpose(0, 2, 1)
+
+
+def _peak(coeffs: np.ndarray, times: np.ndarray, der: int) -> tuple[float, int]:
+    """Max over the segments of ‖dᵈᵉʳp/dtᵈᵉʳ‖ (all axes of ``coeffs``, normalised time) and the
+    segment: at the real roots in (0, 1) of the derivative of the squared norm, and at both
+    ends. All segments at once: one batch of companion-matrix eigenvalue problems."""
+    n_seg, n_axes, nc = coeffs.shape
+    m = nc - der  # coefficients of the derivative
+    if m <= 0:
+        return 0.0, 0
+    fall = np.array([math.perm(k + der, der) for k in range(m)], dtype=float)
+    d = coeffs[:, :, der:] * fall  # (segments, axes, m), ascending powers
+    sq = np.zeros((n_seg, 2 * m - 1))  # Σ_axes d², ascending
+    for k in range(m):
+        sq[:, k:k + m] += np.einsum("sa,sab->sb", d[:, :, k], d)
+    candidates = [np.zeros((n_seg, 1)), np.ones((n_seg, 1))]
+    if sq.shape[1] > 2:
+        dsq = sq[:, 1:] * np.arange(1, sq.shape[1])  # d/dτ of the squared norm
+        scale = np.max(np.abs(dsq), axis=1, keepdims=True)
+        scale[scale == 0.0] = 1.0
+        dsq = dsq / scale
+        lead = dsq[:, -1].copy()
+        tiny = np.abs(lead) < 1e-12
+        lead[tiny] = 1e-12  # a vanishing leading term only adds roots far outside [0, 1]
+        deg = dsq.shape[1] - 1
+        companion = np.zeros((n_seg, deg, deg))
+        companion[:, 1:, :-1] = np.eye(deg - 1)
+        companion[:, :, -1] = -dsq[:, :-1] / lead[:, None]
+        roots = np.linalg.eigvals(companion)
+        ok = (np.abs(roots.imag) <= 1e-7) & (roots.real > 0.0) & (roots.real < 1.0)
+        candidates.append(np.where(ok, roots.real, 0.0))
+    tau = np.concatenate(candidates, axis=1)  # (segments, candidates)
+    values = np.zeros_like(tau)
+    for k in range(sq.shape[1] - 1, -1, -1):  # Horner on every candidate
+        values = values * tau + sq[:, k:k + 1]
+    peak_per_segment = np.sqrt(np.maximum(values.max(axis=1), 0.0)) / times ** der
+    where = int(np.argmax(peak_per_segment))
+    return float(peak_per_segment[where]), where
+
+
+def _trapezoid_time(distance: float, v: float, a: float) -> float:
+    """Rest-to-rest time over ``distance`` with speed ≤ v and acceleration ≤ a."""
+    if distance >= v * v / a:
+        return distance / v + v / a
+    return 2.0 * math.sqrt(distance / a)
+
+
+def _initial_times(points: np.ndarray, limits: Limits) -> np.ndarray:
+    steps = np.diff(points, axis=0)
+    dist = np.linalg.norm(steps[:, :3], axis=1)
+    turn = np.abs(steps[:, 3])
+    out = np.empty(len(steps))
+    for i in range(len(steps)):
+        t_move = _trapezoid_time(dist[i], limits.speed_m_s, limits.accel_m_s2)
+        t_turn = turn[i] / limits.yaw_rate_rad_s * 2.0  # rest to rest: twice the mean rate
+        out[i] = max(t_move, t_turn)
+    return out
+
+
+def _refine(points: np.ndarray, times: np.ndarray, r: int) -> np.ndarray:
+    """Segment-time ratios minimising the scale-free cost ``J(T) (ΣT)^{2r−1}``."""
+    def objective(log_t: np.ndarray) -> float:
+        t = np.exp(log_t)
+        _, cost = _solve_min_derivative(points, t, r, with_cost=True)
+        return math.log(max(cost, 1e-300)) + (2 * r - 1) * math.log(t.sum())
+
+    start = np.log(times)
+    res = so.minimize(objective, start, method="L-BFGS-B",
+                      bounds=[(s - math.log(4.0), s + math.log(4.0)) for s in start],
+                      options={"maxiter": 60})
+    return np.exp(res.x) if res.fun < objective(start) else times
+
+
+def _time_scale(coeffs: np.ndarray, times: np.ndarray, limits: Limits) -> tuple[float, str]:
+    """K of seed 004's rule over speed, acceleration, jerk and yaw rate."""
+    pos = coeffs[:, :3]
+    candidates = []
+    v_peak, _ = _peak(pos, times, 1)
+    a_peak, _ = _peak(pos, times, 2)
+    if v_peak > 0.0:
+        candidates.append((limits.speed_m_s / v_peak, "speed"))
+    if a_peak > 0.0:
+        candidates.append((math.sqrt(limits.accel_m_s2 / a_peak), "acceleration"))
+    if limits.jerk_m_s3 is not None:
+        j_peak, _ = _peak(pos, times, 3)
+        if j_peak > 0.0:
+            candidates.append(((limits.jerk_m_s3 / j_peak) ** (1.0 / 3.0), "jerk"))
+    yaw_peak, _ = _peak(coeffs[:, 3:4], times, 1)
+    if yaw_peak > 0.0:
+        candidates.append((limits.yaw_rate_rad_s / yaw_peak, "yaw rate"))
+    if not candidates:
+        raise PlanningError("the leg does not move: its waypoints are one point and heading")
+    return min(candidates)
+
+
+def _headings(waypoints: list[Waypoint]) -> np.ndarray:
+    yaw = np.empty(len(waypoints))
+    previous = next((w.yaw_rad for w in waypoints if w.yaw_rad is not None), 0.0)
+    for i, w in enumerate(waypoints):
+        previous = previous if w.yaw_rad is None else w.yaw_rad
+        yaw[i] = previous
+    return np.unwrap(yaw)
+
+
+def _to_local_time(coeffs_tau: np.ndarray, durations: np.ndarray) -> np.ndarray:
+    """Coefficients in ``t − t_i`` (s) from normalised ones, padded to N_COEFFS."""
+    n_seg, n_axes, nc = coeffs_tau.shape
+    out = np.zeros((n_seg, n_axes, N_COEFFS))
+    powers = np.arange(nc)
+    out[:, :, :nc] = coeffs_tau / durations[:, None, None] ** powers[None, None, :]
+    return out
+
+
+def plan(waypoints: list[Waypoint], limits: Limits, planner: str = "minsnap",
+         time_allocation: str = "trapezoid") -> Plan:
+    """The mission through ``waypoints`` (local NED): a flyable trajectory and its figures."""
+    if planner not in PLANNERS:
+        raise PlanningError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
+    if time_allocation not in TIME_ALLOCATIONS:
+        raise PlanningError(f"time_allocation must be one of {', '.join(TIME_ALLOCATIONS)}")
+    if len(waypoints) < 2:
+        raise PlanningError(f"expected at least 2 waypoints, got {len(waypoints)}")
+    ned = np.array([w.ned_m for w in waypoints], dtype=float)
+    points4 = np.column_stack([ned, _headings(waypoints)])
+    # Legs end at holds (and at the last waypoint).
+    ends = [i for i, w in enumerate(waypoints[:-1]) if w.hold_s > 0.0 and i > 0]
+    bounds = [0, *ends, len(waypoints) - 1]
+    seg_breaks: list[float] = [0.0]
+    seg_coeffs: list[np.ndarray] = []
+    legs: list[Leg] = []
+    arrival = np.zeros(len(waypoints))
+
+    def hold_at(index: int) -> None:  # a constant segment: stopped at the waypoint
+        if waypoints[index].hold_s > 0.0:
+            c = np.zeros((1, 4, N_COEFFS))
+            c[0, :, 0] = points4[index]
+            seg_coeffs.append(c)
+            seg_breaks.append(seg_breaks[-1] + waypoints[index].hold_s)
+
+    hold_at(0)
+    for first, last in zip(bounds[:-1], bounds[1:]):
+        pts = points4[first:last + 1]
+        same = np.nonzero(np.all(np.abs(np.diff(pts, axis=0)) < 1e-9, axis=1))[0]
+        if len(same):
+            raise PlanningError(f"waypoints {first + same[0]} and {first + same[0] + 1} are the "
+                                f"same point and heading (use hold_s to wait there)")
+        times = _leg_times(waypoints[first:last + 1], pts, limits, planner)
+        if planner == "spline43":
+            coeffs = _solve_spline43(pts, times)
+        else:
+            r = ORDER[planner]
+            if time_allocation == "refined" and len(times) > 1:
+                times = _refine(pts, times, r)
+            coeffs = _solve_min_derivative(pts, times, r)
+        k, limiting = _time_scale(coeffs, times, limits)
+        durations = times / k
+        seg_coeffs.append(_to_local_time(coeffs, durations))
+        for i, d in enumerate(durations):
+            seg_breaks.append(seg_breaks[-1] + d)
+            arrival[first + i + 1] = seg_breaks[-1]
+        legs.append(Leg(first, last, float(k), limiting, float(durations.sum())))
+        hold_at(last)
+    coeffs_all = np.concatenate(seg_coeffs, axis=0)
+    breaks = np.array(seg_breaks)
+    trajectory = PiecewisePolynomial(breaks, coeffs_all[:, :3],
+                                     PiecewiseYaw(breaks, coeffs_all[:, 3]),
+                                     info={"planner": planner,
+                                           "time_allocation": time_allocation,
+                                           "time_scale_K": [leg.time_scale for leg in legs]})
+    return Plan(trajectory, tuple(legs), ned, arrival, planner,
+                _peaks(coeffs_all, np.diff(breaks)))
+
+
+def _leg_times(waypoints: list[Waypoint], pts: np.ndarray, limits: Limits,
+               planner: str) -> np.ndarray:
+    taught = [w.time_s for w in waypoints]
+    if planner == "spline43" and all(t is not None for t in taught):
+        times = np.diff(np.array(taught, dtype=float))
+        if np.any(times <= 0.0):
+            raise PlanningError("spline43: the waypoints' t_s must increase")
+        return times
+    return _initial_times(pts, limits)
+
+
+def _peaks(coeffs: np.ndarray, durations: np.ndarray) -> dict:
+    """Peak speed, acceleration and jerk (norm and per axis N, E, D) of the flown trajectory,
+    whose coefficients are in local time (so the normalised form is ``c_k T^k``)."""
+    powers = np.arange(coeffs.shape[2])
+    tau = coeffs * durations[:, None, None] ** powers[None, None, :]
+    out = {}
+    for der, name in ((1, "speed_m_s"), (2, "accel_m_s2"), (3, "jerk_m_s3")):
+        out[name] = _peak(tau[:, :3], durations, der)[0]
+        out[name + "_axes"] = [_peak(tau[:, a:a + 1], durations, der)[0] for a in range(3)]
+    out["yaw_rate_rad_s"] = _peak(tau[:, 3:4], durations, 1)[0]
+    return out
