@@ -27,6 +27,7 @@ bench: $(STAMP)
 	$(BIN)/python tools/bench/lockstep_speed.py
 	$(BIN)/python tools/bench/companion_latency.py
 	$(BIN)/python tools/bench/cold_start.py
+	$(BIN)/python tools/bench/plan_speed.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -167,7 +167,8 @@ class CompanionService:
                 "plan_elapsed_s": self.plan_elapsed_s, "refusal": self.refusal,
                 "tracking_error_m": None if math.isnan(self.last_error_m) else self.last_error_m,
                 "estimates": _estimates_dict(est), "counters": dict(self.counters),
-                "streams_seen": sorted(self.seen)}
+                "streams_seen": sorted(self.seen),
+                "run_dir": None if self.run_log is None else str(self.run_log.dir)}
 
     # -- state persistence ------------------------------------------------------------------------
     def save_state(self, path: str | Path) -> None:

@@ -109,7 +109,12 @@ def cmd_fly(args: argparse.Namespace) -> int:
     finally:
         signal.signal(signal.SIGTERM, previous)
     progress.end()
-    outcome.update(_flown(run_dir, result.waypoints_ned_m))
+    flown_dir = Path(outcome.get("daemon", {}).get("run_dir") or run_dir)
+    try:
+        outcome.update(_flown(flown_dir, result.waypoints_ned_m))
+    except FlightError as exc:
+        print(f"mission: {exc}", file=sys.stderr)
+        return EXIT_FAILED
     outcome.update(mission=mission.source, run_dir=str(run_dir), planned_duration_s=result.duration_s)
     if args.json:
         print(json.dumps(outcome))
@@ -353,12 +358,20 @@ def _truth(path: Path) -> dict | None:
 
 
 def flown_track(run_dir: Path) -> dict[str, np.ndarray]:
-    """The ``fly`` phase of ``controller.csv``: time, position and reference (NED)."""
+    """The last ``fly`` phase of ``controller.csv`` (a daemon serving the API may have flown
+    others before): time, position and reference (NED), error."""
     path = run_dir / "controller.csv"
     if not path.exists():
         raise FlightError(f"{path}: missing (the daemon wrote no control log)")
+    rows: list[dict] = []
     with open(path, newline="") as f:
-        rows = [r for r in csv.DictReader(f) if r["phase"] == "fly"]
+        previous = None
+        for r in csv.DictReader(f):
+            if r["phase"] == "fly":
+                if previous != "fly":
+                    rows = []  # a new flight begins
+                rows.append(r)
+            previous = r["phase"]
     cols = ("t_s", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", "ref_d_m", "error_m")
     data = {c: np.array([float(r[c]) for r in rows]) for c in cols}
     return data

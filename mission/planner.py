@@ -136,6 +136,44 @@ def _cost_matrix(n_coeffs: int, r: int) -> np.ndarray:
     return h
 
 
+def _constraint_matrix(times: np.ndarray, r: int) -> tuple[sp.csr_matrix, int]:
+    """The QP's equality constraints on the normalised coefficients, rows in this order: the
+    two ends of every segment at its waypoints, continuity of derivatives 1..4 at every
+    interior waypoint (scaled by ``T_i^j``: ``D_j(1) c_i = (T_i/T_{i+1})^j D_j(0) c_{i+1}``),
+    derivatives 1..r−1 zero at the start, then the same at the end (interleaved)."""
+    n_seg, nc = len(times), 2 * r
+    perm = np.array([[math.perm(k, j) for k in range(nc)] for j in range(nc)], dtype=float)
+    seg, k = np.arange(n_seg), np.arange(nc)
+    rows, cols, vals = [2 * seg], [seg * nc], [np.ones(n_seg)]  # p_i(0) = w_i
+    rows.append(np.repeat(2 * seg + 1, nc))  # p_i(1) = Σ c_ik = w_{i+1}
+    cols.append((seg[:, None] * nc + k).ravel())
+    vals.append(np.ones(n_seg * nc))
+    base = 2 * n_seg
+    inner = np.arange(n_seg - 1)
+    ratio = times[:-1] / times[1:]
+    for j in range(1, CONTINUITY + 1):
+        row = base + CONTINUITY * inner + (j - 1)
+        kk = k[j:]
+        rows.append(np.repeat(row, len(kk)))
+        cols.append((inner[:, None] * nc + kk).ravel())
+        vals.append(np.tile(perm[j, j:], n_seg - 1))
+        rows.append(row)
+        cols.append((inner + 1) * nc + j)
+        vals.append(-ratio ** j * perm[j, j])
+    base += CONTINUITY * (n_seg - 1)
+    for j in range(1, r):
+        rows.append(np.array([base]))
+        cols.append(np.array([j]))
+        vals.append(np.array([perm[j, j]]))
+        rows.append(np.full(nc - j, base + 1))
+        cols.append((n_seg - 1) * nc + k[j:])
+        vals.append(perm[j, j:])
+        base += 2
+    a = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                      shape=(base, n_seg * nc))
+    return a, base
+
+
 def _solve_min_derivative(points: np.ndarray, times: np.ndarray, r: int,
                           with_cost: bool = False):
     """Normalised coefficients (segments, axes, 2r) of the minimum-``r`` polynomial through
@@ -144,42 +182,7 @@ def _solve_min_derivative(points: np.ndarray, times: np.ndarray, r: int,
     n_seg, n_axes = len(times), points.shape[1]
     nc = 2 * r
     nv = n_seg * nc
-    rows, cols, vals = [], [], []
-    rhs = []
-    row_index = 0
-
-    def add(seg: int, coeff_row: np.ndarray, scale: float = 1.0) -> None:
-        nz = np.nonzero(coeff_row)[0]
-        rows.extend([row_index] * len(nz))
-        cols.extend((seg * nc + nz).tolist())
-        vals.extend((scale * coeff_row[nz]).tolist())
-
-    zero = np.zeros(n_axes)
-    at0 = [_derivative_row(nc, j, 0.0) for j in range(nc)]
-    at1 = [_derivative_row(nc, j, 1.0) for j in range(nc)]
-    for i in range(n_seg):  # positions at both ends of every segment
-        add(i, at0[0])
-        rhs.append(points[i])
-        row_index += 1
-        add(i, at1[0])
-        rhs.append(points[i + 1])
-        row_index += 1
-    for i in range(n_seg - 1):  # continuity of derivatives 1..4 at interior waypoints
-        ratio = times[i] / times[i + 1]
-        for j in range(1, CONTINUITY + 1):
-            add(i, at1[j])
-            add(i + 1, at0[j], -ratio ** j)
-            rhs.append(zero)
-            row_index += 1
-    for j in range(1, r):  # at rest at both ends
-        add(0, at0[j])
-        rhs.append(zero)
-        row_index += 1
-        add(n_seg - 1, at1[j])
-        rhs.append(zero)
-        row_index += 1
-    n_con = row_index
-    a = sp.csr_matrix((vals, (rows, cols)), shape=(n_con, nv))
+    a, n_con = _constraint_matrix(times, r)
     h = _cost_matrix(nc, r)
     t_ref = float(np.mean(times))
     # Segment i's cost in t is T_i^{1−2r} cᵀHc; scaled by the mean T^{2r−1} it stays O(1).
@@ -187,7 +190,8 @@ def _solve_min_derivative(points: np.ndarray, times: np.ndarray, r: int,
     q = sp.block_diag([w * h for w in weights], format="csr")
     kkt = sp.bmat([[2.0 * q, a.T], [a, None]], format="csc")
     b = np.zeros((nv + n_con, n_axes))
-    b[nv:] = np.array(rhs)
+    b[nv:nv + 2 * n_seg:2] = points[:-1]  # each segment starts at its waypoint...
+    b[nv + 1:nv + 2 * n_seg:2] = points[1:]  # ...and ends at the next
     try:
         sol = spla.splu(kkt).solve(b)
     except RuntimeError as exc:  # a singular system: repeated points with no time between
@@ -195,12 +199,8 @@ def _solve_min_derivative(points: np.ndarray, times: np.ndarray, r: int,
     coeffs = sol[:nv].reshape(n_seg, nc, n_axes).transpose(0, 2, 1)
     if not with_cost:
         return coeffs
-    cost = 0.0
-    for i in range(n_seg):
-        for axis in range(n_axes):
-            c = coeffs[i, axis]
-            cost += times[i] ** (1 - 2 * r) * float(c @ h @ c)
-    return coeffs, cost
+    per_segment = np.einsum("sak,kl,sal->s", coeffs, h, coeffs)
+    return coeffs, float(per_segment @ times ** (1 - 2 * r))
 
 
 def _solve_spline43(points: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -252,8 +252,11 @@ def _peak(coeffs: np.ndarray, times: np.ndarray, der: int) -> tuple[float, int]:
     for k in range(m):
         sq[:, k:k + m] += np.einsum("sa,sab->sb", d[:, :, k], d)
     candidates = [np.zeros((n_seg, 1)), np.ones((n_seg, 1))]
-    if sq.shape[1] > 2:
-        dsq = sq[:, 1:] * np.arange(1, sq.shape[1])  # d/dτ of the squared norm
+    # One axis: |p| peaks where p' = 0 (half the degree of (p²)' = 2pp', whose other roots
+    # are p's zeros). Several: where the squared norm's derivative vanishes.
+    turning = d[:, 0] if n_axes == 1 else sq
+    if turning.shape[1] > 2:
+        dsq = turning[:, 1:] * np.arange(1, turning.shape[1])
         scale = np.max(np.abs(dsq), axis=1, keepdims=True)
         scale[scale == 0.0] = 1.0
         dsq = dsq / scale
