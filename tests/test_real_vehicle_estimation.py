@@ -148,8 +148,8 @@ OUTLIER_INERTIA_REL = 0.10  # issue 11's inertia target, held through brief unmo
 
 def test_outlier_windows_are_kept_out_of_the_inertia():
     """Three 0.1 s half-thrust glitches of one rotor (tools/reproduce/outliers.py) before the
-    payload: with the rule the inertia stays within target over 20-30 s (measured 1.4 %);
-    without it the glitch windows, which look exciting, enter the stack (measured 296 %)."""
+    payload: with the rule the inertia stays within target over 20-30 s (measured 2.0 %);
+    without it the glitch windows, which look exciting, enter the stack (measured 306 %)."""
     from tools.reproduce.outliers import glitch_scenario
 
     errors = {}

@@ -73,6 +73,7 @@ def _history(section: Section) -> HistoryConfig:
         max_age_s=h.float("max_age_s", d.max_age_s, min=0.0, min_exclusive=True),
         flush_ratio=h.float("flush_ratio", d.flush_ratio, min=1.0, min_exclusive=True),
         flush_min=h.float("flush_min", d.flush_min, min=0.0),
+        flush_min_inertia=h.float("flush_min_inertia", d.flush_min_inertia, min=0.0),
         flush_windows=h.int("flush_windows", d.flush_windows, min=1, max=100),
         reject_outliers=h.bool("reject_outliers", d.reject_outliers))
     h.done()

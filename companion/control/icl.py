@@ -51,9 +51,9 @@ Discrete-time choices, and where this departs from the seed:
 - Windows last ``history.window_s`` (default 0.5 s, not one sample): the gyro noise in ΔΩ is
   that of two samples whatever the window's length while the signal grows with it, which
   removes most of the errors-in-variables bias that made the seed's inertia estimate
-  converge 75 % low. The stacks are selected, aged, kept free of outlier windows and
-  restarted on change, each on its own residuals; a change of the mass restarts the inertia
-  too (:mod:`companion.estimation.history`); ``selection: fifo`` with ``window_s`` = one control
+  converge 75 % low. The stacks are selected, aged and kept free of outlier windows, each
+  on its own residuals; a change of vehicle is detected on the mass's windows and restarts
+  both (:mod:`companion.estimation.history`); ``selection: fifo`` with ``window_s`` = one control
   period and ``size: 10`` is the firmware's.
 - θ̂ is integrated by forward Euler at the measured Δt (as the firmware), then projected onto
   the configured bounds and the inertia triangle inequalities
@@ -385,6 +385,7 @@ class ICLController(Controller):
         self.gains = gains or GeometricGains.scaled_for(belief)
         self.adaptation = adaptation or AdaptationGains.scaled_for(belief)
         self.history = history or HistoryConfig()
+        self._inertia_history = self.history.for_inertia()
         self.bounds = bounds or Bounds.around(belief)
         self.rate_observer_gain = rate_observer_gain
         self._gains = self.gains.matrix()
@@ -513,12 +514,13 @@ class ICLController(Controller):
                 if not self._extended:
                     y = increments[:3 * N_ROT].reshape(3, N_ROT)[:, :3]
                     increments = np.concatenate([y.ravel(), increments[3 * N_ROT:]])
-                inertia, inertia_changed = inertia.advance(
-                    increments, dt, t_s, self.history, record=self.variant == "icl",
-                    detect_change=True)
-                changed = changed and not inertia_changed  # restarted already
+                # Change is judged on the mass's windows (nearly noise-free): those of the
+                # inertia disagree also in a glitch's violent recovery, and a restart from
+                # them was worse than the glitch. Its outliers are held out all the same.
+                inertia, _ = inertia.advance(increments, dt, t_s, self._inertia_history,
+                                             record=self.variant == "icl")
             if changed:  # a payload that changed the mass changed the inertia too
-                inertia = inertia.with_stack(inertia.stack.restarted(self.history))
+                inertia = inertia.with_stack(inertia.stack.restarted(self._inertia_history))
             if source != "none":
                 b = self.bounds
                 stack = inertia.stack

@@ -35,7 +35,7 @@ changed.
   stack), and the max-min-eigenvalue selection prefers exactly those windows, since a
   disturbance makes them look exciting; any weight above zero lets a few of them decide
   the estimate for ``max_age_s``. Measured (tools/reproduce/outliers.py): the inertia
-  estimate after five such glitches came out 248 % off without the rule.
+  estimate after three such glitches came out 400 % off without the rule, 3.2 % with it.
   A wrong estimate alone (at start-up) flags nothing: the stack's fit does not depend on it.
 - The excitation measure reported with the estimates is ``λ_min(S)``.
 """
@@ -58,9 +58,17 @@ class HistoryConfig:
     selection: str = "max_min_eig"  # or "fifo"
     max_age_s: float = 60.0
     flush_ratio: float = 3.0
-    flush_min: float = 0.03
+    flush_min: float = 0.03  # of the RMS prediction: the mass regression's (weight) scale
+    # The inertia regression's: its windows' prediction is mostly the thrust's lever arm
+    # through the centre-of-mass offset (f c ΔT, ten times J ΔΩ), so 3 % of it let a motor
+    # glitch's second window, 20 times the noise, through.
+    flush_min_inertia: float = 3e-4
     flush_windows: int = 3
     reject_outliers: bool = True  # hold disagreeing windows out of the stack
+
+    def for_inertia(self) -> "HistoryConfig":
+        """The settings for the inertia's stack (its own floor, ``flush_min_inertia``)."""
+        return replace(self, flush_min=self.flush_min_inertia)
 
     def __post_init__(self) -> None:
         if self.window_s <= 0.0 or self.size < 1 or self.max_age_s <= 0.0:
@@ -69,7 +77,8 @@ class HistoryConfig:
             raise ValueError("history: regressor_filter_s must be >= 0 (0: no filter)")
         if self.selection not in ("max_min_eig", "fifo"):
             raise ValueError(f"history: unknown selection {self.selection!r}")
-        if self.flush_windows < 1 or self.flush_ratio <= 1.0 or self.flush_min < 0.0:
+        if (self.flush_windows < 1 or self.flush_ratio <= 1.0 or self.flush_min < 0.0
+                or self.flush_min_inertia < 0.0):
             raise ValueError("history: flush_windows >= 1, flush_ratio > 1, flush_min >= 0")
 
 

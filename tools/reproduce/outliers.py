@@ -17,7 +17,8 @@ onto the ground for a moment), with five brief events at t = 12.3, 17.7, 23.1, 4
 Each lands in one or two history windows whose residual against the stack's fit is far
 above its noise; with the rule those windows never enter the stack. The figures are the
 worst errors over 20-30 s (after three events, before the payload) and over 40-50 s (10-20
-s after the payload, two events in it), against the plant's truth.
+s after the payload, two events in it), against the plant's truth, and the worst of three
+runs with the events shifted against the history windows (SHIFTS_S).
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
@@ -37,6 +40,9 @@ from tools.reproduce.payload import PAYLOAD_T_S, payload_scenario  # noqa: E402
 
 EVENT_TIMES_S = (12.3, 17.7, 23.1, 41.3, 47.9)
 EVENT_S = 0.1
+# The events shifted by these, so that they fall at different places in the 0.5 s history
+# windows (one event can land in one window or straddle two); the table gives the worst.
+SHIFTS_S = (0.0, 0.17, 0.31)
 GUST_FRACTION_OF_WEIGHT = 0.4
 SEED000_WEIGHT_N = 1.16 * 9.81
 DURATION_S = 55.0
@@ -58,13 +64,25 @@ def event_list(kind: str, times=EVENT_TIMES_S) -> list[dict]:
     return events
 
 
-def glitch_scenario(kind: str, reject_outliers: bool, duration_s: float = DURATION_S) -> dict:
+def glitch_scenario(kind: str, reject_outliers: bool, duration_s: float = DURATION_S,
+                    shift_s: float = 0.0) -> dict:
     doc = payload_scenario({"type": "icl", "history": {"reject_outliers": reject_outliers}},
                            duration_s=duration_s)
-    times = [t for t in EVENT_TIMES_S if t + EVENT_S < duration_s]
+    times = [t + shift_s for t in EVENT_TIMES_S if t + shift_s + EVENT_S < duration_s]
     doc["events"] = event_list(kind, times) + (doc["events"] if duration_s > PAYLOAD_T_S
                                                else [])
     return doc
+
+
+def _worse(a, b):
+    """Element-wise worst of two (before, after) pairs of stretches."""
+    from sitl_plant.harness.metrics import Stretch
+
+    def worst(x: Stretch, y: Stretch) -> Stretch:
+        return Stretch(max(x.rmse_m, y.rmse_m), max(x.mass_rel, y.mass_rel),
+                       np.maximum(x.inertia_rel, y.inertia_rel), np.maximum(x.com_m, y.com_m))
+
+    return worst(a[0], b[0]), worst(a[1], b[1])
 
 
 def main() -> None:
@@ -74,13 +92,21 @@ def main() -> None:
     rows = []
     for kind, label in (("motor", "motor glitches"), ("gust", "gusts")):
         for reject in (True, False):
-            result = run(scenario_from_mapping(glitch_scenario(kind, reject), f"{kind}"))
             rule = "on" if reject else "off"
-            if result.status != "ok":
-                rows.append(f"| {label} | {rule} | {result.status} | | | | |")
+            worst = None
+            for shift in SHIFTS_S:
+                result = run(scenario_from_mapping(glitch_scenario(kind, reject, shift_s=shift),
+                                                   f"{kind}+{shift}"))
+                if result.status != "ok":
+                    worst = f"| {label} | {rule} | {result.status} (shift {shift} s) | | | | | |"
+                    break
+                figures = (stretch(result, 20.0, PAYLOAD_T_S),
+                           stretch(result, PAYLOAD_T_S + 10, PAYLOAD_T_S + 20))
+                worst = figures if worst is None else _worse(worst, figures)
+            if isinstance(worst, str):
+                rows.append(worst)
                 continue
-            before = stretch(result, 20.0, PAYLOAD_T_S)
-            after = stretch(result, PAYLOAD_T_S + 10, PAYLOAD_T_S + 20)
+            before, after = worst
             _, mass_b, inertia_b, _ = before.row()
             rmse, mass, inertia, com = after.row()
             rows.append(f"| {label} | {rule} | {mass_b} | {inertia_b} | {rmse} | {mass} | "
@@ -93,7 +119,9 @@ def main() -> None:
         "have (t = " + ", ".join(f"{t:g}" for t in EVENT_TIMES_S) + " s): rotor 1 at half "
         "thrust (motor glitches) or a horizontal force of 0.4 times the weight (gusts). "
         "`history.reject_outliers` on (the default) and off. Worst errors over 20-30 s "
-        "(before the payload) and 40-50 s (after it).",
+        "(before the payload) and 40-50 s (after it), and over three runs with the events "
+        "shifted by " + ", ".join(f"{s:g}" for s in SHIFTS_S) + " s (one event may fall in "
+        "one history window or straddle two).",
         "",
         "| events | rule | mass 20-30 s (%) | inertia x, y, z 20-30 s (%) | RMSE 40-50 s (cm) "
         "| mass 40-50 s (%) | inertia x, y, z 40-50 s (%) | centre of mass 40-50 s (mm) |",
