@@ -12,10 +12,15 @@ YAML (keys may be added, never renamed)::
     yaw_rate_max_deg_s: 60
     planner: minsnap      # minsnap | minjerk | spline43
     time_allocation: trapezoid   # or refined
+    corridor_m: 0.5       # optional: every segment within 0.5 m of its straight line
     waypoints:
       - {ned: [0, 0, -2]}
       - {ned: [5, 0, -2], yaw_deg: 90, hold_s: 1.0}
       - {lat: 47.39790, lon: 8.54570, alt: 491.0}      # alt AMSL; or rel_alt above home
+      - {ned: [0, 0, -2], corridor_m: 0.1}             # the segment to it: within 0.1 m
+
+Corridors (minsnap, minjerk) are linear inequality constraints: the QP is solved by OSQP,
+the ``solvers`` extra (``pip install 'adaptive-companion[solvers]'``).
 
 QGroundControl plans (https://docs.qgroundcontrol.com, "Plan File Format"): ``SimpleItem``s
 with take-off (22), waypoint (16: hold time, yaw), loiter time (19), land (21) and return to
@@ -109,6 +114,8 @@ def _yaml_mission(path: Path, v_max, a_max) -> Mission:
     limits = _limits(root, v_max, a_max)
     planner = root.str("planner", "minsnap", choices=PLANNERS)
     allocation = root.str("time_allocation", "trapezoid", choices=TIME_ALLOCATIONS)
+    corridor = (root.float("corridor_m", min=0.0, min_exclusive=True)
+                if root.has("corridor_m") else None)
     items = root.list("waypoints")
     if len(items) < 2:
         raise root.error("waypoints", f"expected at least 2 waypoints, got {len(items)}")
@@ -135,9 +142,12 @@ def _yaml_mission(path: Path, v_max, a_max) -> Mission:
                    else home.alt_m + w.float("rel_alt"))
             ned = _to_ned(home, lat, lon, alt)
         yaw = w.float("yaw_deg", None) if w.has("yaw_deg") else None
+        own = (w.float("corridor_m", min=0.0, min_exclusive=True) if w.has("corridor_m")
+               else None)
         waypoints.append(Waypoint(ned, None if yaw is None else math.radians(yaw),
                                   w.float("hold_s", 0.0, min=0.0),
-                                  w.float("t_s", None, min=0.0) if w.has("t_s") else None))
+                                  w.float("t_s", None, min=0.0) if w.has("t_s") else None,
+                                  own if own is not None else (corridor if i > 0 else None)))
         w.done()
     taught = [wp.time_s is not None for wp in waypoints]
     if any(taught) and not all(taught):

@@ -37,6 +37,11 @@ scaling, so only the ratios matter) over ``log T`` with scipy's L-BFGS-B, as Ric
 Roy (ISRR 2013) do with their cost-plus-time objective; K then sets the overall speed. It
 typically shortens the mission 10-25 % for the same limits, at 10-100× the planning time.
 
+Corridors (``corridor_m`` on a waypoint: the segment arriving there stays within that distance
+of the straight line from the previous waypoint; minsnap and minjerk) turn the QP into one
+with linear inequalities (:func:`_solve_in_corridors`), solved by OSQP (the ``solvers``
+extra), never by hand. The path is geometric, so K still scales it exactly.
+
 A waypoint with ``hold_s`` splits the mission into legs that each end at rest there (the
 vehicle stops, holds, and goes on); each leg has its own K. Yaw: a waypoint without a
 heading keeps the previous one's (the first defaults to 0); headings are unwrapped so the
@@ -73,6 +78,8 @@ class Waypoint:
     yaw_rad: float | None = None  # None: keep the previous heading
     hold_s: float = 0.0  # stop here and hold this long
     time_s: float | None = None  # teach-in time (spline43), s from the leg's first point
+    corridor_m: float | None = None  # the path from the previous waypoint stays this close
+    #                                  to the straight line (minsnap, minjerk; needs osqp)
 
 
 @dataclass(frozen=True)
@@ -201,6 +208,90 @@ def _solve_min_derivative(points: np.ndarray, times: np.ndarray, r: int,
         return coeffs
     per_segment = np.einsum("sak,kl,sal->s", coeffs, h, coeffs)
     return coeffs, float(per_segment @ times ** (1 - 2 * r))
+
+
+CORRIDOR_SAMPLES = 12  # per segment, inside (0, 1): where the corridor is imposed
+
+
+def _solve_in_corridors(points: np.ndarray, times: np.ndarray, r: int,
+                        corridors: list[float | None]) -> np.ndarray:
+    """As :func:`_solve_min_derivative` for the three position axes, with the path of each
+    segment that has a corridor held within it of the straight line between its waypoints
+    (Mellinger & Kumar 2011, "corridor constraints"): at ``CORRIDOR_SAMPLES`` instants each
+    component of the offset perpendicular to the line is bounded by ``δ/√3``, so its length is
+    at most ``δ`` there. Linear inequalities: a QP, solved by OSQP (not by hand); OSQP's
+    active set then goes back into the KKT system, solved exactly, so the waypoints and the
+    continuity hold to round-off as without corridors."""
+    try:
+        import osqp
+    except ImportError:
+        raise PlanningError("corridor_m needs the OSQP solver: pip install "
+                            "'adaptive-companion[solvers]'") from None
+    n_seg, n_axes = len(times), 3
+    nc = 2 * r
+    nv = n_seg * nc
+    a_eq, n_con = _constraint_matrix(times, r)
+    h = _cost_matrix(nc, r)
+    weights = (times / float(np.mean(times))) ** (1 - 2 * r)
+    q_axis = sp.block_diag([w * h for w in weights], format="csc")
+    p_mat = sp.block_diag([2.0 * q_axis] * n_axes, format="csc")
+    b_eq = np.zeros((n_con, n_axes))
+    b_eq[0:2 * n_seg:2] = points[:-1]
+    b_eq[1:2 * n_seg:2] = points[1:]
+    rows, cols, vals, lo, hi = [], [], [], [], []
+    row = 0
+    taus = (np.arange(CORRIDOR_SAMPLES) + 0.5) / CORRIDOR_SAMPLES
+    powers = taus[:, None] ** np.arange(nc)  # (samples, nc)
+    for i, width in enumerate(corridors):
+        if width is None:
+            continue
+        step = points[i + 1] - points[i]
+        length = float(np.linalg.norm(step))
+        if length == 0.0:
+            continue
+        t_hat = step / length
+        m = np.eye(3) - np.outer(t_hat, t_hat)  # projection onto the perpendicular plane
+        offset = m @ points[i]
+        bound = width / math.sqrt(3.0)
+        for s_row in powers:
+            for a in range(3):
+                for b in range(3):
+                    if m[a, b] != 0.0:
+                        rows.extend([row] * nc)
+                        cols.extend(range(b * nv + i * nc, b * nv + (i + 1) * nc))
+                        vals.extend((m[a, b] * s_row).tolist())
+                lo.append(offset[a] - bound)
+                hi.append(offset[a] + bound)
+                row += 1
+    g = sp.csc_matrix((vals, (rows, cols)), shape=(row, n_axes * nv))
+    a_all = sp.vstack([sp.block_diag([a_eq] * n_axes), g], format="csc")
+    eq = b_eq.T.ravel()
+    solver = osqp.OSQP()
+    solver.setup(p_mat, np.zeros(n_axes * nv), a_all, np.concatenate([eq, lo]),
+                 np.concatenate([eq, hi]), verbose=False, polishing=True, eps_abs=1e-5,
+                 eps_rel=1e-5, max_iter=100_000, polish_refine_iter=10)
+    res = solver.solve(raise_error=False)
+    if res.info.status_val not in (1, 2) or res.x is None:  # solved (or to reduced accuracy)
+        raise PlanningError(f"the corridors cannot be met ({res.info.status}): widen "
+                            f"corridor_m or add waypoints")
+    # The active corridor bounds (non-zero multipliers) as equalities, with the waypoint and
+    # continuity rows, solved exactly: ADMM and its polishing leave the equalities at 1e-9.
+    y = res.y[n_axes * n_con:]
+    active = np.nonzero(np.abs(y) > 1e-9 * max(1.0, float(np.max(np.abs(y)))))[0]
+    bounds = np.where(y[active] < 0.0, np.asarray(lo)[active], np.asarray(hi)[active])
+    a_act = sp.vstack([sp.block_diag([a_eq] * n_axes), g[active]], format="csc")
+    kkt = sp.bmat([[p_mat, a_act.T], [a_act, None]], format="csc")
+    rhs = np.concatenate([np.zeros(n_axes * nv), eq, bounds])
+    try:
+        x = spla.splu(kkt).solve(rhs)[:n_axes * nv]
+    except RuntimeError:  # a degenerate active set: keep the polished solution
+        x = res.x
+    coeffs = x.reshape(n_axes, n_seg, nc).transpose(1, 0, 2)
+    residual = a_eq @ coeffs.transpose(1, 0, 2).reshape(n_axes, nv).T - b_eq
+    if np.max(np.abs(residual)) > 1e-8 * max(1.0, float(np.max(np.abs(points)))):
+        raise PlanningError("the corridor QP did not converge to the waypoint and continuity "
+                            "constraints: widen corridor_m")
+    return coeffs
 
 
 def _solve_spline43(points: np.ndarray, times: np.ndarray) -> np.ndarray:
@@ -361,6 +452,8 @@ def plan(waypoints: list[Waypoint], limits: Limits, planner: str = "minsnap",
         raise PlanningError(f"time_allocation must be one of {', '.join(TIME_ALLOCATIONS)}")
     if len(waypoints) < 2:
         raise PlanningError(f"expected at least 2 waypoints, got {len(waypoints)}")
+    if planner == "spline43" and any(w.corridor_m is not None for w in waypoints):
+        raise PlanningError("corridor_m is for the minsnap and minjerk planners")
     ned = np.array([w.ned_m for w in waypoints], dtype=float)
     points4 = np.column_stack([ned, _headings(waypoints)])
     # Legs end at holds (and at the last waypoint).
@@ -392,7 +485,10 @@ def plan(waypoints: list[Waypoint], limits: Limits, planner: str = "minsnap",
             r = ORDER[planner]
             if time_allocation == "refined" and len(times) > 1:
                 times = _refine(pts, times, r)
+            corridors = [w.corridor_m for w in waypoints[first + 1:last + 1]]
             coeffs = _solve_min_derivative(pts, times, r)
+            if any(c is not None for c in corridors):
+                coeffs[:, :3] = _solve_in_corridors(pts[:, :3], times, r, corridors)
         k, limiting = _time_scale(coeffs, times, limits)
         durations = times / k
         seg_coeffs.append(_to_local_time(coeffs, durations))

@@ -73,9 +73,10 @@ home: {{lat: {HOME[0]}, lon: {HOME[1]}, alt: {HOME[2]}}}
 v_max: 2.0
 a_max: 3.0
 planner: minjerk
+corridor_m: 0.5
 waypoints:
   - {{ned: [0, 0, -2]}}
-  - {{ned: [5, 0, -2], yaw_deg: 90, hold_s: 1.0}}
+  - {{ned: [5, 0, -2], yaw_deg: 90, hold_s: 1.0, corridor_m: 0.2}}
   - {{lat: 47.39790, lon: 8.54570, alt: 491.0}}
   - {{lat: 47.39790, lon: 8.54580, rel_alt: 4.0}}
 """)
@@ -88,6 +89,8 @@ waypoints:
                                pymap3d.geodetic2ned(47.39790, 8.54580, HOME[2] + 4.0, *HOME),
                                atol=GEODESY_TOL_M)
     assert m.waypoints[1].hold_s == 1.0
+    # A waypoint's own corridor, else the file's; none before the first waypoint.
+    assert [w.corridor_m for w in m.waypoints] == [None, 0.2, 0.5, 0.5]
 
 
 BAD_YAML = {

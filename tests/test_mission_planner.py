@@ -212,3 +212,33 @@ def test_refined_time_allocation_lowers_the_scale_free_cost():
 def test_unplannable_missions_say_why(wps, message):
     with pytest.raises(PlanningError, match=message):
         plan(wps, Limits(1.0, 1.0))
+
+
+SQUARE = np.array([[0, 0, -2], [4, 0, -2], [4, 4, -2], [0, 4, -3], [0, 0, -2]], float)
+
+
+def deviations(p, points) -> list[float]:
+    """Largest distance of each segment's path from its straight line (dense samples)."""
+    t = np.linspace(0.0, p.duration_s, 40001)
+    d, _ = p.trajectory.sample(t)
+    out = []
+    for i in range(len(points) - 1):
+        m = (t >= p.waypoint_times_s[i]) & (t <= p.waypoint_times_s[i + 1])
+        direction = (points[i + 1] - points[i]) / np.linalg.norm(points[i + 1] - points[i])
+        v = d[m, 0] - points[i]
+        out.append(float(np.linalg.norm(v - np.outer(v @ direction, direction), axis=1).max()))
+    return out
+
+
+@pytest.mark.parametrize("width", [0.3, 0.05])
+def test_corridors_hold_the_path_near_the_straight_lines(width):
+    pytest.importorskip("osqp")  # the solvers extra; make test installs it
+    free = plan([Waypoint(p) for p in SQUARE], Limits(2.0, 3.0))
+    assert max(deviations(free, SQUARE)) > 1.0  # a square's corners bulge without them
+    wps = [Waypoint(SQUARE[0])] + [Waypoint(p, corridor_m=width) for p in SQUARE[1:]]
+    p = plan(wps, Limits(2.0, 3.0))
+    assert max(deviations(p, SQUARE)) <= width
+    for der in range(5):  # the QP's equalities hold to the same tolerance as the KKT solve
+        assert jumps(p.trajectory, der) <= CONTINUITY_TOL
+    reached = np.array([p.trajectory.derivatives(t)[0] for t in p.waypoint_times_s])
+    assert np.max(np.abs(reached - SQUARE)) <= CONTINUITY_TOL * 4.0
