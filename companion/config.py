@@ -8,6 +8,7 @@ silently ignored setting.
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 from typing import Any
@@ -23,15 +24,19 @@ class ConfigError(ValueError):
 _REQUIRED = object()
 
 
-def load_yaml(path: str | Path) -> Any:
-    """Parse a YAML file; any I/O or syntax problem becomes a one-line :class:`ConfigError`."""
-    path = Path(path)
+def _read_text(path: Path) -> str:
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ConfigError(f"{path}: not UTF-8 text") from None
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Parse a YAML file; any I/O or syntax problem becomes a one-line :class:`ConfigError`."""
+    path = Path(path)
+    text = _read_text(path)
     try:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -43,15 +48,8 @@ def load_yaml(path: str | Path) -> Any:
 
 def load_json(path: str | Path) -> Any:
     """Parse a JSON file; any I/O or syntax problem becomes a one-line :class:`ConfigError`."""
-    import json
-
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except UnicodeDecodeError:
-        raise ConfigError(f"{path}: not UTF-8 text") from None
+    text = _read_text(path)
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:

@@ -48,18 +48,14 @@ def preview_figure(plan: Plan, limits: Limits, path: str | Path, title: str) -> 
     ax.set_xlabel("horizontal distance along the path (m)")
     ax.set_ylabel("altitude above home (m)")
     ax.set_title("side view")
-    ax = axes[1, 0]
-    ax.plot(t, np.linalg.norm(d[:, 1], axis=1), label="speed")
-    ax.axhline(limits.speed_m_s, color="k", ls="--", lw=0.8, label="v_max")
-    ax.set_ylabel("speed (m/s)")
-    ax.set_xlabel("time (s)")
-    ax.legend(fontsize=8)
-    ax = axes[1, 1]
-    ax.plot(t, np.linalg.norm(d[:, 2], axis=1), label="acceleration")
-    ax.axhline(limits.accel_m_s2, color="k", ls="--", lw=0.8, label="a_max")
-    ax.set_ylabel("acceleration (m/s²)")
-    ax.set_xlabel("time (s)")
-    ax.legend(fontsize=8)
+    for ax, der, limit, name, unit in ((axes[1, 0], 1, limits.speed_m_s, "speed", "m/s"),
+                                       (axes[1, 1], 2, limits.accel_m_s2, "acceleration",
+                                        "m/s²")):
+        ax.plot(t, np.linalg.norm(d[:, der], axis=1), label=name)
+        ax.axhline(limit, color="k", ls="--", lw=0.8, label=f"limit ({limit:g} {unit})")
+        ax.set_ylabel(f"{name} ({unit})")
+        ax.set_xlabel("time (s)")
+        ax.legend(fontsize=8)
     for ax in axes[1]:
         for tw in plan.waypoint_times_s:
             ax.axvline(tw, color="0.85", lw=0.6, zorder=0)
