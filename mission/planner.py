@@ -32,10 +32,13 @@ normalised polynomials unchanged (the QP's constraints and cost scale uniformly)
 is exact, not a re-plan.
 
 ``time_allocation: refined`` (min-snap and min-jerk) then adjusts the segment-time *ratios*
-before K: it minimises the time-scale-free cost ``J(T) (Σ T)^{2r−1}`` (unchanged by uniform
-scaling, so only the ratios matter) over ``log T`` with scipy's L-BFGS-B, as Richter, Bry &
-Roy (ISRR 2013) do with their cost-plus-time objective; K then sets the overall speed. It
-typically shortens the mission 10-25 % for the same limits, at 10-100× the planning time.
+before K, as cost-plus-time planners do (Richter, Bry & Roy, ISRR 2013: minimise
+``J(T) + ρ ΣT``). Followed by a uniform time scale, that objective's optimal ratios are the
+same for every ρ: those minimising the time-scale-free cost ``J(T) (ΣT)^{2r−1}``, which is
+what is minimised here over ``log T`` (scipy's L-BFGS-B, ratios within a factor 4 of the
+trapezoidal ones). It gives the smoothest trajectory for its duration, not the shortest:
+measured on random walks of 10, 20 and 50 waypoints the mission came out +7.8 %, +6.2 % and
+−2.3 % in duration, on a 4 m square −18 %; planning takes 50-150 times longer.
 
 Corridors (``corridor_m`` on a waypoint: the segment arriving there stays within that distance
 of the straight line from the previous waypoint; minsnap and minjerk) turn the QP into one
