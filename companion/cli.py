@@ -55,10 +55,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     import time
     from pathlib import Path
 
-    from companion.flight_config import load_flight_config
-    from companion.link import MavlinkLink
-    from companion.runlog import RunLog
-    from companion.service import COMPONENT_ID, CompanionService
+    from companion.daemon.flight_config import load_flight_config
+    from companion.daemon.link import MavlinkLink
+    from companion.daemon.runlog import RunLog
+    from companion.daemon.service import COMPONENT_ID, CompanionService
 
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration: expected a positive number of seconds, got {args.duration}")
@@ -80,7 +80,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         service.load_state(args.warm_start)
     api = None
     if args.api is not None:
-        from companion.api import ControlApi
+        from companion.daemon.api import ControlApi
 
         api = ControlApi(service, args.api, args.api_token_file)
     service.warm_up()  # blocks for seconds on a cold cache: before the API listens
@@ -116,7 +116,7 @@ def _cmd_identify(args: argparse.Namespace) -> int:
     log = run_dir / "flight.tlog" if run_dir.is_dir() else run_dir
     airframe, output_range = None, None
     if args.config:
-        from companion.flight_config import load_flight_config
+        from companion.daemon.flight_config import load_flight_config
 
         config = load_flight_config(args.config)
         airframe, output_range = config.belief, config.motor_output_range

@@ -225,7 +225,7 @@ def fit_thrust_curve(samples: FlightSamples, mass_kg: float, airframe=None,
     u = samples.thrust[samples.valid]
     source = "setpoints"
     if airframe is not None and samples.outputs is not None:
-        if output_range is None:  # as the autopilots report them (companion.autopilots)
+        if output_range is None:  # as the autopilots report them (companion.daemon.autopilots)
             output_range = ((0.0, 1.0) if samples.outputs_message == "ACTUATOR_OUTPUT_STATUS"
                             else (1000.0, 2000.0))
         m = airframe.motor

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.autopilots import ArduPilot, ProfileError, Px4
+from companion.daemon.autopilots import ArduPilot, ProfileError, Px4
 from companion.mavlink import mavlink
 from sitl_plant.firmware.ardupilot import MODE_NUMBERS
 from sitl_plant.firmware.autopilot import custom_mode

@@ -10,7 +10,7 @@ import pytest
 
 from companion import cli
 from companion.config import ConfigError
-from companion.link import MavlinkLink, parse_url
+from companion.daemon.link import MavlinkLink, parse_url
 from companion.mavlink import codec, encode, mavlink
 
 

@@ -12,10 +12,10 @@ import math
 import numpy as np
 import pytest
 
-from companion.autopilots import ArduPilot, Px4
-from companion.flight_config import flight_config_from_mapping
+from companion.daemon.autopilots import ArduPilot, Px4
+from companion.daemon.flight_config import flight_config_from_mapping
 from companion.mavlink import codec, mavlink
-from companion.service import CompanionService
+from companion.daemon.service import CompanionService
 
 DT = 0.004  # 250 Hz telemetry
 HOLD_PX4 = (4, 3)
@@ -102,7 +102,7 @@ def test_torque_mode_sends_actuator_controls():
 def test_nan_attitude_is_rejected_counted_and_logged(caplog):
     svc, link = flying_service()
     feed(svc, position(0.0))
-    with caplog.at_level(logging.WARNING, logger="companion.service"):
+    with caplog.at_level(logging.WARNING, logger="companion.daemon.service"):
         feed(svc, attitude(0.0, (math.nan, 0.0, 0.0, 0.0)))
     assert svc.counters["rejected_states"] == 1 and not link.setpoints()
     assert any("state rejected" in r.message for r in caplog.records)
@@ -262,7 +262,7 @@ def test_the_companion_takes_the_vehicle_system_id():
 def test_requested_streams_that_do_not_arrive_are_reported(caplog):
     svc, link = flying_service()
     svc.seen = {"HEARTBEAT"}
-    with caplog.at_level(logging.WARNING, logger="companion.service"):
+    with caplog.at_level(logging.WARNING, logger="companion.daemon.service"):
         fly(svc, 0.0, 3.5)
     missing = [r.message for r in caplog.records if "not arriving" in r.message]
     assert len(missing) == 1 and "EXTENDED_SYS_STATE" in missing[0]
@@ -270,7 +270,7 @@ def test_requested_streams_that_do_not_arrive_are_reported(caplog):
 
 
 def test_trajectory_file_and_duration_override_the_config(tmp_path):
-    from companion.flight_config import load_flight_config
+    from companion.daemon.flight_config import load_flight_config
 
     (tmp_path / "flight.toml").write_text('airframe = "seed000-quad"\n')
     (tmp_path / "circle.yaml").write_text("type: circle\ncenter: [0, 0, -3]\nradius: 1\n"

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from companion.geometry import euler_from_quat, quat_from_euler, quat_to_rotmat
-from companion.safety import DivergenceMonitor, Geofence, SetpointLimits
+from companion.daemon.safety import DivergenceMonitor, Geofence, SetpointLimits
 
 
 def tilt_deg(q):

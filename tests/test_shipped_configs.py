@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from companion.airframes import load_airframe
-from companion.flight_config import load_flight_config
+from companion.daemon.flight_config import load_flight_config
 from tests.sitl_server import OFFBOARD_PEER, sitl
 
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.toml"))

@@ -31,7 +31,7 @@ from companion.config import ConfigError, Section, load_config
 from companion.control import CONTROLLER_TYPES, build_controller
 from companion.control.base import Controller
 from companion.control.rate_mode import DEFAULT_ATTITUDE_GAINS, ThrustCurve
-from companion.safety import DivergenceMonitor, Geofence, SetpointLimits
+from companion.daemon.safety import DivergenceMonitor, Geofence, SetpointLimits
 from companion.trajectory import Trajectory, trajectory_from_config
 from companion.types import Airframe
 

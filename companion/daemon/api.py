@@ -28,7 +28,7 @@ import re
 from pathlib import Path
 
 from companion.config import ConfigError, Section
-from companion.flight_config import plan_from_section
+from companion.daemon.flight_config import plan_from_section
 
 log = logging.getLogger(__name__)
 

@@ -1,0 +1,318 @@
+"""The companion service: adaptive outer loops flying a PX4 or ArduPilot autopilot.
+
+It identifies as the onboard computer (MAV_COMP_ID_ONBOARD_COMPUTER, HEARTBEAT at 1 Hz), asks
+for the telemetry it needs with SET_MESSAGE_INTERVAL (and says which streams do not arrive),
+and flies toward the goal asked for (the command line's flight or the local API). The
+service is the composition of one module per job:
+
+- :mod:`~companion.daemon.telemetry`: messages in, a validated :class:`VehicleState` out;
+- :mod:`~companion.daemon.phases`: goals, phases, retries (the state machine);
+- :mod:`~companion.daemon.control_step`: in ``fly``, controller, safety, one setpoint out;
+- :mod:`~companion.daemon.publisher`: estimates out (NAMED_VALUE_FLOAT, API events);
+- :mod:`~companion.daemon.outbox`: commands, mode changes, parameter reads, text.
+
+The loop is event-driven on ATTITUDE_QUATERNION and uses the vehicle's timestamps as its
+clock, never the wall clock, so it runs the same at any simulation speed and answers every
+state message (which a lockstep vehicle needs); the wall clock only times the link (no
+message for ``failsafe.link_timeout_s``: lost). Safety (:mod:`companion.daemon.safety`): no
+setpoint from a state that fails validation or whose position is older than ``stale_s``;
+stale for ``grace_s`` in control, the vehicle is handed back (``on_stop``: hold or land).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+import math
+import pickle
+import signal
+import time
+from pathlib import Path
+
+import numpy as np
+
+from companion.compiled import kernel_signatures, report_compiled_in_flight
+from companion.config import ConfigError
+from companion.daemon.autopilots import PROFILES, AutopilotProfile, profile_for_heartbeat
+from companion.daemon.control_step import ControlStep
+from companion.daemon.flight_config import FlightConfig, FlightPlan
+from companion.daemon.link import MavlinkLink
+from companion.daemon.outbox import Outbox
+from companion.daemon.phases import FlightPhases
+from companion.daemon.publisher import EstimatePublisher, estimates_dict
+from companion.daemon.runlog import RunLog
+from companion.daemon.telemetry import Telemetry
+from companion.mavlink import mavlink
+from companion.trajectory import Hover, YawMotion, compile_kernels
+from companion.types import VehicleState
+
+log = logging.getLogger(__name__)
+
+COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
+STOP_POLL_S = 0.1  # wall time between checks for a stop request while no message comes
+WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once
+WAITING_LOG_S = 5.0  # wall time between "waiting for the autopilot" lines
+STATE_FILE_VERSION = 2  # 2: the ICL state holds full inertia and the centre of mass
+
+
+def _delegate(part: str, name: str) -> property:
+    """An attribute of the service that lives in one of its parts (kept for its users)."""
+    return property(lambda self: getattr(getattr(self, part), name),
+                    lambda self, value: setattr(getattr(self, part), name, value))
+
+
+class CompanionService:
+    """Connect, check, take off, fly offboard, hand back; driven by goals."""
+
+    def __init__(self, link: MavlinkLink, config: FlightConfig, autopilot: str = "auto",
+                 run_log: RunLog | None = None, one_shot: bool = True) -> None:
+        self.link = link
+        self.config = config
+        self.controller = config.new_controller()
+        self.belief = config.belief
+        profile: AutopilotProfile | None = (None if autopilot == "auto"
+                                            else PROFILES[autopilot]())
+        if profile is not None and config.mode == "torque" and not profile.torque_mode:
+            raise ConfigError(f"mode: torque: {profile.name} takes no torque setpoints; "
+                              f"use mode: rate")
+        self.counters = {"rejected_states": 0, "rejected_outputs": 0, "stale_states": 0,
+                         "setpoints": 0, "divergences": 0, "link_losses": 0}
+        self.telemetry = Telemetry(config, self.counters, profile)
+        self.outbox = Outbox(link, self.telemetry)
+        self.control = ControlStep(config, self.controller, self.telemetry, link, self.outbox,
+                                   self.counters)
+        self.phases = FlightPhases(config, self.telemetry, self.outbox, one_shot,
+                                   self.control.start)
+        self.publisher = EstimatePublisher(link, self.controller, config.estimate_rate_hz)
+        self.run_log = run_log
+        self.stop_requested = False
+        self._last_heard = None
+        self._last_wait_log = -math.inf
+        self._warm_signatures: frozenset | None = None  # kernels loaded by the warm-up
+
+    # What the API, the command line and the tests read (and tests set) on the service.
+    phase = _delegate("phases", "phase")
+    goal = _delegate("phases", "goal")
+    plan = _delegate("phases", "plan")
+    t_fly = _delegate("phases", "t_fly")
+    one_shot = _delegate("phases", "one_shot")
+    completed = _delegate("phases", "completed")
+    refusal = _delegate("phases", "refusal")
+    plan_elapsed_s = _delegate("phases", "plan_elapsed_s")
+    profile = _delegate("telemetry", "profile")
+    target = _delegate("telemetry", "target")
+    mode = _delegate("telemetry", "mode")
+    armed = _delegate("telemetry", "armed")
+    landed_state = _delegate("telemetry", "landed_state")
+    seen = _delegate("telemetry", "seen")
+    params = _delegate("telemetry", "params")
+    outputs = _delegate("telemetry", "outputs")
+    subscribers = _delegate("publisher", "subscribers")
+
+    @property
+    def run_log(self) -> RunLog | None:
+        return self.control.run_log
+
+    @run_log.setter
+    def run_log(self, run_log: RunLog | None) -> None:
+        self.control.run_log = run_log
+        self.link.recorder = run_log
+
+    # -- requests (command line, API, signals) -------------------------------------------------
+    def request(self, goal: str, plan: FlightPlan | None = None) -> str | None:
+        """Ask for ``takeoff``, ``fly`` (``start``), ``pause``, ``abort``, ``land`` or ``hold``;
+        returns why it cannot be done now, or None."""
+        return self.phases.request(goal, plan)
+
+    def request_stop(self) -> None:
+        """Ctrl-C / SIGTERM: hand the vehicle back (``on_stop``) at the next state, then stop."""
+        self.stop_requested = True
+
+    def status(self) -> dict:
+        est = self.controller.estimates()
+        err = self.control.last_error_m
+        return {"phase": self.phase, "goal": self.goal, "autopilot": getattr(self.profile, "name", None),
+                "mode": self.mode, "armed": self.armed, "completed": self.completed,
+                "plan_elapsed_s": self.plan_elapsed_s, "refusal": self.refusal,
+                "tracking_error_m": None if math.isnan(err) else err,
+                "estimates": estimates_dict(est), "counters": dict(self.counters),
+                "streams_seen": sorted(self.seen),
+                "run_dir": None if self.run_log is None else str(self.run_log.dir)}
+
+    def say(self, severity: int, text: str) -> None:
+        """A STATUSTEXT to the vehicle (forwarded to ground stations) and the log."""
+        self.outbox.say(severity, text)
+
+    # -- state persistence ------------------------------------------------------------------------
+    def save_state(self, path: str | Path) -> None:
+        """The controller's estimates and history stack, for ``--warm-start``."""
+        with open(path, "wb") as f:
+            pickle.dump({"version": STATE_FILE_VERSION, "kind": self.controller.kind,
+                         "rotors": self.belief.rotor_count, "state": self.controller.state}, f)
+
+    def load_state(self, path: str | Path) -> None:
+        try:
+            with open(path, "rb") as f:
+                data = pickle.load(f)
+        except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
+            raise ConfigError(f"--warm-start {path}: cannot load: {exc}") from None
+        if not isinstance(data, dict) or data.get("version") != STATE_FILE_VERSION:
+            raise ConfigError(f"--warm-start {path}: not a companion state file")
+        if data["kind"] != self.controller.kind or data["rotors"] != self.belief.rotor_count:
+            raise ConfigError(f"--warm-start {path}: saved by a {data['kind']} controller on "
+                              f"{data['rotors']} rotors, this is {self.controller.kind} on "
+                              f"{self.belief.rotor_count}")
+        self.controller.state = data["state"]
+
+    async def _heartbeats(self) -> None:
+        while True:
+            self.outbox.heartbeat()
+            await asyncio.sleep(1.0)
+
+    # -- the run ------------------------------------------------------------------------------------
+    def warm_up(self) -> None:
+        """Run the controller on a made-up hover and restore its state.
+
+        The compiled kernels load (or, in a fresh checkout, compile for seconds) on first
+        use; doing that before connecting keeps the first real update from stalling a
+        lockstep vehicle, whose guard would then treat the companion as silent. It blocks:
+        call it before anything else (the API) listens; :meth:`run` calls it otherwise.
+        """
+        started = time.perf_counter()
+        compile_kernels()  # every trajectory kind: a plan may come later, by the API
+        saved = self.controller.state
+        outputs = np.full(self.belief.rotor_count, 0.5)
+        traj = self.plan.trajectory if self.plan is not None else Hover([0.0, 0.0, -1.0],
+                                                                           YawMotion())
+        for k in range(WARM_UP_STEPS):  # long enough to fill, select and check history windows
+            t = k * 0.004
+            ref = traj.reference(t)
+            # On the plan, with some rotation, so that every regression is excited and the
+            # stacks reach their selection and change checks; on the ground first (adaptation
+            # frozen), then a stretch without motor outputs (the commanded-wrench path).
+            wobble = 0.05 * math.sin(2.0 * t)
+            # Arrays and lists as _tick builds them (numba compiles per argument type).
+            state = VehicleState(t, np.array(ref.p_ned_m), ref.flat_ned[1] + wobble,
+                                 [math.cos(wobble), math.sin(wobble), 0.0, 0.0],
+                                 [wobble, -wobble, 2.0 * wobble], landed=k < WARM_UP_STEPS // 20,
+                                 motor_outputs=None if k % 500 > 400 else outputs)
+            cmd = self.controller.update(t, state, ref)
+            if cmd.q_sp_ned_frd is not None:
+                self.control.body_rates(state, cmd)
+            if k % 50 == 49:
+                self.controller.estimates()  # as the status stream reads them in flight
+        self.controller.state = saved
+        self._warm_signatures = kernel_signatures()
+        log.debug("warm-up done in %.1f s", time.perf_counter() - started)
+
+    async def run(self) -> dict:
+        """Run until the one-shot flight ends, or until stopped; returns a summary."""
+        if self._warm_signatures is None:
+            self.warm_up()
+        warm = self._warm_signatures
+        loop = asyncio.get_running_loop()
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            try:
+                loop.add_signal_handler(sig, self.request_stop)
+            except (NotImplementedError, RuntimeError):  # not the main thread
+                pass
+        await self.link.open()
+        log.info("link open: %s (warm-up done)", self.link.url)
+        self._last_heard = loop.time()
+        heartbeat = asyncio.create_task(self._heartbeats())
+        try:
+            while self.phase != "done":
+                try:
+                    msg = await asyncio.wait_for(self.link.queue.get(), STOP_POLL_S)
+                except asyncio.TimeoutError:
+                    msg = None
+                if self.stop_requested:
+                    self.phases.hand_back(self.config.failsafe.on_stop, "stop requested")
+                    self.phase = "done"
+                    break
+                if msg is not None:
+                    self._last_heard = loop.time()
+                    self._handle(msg)
+                elif (self.phase not in ("connect", "lost")
+                      and loop.time() - self._last_heard > self.config.failsafe.link_timeout_s):
+                    self._link_lost()
+                if self.phase in ("connect", "lost") and \
+                        loop.time() - self._last_wait_log >= WAITING_LOG_S:
+                    self._last_wait_log = loop.time()
+                    log.info("waiting for a HEARTBEAT on %s%s", self.link.url,
+                             "" if self.phase == "connect" else " (link lost)")
+        finally:
+            heartbeat.cancel()
+            self.link.close()
+            if self.run_log is not None:
+                self.run_log.close()
+            report_compiled_in_flight(warm, "companion run")
+        est = self.controller.estimates()
+        return {"completed": self.completed, "refusal": self.refusal,
+                "tracking_rmse_m": self.control.rmse_m,
+                "dropped_messages": self.link.dropped, **self.counters,
+                "mass": None if est is None else est.mass_kg,
+                "inertia": None if est is None or est.inertia_kg_m2 is None
+                else [float(x) for x in est.inertia_kg_m2],
+                "com_offset_xy_m": None if est is None or est.com_offset_xy_frd_m is None
+                else [float(x) for x in est.com_offset_xy_frd_m]}
+
+    def _link_lost(self) -> None:
+        self.counters["link_losses"] += 1
+        self.phases.link_lost()
+
+    # -- incoming -------------------------------------------------------------------------------------
+    def _handle(self, msg) -> None:
+        """One message from the link: the autopilot's, filed; a state, flown."""
+        tm = self.telemetry
+        if not tm.from_autopilot(msg):
+            return
+        kind = msg.get_type()
+        tm.seen.add(kind)
+        if kind == "HEARTBEAT":
+            self._heartbeat(msg)
+        elif kind == "ATTITUDE_QUATERNION":
+            if tm.ready():
+                self._tick(msg)
+        else:
+            tm.take(msg, self.phase)
+
+    def _heartbeat(self, msg) -> None:
+        tm = self.telemetry
+        if tm.profile is None:
+            tm.profile = profile_for_heartbeat(msg)
+            if tm.profile is None:
+                log.warning("unknown autopilot type %d in HEARTBEAT: waiting", msg.autopilot)
+                return
+            log.info("autopilot: %s (--autopilot auto)", tm.profile.name)
+            if self.config.mode == "torque" and not tm.profile.torque_mode:
+                self.phases.refuse(f"{tm.profile.name} takes no torque setpoints; use mode: rate")
+                return
+        if tm.target is None:
+            tm.target = msg.get_srcSystem()
+            # A component of the vehicle: it takes the vehicle's system id (MAVLink's rule).
+            self.link.mav.srcSystem = tm.target
+            self.outbox.request_streams()
+        if msg.autopilot != tm.profile.autopilot_id:
+            log.warning("HEARTBEAT says autopilot %d, flying it as %s", msg.autopilot,
+                        tm.profile.name)
+        tm.heartbeat(msg)
+        self.phases.autopilot_heard()
+
+    def _tick(self, msg) -> None:
+        """An ATTITUDE_QUATERNION: the state, the next phase step, the setpoint, estimates."""
+        state, stale_for_s = self.telemetry.state(msg)
+        t = self.telemetry.t_now
+        if state is None:
+            if self.phase == "fly" and stale_for_s > self.config.failsafe.grace_s:
+                self.phases.hand_back(self.config.failsafe.on_stop, "position telemetry stale")
+            return
+        self.phases.advance(t, state)
+        if self.phase == "fly":
+            ref = self.plan.trajectory.reference(t - self.t_fly)
+            hand_back = self.control.fly(t, state, ref, self.phase)
+            if hand_back is not None:
+                self.phases.hand_back(*hand_back)
+        elif self.phase in ("prestream", "entering") and self.profile.prestream_s > 0:
+            self.control.hover(t)
+        self.publisher.publish(t, self.phase, self.control.last_error_m)
