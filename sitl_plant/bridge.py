@@ -16,11 +16,8 @@ command), and each datagram is bounded work.
 from __future__ import annotations
 
 import asyncio
-import hashlib
 import logging
 import math
-import time
-from pathlib import Path
 
 import numpy as np
 
@@ -28,6 +25,7 @@ from companion.mavlink import codec, drop_partial_frame, encode, mavlink
 from sitl_plant import telemetry
 from sitl_plant.firmware.autopilot import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
 from sitl_plant.firmware.params import ParamError
+from sitl_plant.signing import SigningPolicy
 
 log = logging.getLogger(__name__)
 
@@ -37,18 +35,18 @@ FORWARDED = {mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, mavlink.MAVLINK_MSG_ID_NA
              mavlink.MAVLINK_MSG_ID_DEBUG, mavlink.MAVLINK_MSG_ID_DEBUG_VECT,
              mavlink.MAVLINK_MSG_ID_STATUSTEXT}
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
-MAX_MESSAGES_PER_DATAGRAM = 64
+MAX_MESSAGES_PER_DATAGRAM = 64  # a UDP datagram holds at most ~5 full MAVLink 2 frames anyway
 STATE_MESSAGE = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # what lockstep waits to be answered
 SETPOINTS = {mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
              mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
-             mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET}  # a UDP datagram holds at most ~5 full MAVLink 2 frames anyway
+             mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET}
 
 
 class Link(asyncio.DatagramProtocol):
     """One UDP link of the vehicle."""
 
     def __init__(self, name: str, bridge: "Bridge", peer: tuple[str, int], rates: dict,
-                 signing: "SigningPolicy | None" = None) -> None:
+                 signing: SigningPolicy | None = None) -> None:
         self.name = name
         self.bridge = bridge
         self.peer = peer
@@ -124,51 +122,6 @@ class Link(asyncio.DatagramProtocol):
 
 # Unsigned messages a signing vehicle still takes on the ground-station link when allowed
 # ("telemetry" policy): reading, never commanding. MAVSDK cannot sign.
-UNSIGNED_TELEMETRY = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_PING,
-                      mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST,
-                      mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
-                      mavlink.MAVLINK_MSG_ID_REQUEST_DATA_STREAM, mavlink.MAVLINK_MSG_ID_TIMESYNC,
-                      mavlink.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL}
-
-
-class SigningPolicy:
-    """MAVLink 2 signing (pymavlink's ``MAVLinkSigning``) with one key and a per-link rule.
-
-    The vehicle signs everything it sends. On the offboard link only HEARTBEAT may arrive
-    unsigned; on the ground-station link ``gcs_unsigned`` chooses: ``none``, ``telemetry``
-    (heartbeats, parameter reads, stream requests) or ``all``. Unsigned, forged (wrong key)
-    and replayed (timestamp not newer) packets are dropped and counted.
-    """
-
-    def __init__(self, key: bytes, gcs_unsigned: str = "telemetry") -> None:
-        if len(key) != 32:
-            raise ValueError("signing key must be 32 bytes")
-        if gcs_unsigned not in ("none", "telemetry", "all"):
-            raise ValueError(f"gcs_unsigned must be none, telemetry or all, got {gcs_unsigned!r}")
-        self.key = key
-        self.gcs_unsigned = gcs_unsigned
-
-    @staticmethod
-    def key_from_file(path) -> bytes:
-        """32 raw bytes, or a passphrase hashed with SHA-256 as MAVProxy does."""
-        data = Path(path).read_bytes()
-        return data if len(data) == 32 else hashlib.sha256(data.strip()).digest()
-
-    def apply(self, mav, link_name: str) -> None:
-        s = mav.signing
-        s.secret_key = self.key
-        s.sign_outgoing = True
-        s.link_id = 0 if link_name == "offboard" else 1
-        # 10 µs units since 2015-01-01 (MAVLink signing's epoch).
-        s.timestamp = int((time.time() - 1420070400) * 100000)
-        if link_name == "offboard":
-            s.allow_unsigned_callback = lambda m, msg_id: msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT
-        elif self.gcs_unsigned == "all":
-            s.allow_unsigned_callback = lambda m, msg_id: True
-        elif self.gcs_unsigned == "telemetry":
-            s.allow_unsigned_callback = lambda m, msg_id: msg_id in UNSIGNED_TELEMETRY
-        else:
-            s.allow_unsigned_callback = None
 
 
 class Bridge:

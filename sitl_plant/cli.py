@@ -137,7 +137,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         vehicle.autopilot.params.set(name, value)
     signing = None
     if args.signing_key:
-        from sitl_plant.bridge import SigningPolicy
+        from sitl_plant.signing import SigningPolicy
 
         signing = SigningPolicy(SigningPolicy.key_from_file(args.signing_key), args.gcs_unsigned)
     bridge = Bridge(vehicle, args.instance, args.params, signing, args.ground_truth)

@@ -43,12 +43,13 @@ Discrete-time choices, and where this departs from the seed:
 - Integrals are trapezoidal over each control interval (``R e3`` and the rate products at
   both ends; the applied wrench is the exact mean over the interval); Δv and ΔΩ are exact.
 - Each interval's increments (both sides of both regressions) pass through the same
-  first-order low-pass filter (``history.regressor_filter_s``, default 0.1 s) before they
-  are summed into windows. A linear time-invariant filter applied to every term keeps
+  first-order low-pass filter (``history.regressor_filter_s``; every default of the windows
+  is in :class:`~companion.estimation.history.HistoryConfig`) before they are summed into
+  windows. A linear time-invariant filter applied to every term keeps
   ``Σ F(M̄ dt) = J Σ F(ΔΩ) + Σ F(∫Ω×JΩ)`` exact, while the differenced gyro noise in ΔΩ, which
   is almost all high-frequency, drops about 25-fold in variance: the errors-in-variables bias
   that drove the seed's inertia estimate 75 % low goes with it.
-- Windows last ``history.window_s`` (default 0.5 s, not one sample): the gyro noise in ΔΩ is
+- Windows last ``history.window_s`` (several control periods, not one sample): the gyro noise in ΔΩ is
   that of two samples whatever the window's length while the signal grows with it, which
   removes most of the errors-in-variables bias that made the seed's inertia estimate
   converge 75 % low. The stacks are selected, aged and kept free of outlier windows, each

@@ -1,0 +1,55 @@
+"""MAVLink 2 signing of the served vehicle's links: one key, a rule per link."""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from pathlib import Path
+
+from companion.mavlink import mavlink
+
+UNSIGNED_TELEMETRY = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_PING,
+                      mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST,
+                      mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
+                      mavlink.MAVLINK_MSG_ID_REQUEST_DATA_STREAM, mavlink.MAVLINK_MSG_ID_TIMESYNC,
+                      mavlink.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL}
+
+
+class SigningPolicy:
+    """MAVLink 2 signing (pymavlink's ``MAVLinkSigning``) with one key and a per-link rule.
+
+    The vehicle signs everything it sends. On the offboard link only HEARTBEAT may arrive
+    unsigned; on the ground-station link ``gcs_unsigned`` chooses: ``none``, ``telemetry``
+    (heartbeats, parameter reads, stream requests) or ``all``. Unsigned, forged (wrong key)
+    and replayed (timestamp not newer) packets are dropped and counted.
+    """
+
+    def __init__(self, key: bytes, gcs_unsigned: str = "telemetry") -> None:
+        if len(key) != 32:
+            raise ValueError("signing key must be 32 bytes")
+        if gcs_unsigned not in ("none", "telemetry", "all"):
+            raise ValueError(f"gcs_unsigned must be none, telemetry or all, got {gcs_unsigned!r}")
+        self.key = key
+        self.gcs_unsigned = gcs_unsigned
+
+    @staticmethod
+    def key_from_file(path) -> bytes:
+        """32 raw bytes, or a passphrase hashed with SHA-256 as MAVProxy does."""
+        data = Path(path).read_bytes()
+        return data if len(data) == 32 else hashlib.sha256(data.strip()).digest()
+
+    def apply(self, mav, link_name: str) -> None:
+        s = mav.signing
+        s.secret_key = self.key
+        s.sign_outgoing = True
+        s.link_id = 0 if link_name == "offboard" else 1
+        # 10 µs units since 2015-01-01 (MAVLink signing's epoch).
+        s.timestamp = int((time.time() - 1420070400) * 100000)
+        if link_name == "offboard":
+            s.allow_unsigned_callback = lambda m, msg_id: msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT
+        elif self.gcs_unsigned == "all":
+            s.allow_unsigned_callback = lambda m, msg_id: True
+        elif self.gcs_unsigned == "telemetry":
+            s.allow_unsigned_callback = lambda m, msg_id: msg_id in UNSIGNED_TELEMETRY
+        else:
+            s.allow_unsigned_callback = None

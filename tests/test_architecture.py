@@ -1,0 +1,98 @@
+"""The import rules of docs/architecture.md, checked on the source (``ast``: every import,
+at the top of a module or inside a function), so that the layering cannot rot silently."""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+# What may be imported where. A module matches the most specific rule (longest prefix).
+PURE = {"socket", "asyncio", "selectors", "threading", "subprocess", "serial", "time",
+        "datetime", "signal", "pymavlink", "companion.daemon", "companion.mavlink",
+        "sitl_plant", "mission", "tools"}
+LIBRARY = {"socket", "asyncio", "selectors", "threading", "subprocess", "serial", "signal",
+           "companion.daemon", "sitl_plant", "mission", "tools"}
+RULES = {
+    # The laws: no I/O, no clock, no knowledge of who calls them.
+    "companion.control": PURE,
+    "companion.estimation": PURE,
+    "companion.geometry": PURE,
+    "companion.allocation": PURE,
+    "companion.types": PURE,
+    # The rest of the library: may read files (configuration, logs), never a socket.
+    "companion": LIBRARY,
+    # The daemon: everything of the library, nothing of the simulator or the mission tool.
+    "companion.daemon": {"sitl_plant", "mission", "tools"},
+    "companion.cli": {"sitl_plant", "mission", "tools"},
+    "companion.__main__": {"sitl_plant", "mission", "tools"},
+    # The simulator stands on the library, never on the daemon or the mission tool.
+    "sitl_plant": {"companion.daemon", "mission", "tools"},
+    # The mission tool talks to the daemon over its API and starts the simulator as processes.
+    "mission": {"companion.daemon", "sitl_plant", "tools"},
+}
+ALLOWED = {("mission", "sitl_plant.launch")}  # mission fly --sim starts the processes
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(ROOT).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def imports(path: Path) -> set[str]:
+    tree = ast.parse(path.read_text(), str(path))
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found.update(alias.name for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.add(node.module)
+    return found
+
+
+def rule_for(module: str) -> tuple[str, set[str]]:
+    matches = [p for p in RULES if module == p or module.startswith(p + ".")]
+    prefix = max(matches, key=len)
+    return prefix, RULES[prefix]
+
+
+def forbidden(name: str, banned: set[str]) -> bool:
+    return any(name == b or name.startswith(b + ".") for b in banned)
+
+
+MODULES = sorted(p for package in ("companion", "sitl_plant", "mission")
+                 for p in (ROOT / package).rglob("*.py"))
+
+
+@pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(ROOT)))
+def test_imports_follow_the_layers(path):
+    module = module_name(path)
+    prefix, banned = rule_for(module)
+    bad = sorted(name for name in imports(path) if forbidden(name, banned)
+                 and (prefix, name) not in ALLOWED)
+    assert not bad, f"{module} ({prefix} layer) imports {', '.join(bad)}"
+
+
+def test_the_laws_open_no_files():
+    """Nothing under control/ or estimation/ calls open() (or reads a clock: the imports above)."""
+    for package in ("control", "estimation"):
+        for path in (ROOT / "companion" / package).rglob("*.py"):
+            tree = ast.parse(path.read_text(), str(path))
+            calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)
+                     and isinstance(n.func, ast.Name) and n.func.id == "open"]
+            assert not calls, f"{path.relative_to(ROOT)} opens a file"
+
+
+def test_every_module_has_a_rule():
+    assert all(rule_for(module_name(p)) for p in MODULES)
+
+
+def test_the_plants_physics_stands_on_geometry_and_types_only():
+    """The truth model must not share code with what it tests (the controllers, estimators,
+    mixer): a bug in one would hide in the other."""
+    for path in (ROOT / "sitl_plant" / "physics").rglob("*.py"):
+        ours = {n for n in imports(path) if n.startswith("companion")}
+        assert ours <= {"companion.geometry", "companion.types"}, (path.name, ours)
