@@ -25,6 +25,7 @@ from companion.mavlink import codec, drop_partial_frame, encode, mavlink
 from sitl_plant import telemetry
 from sitl_plant.firmware.autopilot import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
 from sitl_plant.firmware.params import ParamError
+from sitl_plant.impairment import ImpairedPath, LinkImpairment
 from sitl_plant.signing import SigningPolicy
 
 log = logging.getLogger(__name__)
@@ -59,6 +60,8 @@ class Link(asyncio.DatagramProtocol):
         self.transport: asyncio.DatagramTransport | None = None
         self.bad_frames = 0
         self.heard = False  # a decodable message has arrived
+        self.inbound: ImpairedPath | None = None  # a bad radio (sitl_plant.impairment)
+        self.outbound: ImpairedPath | None = None
 
     def _new_codec(self):
         mav = codec(self.bridge.system_id, 1)
@@ -66,11 +69,16 @@ class Link(asyncio.DatagramProtocol):
             self.signing.apply(mav, self.name)
         return mav
 
-
     def connection_made(self, transport) -> None:
         self.transport = transport
 
     def datagram_received(self, data: bytes, addr) -> None:
+        if self.inbound is not None:
+            self.inbound.carry(lambda: self._received(data, addr))
+        else:
+            self._received(data, addr)
+
+    def _received(self, data: bytes, addr) -> None:
         self.peer = addr
         if drop_partial_frame(self.mav):  # a datagram holds whole frames
             self.bad_frames += 1
@@ -97,12 +105,18 @@ class Link(asyncio.DatagramProtocol):
         log.debug("%s: %s", self.name, exc)
 
     def send(self, message) -> None:
-        if self.transport is not None and not self.transport.is_closing():
-            self.transport.sendto(encode(self.mav, message), self.peer)
+        self.send_raw(encode(self.mav, message))
 
     def send_raw(self, data: bytes) -> None:
+        if self.outbound is not None:
+            peer = self.peer  # where it was addressed when it left
+            self.outbound.carry(lambda: self._sendto(data, peer))
+        else:
+            self._sendto(data, self.peer)
+
+    def _sendto(self, data: bytes, peer) -> None:
         if self.transport is not None and not self.transport.is_closing():
-            self.transport.sendto(data, self.peer)
+            self.transport.sendto(data, peer)
 
     def stream(self, t_s: float) -> list[int]:
         """Send every stream that is due at simulation time ``t_s``; returns their ids."""
@@ -120,15 +134,12 @@ class Link(asyncio.DatagramProtocol):
         return sent
 
 
-# Unsigned messages a signing vehicle still takes on the ground-station link when allowed
-# ("telemetry" policy): reading, never commanding. MAVSDK cannot sign.
-
-
 class Bridge:
     """Dispatches received messages to the firmware and streams its state."""
 
     def __init__(self, vehicle, instance: int = 0, params_path=None,
-                 signing: SigningPolicy | None = None, ground_truth: bool = False) -> None:
+                 signing: SigningPolicy | None = None, ground_truth: bool = False,
+                 impairment: LinkImpairment | None = None) -> None:
         self.vehicle = vehicle
         self.system_id = 1 + instance
         self.instance = instance
@@ -138,6 +149,9 @@ class Bridge:
         self.gcs = Link("gcs", self, ("127.0.0.1", GCS_PEER + instance), telemetry.GCS_RATES,
                         signing)
         self.links = (self.offboard, self.gcs)
+        if impairment is not None:  # a bad radio on the offboard link
+            self.offboard.outbound = impairment.path("to-client")
+            self.offboard.inbound = impairment.path("from-client")
         if ground_truth:  # HIL_STATE_QUATERNION on the offboard link
             rate = 1.0 / telemetry.GROUND_TRUTH_RATE_HZ
             self.offboard.intervals[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = rate
@@ -164,9 +178,14 @@ class Bridge:
     def counters(self) -> dict:
         """Rejections so far: signatures (unsigned, forged, replayed), undecodable frames,
         refused setpoints. Also sent in SYS_STATUS errors_count1..3."""
-        return {"signature_rejects": sum(link.signature_rejects for link in self.links),
-                "bad_frames": sum(link.bad_frames for link in self.links),
-                "rejected_setpoints": self.rejected_setpoints}
+        out = {"signature_rejects": sum(link.signature_rejects for link in self.links),
+               "bad_frames": sum(link.bad_frames for link in self.links),
+               "rejected_setpoints": self.rejected_setpoints}
+        for name, path in (("to_client", self.offboard.outbound),
+                           ("from_client", self.offboard.inbound)):
+            if path is not None:
+                out[f"impaired_dropped_{name}"] = path.dropped
+        return out
 
     def close(self) -> None:
         log.info("link counters: %s", self.counters())

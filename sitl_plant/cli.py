@@ -140,7 +140,16 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         from sitl_plant.signing import SigningPolicy
 
         signing = SigningPolicy(SigningPolicy.key_from_file(args.signing_key), args.gcs_unsigned)
-    bridge = Bridge(vehicle, args.instance, args.params, signing, args.ground_truth)
+    from sitl_plant.impairment import LinkImpairment
+
+    impairment = LinkImpairment(args.link_loss, args.link_delay_ms / 1000.0,
+                                args.link_jitter_ms / 1000.0, args.link_direction,
+                                args.link_seed)
+    if args.lockstep and impairment.loss > 0.0:
+        raise ValueError("--link-loss: not with --lockstep (a lost state or setpoint would "
+                         "stall lockstep for its guard time); serve in real time (--speed)")
+    bridge = Bridge(vehicle, args.instance, args.params, signing, args.ground_truth,
+                    impairment if impairment.active else None)
     truth = None
     if args.truth_log:
         from sitl_plant.truthlog import TruthLog
@@ -176,6 +185,16 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--lockstep", action="store_true",
                      help="advance only as far as the offboard link's setpoints allow")
     srv.add_argument("--truth-log", metavar="CSV", help="write the true state every period")
+    srv.add_argument("--link-loss", type=float, default=0.0, metavar="P",
+                     help="offboard link: drop each datagram with probability P")
+    srv.add_argument("--link-delay-ms", type=float, default=0.0, metavar="D",
+                     help="offboard link: delay each datagram D ms (wall time)")
+    srv.add_argument("--link-jitter-ms", type=float, default=0.0, metavar="J",
+                     help="offboard link: and a further uniform 0..J ms (reorders)")
+    srv.add_argument("--link-direction", default="both",
+                     choices=("both", "to-client", "from-client"),
+                     help="which direction the impairment acts on")
+    srv.add_argument("--link-seed", type=int, default=0, help="the impairment's random seed")
     srv.add_argument("--ground-truth", action="store_true",
                      help="stream HIL_STATE_QUATERNION (the true state) on the offboard link")
     srv.add_argument("--signing-key", metavar="FILE",

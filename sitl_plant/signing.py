@@ -8,6 +8,8 @@ from pathlib import Path
 
 from companion.mavlink import mavlink
 
+# Unsigned messages a signing vehicle still takes on the ground-station link when allowed
+# ("telemetry" policy): reading, never commanding. MAVSDK cannot sign.
 UNSIGNED_TELEMETRY = {mavlink.MAVLINK_MSG_ID_HEARTBEAT, mavlink.MAVLINK_MSG_ID_PING,
                       mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST,
                       mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ,
