@@ -39,6 +39,7 @@ class ControlStep:
         self.last_error_m = math.nan
         self._error_sq_sum, self._error_count = 0.0, 0  # for the RMSE: a daemon keeps no lists
         self._divergence = config.failsafe.divergence()
+        self.diverged = False  # this flight: the estimates were reset on the way
 
     @property
     def rmse_m(self) -> float | None:
@@ -48,6 +49,7 @@ class ControlStep:
     def start(self) -> None:
         """Control begins: the divergence check starts afresh."""
         self._divergence = self.config.failsafe.divergence()
+        self.diverged = False
 
     def fly(self, t: float, state: VehicleState, ref: Reference, phase: str
             ) -> tuple[str, str] | None:
@@ -66,6 +68,7 @@ class ControlStep:
             if self._divergence.events >= 2:
                 self.out.say(mavlink.MAV_SEVERITY_CRITICAL, "EST diverged twice: handing back")
                 return cfg.failsafe.on_stop, "divergence"
+            self.diverged = True
             self.out.say(mavlink.MAV_SEVERITY_WARNING, "EST diverged: estimates reset to belief")
             if hasattr(self.controller, "reset"):
                 self.controller.reset()

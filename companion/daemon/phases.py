@@ -41,12 +41,16 @@ CONTROLLING_PHASES = ("prestream", "entering", "fly", "airborne", "takeoff")
 
 class FlightPhases:
     def __init__(self, config: FlightConfig, telemetry: Telemetry, outbox: Outbox,
-                 one_shot: bool, on_fly: Callable[[], None]) -> None:
+                 one_shot: bool, on_fly: Callable[[], None],
+                 flown_to_plan: Callable[[], bool] = lambda: True) -> None:
         self.config = config
         self.tm = telemetry
         self.out = outbox
         self.one_shot = one_shot
         self.on_fly = on_fly  # called as control starts (the divergence check begins afresh)
+        # Whether the flight so far was flown as planned (no divergence reset on the way):
+        # ``completed`` says the plan was flown, not merely that its time ran out.
+        self.flown_to_plan = flown_to_plan
         self.plan: FlightPlan | None = config.plan
         self.phase, self.phase_t = "connect", 0.0
         self.goal: str | None = "fly" if (one_shot and config.plan is not None) else None
@@ -198,7 +202,10 @@ class FlightPhases:
         elif ph == "fly":
             self.plan_elapsed_s = t - self.t_fly
             if self.plan_elapsed_s >= self.plan.duration_s:
-                self.completed = True
+                self.completed = self.flown_to_plan()
+                if not self.completed:
+                    log.warning("trajectory ended, not flown to plan (the estimates diverged "
+                                "and were reset on the way): completed is false")
                 self.hand_back(self.config.on_complete, "trajectory complete")
             elif self.tm.mode != "external":
                 log.warning("autopilot left external control at t = %.2f s (mode %s): "

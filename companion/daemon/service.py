@@ -76,13 +76,13 @@ class CompanionService:
             raise ConfigError(f"mode: torque: {profile.name} takes no torque setpoints; "
                               f"use mode: rate")
         self.counters = {"rejected_states": 0, "rejected_outputs": 0, "stale_states": 0,
-                         "setpoints": 0, "divergences": 0, "link_losses": 0}
+                         "out_of_order": 0, "setpoints": 0, "divergences": 0, "link_losses": 0}
         self.telemetry = Telemetry(config, self.counters, profile)
         self.outbox = Outbox(link, self.telemetry)
         self.control = ControlStep(config, self.controller, self.telemetry, link, self.outbox,
                                    self.counters)
         self.phases = FlightPhases(config, self.telemetry, self.outbox, one_shot,
-                                   self.control.start)
+                                   self.control.start, lambda: not self.control.diverged)
         self.publisher = EstimatePublisher(link, self.controller, config.estimate_rate_hz)
         self.run_log = run_log
         self.stop_requested = False

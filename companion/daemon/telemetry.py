@@ -7,6 +7,12 @@ ATTITUDE_QUATERNION and the latest position into a :class:`~companion.types.Vehi
 nothing when the position is stale (older than ``failsafe.stale_s`` at the attitude's time)
 or the state fails validation (NaN, a non-unit quaternion): those are counted and logged at
 most once a second. Times are the vehicle's (``time_boot_ms``), never the wall clock.
+
+A link that reorders (a radio, Wi-Fi, a UDP path with jitter) delivers some messages after
+newer ones of the same kind. A position, attitude or motor-output message older than the
+newest already taken is dropped and counted (``out_of_order``): flown, an old attitude would
+give a setpoint for a past state, and an old position paired with a newer attitude would put
+a step backwards into the estimators' integrals.
 """
 
 from __future__ import annotations
@@ -28,6 +34,16 @@ STREAM_CHECK_S = 3.0  # vehicle time after the first state by which every stream
 LANDED, IN_AIR = 1, 2  # MAV_LANDED_STATE
 
 
+REORDER_WINDOW_S = 1.0  # older by up to this: reordered; by more: a new time base (a reboot)
+
+
+def _reordered(t: float, newest: float) -> bool:
+    """``t`` is older than ``newest`` by less than REORDER_WINDOW_S: a message that a link
+    delivered late. A larger jump back is a new time base (an autopilot that rebooted, a
+    32-bit microsecond clock that wrapped) and is taken."""
+    return newest - REORDER_WINDOW_S < t < newest
+
+
 class Telemetry:
     """The latest of each kind of message from the autopilot, and who it is."""
 
@@ -47,6 +63,8 @@ class Telemetry:
         self.params: dict[str, float] = {}
         self.acks: dict[int, int] = {}  # command → last result, cleared on each phase change
         self.t_now = 0.0  # vehicle time of the last state
+        self._state_t = -math.inf  # the attitude time flown last (reordering check)
+        self.outputs_t_us = -1  # time_usec of the motor outputs taken
         self._stale_since: float | None = None
         self._last_rejection_log = -math.inf
         self._streams_from: float | None = None  # the first state's time
@@ -61,6 +79,10 @@ class Telemetry:
         """File a message that is not a HEARTBEAT or an ATTITUDE_QUATERNION."""
         kind = msg.get_type()
         if kind == "LOCAL_POSITION_NED":
+            t = msg.time_boot_ms / 1000.0
+            if _reordered(t, self.p_t):
+                self.counters["out_of_order"] += 1
+                return
             self.p = np.array([msg.x, msg.y, msg.z])
             self.v = np.array([msg.vx, msg.vy, msg.vz])
             self.p_t = msg.time_boot_ms / 1000.0
@@ -76,6 +98,11 @@ class Telemetry:
         elif kind == "STATUSTEXT":
             log.info("autopilot: %s", msg.text)
         elif self.profile is not None and kind == self.profile.outputs_message:
+            t_us = msg.time_usec  # SERVO_OUTPUT_RAW's wraps (32 bits): a jump back, accepted
+            if _reordered(t_us * 1e-6, self.outputs_t_us * 1e-6):
+                self.counters["out_of_order"] += 1
+                return
+            self.outputs_t_us = t_us
             lo, hi = self.config.motor_output_range or self.profile.output_range
             raw = self.profile.raw_outputs(msg, self.rotor_count)
             if np.all(np.isfinite(raw)):
@@ -97,7 +124,10 @@ class Telemetry:
         """The state at an ATTITUDE_QUATERNION, or None, and for how long (s) the position has
         been stale (0 when fresh)."""
         t = msg.time_boot_ms / 1000.0
-        self.t_now = t
+        if _reordered(t, self._state_t):  # older than the state already flown
+            self.counters["out_of_order"] += 1
+            return None, 0.0
+        self._state_t = self.t_now = t
         self._check_streams(t)
         if t - self.p_t > self.config.failsafe.stale_s + 1e-9:  # times are whole milliseconds
             self.counters["stale_states"] += 1
