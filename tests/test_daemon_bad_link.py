@@ -4,8 +4,6 @@ to be reset is not reported as completed."""
 
 from __future__ import annotations
 
-import pytest
-
 from companion.mavlink import mavlink
 from tests.test_companion_service import (DT, attitude, feed, flight, fly, flying_service,
                                           position)
@@ -64,32 +62,3 @@ def test_a_clean_flight_is_completed():
     svc, _ = flying_service(flight(duration_s=1.0))
     fly(svc, 0.0, 1.2)
     assert svc.phase != "fly" and svc.completed is True
-
-
-def test_a_state_takes_the_position_of_its_time_not_a_newer_one():
-    svc, _ = flying_service()
-    tm = svc.telemetry
-    fly(svc, 0.0, 10 * DT)
-    t = 10 * DT
-    feed(svc, position(t, (0.1, 0.0, -2.0)))
-    feed(svc, position(t + DT, (0.9, 0.0, -2.0)))  # overtook its attitude on the link
-    state, _ = tm.state(attitude(t))
-    assert state.p_ned_m[0] == 0.1
-    state, _ = tm.state(attitude(t + DT))
-    assert state.p_ned_m[0] == 0.9
-
-
-def test_motor_outputs_are_the_mean_over_the_interval_since_the_last_state():
-    svc, _ = flying_service()
-    tm = svc.telemetry
-    feed(svc, position(0.0))
-    tm.state(attitude(0.0))
-    feed(svc, outputs(4_000, 0.4))
-    feed(svc, outputs(8_000, 0.8))
-    state, _ = tm.state(attitude(2 * DT))  # the attitude of 4 ms was lost
-    assert state.motor_outputs[0] == pytest.approx(0.6, abs=1e-12)  # each covers its 4 ms
-    feed(svc, outputs(16_000, 0.2))  # the report of 12 ms lost: 16 ms covers 8-16
-    state, _ = tm.state(attitude(4 * DT))
-    assert state.motor_outputs[0] == 0.2
-    state, _ = tm.state(attitude(5 * DT))  # no report since: the newest before
-    assert state.motor_outputs[0] == 0.2

@@ -13,21 +13,12 @@ newer ones of the same kind. A position, attitude or motor-output message older 
 newest already taken is dropped and counted (``out_of_order``): flown, an old attitude would
 give a setpoint for a past state, and an old position paired with a newer attitude would put
 a step backwards into the estimators' integrals.
-
-Each state pairs its attitude with what belongs to its time, not with whatever came last:
-the newest position stamped at or before the attitude (a newer one, overtaking on the link,
-waits for the next state), and as motor outputs the time-weighted mean of the reports over
-the interval since the previous state, each report covering the period that ends at its
-stamp (as on a clean link, where one report per state does). A lost report is covered by the
-next; an interval with none takes the newest before it. So losses and reordering change
-what the estimators integrate no more than they must.
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections import deque
 
 import numpy as np
 
@@ -44,7 +35,6 @@ LANDED, IN_AIR = 1, 2  # MAV_LANDED_STATE
 
 
 REORDER_WINDOW_S = 1.0  # older by up to this: reordered; by more: a new time base (a reboot)
-HISTORY = 64  # positions and output reports kept (a quarter second at 250 Hz)
 
 
 def _reordered(t: float, newest: float) -> bool:
@@ -75,10 +65,6 @@ class Telemetry:
         self.t_now = 0.0  # vehicle time of the last state
         self._state_t = -math.inf  # the attitude time flown last (reordering check)
         self.outputs_t_us = -1  # time_usec of the motor outputs taken
-        # Recent positions (t, p, v) and motor-output reports (t, outputs or None), in time
-        # order, to pair each state with what belongs to its time.
-        self._positions: deque = deque(maxlen=HISTORY)
-        self._outputs: deque = deque(maxlen=HISTORY)
         self._stale_since: float | None = None
         self._last_rejection_log = -math.inf
         self._streams_from: float | None = None  # the first state's time
@@ -99,8 +85,7 @@ class Telemetry:
                 return
             self.p = np.array([msg.x, msg.y, msg.z])
             self.v = np.array([msg.vx, msg.vy, msg.vz])
-            self.p_t = t
-            self._positions.append((t, self.p, self.v))
+            self.p_t = msg.time_boot_ms / 1000.0
         elif kind == "EXTENDED_SYS_STATE":
             self.landed_state = msg.landed_state
         elif kind == "PARAM_VALUE":
@@ -125,9 +110,6 @@ class Telemetry:
             else:  # fly on; the estimator falls back to the commanded wrench meanwhile
                 self.outputs = None
                 self.counters["rejected_outputs"] += 1
-            if self._outputs and t_us * 1e-6 < self._outputs[-1][0]:
-                self._outputs.clear()  # a new time base (reboot, wrap): the old is void
-            self._outputs.append((t_us * 1e-6, self.outputs))
 
     def heartbeat(self, msg) -> None:
         """Mode and arming from the autopilot's HEARTBEAT (its profile known)."""
@@ -145,21 +127,19 @@ class Telemetry:
         if _reordered(t, self._state_t):  # older than the state already flown
             self.counters["out_of_order"] += 1
             return None, 0.0
-        t_prev = self._state_t
         self._state_t = self.t_now = t
         self._check_streams(t)
-        p_t, p, v = self._position_at(t)
-        if t - p_t > self.config.failsafe.stale_s + 1e-9:  # times are whole milliseconds
+        if t - self.p_t > self.config.failsafe.stale_s + 1e-9:  # times are whole milliseconds
             self.counters["stale_states"] += 1
             if self._stale_since is None:
                 self._stale_since = t
             return None, t - self._stale_since
         self._stale_since = None
         try:
-            return VehicleState(t, p, v, [msg.q1, msg.q2, msg.q3, msg.q4],
+            return VehicleState(t, self.p, self.v, [msg.q1, msg.q2, msg.q3, msg.q4],
                                 [msg.rollspeed, msg.pitchspeed, msg.yawspeed],
                                 landed=self.landed_state == LANDED,
-                                motor_outputs=self._outputs_over(t_prev, t)), 0.0
+                                motor_outputs=self.outputs), 0.0
         except (NonFiniteError, ValueError) as exc:
             self.counters["rejected_states"] += 1
             if t - self._last_rejection_log >= 1.0:  # at most once a second in the log
@@ -167,35 +147,6 @@ class Telemetry:
                 log.warning("state rejected at t = %.3f s (%d so far): %s", t,
                             self.counters["rejected_states"], exc)
             return None, 0.0
-
-    def _position_at(self, t: float):
-        """(time, position, velocity): the newest position stamped at or before ``t`` (else
-        the oldest held: a vehicle that stamps positions after attitudes)."""
-        for entry in reversed(self._positions):
-            if entry[0] <= t + 1e-9:
-                return entry
-        if self._positions:
-            return self._positions[0]
-        return self.p_t, self.p, self.v
-
-    def _outputs_over(self, t_prev: float, t: float) -> np.ndarray | None:
-        """The motor outputs over (t_prev, t]: the time-weighted mean of the reports stamped
-        in it (each covering the period since the report before, or since ``t_prev``), the
-        newest report before it when there is none; None when one is unknown (rejected)."""
-        inside = [(ts, u) for ts, u in self._outputs if t_prev + 1e-9 < ts <= t + 1e-9]
-        if not inside:
-            before = [u for ts, u in self._outputs if ts <= t + 1e-9]
-            return before[-1] if before else self.outputs
-        if len(inside) == 1 or not math.isfinite(t_prev):
-            return inside[-1][1]
-        if any(u is None for _, u in inside):
-            return None
-        total = np.zeros_like(inside[0][1])
-        start = t_prev
-        for ts, u in inside:
-            total += (ts - start) * u
-            start = ts
-        return total / (start - t_prev)
 
     def _check_streams(self, t: float) -> None:
         if self._streams_from is None:
