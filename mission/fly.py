@@ -43,6 +43,7 @@ FLIGHT_MARGIN_S = 240.0  # wall time beyond the plan's own duration (take-off, l
 POLL_S = 0.5
 START_TOLERANCE_M = 0.05  # a first waypoint this close to the take-off point is the start
 GEOFENCE_MARGIN_M = 10.0
+CONNECTED_TIME_FACTOR = 4.0  # a daemon's vehicle may be simulated slower than real time
 
 
 class FlightError(Exception):
@@ -85,7 +86,8 @@ def cmd_fly(args: argparse.Namespace) -> int:
     run_dir = Path(args.run_dir) if args.run_dir else Path(
         tempfile.mkdtemp(prefix="mission-fly-"))
     run_dir.mkdir(parents=True, exist_ok=True)
-    takeoff_m = -float(result.waypoints_ned_m[0, 2])
+    waypoints = result.waypoints_ned_m  # the mission's (a path from the take-off may be added)
+    takeoff_m = 0.0
     if args.sim:
         result, takeoff_m = _from_takeoff_point(mission, result)
     write_trajectory(result, mission, run_dir / "trajectory.json")
@@ -111,11 +113,12 @@ def cmd_fly(args: argparse.Namespace) -> int:
     progress.end()
     flown_dir = Path(outcome.get("daemon", {}).get("run_dir") or run_dir)
     try:
-        outcome.update(_flown(flown_dir, result.waypoints_ned_m))
+        outcome.update(_flown(flown_dir, waypoints))
     except FlightError as exc:
         print(f"mission: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    outcome.update(mission=mission.source, run_dir=str(run_dir), planned_duration_s=result.duration_s)
+    outcome.update(mission=mission.source, run_dir=str(run_dir),
+                   planned_duration_s=result.duration_s)
     if args.json:
         print(json.dumps(outcome))
     else:
@@ -242,7 +245,8 @@ def _fly_connected(args, run_dir: Path, result, progress: "_Progress") -> dict:
             raise FlightError(f"the daemon refused to start: {answer.get('error')}")
         started = False
         status: dict = {}
-        deadline = time.monotonic() + result.duration_s * 20 + FLIGHT_MARGIN_S
+        deadline = (time.monotonic() + result.duration_s * CONNECTED_TIME_FACTOR
+                    + FLIGHT_MARGIN_S)
         while time.monotonic() < deadline:
             status = client.status() or status
             progress.show(status, result.duration_s)

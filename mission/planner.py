@@ -333,8 +333,8 @@ def _solve_spline43(points: np.ndarray, times: np.ndarray) -> np.ndarray:
 
 
 def _peak(coeffs: np.ndarray, times: np.ndarray, der: int) -> tuple[float, int]:
-    """Max over the segments of ‖dᵈᵉʳp/dtᵈᵉʳ‖ (all axes of ``coeffs``, normalised time) and the
-    segment: at the real roots in (0, 1) of the derivative of the squared norm, and at both
+    """Max over the segments of ‖dᵈᵉʳp/dtᵈᵉʳ‖ (all axes of ``coeffs``, normalised time) and
+    the segment: at the real roots in (0, 1) of the derivative of the squared norm, and at both
     ends. All segments at once: one batch of companion-matrix eigenvalue problems."""
     n_seg, n_axes, nc = coeffs.shape
     m = nc - der  # coefficients of the derivative

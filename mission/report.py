@@ -127,7 +127,8 @@ def summarise(run: dict) -> dict:
         summary["truth"] = {"mass_kg": float(truth["mass_kg"][-1]),
                             "inertia_kg_m2": [float(truth[k][-1]) for k in ("jxx", "jyy", "jzz")]}
         if summary["estimates"]["mass_kg"] is not None:
-            summary["mass_error"] = summary["estimates"]["mass_kg"] / summary["truth"]["mass_kg"] - 1
+            summary["mass_error"] = (summary["estimates"]["mass_kg"]
+                                     / summary["truth"]["mass_kg"] - 1)
     if run["waypoints"] is not None and np.any(fly):
         p = np.column_stack([ctl["p_n_m"], ctl["p_e_m"], ctl["p_d_m"]])[fly]
         summary["waypoint_errors_m"] = [float(np.min(np.linalg.norm(p - w, axis=1)))
@@ -221,7 +222,8 @@ def _rows(summary: dict) -> list[tuple[str, str]]:
         j = ", ".join(f"{v:.3g}" for v in est["inertia_kg_m2"])
         tail = ""
         if "truth" in summary:
-            tail = " (truth " + ", ".join(f"{v:.3g}" for v in summary["truth"]["inertia_kg_m2"]) + ")"
+            truth_j = summary["truth"]["inertia_kg_m2"]
+            tail = " (truth " + ", ".join(f"{v:.3g}" for v in truth_j) + ")"
         rows.append(("inertia estimate", f"{j} kg m²{tail}"))
     if "waypoint_errors_m" in summary:
         rows.append(("waypoints, closest approach",
