@@ -62,3 +62,23 @@ def test_a_clean_flight_is_completed():
     svc, _ = flying_service(flight(duration_s=1.0))
     fly(svc, 0.0, 1.2)
     assert svc.phase != "fly" and svc.completed is True
+
+
+def test_estimates_are_saved_in_flight_whole_and_warm_start_from_them(tmp_path):
+    """A daemon killed outright keeps what it learnt up to SAVE_EVERY_S ago."""
+    from companion.daemon.runlog import RunLog
+    from companion.daemon.service import SAVE_EVERY_S
+
+    svc, _ = flying_service()
+    svc.run_log = RunLog(tmp_path)
+    saved = tmp_path / "estimates.pkl"
+    fly(svc, 0.0, SAVE_EVERY_S - DT)
+    assert not saved.exists()
+    fly(svc, SAVE_EVERY_S, SAVE_EVERY_S + DT)  # the state at 5 s: saved after its update
+    assert saved.exists() and not (tmp_path / "estimates.pkl.partial").exists()
+    svc.run_log.close()
+    other, _ = flying_service()
+    other.load_state(saved)  # what --warm-start does
+    a, b = other.controller.estimates(), svc.controller.estimates()
+    assert a.mass_kg == b.mass_kg and (a.inertia_kg_m2 == b.inertia_kg_m2).all()
+    assert other.controller.state.t_prev_s == SAVE_EVERY_S  # the state of the 5 s update

@@ -24,6 +24,7 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
+import os
 import pickle
 import signal
 import time
@@ -53,6 +54,9 @@ STOP_POLL_S = 0.1  # wall time between checks for a stop request while no messag
 WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once
 WAITING_LOG_S = 5.0  # wall time between "waiting for the autopilot" lines
 STATE_FILE_VERSION = 2  # 2: the ICL state holds full inertia and the centre of mass
+# The estimates are saved to the run directory this often (vehicle time) in flight, so that
+# a daemon killed outright loses at most this much learning (--warm-start from the file).
+SAVE_EVERY_S = 5.0
 
 
 def _delegate(part: str, name: str) -> property:
@@ -89,6 +93,7 @@ class CompanionService:
         self._last_heard = None
         self._last_wait_log = -math.inf
         self._warm_signatures: frozenset | None = None  # kernels loaded by the warm-up
+        self._next_save = SAVE_EVERY_S  # vehicle time of the next periodic estimates save
 
     # What the API, the command line and the tests read (and tests set) on the service.
     phase = _delegate("phases", "phase")
@@ -145,10 +150,14 @@ class CompanionService:
 
     # -- state persistence ------------------------------------------------------------------------
     def save_state(self, path: str | Path) -> None:
-        """The controller's estimates and history stack, for ``--warm-start``."""
-        with open(path, "wb") as f:
+        """The controller's estimates and history stack, for ``--warm-start``. Written to a
+        temporary file and renamed: a process killed while saving leaves the previous one."""
+        path = Path(path)
+        partial = path.with_name(path.name + ".partial")
+        with open(partial, "wb") as f:
             pickle.dump({"version": STATE_FILE_VERSION, "kind": self.controller.kind,
                          "rotors": self.belief.rotor_count, "state": self.controller.state}, f)
+        os.replace(partial, path)
 
     def load_state(self, path: str | Path) -> None:
         try:
@@ -316,3 +325,6 @@ class CompanionService:
         elif self.phase in ("prestream", "entering") and self.profile.prestream_s > 0:
             self.control.hover(t)
         self.publisher.publish(t, self.phase, self.control.last_error_m)
+        if self.run_log is not None and self.phase == "fly" and t >= self._next_save:
+            self._next_save = t + SAVE_EVERY_S
+            self.save_state(self.run_log.dir / "estimates.pkl")
