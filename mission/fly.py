@@ -144,10 +144,10 @@ def _from_takeoff_point(mission, result):
                 mission.time_allocation), takeoff_m
 
 
-def _flight_config(args, run_dir: Path, takeoff_m: float, waypoints: np.ndarray) -> Path:
+def _flight_config(args, airframe, run_dir: Path, takeoff_m: float,
+                   waypoints: np.ndarray) -> Path:
     """The companion's configuration: the given one (or ICL in rate mode on the airframe),
     with the take-off altitude of the plan and a geofence around it."""
-    airframe = load_airframe(args.airframe, "--airframe", "airframe")
     if args.config:
         config = load_config(args.config)
         if not isinstance(config, dict):
@@ -176,8 +176,8 @@ def _fly_sim(args, run_dir: Path, takeoff_m: float, result, stack: contextlib.Ex
     if not ports_free(instance):
         raise FlightError(f"the ports of SITL instance {instance} are in use: choose another "
                           f"--instance", 2)
-    config = _flight_config(args, run_dir, takeoff_m, result.waypoints_ned_m)
     airframe = load_airframe(args.airframe, "--airframe", "airframe")
+    config = _flight_config(args, airframe, run_dir, takeoff_m, result.waypoints_ned_m)
     api = run_dir / "api.sock"
     out = open(run_dir / "daemon.out", "w")
     stack.callback(out.close)

@@ -108,7 +108,7 @@ def mass_law(mass, dt, s_yy, s_yb, nu0, n_nu, fit, d_max, b_max, k_cl_gamma, gam
     the disturbance's least-squares values given m̂, whose share the ICL residual leaves out;
     otherwise ``nu0`` unchanged)."""
     residual = s_yb[0] - s_yy[0, 0] * mass
-    psi = nu0.copy()
+    psi = nu0  # returned only when ``fit`` (then replaced): no copy in the hot loop
     if fit:
         psi = disturbance_fit(mass, nu0, n_nu, d_max, b_max)
         for k in range(psi.shape[0]):
