@@ -62,6 +62,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     if args.duration is not None and not args.duration > 0:
         raise ValueError(f"--duration: expected a positive number of seconds, got {args.duration}")
+    if args.log_max_mb is not None and not args.log_max_mb >= 0.01:
+        raise ValueError(f"--log-max-mb: expected a size of at least 0.01 MB, got "
+                         f"{args.log_max_mb}")
     config = load_flight_config(args.config, args.trajectory, args.duration)
     if args.check:
         plan = (f"{type(config.plan.trajectory).__name__} for {config.plan.duration_s:g} s"
@@ -69,7 +72,14 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"{args.config}: ok: {config.controller_kind} in {config.mode} mode, belief "
               f"{config.belief.name} {config.belief.mass_kg:.4g} kg, trajectory {plan}")
         return EXIT_OK
-    link = MavlinkLink(args.connect, 1, COMPONENT_ID)
+    key = None
+    if args.signing_key is not None:
+        from companion.mavlink import signing_key_from_file
+
+        key = signing_key_from_file(args.signing_key)
+    elif args.accept_unsigned:
+        raise ValueError("--accept-unsigned: only with --signing-key")
+    link = MavlinkLink(args.connect, 1, COMPONENT_ID, key, args.accept_unsigned)
     one_shot = config.plan is not None and not args.serve
     if not one_shot and args.api is None:
         raise ValueError("nothing to do: give a trajectory (--trajectory or in the config) "
@@ -84,7 +94,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
         api = ControlApi(service, args.api, args.api_token_file)
     service.warm_up()  # blocks for seconds on a cold cache: before the API listens
-    service.run_log = RunLog(run_dir)
+    service.run_log = RunLog(run_dir, None if args.log_max_mb is None
+                             else int(args.log_max_mb * 1e6))
     link.recorder = service.run_log
 
     async def main() -> dict:
@@ -161,6 +172,15 @@ def build_parser() -> argparse.ArgumentParser:
                                                      "(periodic trajectories)")
     run.add_argument("--run-dir", help="where flight.tlog, controller.csv and estimates.pkl go "
                                        "(default runs/YYYYmmdd-HHMMSS)")
+    run.add_argument("--signing-key", metavar="FILE",
+                     help="MAVLink 2 signing: 32 raw bytes or a passphrase (hashed with SHA-256 "
+                          "as MAVProxy does); everything sent is signed and only signed "
+                          "packets are taken")
+    run.add_argument("--accept-unsigned", action="store_true",
+                     help="with --signing-key: take unsigned packets from the autopilot too")
+    run.add_argument("--log-max-mb", type=float, metavar="MB",
+                     help="cap the run directory's logs at about MB (each file rotated to "
+                          "NAME.1 at a quarter of it); default: unbounded, ~600 MB per hour")
     run.add_argument("--warm-start", help="estimates.pkl of an earlier run to start from")
     run.add_argument("--api", help="local control API: unix:PATH (0600) or "
                                    "tcp://127.0.0.1:PORT (needs --api-token-file)")

@@ -7,7 +7,10 @@ belong to the project's asyncio transports.
 
 from __future__ import annotations
 
+import hashlib
 import os
+import time
+from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
 
@@ -26,6 +29,11 @@ def codec(system_id: int, component_id: int) -> mavlink.MAVLink:
 
 def encode(mav: mavlink.MAVLink, message) -> bytes:
     """Serialise ``message`` with ``mav``'s identity and sequence number (signed if set up)."""
+    if mav.signing.sign_outgoing:
+        # MAVLink 2 wants the signature's timestamp near the time of day, not only rising:
+        # pymavlink adds one tick (10 µs) per message, which falls behind the clock at any
+        # rate below 100 kHz, and a peer that restarts rejects a stream a minute behind.
+        mav.signing.timestamp = max(mav.signing.timestamp, signing_timestamp())
     data = message.pack(mav)
     mav.seq = (mav.seq + 1) % 256
     return data
@@ -42,4 +50,66 @@ def drop_partial_frame(mav: mavlink.MAVLink) -> bool:
         return False
     mav.buf, mav.buf_index = bytearray(), 0
     mav.expected_length = mavlink.HEADER_LEN_V1 + 2
+    return True
+
+
+# -- MAVLink 2 signing ---------------------------------------------------------------------
+SIGNING_EPOCH_S = 1420070400  # 2015-01-01T00:00:00Z; signature timestamps count 10 µs from it
+
+
+def signing_timestamp() -> int:
+    return int((time.time() - SIGNING_EPOCH_S) * 100000)
+
+
+def signing_key_from_file(path) -> bytes:
+    """32 raw bytes, or a passphrase hashed with SHA-256 as MAVProxy does (``signing setup
+    PASSPHRASE``); a one-line ValueError for a file that cannot be read or is empty."""
+    try:
+        data = Path(path).read_bytes()
+    except OSError as exc:
+        raise ValueError(f"--signing-key {path}: cannot read: {exc.strerror}") from None
+    if len(data) == 32:
+        return data
+    if not data.strip():
+        raise ValueError(f"--signing-key {path}: empty (32 bytes or a passphrase)")
+    return hashlib.sha256(data.strip()).digest()
+
+
+def enable_signing(mav: mavlink.MAVLink, key: bytes, link_id: int, allow_unsigned=None) -> None:
+    """Sign everything ``mav`` sends with ``key`` on ``link_id``; accept only packets signed
+    with it, except those ``allow_unsigned(mav, msg_id)`` lets through. Replays (a timestamp
+    not newer than the last of that stream) are rejected.
+
+    The signature is checked before the replay bookkeeping: pymavlink's own check stores a
+    packet's timestamp before comparing signatures, so one forged packet with a timestamp in
+    the future would make every genuine packet after it look replayed."""
+    if len(key) != 32:
+        raise ValueError("signing key must be 32 bytes")
+    s = mav.signing
+    s.secret_key = key
+    s.sign_outgoing = True
+    s.link_id = link_id
+    s.timestamp = signing_timestamp()
+    s.allow_unsigned_callback = allow_unsigned
+    mav.check_signature = lambda msgbuf, src_system, src_component: _check_signature(
+        mav, msgbuf, src_system, src_component)
+
+
+def _check_signature(mav: mavlink.MAVLink, msgbuf, src_system: int, src_component: int) -> bool:
+    s = mav.signing
+    h = hashlib.sha256()
+    h.update(s.secret_key)
+    h.update(msgbuf[:-6])
+    if h.digest()[:6] != bytes(msgbuf[-6:]):
+        return False
+    tlow, thigh = mav.mav_sign_unpacker.unpack(msgbuf[-12:-6])
+    timestamp = tlow + (thigh << 32)
+    stream = (msgbuf[-13], src_system, src_component)
+    last = s.stream_timestamps.get(stream)
+    if last is not None and timestamp <= last:
+        return False  # replayed
+    if last is None and timestamp + 6_000_000 < s.timestamp:  # a new stream a minute old
+        return False
+    s.stream_timestamps[stream] = timestamp
+    s.timestamp = max(s.timestamp, timestamp)
     return True

@@ -73,6 +73,9 @@ class VehicleState:
     landed: bool = False
     specific_force_frd_m_s2: np.ndarray | None = None  # accelerometer, when there is one
     motor_outputs: np.ndarray | None = None  # normalised outputs applied since the last sample
+    # False when motor_outputs is a best guess for part of the interval (a report was lost
+    # on the link): fly on it, but estimators should not learn from the interval.
+    motor_outputs_complete: bool = True
 
     def __post_init__(self) -> None:
         p, v, q, w = (np.asarray(a, dtype=float) for a in

@@ -37,10 +37,16 @@ FORWARDED = {mavlink.MAVLINK_MSG_ID_NAMED_VALUE_FLOAT, mavlink.MAVLINK_MSG_ID_NA
              mavlink.MAVLINK_MSG_ID_STATUSTEXT}
 FTP_NAK, FTP_ERR_FILE_NOT_FOUND = 129, 10
 MAX_MESSAGES_PER_DATAGRAM = 64  # a UDP datagram holds at most ~5 full MAVLink 2 frames anyway
+OUTPUT_MESSAGES = {mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
+                   mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW}
 STATE_MESSAGE = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # what lockstep waits to be answered
 SETPOINTS = {mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
              mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
              mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET}
+
+
+def _stream_order(item) -> int:
+    return 0 if item[0] in OUTPUT_MESSAGES else 2 if item[0] == STATE_MESSAGE else 1
 
 
 class Link(asyncio.DatagramProtocol):
@@ -119,10 +125,13 @@ class Link(asyncio.DatagramProtocol):
             self.transport.sendto(data, peer)
 
     def stream(self, t_s: float) -> list[int]:
-        """Send every stream that is due at simulation time ``t_s``; returns their ids."""
+        """Send every stream that is due at simulation time ``t_s``; returns their ids. The
+        motor outputs go first (computed a period ago, an autopilot publishes them then) and
+        the state message, which a client answers, last: the client then has the outputs
+        held over the period the state ends and the position of the state's time."""
         vehicle = self.bridge.vehicle
         sent = []
-        for mid, interval in self.intervals.items():
+        for mid, interval in sorted(self.intervals.items(), key=_stream_order):
             due = self.next_due.get(mid, 0.0)
             if t_s + 1e-9 >= due:
                 self.next_due[mid] = max(due + interval, t_s)
@@ -243,6 +252,8 @@ class Bridge:
         elif mid == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
             self._position_target(msg, t)
         elif mid == mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET:
+            if not ap.takes_torque_setpoints:
+                return  # PX4 v1.14 on has no handler for it: ignored without an answer
             controls = np.array(msg.controls[:4], dtype=float)
             if msg.group_mlx != 0 or not np.all(np.isfinite(controls)):
                 self._reject("actuator controls")
@@ -361,7 +372,7 @@ class Bridge:
         if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
             return self._send_requested(link, int(num(p[0], -1)))
         if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
-            link.send(telemetry.autopilot_version())
+            link.send(telemetry.autopilot_version(self.vehicle))
             return ACCEPTED
         if command == mavlink.MAV_CMD_GET_HOME_POSITION:
             link.send(telemetry.home_position(self.vehicle))
@@ -374,7 +385,7 @@ class Bridge:
 
     def _send_requested(self, link: Link, mid: int) -> int:
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:
-            link.send(telemetry.autopilot_version())
+            link.send(telemetry.autopilot_version(self.vehicle))
         elif mid == mavlink.MAVLINK_MSG_ID_HEARTBEAT:
             link.send(telemetry.heartbeat(self.vehicle))
         elif mid in telemetry.STREAMS:

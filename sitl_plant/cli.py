@@ -98,6 +98,13 @@ def _cmd_sim(args: argparse.Namespace) -> int:
     return EXIT_OK if result.status == "ok" else EXIT_FLIGHT_FAILED
 
 
+def _version(text: str) -> tuple[int, int, int]:
+    parts = text.strip().lstrip("v").split(".")
+    if len(parts) != 3 or not all(p.isdigit() and int(p) < 256 for p in parts):
+        raise ValueError(f"--px4-version: expected MAJOR.MINOR.PATCH (e.g. 1.15.4), got {text!r}")
+    return int(parts[0]), int(parts[1]), int(parts[2])
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     import asyncio
 
@@ -135,6 +142,10 @@ def _cmd_serve(args: argparse.Namespace) -> int:
                                    params=params, firmware=firmware)
     for name, value in overrides.items():
         vehicle.autopilot.params.set(name, value)
+    if args.px4_version is not None:
+        if args.personality != "px4":
+            raise ValueError("--px4-version: only with --personality px4")
+        vehicle.autopilot.version = _version(args.px4_version)
     signing = None
     if args.signing_key:
         from sitl_plant.signing import SigningPolicy
@@ -181,6 +192,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="set a parameter at start (repeatable), e.g. GUID_OPTIONS=8")
     srv.add_argument("--personality", choices=("px4", "ardupilot"), default="px4",
                      help="which autopilot the vehicle behaves as on the wire")
+    srv.add_argument("--px4-version", metavar="X.Y.Z",
+                     help="the PX4 release reported in AUTOPILOT_VERSION (default 1.13.3, the "
+                          "last taking SET_ACTUATOR_CONTROL_TARGET; from 1.14 it is ignored)")
     srv.add_argument("--duration", type=float, help="stop after this much simulated time (s)")
     srv.add_argument("--lockstep", action="store_true",
                      help="advance only as far as the offboard link's setpoints allow")

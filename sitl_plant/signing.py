@@ -2,11 +2,7 @@
 
 from __future__ import annotations
 
-import hashlib
-import time
-from pathlib import Path
-
-from companion.mavlink import mavlink
+from companion.mavlink import enable_signing, mavlink, signing_key_from_file
 
 # Unsigned messages a signing vehicle still takes on the ground-station link when allowed
 # ("telemetry" policy): reading, never commanding. MAVSDK cannot sign.
@@ -34,24 +30,15 @@ class SigningPolicy:
         self.key = key
         self.gcs_unsigned = gcs_unsigned
 
-    @staticmethod
-    def key_from_file(path) -> bytes:
-        """32 raw bytes, or a passphrase hashed with SHA-256 as MAVProxy does."""
-        data = Path(path).read_bytes()
-        return data if len(data) == 32 else hashlib.sha256(data.strip()).digest()
+    key_from_file = staticmethod(signing_key_from_file)
 
     def apply(self, mav, link_name: str) -> None:
-        s = mav.signing
-        s.secret_key = self.key
-        s.sign_outgoing = True
-        s.link_id = 0 if link_name == "offboard" else 1
-        # 10 µs units since 2015-01-01 (MAVLink signing's epoch).
-        s.timestamp = int((time.time() - 1420070400) * 100000)
         if link_name == "offboard":
-            s.allow_unsigned_callback = lambda m, msg_id: msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT
+            allow = lambda m, msg_id: msg_id == mavlink.MAVLINK_MSG_ID_HEARTBEAT  # noqa: E731
         elif self.gcs_unsigned == "all":
-            s.allow_unsigned_callback = lambda m, msg_id: True
+            allow = lambda m, msg_id: True  # noqa: E731
         elif self.gcs_unsigned == "telemetry":
-            s.allow_unsigned_callback = lambda m, msg_id: msg_id in UNSIGNED_TELEMETRY
+            allow = lambda m, msg_id: msg_id in UNSIGNED_TELEMETRY  # noqa: E731
         else:
-            s.allow_unsigned_callback = None
+            allow = None
+        enable_signing(mav, self.key, 0 if link_name == "offboard" else 1, allow)

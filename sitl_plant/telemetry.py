@@ -120,16 +120,19 @@ def highres_imu(v):
 
 
 def actuator_output_status(v):
+    """The motor outputs, stamped when the firmware computed them (they hold from then)."""
     outputs = list(map(float, v.autopilot.outputs)) + [0.0] * (32 - len(v.autopilot.outputs))
-    return mavlink.MAVLink_actuator_output_status_message(v.time_usec, len(v.autopilot.outputs),
+    return mavlink.MAVLink_actuator_output_status_message(v.outputs_time_usec,
+                                                          len(v.autopilot.outputs),
                                                           outputs)
 
 
 def servo_output_raw(v):
-    """ArduPilot's motor outputs: PWM µs, 1000 (stopped) to 2000 (full), first 8 channels."""
+    """ArduPilot's motor outputs: PWM µs, 1000 (stopped) to 2000 (full), first 8 channels,
+    stamped when computed."""
     pwm = [int(round(1000 + 1000 * min(max(u, 0.0), 1.0))) for u in v.autopilot.outputs[:8]]
     pwm += [0] * (16 - len(pwm))
-    return mavlink.MAVLink_servo_output_raw_message(v.time_usec & 0xFFFFFFFF, 0, *pwm)
+    return mavlink.MAVLink_servo_output_raw_message(v.outputs_time_usec & 0xFFFFFFFF, 0, *pwm)
 
 
 def odometry(v):
@@ -159,9 +162,17 @@ def hil_state_quaternion(v):
         int(vel[0] * 100), int(vel[1] * 100), int(vel[2] * 100), speed, speed, *acc_mg)
 
 
-def autopilot_version():
-    return mavlink.MAVLink_autopilot_version_message(CAPABILITIES, 0, 0, 0, 0, [0] * 8, [0] * 8,
-                                                     [0] * 8, 0, 0, 0)
+def firmware_version_word(version: tuple[int, int, int]) -> int:
+    """``flight_sw_version`` as PX4 and ArduPilot pack it: major, minor, patch, release type
+    (FIRMWARE_VERSION_TYPE_OFFICIAL) one byte each."""
+    major, minor, patch = version
+    return (major << 24) | (minor << 16) | (patch << 8) | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+
+
+def autopilot_version(v):
+    return mavlink.MAVLink_autopilot_version_message(
+        CAPABILITIES, firmware_version_word(v.autopilot.version), 0, 0, 0, [0] * 8, [0] * 8,
+        [0] * 8, 0, 0, 0)
 
 
 STREAMS = {

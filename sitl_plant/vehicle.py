@@ -64,15 +64,20 @@ class SimulatedVehicle:
         self.home_geodetic = home_geodetic
         self.t_s = 0.0
         self.specific_force_frd_m_s2 = np.array([0.0, 0.0, -9.80665])
+        # When the firmware computed its current motor outputs (they hold from then to the
+        # next tick): the outputs message's time_usec, as PX4 stamps actuator_outputs.
+        self.outputs_time_usec = 0
         self.state: VehicleState = self._sense()
 
+    # Rounded, not truncated: t_s is a sum of float periods (0.012 is 0.011999...), and a
+    # truncated stamp would put a message a millisecond before the state it describes.
     @property
     def time_boot_ms(self) -> int:
-        return int(self.t_s * 1000) & 0xFFFFFFFF
+        return int(round(self.t_s * 1000)) & 0xFFFFFFFF
 
     @property
     def time_usec(self) -> int:
-        return int(self.t_s * 1e6)
+        return int(round(self.t_s * 1e6))
 
     def _sense(self) -> VehicleState:
         p = self.plant
@@ -84,6 +89,7 @@ class SimulatedVehicle:
         while self.events and self.events[0].t_s <= self.t_s + 1e-9:
             apply_event(self.plant, self.events.popleft())
         s = self.state
+        self.outputs_time_usec = self.time_usec
         u = self.autopilot.step(self.t_s, s.p_ned_m, s.v_ned_m_s, s.q_ned_frd,
                                 s.omega_frd_rad_s, self.plant.landed)
         self.specific_force_frd_m_s2 = self.plant.specific_force_frd_m_s2(u)

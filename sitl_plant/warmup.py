@@ -103,4 +103,4 @@ def warm_up(vehicle: SimulatedVehicle) -> None:
     for build in telemetry.STREAMS.values():  # including those no link streams by default
         build(copy) if build is not telemetry.sys_status else build(copy, bridge.counters())
     telemetry.heartbeat(copy)
-    telemetry.autopilot_version()
+    telemetry.autopilot_version(copy)

@@ -20,7 +20,11 @@ import time
 import numpy as np
 import pytest
 
+from companion.config import load_config
+from companion.daemon.flight_config import flight_config_from_mapping
+from companion.daemon.service import CompanionService
 from companion.mavlink import mavlink
+from tests.test_companion_service import FakeLink
 from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, Companion, mavutil, pymavlink_link,
                                 sitl)
 
@@ -316,3 +320,42 @@ def test_identify_fits_the_thrust_curve_and_motor_lag_of_a_sitl_flight(tmp_path)
     assert fit["expo"] <= IDENTIFY_EXPO and fit["lag_source"] == "motor outputs"
     print(f"identify: T_max {fit['max_thrust_n']:.3f} N (truth 22.752), expo {fit['expo']:.3f}, "
           f"tau {fit['time_constant_s'] * 1e3:.1f} ms (truth 20), {fit['windows']} windows")
+
+
+CRASH_LOSS_S = 1.0  # the run log is flushed once a wall second: at most this is lost...
+FLUSH_SLACK_S = 0.3  # ...plus the scheduling of the flush and of the kill itself
+
+
+def test_a_companion_killed_mid_flight_leaves_readable_logs_and_its_estimates(tmp_path):
+    """SIGKILL mid-flight: flight.tlog reads to its last whole frame, controller.csv to its
+    last whole row, both within a second of the kill; estimates.pkl (saved every
+    SAVE_EVERY_S of flight) warm-starts a new service with what was learnt."""
+    with long_offboard_flight(tmp_path, 77) as (proc, gcs):
+        time.sleep(6.0)  # in OFFBOARD, at lockstep 4x: over 20 s of flight
+        killed_at = time.time()
+        proc.kill()
+        proc.communicate()
+    run = tmp_path / "run"
+    tlog = mavutil.mavlink_connection(str(run / "flight.tlog"))
+    attitude_wall = {}  # vehicle time (ms) of each received state → wall time logged
+    last_wall, n = 0.0, 0
+    while (msg := tlog.recv_match()) is not None:
+        n += 1
+        last_wall = msg._timestamp
+        if msg.get_type() == "ATTITUDE_QUATERNION":
+            attitude_wall[msg.time_boot_ms] = msg._timestamp
+    assert n > 1000 and killed_at - last_wall <= CRASH_LOSS_S + FLUSH_SLACK_S
+    lines = (run / "controller.csv").read_text().split("\n")
+    header, rows = lines[0].split(","), [line.split(",") for line in lines[1:-1]]
+    assert all(len(r) == len(header) for r in rows)  # every whole row parses; a torn one
+    last_t_ms = int(round(float(rows[-1][0]) * 1000))  # can only be the unterminated last
+    # The wall time of that row's state, from the tlog (a state past the tlog's end came
+    # after its last frame: the tlog's bound then covers it).
+    row_wall = (attitude_wall[last_t_ms] if last_t_ms <= max(attitude_wall) else last_wall)
+    assert killed_at - row_wall <= CRASH_LOSS_S + FLUSH_SLACK_S
+
+    flight = load_config(tmp_path / "flight.yaml")
+    service = CompanionService(FakeLink(), flight_config_from_mapping(flight, "flight"), "px4")
+    service.load_state(run / "estimates.pkl")  # what --warm-start does
+    mass = service.controller.estimates().mass_kg
+    assert abs(mass / TRUE_MASS - 1) < 0.05  # learnt (the belief is 30 % light)

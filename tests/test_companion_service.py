@@ -6,6 +6,7 @@ every vehicle time is exact and each safety rule is checked against its threshol
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 
@@ -14,7 +15,7 @@ import pytest
 
 from companion.daemon.autopilots import ArduPilot, Px4
 from companion.daemon.flight_config import flight_config_from_mapping
-from companion.mavlink import codec, mavlink
+from companion.mavlink import codec, encode, mavlink
 from companion.daemon.service import CompanionService
 
 DT = 0.004  # 250 Hz telemetry
@@ -27,9 +28,12 @@ class FakeLink:
         self.recorder = None
         self.dropped = 0
         self.mav = codec(1, 191)
+        self.queue = asyncio.Queue()  # what arrived and waits to be handled
 
     def send(self, message):
         self.sent.append(message)
+        if self.recorder is not None:  # as MavlinkLink does: into the run's tlog
+            self.recorder.frame(encode(self.mav, message))
 
     def of(self, kind):
         return [m for m in self.sent if m.get_type() == kind]
@@ -54,7 +58,10 @@ def flying_service(config=None, profile=None):
     svc = CompanionService(link, config or flight(), "px4")
     svc.profile = profile or Px4()
     svc.target, svc.mode, svc.armed, svc.landed_state = 1, "external", True, 2
+    svc.telemetry.vehicle_type = mavlink.MAV_TYPE_QUADROTOR  # as its first HEARTBEAT said
+    svc.telemetry.autopilot_field = svc.profile.autopilot_id
     svc.phase, svc.t_fly = "fly", 0.0
+    svc.control.start()  # as entering the flight does
     return svc, link
 
 

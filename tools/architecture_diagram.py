@@ -25,7 +25,7 @@ LAYERS = {
                 "airframes · config · trajectory · mavlink (codec) · identify · compiled",
                 "#e3f1e0"),
     "daemon": (0.05, 0.55, 0.27, 0.2, "companion.daemon",
-               "link · telemetry · phases\ncontrol_step · publisher · outbox\nservice · api",
+               "link · telemetry · output_history\nlearning · latency · phases\ncontrol_step · publisher · outbox\nservice · api",
                "#fde7d2"),
     "plant": (0.365, 0.55, 0.27, 0.2, "sitl_plant",
               "physics (geometry, types only)\nfirmware · bridge · serve\nharness · launch",
@@ -45,9 +45,9 @@ PROCESS_LINKS = [("mission", "plant", "starts as processes\n(sitl_plant.launch)"
 WALK = [
     ("socket", "UDP / TCP / serial bytes\ndaemon.link: decoded, queued"),
     ("service._handle", "from the autopilot? file it\n(telemetry.take) or, for an\nATTITUDE_QUATERNION, tick"),
-    ("telemetry.state", "with the latest position:\nstale? invalid? -> none\nelse a VehicleState"),
+    ("telemetry.state", "with the position and outputs\nof its time: stale? invalid?\n-> none, else a VehicleState"),
     ("phases.advance", "one step toward the goal\n(commands via outbox)"),
-    ("control_step.fly", "reference(t - t_fly), controller,\ngeofence, divergence,\nsetpoint -> link, run-log row"),
+    ("control_step.fly", "learn from the settled states;\nreference, controller, checks,\nsetpoint -> link, run-log row"),
     ("publisher.publish", "estimates at estimate_rate_hz:\nNAMED_VALUE_FLOAT, API events"),
 ]
 

@@ -7,7 +7,7 @@ impairs the offboard link both ways (`--link-loss`, `--link-jitter-ms`); the tab
 daemon's tracking RMSE, its final estimates against the truth, and its counters.
 
     python tools/link_quality.py [--cases clean,loss30,loss5-jitter10,loss30-jitter50]
-                                 [--instance 120] [--json]
+                                 [--instance 120] [--config FILE] [--json]
 """
 
 from __future__ import annotations
@@ -50,7 +50,7 @@ duration_s: 60.0
 FLIGHT_TIMEOUT_S = 240.0
 
 
-def fly(case: str, extra: list[str], instance: int, work: Path) -> dict:
+def fly(case: str, extra: list[str], instance: int, work: Path, config: Path) -> dict:
     run_dir = work / case
     run_dir.mkdir()
     with contextlib.ExitStack() as stack:
@@ -58,7 +58,7 @@ def fly(case: str, extra: list[str], instance: int, work: Path) -> dict:
         stack.callback(out.close)
         daemon = Process("companion", ["companion", "run", "--connect",
                                        f"udpin://127.0.0.1:{14540 + instance}", "--config",
-                                       str(ROOT / "configs" / "seed000-quad.toml"),
+                                       str(config),
                                        "--trajectory", str(work / "figure8.yaml"),
                                        "--run-dir", str(run_dir)],
                          run_dir / "daemon.log", stdout=out)
@@ -92,12 +92,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", default=",".join(CASES))
     parser.add_argument("--instance", type=int, default=120)
+    parser.add_argument("--config", type=Path, default=ROOT / "configs" / "seed000-quad.toml",
+                        help="the daemon's configuration")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="link-quality-"))
     (work / "airframe.yaml").write_text(AIRFRAME)
     (work / "figure8.yaml").write_text(TRAJECTORY)
-    rows = [fly(c, CASES[c], args.instance, work) for c in args.cases.split(",")]
+    rows = [fly(c, CASES[c], args.instance, work, args.config.resolve())
+            for c in args.cases.split(",")]
     if args.json:
         print(json.dumps(rows))
         return

@@ -59,6 +59,10 @@ Discrete-time choices, and where this departs from the seed:
 - θ̂ is integrated by forward Euler at the measured Δt (as the firmware), then projected onto
   the configured bounds and the inertia triangle inequalities
   (:mod:`companion.estimation.projection`).
+- An interval whose motor outputs were partly lost on the link
+  (``VehicleState.motor_outputs_complete`` false) is left out of the inertia's window (it
+  contributes nothing to either side, which keeps the window exact; see
+  :mod:`companion.estimation.icl`); the rotors' lag model still runs on the best guess.
 - Adaptation freezes while landed, on the first sample and whenever Δt is outside
   [0.5, 40] ms (duplicate or stale samples; the window then restarts); the gradient terms also
   freeze while a motor output is at its limit or the controller's own tilt/position limits
@@ -510,11 +514,14 @@ class ICLController(Controller):
             if source == "none":  # the mass learns from the thrust sent; the inertia holds
                 inertia = inertia.restarted_window()
             else:
-                increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w,
-                                                   s.quadratics_prev, quad, m_applied, f_applied)
-                if not self._extended:
-                    y = increments[:3 * N_ROT].reshape(3, N_ROT)[:, :3]
-                    increments = np.concatenate([y.ravel(), increments[3 * N_ROT:]])
+                increments = None  # outputs partly lost on the link: the interval is left out
+                if source == "commanded" or state.motor_outputs_complete:
+                    increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w,
+                                                       s.quadratics_prev, quad, m_applied,
+                                                       f_applied)
+                    if not self._extended:
+                        y = increments[:3 * N_ROT].reshape(3, N_ROT)[:, :3]
+                        increments = np.concatenate([y.ravel(), increments[3 * N_ROT:]])
                 # Change is judged on the mass's windows (nearly noise-free): those of the
                 # inertia disagree also in a glitch's violent recovery, and a restart from
                 # them was worse than the glitch. Its outliers are held out all the same.

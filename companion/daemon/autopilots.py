@@ -65,6 +65,13 @@ class AutopilotProfile:
         """The motor outputs ``msg`` reports (this profile's outputs message), as sent."""
         raise NotImplementedError
 
+    def needs_version(self, mode: str) -> bool:
+        """Whether flying ``mode`` depends on the firmware release (AUTOPILOT_VERSION)."""
+        return False
+
+    def check_version(self, version: tuple[int, int, int], mode: str) -> None:
+        """Raise :class:`ProfileError` when the firmware release cannot fly ``mode``."""
+
     def check_params(self, values: dict[str, float]) -> None:
         """Raise :class:`ProfileError` when a parameter makes the flight unsafe."""
 
@@ -106,6 +113,19 @@ class Px4(AutopilotProfile):
 
     def raw_outputs(self, msg, rotor_count: int) -> np.ndarray | None:
         return np.array(msg.actuator[:msg.active or rotor_count], dtype=float)
+
+    # PX4-Autopilot pull request 20837 removed SET_ACTUATOR_CONTROL_TARGET in v1.14: thrust
+    # and torque setpoints exist since only through its uXRCE-DDS bridge.
+    TORQUE_SETPOINTS_REMOVED = (1, 14, 0)
+
+    def needs_version(self, mode: str) -> bool:
+        return mode == "torque"
+
+    def check_version(self, version: tuple[int, int, int], mode: str) -> None:
+        if mode == "torque" and version >= self.TORQUE_SETPOINTS_REMOVED:
+            raise ProfileError(
+                f"PX4 v{'.'.join(map(str, version))} takes no torque setpoints "
+                f"(SET_ACTUATOR_CONTROL_TARGET was removed in v1.14): use mode: rate")
 
     def torque_message(self, target: int, t_ms: int, controls):
         return mavlink.MAVLink_set_actuator_control_target_message(

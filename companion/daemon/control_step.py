@@ -7,22 +7,25 @@ torque mode SET_ACTUATOR_CONTROL_TARGET (moments normalised by the mixer's autho
 geofence and the divergence check (:mod:`companion.daemon.safety`) act before anything is
 sent: a breach, or a second divergence, asks for the vehicle to be handed back (a first
 divergence resets the estimates to the belief). Before OFFBOARD, PX4 wants a stream of
-setpoints: :meth:`ControlStep.hover` sends level, hover-thrust ones.
+setpoints: :meth:`ControlStep.hover` sends the controller's own for the plan's first
+reference.
 """
 
 from __future__ import annotations
 
 import math
+from typing import Callable
 
 import numpy as np
 
 from companion.allocation import torque_authority
 from companion.control.rate_mode import body_rate_setpoint
 from companion.daemon.flight_config import FlightConfig
+from companion.daemon.latency import predicted
 from companion.daemon.outbox import Outbox
 from companion.daemon.telemetry import Telemetry
 from companion.mavlink import mavlink
-from companion.types import GRAVITY_M_S2, Command, Reference, VehicleState
+from companion.types import Command, Reference, VehicleState
 
 
 class ControlStep:
@@ -47,15 +50,44 @@ class ControlStep:
                 else None)
 
     def start(self) -> None:
-        """Control begins: the divergence check starts afresh."""
+        """Control begins: the divergence check and the estimation timeline start afresh."""
         self._divergence = self.config.failsafe.divergence()
         self.diverged = False
+        self.tm.learning.start()
 
-    def fly(self, t: float, state: VehicleState, ref: Reference, phase: str
+    def fly(self, t: float, state: VehicleState, reference_at: Callable[[float], Reference],
+            phase: str, learn: list[tuple[VehicleState, Reference]] = ()
             ) -> tuple[str, str] | None:
-        """The setpoint for ``state``; or (how, why) when the vehicle must be handed back."""
-        cfg, lim = self.config, self.config.limits
-        cmd = self.controller.update(t, state, ref)
+        """The setpoint for ``state``; or (how, why) when the vehicle must be handed back.
+
+        ``learn`` are the states the estimators can now learn from, in time order, with the
+        reference of their time (:mod:`companion.daemon.learning`): the controller updates on
+        them first. On a link that does not reorder the last of them is ``state`` itself and
+        its command is flown; otherwise the command for ``state`` comes from an update whose
+        own adaptation is discarded (the controller's state is immutable: kept and put back),
+        so the estimates learn in time order while the setpoint answers the freshest state.
+
+        Over a link with a measured delay (``predict_delay``, :mod:`companion.daemon.latency`)
+        that command is for the state predicted at the time the setpoint will act, against
+        the reference of that time. ``reference_at(t)`` is the plan's reference at vehicle
+        time ``t``."""
+        cfg = self.config
+        ref = reference_at(t)
+        horizon = self.tm.horizon_s if cfg.predict_delay else 0.0
+        cmd = None
+        for learnt_state, learnt_ref in learn:
+            learnt_cmd = self.controller.update(learnt_state.t_s, learnt_state, learnt_ref)
+            if learnt_state.t_s == t and horizon == 0.0:
+                cmd = learnt_cmd
+        if cmd is None:
+            learnt = self.controller.state
+            if horizon > 0.0:
+                self.counters["predicted_states"] += 1
+                cmd = self.controller.update(t + horizon, predicted(state, horizon),
+                                             reference_at(t + horizon))
+            else:
+                cmd = self.controller.update(t, state, ref)
+            self.controller.state = learnt
         error = float(np.linalg.norm(state.p_ned_m - ref.p_ned_m))
         self.last_error_m = error
         self._error_sq_sum += error * error
@@ -72,22 +104,26 @@ class ControlStep:
             self.out.say(mavlink.MAV_SEVERITY_WARNING, "EST diverged: estimates reset to belief")
             if hasattr(self.controller, "reset"):
                 self.controller.reset()
+        sent = self._send(t, state, cmd)
+        self.counters["setpoints"] += 1
+        if self.run_log is not None:
+            self.run_log.row(t, phase, state.p_ned_m, ref.p_ned_m, sent,
+                             self.controller.estimates())
+        return None
+
+    def _send(self, t: float, state: VehicleState, cmd: Command) -> tuple[float, ...]:
+        """The setpoint message for ``cmd``; returns what it carries (thrust, x, y, z)."""
+        cfg, lim = self.config, self.config.limits
         ms = int(round(t * 1000))
         thrust = lim.thrust(cfg.thrust_curve.normalised(cmd.thrust_n))
         profile, target = self.tm.profile, self.tm.target
         if cfg.mode == "rate":
             rates = self.body_rates(state, cmd)
             self.link.send(profile.rates_message(target, ms, rates, thrust))
-            sent = (thrust, *rates)
-        else:
-            moments = np.clip(cmd.moment_frd_nm / self.authority, -1.0, 1.0)
-            self.link.send(profile.torque_message(target, ms, [*moments, thrust]))
-            sent = (thrust, *moments)
-        self.counters["setpoints"] += 1
-        if self.run_log is not None:
-            self.run_log.row(t, phase, state.p_ned_m, ref.p_ned_m, sent,
-                             self.controller.estimates())
-        return None
+            return (thrust, *rates)
+        moments = np.clip(cmd.moment_frd_nm / self.authority, -1.0, 1.0)
+        self.link.send(profile.torque_message(target, ms, [*moments, thrust]))
+        return (thrust, *moments)
 
     def body_rates(self, state: VehicleState, cmd: Command) -> np.ndarray:
         """Rate mode: the body-rate setpoint toward the (tilt-limited) attitude setpoint."""
@@ -96,19 +132,16 @@ class ControlStep:
         return body_rate_setpoint(state.q_ned_frd, lim.tilt(cmd.q_sp_ned_frd), ff,
                                   self.config.attitude_gains, lim.max_rate_frd_rad_s)
 
-    def controller_mass(self) -> float:
-        est = self.controller.estimates()
-        return (est.mass_kg if est is not None and est.mass_kg is not None
-                else self.config.belief.mass_kg)
-
-    def hover(self, t: float) -> None:
-        """The stream PX4 wants before OFFBOARD (level, hover thrust), ignored until then.
-        Nothing is streamed outside these phases and the flight: a vehicle switched to
-        OFFBOARD by someone else while the daemon is not flying must refuse it."""
-        ms = int(round(t * 1000))
-        hover = self.config.thrust_curve.normalised(self.controller_mass() * GRAVITY_M_S2)
-        profile, target = self.tm.profile, self.tm.target
-        if self.config.mode == "rate":
-            self.link.send(profile.rates_message(target, ms, np.zeros(3), hover))
-        else:
-            self.link.send(profile.torque_message(target, ms, [0.0, 0.0, 0.0, hover]))
+    def hover(self, t: float, state: VehicleState, ref: Reference) -> None:
+        """The stream PX4 wants before OFFBOARD, ignored until then: the controller's own
+        setpoints for ``state`` and the plan's first reference ``ref`` (its estimates left
+        untouched: the vehicle is not yet flying them). So the vehicle is flown closed-loop
+        from the moment PX4 switches, which can be a second before the daemon hears of it (a
+        lost acknowledgement; the HEARTBEAT comes once a second): open-loop hover setpoints
+        from a light belief let it sink half a metre meanwhile. Nothing is streamed outside
+        these phases and the flight: a vehicle switched to OFFBOARD by someone else while
+        the daemon is not flying must refuse it."""
+        learnt = self.controller.state
+        cmd = self.controller.update(t, state, ref)
+        self.controller.state = learnt
+        self._send(t, state, cmd)

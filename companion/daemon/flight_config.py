@@ -73,6 +73,9 @@ class FlightConfig:
     estimate_rate_hz: float = 10.0
     on_complete: str = "land"
     motor_output_range: tuple[float, float] | None = None
+    # Fly the state predicted over the link's measured delay (companion.daemon.latency);
+    # it acts only on a link with a delay beyond its least, in real time.
+    predict_delay: bool = False
     plan: FlightPlan | None = None
 
     def new_controller(self) -> Controller:
@@ -177,6 +180,7 @@ def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
     cfg.takeoff_altitude_m = root.float("takeoff_altitude_m", 2.5, min=0.5, max=100.0)
     cfg.estimate_rate_hz = root.float("estimate_rate_hz", 10.0, min=0.1, max=50.0)
     cfg.on_complete = root.str("on_complete", "land", choices=("land", "hold"))
+    cfg.predict_delay = root.bool("predict_delay", False)
     if root.has("motor_output_range"):
         lo, hi = root.vector("motor_output_range", 2)
         if not lo < hi:

@@ -2,7 +2,8 @@
 
 URLs in MAVSDK's spelling, pymavlink's (``udpin:HOST:PORT``) accepted too:
 
-- ``udpin://HOST:PORT``: listen there, reply to whoever spoke last (PX4 SITL's offboard port).
+- ``udpin://HOST:PORT``: listen there, reply to whoever last sent a message from the
+  autopilot (PX4 SITL's offboard port).
 - ``udpout://HOST:PORT``: send there from an ephemeral port.
 - ``tcp://HOST:PORT``: connect as a client (ArduPilot SITL's 5760, a telemetry radio bridge);
   reconnects every second after the connection drops.
@@ -11,6 +12,11 @@ URLs in MAVSDK's spelling, pymavlink's (``udpin:HOST:PORT``) accepted too:
 
 Received messages go to a bounded queue (the oldest is dropped when a consumer falls behind,
 which it counts); undecodable bytes are counted and dropped. ``send`` never blocks.
+
+With a signing key (MAVLink 2 signing, :func:`companion.mavlink.enable_signing`) everything
+sent is signed, and only packets signed with the key are taken: unsigned, forged and
+replayed ones are dropped and counted (``signature_rejects``), unless ``accept_unsigned``
+lets unsigned ones through (an autopilot that signs nothing, read but still flown).
 """
 
 from __future__ import annotations
@@ -18,9 +24,10 @@ from __future__ import annotations
 import asyncio
 import logging
 import re
+import time
 
 from companion.config import ConfigError
-from companion.mavlink import codec, drop_partial_frame, encode
+from companion.mavlink import codec, drop_partial_frame, enable_signing, encode
 
 log = logging.getLogger(__name__)
 
@@ -29,6 +36,7 @@ _SERIAL_URL = re.compile(r"^serial:(?:/{2})?(/[^:]+)(?::(\d+))?$")
 QUEUE_SIZE = 2000
 RECONNECT_S = 1.0
 DEFAULT_BAUD = 57600
+SIGNING_LINK_ID = 0  # the companion has one link; its stream is (0, its system, 191)
 
 
 def parse_url(url: str) -> tuple[str, str, int]:
@@ -56,14 +64,22 @@ def parse_url(url: str) -> tuple[str, str, int]:
 class MavlinkLink:
     """One transport; ``open()`` then ``queue`` of decoded messages and ``send(message)``."""
 
-    def __init__(self, url: str, system_id: int, component_id: int) -> None:
+    def __init__(self, url: str, system_id: int, component_id: int,
+                 signing_key: bytes | None = None, accept_unsigned: bool = False) -> None:
         self.kind, self.host, self.port = parse_url(url)
         self.url = url
         self.mav = codec(system_id, component_id)
+        if signing_key is not None:
+            enable_signing(self.mav, signing_key, SIGNING_LINK_ID,
+                           (lambda mav, msg_id: True) if accept_unsigned else None)
         self.queue: asyncio.Queue = asyncio.Queue(QUEUE_SIZE)
         self.bad_frames = 0
+        self.signature_rejects = 0
         self.dropped = 0
         self.recorder = None  # a RunLog: every frame in and out goes to its .tlog
+        # Which messages may redirect a udpin link's replies (the service: the autopilot's
+        # own); None: any message taken.
+        self.peer_source = None
         self._transport = _TRANSPORTS[self.kind](self)
 
     async def open(self) -> None:
@@ -72,26 +88,36 @@ class MavlinkLink:
     def close(self) -> None:
         self._transport.close()
 
-    def receive(self, data: bytes, datagram: bool = False) -> None:
-        """Decode bytes from the transport into the queue. A datagram holds whole frames: what
-        a bad one left half-parsed is dropped first, so it cannot swallow the next good one."""
+    def receive(self, data: bytes, datagram: bool = False) -> int:
+        """Decode bytes from the transport into the queue; returns how many of them were
+        from ``peer_source``. A datagram holds whole frames: what a bad one left half-parsed is dropped
+        first, so it cannot swallow the next good one."""
         if datagram and drop_partial_frame(self.mav):
             self.bad_frames += 1
         try:
             messages = self.mav.parse_buffer(data) or []
         except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
             self.bad_frames += 1
-            return
+            return 0
+        taken = 0
+        received = time.monotonic()
         for msg in messages:
             if msg.get_type() == "BAD_DATA":
-                self.bad_frames += 1
+                if "signature" in str(getattr(msg, "reason", "")):
+                    self.signature_rejects += 1
+                else:
+                    self.bad_frames += 1
                 continue
+            msg._received = received  # wall clock, for the link's delay (daemon.latency)
             if self.recorder is not None:
                 self.recorder.frame(msg.get_msgbuf())
             if self.queue.full():
                 self.queue.get_nowait()
                 self.dropped += 1
             self.queue.put_nowait(msg)
+            if self.peer_source is None or self.peer_source(msg):
+                taken += 1
+        return taken
 
     def send(self, message) -> None:
         data = encode(self.mav, message)
@@ -122,9 +148,10 @@ class _Udp(asyncio.DatagramProtocol):
         self.transport = transport
 
     def datagram_received(self, data: bytes, addr) -> None:
-        if self.link.kind == "udpin":
+        # Reply to whoever last sent a message from the autopilot: garbage, a packet that
+        # fails the signature or another system's message must not redirect the setpoints.
+        if self.link.receive(data, datagram=True) and self.link.kind == "udpin":
             self.peer = addr
-        self.link.receive(data, datagram=True)
 
     def error_received(self, exc) -> None:
         log.debug("link: %s", exc)

@@ -33,8 +33,12 @@ class Outbox:
         """The telemetry the daemon needs, and its parameter checks made again."""
         for mid, hz in self.tm.profile.stream_ids.items():
             self.command(mavlink.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 1e6 / hz)
+        self.request_version()
         for name in self.tm.profile.checked_params:
             self.tm.params.pop(name, None)
+
+    def request_version(self) -> None:
+        self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
 
     def say(self, severity: int, text: str) -> None:
         """A STATUSTEXT to the vehicle (forwarded to ground stations) and the log."""

@@ -62,6 +62,7 @@ class FlightPhases:
         self._last_sent = -math.inf
         self._touchdown_t: float | None = None
         self._lost_in: str | None = None  # the phase in which the link was last lost
+        self._version_waived = False  # no AUTOPILOT_VERSION came: flown without it
 
     # -- requests -------------------------------------------------------------------------------
     def request(self, goal: str, plan: FlightPlan | None = None) -> str | None:
@@ -113,6 +114,12 @@ class FlightPhases:
         self._lost_in = self.phase
         self.phase = "lost"
 
+    def _version_missing(self) -> bool:
+        """The flight depends on the firmware's release (PX4 in torque mode) and it is not
+        known yet (nor given up on after PARAM_TIMEOUT_S)."""
+        return (self.tm.version is None and not self._version_waived
+                and self.tm.profile.needs_version(self.config.mode))
+
     # -- the machine ------------------------------------------------------------------------------
     def go(self, phase: str, t: float) -> None:
         log.info("t = %.2f s: %s -> %s", t, self.phase, phase)
@@ -138,7 +145,8 @@ class FlightPhases:
         """One step toward the goal at the state of vehicle time ``t``."""
         ph, prof = self.phase, self.tm.profile
         if ph == "idle" and self.goal in ("takeoff", "fly"):
-            if any(name not in self.tm.params for name in prof.checked_params):
+            if (any(name not in self.tm.params for name in prof.checked_params)
+                    or self._version_missing()):
                 self.go("checking", t)
             elif not self.tm.armed:
                 self.go("guided" if prof.modes_before_arming else "arming", t)
@@ -146,21 +154,30 @@ class FlightPhases:
                 self.go("airborne", t)
         elif ph == "checking":
             missing = [n for n in prof.checked_params if n not in self.tm.params]
-            if not missing:
+            if not missing and self._version_missing() and t - self.phase_t > PARAM_TIMEOUT_S:
+                log.warning("no AUTOPILOT_VERSION within %g s: flying %s mode without "
+                            "knowing the firmware's release", PARAM_TIMEOUT_S, self.config.mode)
+                self._version_waived = True
+            if not missing and not self._version_missing():
                 try:
                     prof.check_params(self.tm.params)
+                    if self.tm.version is not None:
+                        prof.check_version(self.tm.version, self.config.mode)
                 except ProfileError as exc:
                     self.refuse(str(exc))
                     return
-                log.info("autopilot parameters: %s", ", ".join(
-                    f"{n} = {self.tm.params[n]:g}" for n in prof.checked_params))
+                if prof.checked_params:
+                    log.info("autopilot parameters: %s", ", ".join(
+                        f"{n} = {self.tm.params[n]:g}" for n in prof.checked_params))
                 self.go("idle", t)
-            elif t - self.phase_t > PARAM_TIMEOUT_S:
+            elif missing and t - self.phase_t > PARAM_TIMEOUT_S:
                 self.refuse(f"no answer for parameter(s) {', '.join(missing)} within "
                              f"{PARAM_TIMEOUT_S:g} s")
             elif self.retry(t):
                 for name in missing:
                     self.out.read_param(name)
+                if self._version_missing():
+                    self.out.request_version()
         elif ph == "guided":
             if self.tm.mode == "external":
                 self.go("arming", t)

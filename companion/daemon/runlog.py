@@ -11,10 +11,17 @@
 
 Both are flushed at least once a second of wall time and closed on every exit path, so a crash
 loses at most the last second.
+
+They grow by about 300 MB each per hour of flight at 250 Hz. With ``max_bytes``
+(``companion run --log-max-mb``) each file is rotated when it reaches a quarter of it: the
+full part is renamed ``flight.1.tlog`` / ``controller.1.csv`` (replacing the one before) and
+a new one started, so the directory holds at most about ``max_bytes`` of logs and always the
+last stretch of the flight.
 """
 
 from __future__ import annotations
 
+import os
 import struct
 import time
 from pathlib import Path
@@ -25,19 +32,51 @@ CSV_COLUMNS = ("t_s", "phase", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", 
                "est_com_y_m", "wrench_source")
 
 
+TLOG, CSV = "flight.tlog", "controller.csv"
+CSV_HEADER = ",".join(CSV_COLUMNS) + "\n"
+
+
 class RunLog:
-    def __init__(self, run_dir: str | Path) -> None:
+    def __init__(self, run_dir: str | Path, max_bytes: int | None = None) -> None:
+        if max_bytes is not None and max_bytes < 4096:
+            raise ValueError(f"run log cap of {max_bytes} bytes is too small")
         self.dir = Path(run_dir)
         self.dir.mkdir(parents=True, exist_ok=True)
-        self.tlog = open(self.dir / "flight.tlog", "wb")
-        self.csv = open(self.dir / "controller.csv", "w", encoding="utf-8")
-        self.csv.write(",".join(CSV_COLUMNS) + "\n")
+        self.part_bytes = None if max_bytes is None else max_bytes // 4
+        self.rotations = 0
+        self.tlog = open(self.dir / TLOG, "wb")
+        self.csv = open(self.dir / CSV, "w", encoding="utf-8")
+        self.csv.write(CSV_HEADER)
+        self._sizes = {TLOG: 0, CSV: len(CSV_HEADER)}
         self._last_flush = time.monotonic()
 
     def frame(self, data: bytes) -> None:
         """One MAVLink frame, sent or received, stamped with the wall clock."""
         self.tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
+        self._grew(TLOG, 8 + len(data))
         self._maybe_flush()
+
+    def _grew(self, name: str, n: int) -> None:
+        self._sizes[name] += n
+        if self.part_bytes is not None and self._sizes[name] >= self.part_bytes:
+            self._rotate(name)
+
+    def _rotate(self, name: str) -> None:
+        """The full part becomes NAME.1 (the one before goes); a new part starts."""
+        path = self.dir / name
+        old = path.with_name(f"{path.stem}.1{path.suffix}")
+        if name == TLOG:
+            self.tlog.close()
+            os.replace(path, old)
+            self.tlog = open(path, "wb")
+            self._sizes[name] = 0
+        else:
+            self.csv.close()
+            os.replace(path, old)
+            self.csv = open(path, "w", encoding="utf-8")
+            self.csv.write(CSV_HEADER)
+            self._sizes[name] = len(CSV_HEADER)
+        self.rotations += 1
 
     def row(self, t_s, phase, p, ref, setpoint, est) -> None:
         """One control update; ``setpoint`` is ``[thrust, x, y, z]`` as sent."""
@@ -55,7 +94,9 @@ class RunLog:
                      num(None if est is None else est.excitation_inertia)]
                   + [num(x) for x in com]
                   + ["" if est is None or est.wrench_source is None else est.wrench_source])
-        self.csv.write(",".join(values) + "\n")
+        line = ",".join(values) + "\n"
+        self.csv.write(line)
+        self._grew(CSV, len(line))
         self._maybe_flush()
 
     def _maybe_flush(self) -> None:

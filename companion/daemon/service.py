@@ -37,6 +37,7 @@ from companion.config import ConfigError
 from companion.daemon.autopilots import PROFILES, AutopilotProfile, profile_for_heartbeat
 from companion.daemon.control_step import ControlStep
 from companion.daemon.flight_config import FlightConfig, FlightPlan
+from companion.daemon.latency import predicted
 from companion.daemon.link import MavlinkLink
 from companion.daemon.outbox import Outbox
 from companion.daemon.phases import FlightPhases
@@ -79,9 +80,13 @@ class CompanionService:
         if profile is not None and config.mode == "torque" and not profile.torque_mode:
             raise ConfigError(f"mode: torque: {profile.name} takes no torque setpoints; "
                               f"use mode: rate")
-        self.counters = {"rejected_states": 0, "rejected_outputs": 0, "stale_states": 0,
-                         "out_of_order": 0, "setpoints": 0, "divergences": 0, "link_losses": 0}
+        self.counters = dict.fromkeys((
+            "rejected_states", "rejected_positions", "rejected_outputs", "rejected_heartbeats",
+            "rejected_messages", "foreign_messages", "stale_states", "out_of_order",
+            "superseded_states", "predicted_states", "setpoints", "divergences",
+            "link_losses"), 0)
         self.telemetry = Telemetry(config, self.counters, profile)
+        link.peer_source = self.telemetry.from_autopilot
         self.outbox = Outbox(link, self.telemetry)
         self.control = ControlStep(config, self.controller, self.telemetry, link, self.outbox,
                                    self.counters)
@@ -136,7 +141,9 @@ class CompanionService:
     def status(self) -> dict:
         est = self.controller.estimates()
         err = self.control.last_error_m
+        version = self.telemetry.version
         return {"phase": self.phase, "goal": self.goal, "autopilot": getattr(self.profile, "name", None),
+                "autopilot_version": None if version is None else ".".join(map(str, version)),
                 "mode": self.mode, "armed": self.armed, "completed": self.completed,
                 "plan_elapsed_s": self.plan_elapsed_s, "refusal": self.refusal,
                 "tracking_error_m": None if math.isnan(err) else err,
@@ -208,6 +215,8 @@ class CompanionService:
             cmd = self.controller.update(t, state, ref)
             if cmd.q_sp_ned_frd is not None:
                 self.control.body_rates(state, cmd)
+            if k % 100 == 0:  # a link with a varying delay flies predicted states
+                predicted(state, 0.01)
             if k % 50 == 49:
                 self.controller.estimates()  # as the status stream reads them in flight
         self.controller.state = saved
@@ -257,9 +266,12 @@ class CompanionService:
                 self.run_log.close()
             report_compiled_in_flight(warm, "companion run")
         est = self.controller.estimates()
+        version = self.telemetry.version
         return {"completed": self.completed, "refusal": self.refusal,
+                "autopilot_version": None if version is None else ".".join(map(str, version)),
                 "tracking_rmse_m": self.control.rmse_m,
-                "dropped_messages": self.link.dropped, **self.counters,
+                "dropped_messages": self.link.dropped, "bad_frames": self.link.bad_frames,
+                "signature_rejects": self.link.signature_rejects, **self.counters,
                 "mass": None if est is None else est.mass_kg,
                 "inertia": None if est is None or est.inertia_kg_m2 is None
                 else [float(x) for x in est.inertia_kg_m2],
@@ -275,19 +287,53 @@ class CompanionService:
         """One message from the link: the autopilot's, filed; a state, flown."""
         tm = self.telemetry
         if not tm.from_autopilot(msg):
+            self.counters["foreign_messages"] += 1  # another system or component
             return
         kind = msg.get_type()
         tm.seen.add(kind)
         if kind == "HEARTBEAT":
             self._heartbeat(msg)
         elif kind == "ATTITUDE_QUATERNION":
+            msg = self._freshest(msg)
             if tm.ready():
                 self._tick(msg)
         else:
             tm.take(msg, self.phase)
 
+    def _freshest(self, msg):
+        """The newest state already received, with everything queued before it filed: a
+        daemon that fell behind answers the vehicle's current state, not a backlog of old
+        ones (counted as ``superseded_states``). A lockstep vehicle has one state in flight,
+        so nothing is superseded there."""
+        queue = self.link.queue
+        while not queue.empty():
+            nxt = queue.get_nowait()
+            if not self.telemetry.from_autopilot(nxt):
+                self.counters["foreign_messages"] += 1
+                continue
+            kind = nxt.get_type()
+            self.telemetry.seen.add(kind)
+            if kind == "ATTITUDE_QUATERNION":
+                if not self.telemetry.valid_attitude(nxt):
+                    continue  # counted; it must not push a good state aside
+                self.counters["superseded_states"] += 1
+                older, msg = sorted((msg, nxt), key=lambda m: m.time_boot_ms)  # by its stamp
+                self.telemetry.queue_for_learning(older)  # not flown, still learnt from
+            elif kind == "HEARTBEAT":
+                self._heartbeat(nxt)
+            else:
+                self.telemetry.take(nxt, self.phase)
+        return msg
+
     def _heartbeat(self, msg) -> None:
         tm = self.telemetry
+        if tm.target is not None and (msg.type != tm.vehicle_type
+                                      or msg.autopilot != tm.autopilot_field
+                                      or msg.system_status > mavlink.MAV_STATE_FLIGHT_TERMINATION):
+            # A vehicle does not change its kind or autopilot in flight, and MAV_STATE has
+            # nine values: a corrupted or forged HEARTBEAT must not move the mode or arming.
+            self.counters["rejected_heartbeats"] += 1
+            return
         if tm.profile is None:
             tm.profile = profile_for_heartbeat(msg)
             if tm.profile is None:
@@ -299,6 +345,7 @@ class CompanionService:
                 return
         if tm.target is None:
             tm.target = msg.get_srcSystem()
+            tm.vehicle_type, tm.autopilot_field = msg.type, msg.autopilot
             # A component of the vehicle: it takes the vehicle's system id (MAVLink's rule).
             self.link.mav.srcSystem = tm.target
             self.outbox.request_streams()
@@ -318,12 +365,17 @@ class CompanionService:
             return
         self.phases.advance(t, state)
         if self.phase == "fly":
-            ref = self.plan.trajectory.reference(t - self.t_fly)
-            hand_back = self.control.fly(t, state, ref, self.phase)
+            traj, t_fly = self.plan.trajectory, self.t_fly
+            learn = [(s, traj.reference(s.t_s - t_fly)) for s in self.telemetry.settled_states()]
+            hand_back = self.control.fly(t, state, lambda t_s: traj.reference(t_s - t_fly),
+                                         self.phase, learn)
             if hand_back is not None:
                 self.phases.hand_back(*hand_back)
-        elif self.phase in ("prestream", "entering") and self.profile.prestream_s > 0:
-            self.control.hover(t)
+        else:
+            self.telemetry.learning.stop()
+            if (self.phase in ("prestream", "entering") and self.profile.prestream_s > 0
+                    and self.plan is not None):
+                self.control.hover(t, state, self.plan.trajectory.reference(self.plan_elapsed_s))
         self.publisher.publish(t, self.phase, self.control.last_error_m)
         if self.run_log is not None and self.phase == "fly" and t >= self._next_save:
             self._next_save = t + SAVE_EVERY_S

@@ -8,22 +8,38 @@ nothing when the position is stale (older than ``failsafe.stale_s`` at the attit
 or the state fails validation (NaN, a non-unit quaternion): those are counted and logged at
 most once a second. Times are the vehicle's (``time_boot_ms``), never the wall clock.
 
+A message with a non-finite value or an out-of-range enum moves nothing: it is counted
+(``rejected_*``) before its time or its values are taken.
+
 A link that reorders (a radio, Wi-Fi, a UDP path with jitter) delivers some messages after
-newer ones of the same kind. A position, attitude or motor-output message older than the
-newest already taken is dropped and counted (``out_of_order``): flown, an old attitude would
-give a setpoint for a past state, and an old position paired with a newer attitude would put
-a step backwards into the estimators' integrals.
+newer ones of the same kind; they are counted (``out_of_order``). An attitude older than the
+state flown last gets no setpoint (it is a past the vehicle has left); it, and late
+positions and motor outputs, still go into their place in time for the estimators, which
+learn from every state in time order once the link has delivered what belongs to it
+(:mod:`companion.daemon.learning`).
+
+Each state pairs its attitude with what belongs to its time, not with whatever came last:
+the newest position stamped at or before the attitude, and as motor outputs what the
+autopilot held over the interval since the state before
+(:mod:`companion.daemon.output_history`; an interval whose reports were lost is marked
+incomplete and left out by the estimators). Each fresh state also measures the link's delay
+(:mod:`companion.daemon.latency`).
 """
 
 from __future__ import annotations
 
 import logging
 import math
+import time
+from collections import deque
 
 import numpy as np
 
 from companion.daemon.autopilots import AutopilotProfile
 from companion.daemon.flight_config import FlightConfig
+from companion.daemon.latency import LinkLatency
+from companion.daemon.learning import LearningTimeline
+from companion.daemon.output_history import HISTORY, OutputHistory
 from companion.mavlink import mavlink
 from companion.types import NonFiniteError, VehicleState
 
@@ -32,6 +48,7 @@ log = logging.getLogger(__name__)
 AUTOPILOT_COMPONENT = 1
 STREAM_CHECK_S = 3.0  # vehicle time after the first state by which every stream must arrive
 LANDED, IN_AIR = 1, 2  # MAV_LANDED_STATE
+MAX_LANDED_STATE = 4  # MAV_LANDED_STATE_LANDING: above it, not a landed state
 
 
 REORDER_WINDOW_S = 1.0  # older by up to this: reordered; by more: a new time base (a reboot)
@@ -54,6 +71,7 @@ class Telemetry:
         self.rotor_count = config.belief.rotor_count
         self.profile = profile
         self.target: int | None = None  # the autopilot's system id, from its first HEARTBEAT
+        self.vehicle_type = self.autopilot_field = -1  # and that HEARTBEAT's type, autopilot
         self.p = self.v = self.outputs = None
         self.p_t = -math.inf
         self.mode = ""
@@ -61,12 +79,20 @@ class Telemetry:
         self.landed_state = 0
         self.seen: set[str] = set()
         self.params: dict[str, float] = {}
+        self.version: tuple[int, int, int] | None = None  # the firmware's, AUTOPILOT_VERSION
         self.acks: dict[int, int] = {}  # command → last result, cleared on each phase change
         self.t_now = 0.0  # vehicle time of the last state
         self._state_t = -math.inf  # the attitude time flown last (reordering check)
-        self.outputs_t_us = -1  # time_usec of the motor outputs taken
+        self.outputs_t_us = -1  # time_usec of the newest motor outputs taken
+        # Recent positions (t, p, v) and motor-output reports, each in time order, to pair a
+        # state with what belongs to its time.
+        self._positions: deque = deque(maxlen=HISTORY)
+        self.output_history = OutputHistory()
+        self.learning = LearningTimeline()  # the states in time order, for the estimators
+        self.latency = LinkLatency()
+        self.horizon_s = 0.0  # how far ahead to predict the last state (daemon.latency)
         self._stale_since: float | None = None
-        self._last_rejection_log = -math.inf
+        self._last_rejection_log = -math.inf  # wall clock: only to rate-limit the log
         self._streams_from: float | None = None  # the first state's time
         self._streams_checked = False
 
@@ -79,37 +105,93 @@ class Telemetry:
         """File a message that is not a HEARTBEAT or an ATTITUDE_QUATERNION."""
         kind = msg.get_type()
         if kind == "LOCAL_POSITION_NED":
-            t = msg.time_boot_ms / 1000.0
-            if _reordered(t, self.p_t):
-                self.counters["out_of_order"] += 1
-                return
-            self.p = np.array([msg.x, msg.y, msg.z])
-            self.v = np.array([msg.vx, msg.vy, msg.vz])
-            self.p_t = msg.time_boot_ms / 1000.0
+            self._take_position(msg)
+        elif kind == "AUTOPILOT_VERSION":
+            word = int(msg.flight_sw_version)
+            version = ((word >> 24) & 0xFF, (word >> 16) & 0xFF, (word >> 8) & 0xFF)
+            if version != self.version:
+                log.info("autopilot firmware: v%s", ".".join(map(str, version)))
+            self.version = version
         elif kind == "EXTENDED_SYS_STATE":
-            self.landed_state = msg.landed_state
+            if 0 <= msg.landed_state <= MAX_LANDED_STATE:
+                self.landed_state = msg.landed_state
+            else:
+                self.counters["rejected_messages"] += 1
         elif kind == "PARAM_VALUE":
-            self.params[msg.param_id] = msg.param_value
+            if math.isfinite(msg.param_value):
+                self.params[msg.param_id] = msg.param_value
+            else:
+                self.counters["rejected_messages"] += 1
         elif kind == "COMMAND_ACK":
+            if msg.result >= mavlink.MAV_RESULT_ENUM_END:
+                self.counters["rejected_messages"] += 1
+                return
             self.acks[msg.command] = msg.result
             if msg.result not in (0, 5):  # accepted, in progress
                 log.warning("autopilot refused command %d (result %d) in phase %s",
                             msg.command, msg.result, phase)
         elif kind == "STATUSTEXT":
-            log.info("autopilot: %s", msg.text)
+            if 0 <= msg.severity <= mavlink.MAV_SEVERITY_DEBUG:
+                log.info("autopilot: %s", msg.text)
+            else:
+                self.counters["rejected_messages"] += 1
         elif self.profile is not None and kind == self.profile.outputs_message:
-            t_us = msg.time_usec  # SERVO_OUTPUT_RAW's wraps (32 bits): a jump back, accepted
-            if _reordered(t_us * 1e-6, self.outputs_t_us * 1e-6):
-                self.counters["out_of_order"] += 1
+            self._take_outputs(msg)
+
+    def _take_position(self, msg) -> None:
+        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        if not all(map(math.isfinite, values)):  # never replaces a good position
+            self.counters["rejected_positions"] += 1
+            return
+        t = msg.time_boot_ms / 1000.0
+        p, v = np.array(values[:3]), np.array(values[3:])
+        if _reordered(t, self.p_t):  # not flown; into its place for the estimators
+            self.counters["out_of_order"] += 1
+            self._late(t)
+            kept = self._positions
+            i = len(kept)
+            while i > 0 and kept[i - 1][0] > t:
+                i -= 1
+            if i > 0 and kept[i - 1][0] != t:  # (older than all kept: of no use)
+                if len(kept) == kept.maxlen:
+                    kept.popleft()
+                    i -= 1
+                kept.insert(i, (t, p, v))
+            return
+        if t < self.p_t:  # a new time base: positions of the old one are void
+            self._positions.clear()
+        self.p, self.v, self.p_t = p, v, t
+        self._positions.append((t, p, v))
+
+    def _take_outputs(self, msg) -> None:
+        lo, hi = self.config.motor_output_range or self.profile.output_range
+        raw = self.profile.raw_outputs(msg, self.rotor_count)
+        if not np.all(np.isfinite(raw)):  # as if lost: the estimators leave its time out
+            self.counters["rejected_outputs"] += 1
+            return
+        outputs = (raw - lo) / (hi - lo)
+        t_us = msg.time_usec  # SERVO_OUTPUT_RAW's wraps (32 bits): a jump back, accepted
+        t = t_us * 1e-6
+        late = _reordered(t, self.outputs_t_us * 1e-6)
+        if late:
+            self.counters["out_of_order"] += 1
+            self._late(t)
+            if t <= min(self._state_t, self.learning.t_learnt):  # every use of it is past
                 return
+        if not late and t_us < self.outputs_t_us:  # a new time base (reboot, wrap)
+            self.output_history.clear()
+        self.output_history.add(t, outputs)
+        if not late:
             self.outputs_t_us = t_us
-            lo, hi = self.config.motor_output_range or self.profile.output_range
-            raw = self.profile.raw_outputs(msg, self.rotor_count)
-            if np.all(np.isfinite(raw)):
-                self.outputs = (raw - lo) / (hi - lo)
-            else:  # fly on; the estimator falls back to the commanded wrench meanwhile
-                self.outputs = None
-                self.counters["rejected_outputs"] += 1
+            self.outputs = outputs
+
+    def _position_at(self, t: float):
+        """(time, position, velocity): the newest position stamped at or before ``t`` (else
+        the oldest kept: a vehicle that stamps positions after attitudes)."""
+        for entry in reversed(self._positions):
+            if entry[0] <= t + 1e-9:
+                return entry
+        return self._positions[0] if self._positions else (self.p_t, self.p, self.v)
 
     def heartbeat(self, msg) -> None:
         """Mode and arming from the autopilot's HEARTBEAT (its profile known)."""
@@ -120,30 +202,80 @@ class Telemetry:
         """An attitude can become a state: the autopilot is known and a position came."""
         return self.profile is not None and self.p is not None and self.target is not None
 
+    def _late(self, t: float) -> None:
+        """A message stamped ``t`` arrived: how far behind the newest state, for learning."""
+        if t < self._state_t:
+            self.learning.note_late(self._state_t - t, self._state_t)
+
+    def queue_for_learning(self, msg) -> None:
+        """An ATTITUDE_QUATERNION for the estimators only (a newer one is flown)."""
+        if self.valid_attitude(msg):
+            self.learning.add(msg.time_boot_ms / 1000.0, msg)
+
+    def valid_attitude(self, msg) -> bool:
+        """Finite, with a unit quaternion (VehicleState's rule); else counted and logged at
+        most once a second. Checked before its time is taken: a bad message moves nothing."""
+        q = (msg.q1, msg.q2, msg.q3, msg.q4)
+        w = (msg.rollspeed, msg.pitchspeed, msg.yawspeed)
+        if all(map(math.isfinite, q + w)) and abs(math.sqrt(sum(c * c for c in q)) - 1) <= 1e-3:
+            return True
+        self.counters["rejected_states"] += 1
+        if time.monotonic() - self._last_rejection_log >= 1.0:
+            self._last_rejection_log = time.monotonic()
+            log.warning("state rejected (%d so far): attitude %s, rates %s",
+                        self.counters["rejected_states"], q, w)
+        return False
+
+    def settled_states(self) -> list[VehicleState]:
+        """The states the estimators can now learn from, oldest first (see
+        :mod:`companion.daemon.learning`); positions stale or states invalid are left out."""
+        out = []
+        for t, t_prev, msg in self.learning.settled(self._state_t):
+            p_t, p, v = self._position_at(t)
+            if t - p_t > self.config.failsafe.stale_s + 1e-9:
+                continue
+            try:
+                out.append(self._paired(t, t_prev, msg, p, v))
+            except (NonFiniteError, ValueError):
+                continue  # counted and logged where it was flown
+        return out
+
+    def _paired(self, t: float, t_prev: float, msg, p, v) -> VehicleState:
+        outputs, complete = self.output_history.over(t_prev, t)
+        return VehicleState(t, p, v, [msg.q1, msg.q2, msg.q3, msg.q4],
+                            [msg.rollspeed, msg.pitchspeed, msg.yawspeed],
+                            landed=self.landed_state == LANDED, motor_outputs=outputs,
+                            motor_outputs_complete=complete)
+
     def state(self, msg) -> tuple[VehicleState | None, float]:
         """The state at an ATTITUDE_QUATERNION, or None, and for how long (s) the position has
-        been stale (0 when fresh)."""
+        been stale (0 when fresh). Every attitude, flown or late, is queued for learning."""
+        if not self.valid_attitude(msg):
+            return None, 0.0
         t = msg.time_boot_ms / 1000.0
+        self.learning.add(t, msg)
         if _reordered(t, self._state_t):  # older than the state already flown
             self.counters["out_of_order"] += 1
+            self._late(t)
             return None, 0.0
+        t_prev = self._state_t
         self._state_t = self.t_now = t
+        received = getattr(msg, "_received", None)
+        self.horizon_s = 0.0 if received is None else self.latency.on_state(t, received)
         self._check_streams(t)
-        if t - self.p_t > self.config.failsafe.stale_s + 1e-9:  # times are whole milliseconds
+        p_t, p, v = self._position_at(t)
+        if t - p_t > self.config.failsafe.stale_s + 1e-9:  # times are whole milliseconds
             self.counters["stale_states"] += 1
             if self._stale_since is None:
                 self._stale_since = t
             return None, t - self._stale_since
         self._stale_since = None
         try:
-            return VehicleState(t, self.p, self.v, [msg.q1, msg.q2, msg.q3, msg.q4],
-                                [msg.rollspeed, msg.pitchspeed, msg.yawspeed],
-                                landed=self.landed_state == LANDED,
-                                motor_outputs=self.outputs), 0.0
+            return self._paired(t, t_prev, msg, p, v), 0.0
         except (NonFiniteError, ValueError) as exc:
             self.counters["rejected_states"] += 1
-            if t - self._last_rejection_log >= 1.0:  # at most once a second in the log
-                self._last_rejection_log = t
+            if time.monotonic() - self._last_rejection_log >= 1.0:  # once a second at most
+                self._last_rejection_log = time.monotonic()
                 log.warning("state rejected at t = %.3f s (%d so far): %s", t,
                             self.counters["rejected_states"], exc)
             return None, 0.0

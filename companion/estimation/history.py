@@ -17,7 +17,8 @@ changed.
   stack's own least-squares fit ``θ_fit`` (not the controller's moving estimate: after a
   change that moves toward the new data and would soon disagree with old and new windows
   alike). The window *disagrees* when its residual ``‖b − y θ_fit‖`` exceeds both
-  ``flush_ratio`` times the stack's RMS residual at ``θ_fit`` and ``flush_min`` times the
+  ``flush_ratio`` times the stack's RMS residual at ``θ_fit`` (widened by the window's
+  leverage, :func:`outlier_score`) and ``flush_min`` times the
   stack's RMS prediction ``‖y_j θ_fit‖``. The first bound is the stack's own noise and
   model-error level, whatever the regression (gyro noise dominates the inertia's windows,
   5-30 % of a window's moment at 0.01 rad/s, nearly nothing the mass's); the second keeps a
@@ -35,7 +36,7 @@ changed.
   stack), and the max-min-eigenvalue selection prefers exactly those windows, since a
   disturbance makes them look exciting; any weight above zero lets a few of them decide
   the estimate for ``max_age_s``. Measured (tools/reproduce/outliers.py): the inertia
-  estimate after three such glitches came out 400 % off without the rule, 3.2 % with it.
+  estimate after three such glitches came out 400 % off without the rule, 3.0 % with it.
   A wrong estimate alone (at start-up) flags nothing: the stack's fit does not depend on it.
 - The excitation measure reported with the estimates is ``λ_min(S)``.
 """
@@ -129,9 +130,10 @@ def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
     """How far the window ``(y, b)`` is from the fit of the stack's windows other than
     ``skip`` (−1: all of them), as a multiple of the threshold: above 1 it disagrees.
 
-    The threshold is ``max(ratio × ρ, floor × π)``, with ``ρ`` those windows' RMS residual at
-    their least-squares θ (per window, for its degrees of freedom) and ``π`` their RMS
-    prediction ``‖y_j θ‖``. 0 when those windows cannot judge: fewer equations than twice the
+    The threshold is ``max(ratio × ρ √(1 + h/k), floor × π)``, with ``ρ`` those windows' RMS
+    residual at their least-squares θ (per window, for its degrees of freedom), ``h`` the
+    window's leverage ``tr(y S⁻¹ yᵀ)`` (a prediction interval, not only the noise: the
+    externally studentised residual) and ``π`` their RMS prediction ``‖y_j θ‖``. 0 when those windows cannot judge: fewer equations than twice the
     parameters (a stack that just determines θ fits itself exactly and would call every new
     window an outlier) or a parameter they do not determine (``λ_min`` below 1e-12 of the
     trace)."""
@@ -157,7 +159,13 @@ def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
             r = bs[j] - pred
             num += r @ r
             den += pred @ pred
-    threshold = max(ratio * np.sqrt(num / (used - p / k)), floor * np.sqrt(den / used))
+    # The spread a new window's residual has when it agrees: the windows' own noise plus
+    # what their fit does not know in the window's direction (its leverage y S⁻¹ yᵀ). A
+    # stack that determines θ poorly (a few early windows) predicts new kinds of motion
+    # poorly; without the leverage it called every new window an outlier and never learnt.
+    leverage = np.trace(y @ np.linalg.solve(s_yy, np.ascontiguousarray(y.T)))
+    noise = np.sqrt(num / (used - p / k) * (1.0 + leverage / k))
+    threshold = max(ratio * noise, floor * np.sqrt(den / used))
     if threshold <= 0.0:
         return 0.0
     r_new = b - y @ theta

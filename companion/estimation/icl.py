@@ -15,12 +15,14 @@ estimate.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numba import njit
 
 from companion.estimation.history import HistoryConfig, HistoryStack
+
+MIN_KNOWN_FRACTION = 0.5
 
 
 @njit(cache=True)
@@ -47,6 +49,7 @@ class RegressionWindow:
     window: np.ndarray  # y (k·p, row-major), b (k), elapsed time (s)
     filtered: np.ndarray  # filtered increments of y and b
     stack: HistoryStack
+    known_s: float = 0.0  # of the window's elapsed time, how much had known data
 
     @classmethod
     def empty(cls, config: HistoryConfig, k: int, p: int) -> "RegressionWindow":
@@ -58,21 +61,27 @@ class RegressionWindow:
         return RegressionWindow(self.k, self.p, np.zeros_like(self.window),
                                 np.zeros_like(self.filtered), self.stack)
 
-    def advance(self, increments: np.ndarray, dt: float, t_s: float, config: HistoryConfig,
-                record: bool = True, detect_change: bool = False
+    def advance(self, increments: np.ndarray | None, dt: float, t_s: float,
+                config: HistoryConfig, record: bool = True, detect_change: bool = False
                 ) -> tuple["RegressionWindow", bool]:
-        """Add one interval's increments ``[y (k·p), b (k)]``; ``record`` offers completed
-        windows to the stack. Returns the new state and whether the stack saw a change."""
+        """Add one interval's increments ``[y (k·p), b (k)]`` (None: the interval's data is
+        not known, it contributes nothing); ``record`` offers completed windows to the
+        stack. Returns the new state and whether the stack saw a change."""
+        known_s = self.known_s
+        if increments is None:
+            increments = np.zeros(self.filtered.shape[0])
+        else:
+            known_s += dt
         filtered, window = accumulate(self.filtered, self.window, increments, dt,
                                       config.regressor_filter_s)
         stack, changed = self.stack, False
         if window[-1] >= config.window_s - 1e-9:
-            if record:
+            if record and known_s >= MIN_KNOWN_FRACTION * window[-1]:
                 kp = self.k * self.p
                 stack, changed = stack.offer(window[:kp].reshape(self.k, self.p),
                                              window[kp:-1].copy(), t_s, config, detect_change)
-            window = np.zeros_like(window)
-        return RegressionWindow(self.k, self.p, window, filtered, stack), changed
+            window, known_s = np.zeros_like(window), 0.0
+        return RegressionWindow(self.k, self.p, window, filtered, stack, known_s), changed
 
     def with_stack(self, stack: HistoryStack) -> "RegressionWindow":
-        return RegressionWindow(self.k, self.p, self.window, self.filtered, stack)
+        return replace(self, stack=stack)

@@ -59,6 +59,7 @@ ARDUPILOT_SPECS: dict[str, ParamSpec] = {
 class ArduCopter(Autopilot):
     personality = "ardupilot"
     autopilot_id = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
+    version = (4, 5, 7)  # ArduCopter, reported in AUTOPILOT_VERSION
     outputs_stream = "SERVO_OUTPUT_RAW"
     param_specs = ARDUPILOT_SPECS
     external_mode = "GUIDED"

@@ -87,6 +87,11 @@ class Autopilot:
 
     personality = "px4"
     autopilot_id = 12  # MAV_AUTOPILOT_PX4
+    # The release reported in AUTOPILOT_VERSION (sitl-plant serve --px4-version). 1.13.3 is the
+    # last that takes SET_ACTUATOR_CONTROL_TARGET (removed in v1.14, PX4-Autopilot pull
+    # request 20837): the default, so that both offboard modes can be flown.
+    version = (1, 13, 3)
+    TORQUE_SETPOINTS_REMOVED = (1, 14, 0)
     outputs_stream = "ACTUATOR_OUTPUT_STATUS"
     param_specs = SPECS
     external_mode = "OFFBOARD"  # where the firmware flies a companion's setpoints
@@ -223,6 +228,11 @@ class Autopilot:
         self.setpoint = setpoint
 
     # -- the loop -------------------------------------------------------------------------
+    @property
+    def takes_torque_setpoints(self) -> bool:
+        """Whether SET_ACTUATOR_CONTROL_TARGET is handled (PX4 before v1.14)."""
+        return self.version < self.TORQUE_SETPOINTS_REMOVED
+
     def step(self, t_s: float, p: np.ndarray, v: np.ndarray, q: np.ndarray,
              omega: np.ndarray, on_ground: bool) -> np.ndarray:
         """Normalised motor outputs for the next control interval."""

@@ -129,9 +129,11 @@ def main() -> None:
         *rows,
         "",
         "The rule (companion/estimation/history.py): a window whose residual against the fit "
-        "of the stack's other windows exceeds 3 times their RMS residual (and 3 % of their RMS "
-        "prediction) is held out; three in a row mean the vehicle changed (the stack "
-        "restarts), fewer were outliers and are dropped. Windows that entered while the "
+        "of the stack's other windows exceeds 3 times the spread it would have if it agreed "
+        "(their RMS residual, widened by what their fit does not know in the window's "
+        "direction, its leverage) and 3 % of their RMS prediction (0.03 % for the inertia) "
+        "is held out; three in a row mean the vehicle changed (the mass's stack restarts "
+        "both), fewer were outliers and are dropped. Windows that entered while the "
         "stack could not judge (right after a restart) are screened the same way once it "
         "can, one per new window. The tracking RMSE after the payload includes the "
         "transients of the two events in that stretch.",

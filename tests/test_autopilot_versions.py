@@ -1,0 +1,76 @@
+"""Autopilot firmware releases: the plant's PX4 personality reports the release chosen with
+`--px4-version` in AUTOPILOT_VERSION; the daemon asks for it and refuses torque mode on
+PX4 v1.14 or later (SET_ACTUATOR_CONTROL_TARGET removed), with one line naming the release
+and pointing to rate mode, before anything is armed. Rate mode on a current release is flown
+by tests/test_daemon_signing.py; torque mode on the default 1.13.3 by
+tests/test_companion_e2e.py."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import pytest
+
+from companion.mavlink import mavlink
+from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, pymavlink_link, sitl
+
+INSTANCE = 75
+FLIGHT = """
+airframe: seed000-quad
+mode: torque
+controller: {type: icl}
+trajectory: {type: hover, position: [0, 0, -2.5]}
+duration_s: 5
+"""
+
+
+def reported_version(conn, sysid):
+    conn.mav.command_long_send(sysid, 1, mavlink.MAV_CMD_REQUEST_MESSAGE, 0,
+                               mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION, 0, 0, 0, 0, 0, 0)
+    msg = conn.recv_match(type="AUTOPILOT_VERSION", blocking=True, timeout=3.0)
+    word = msg.flight_sw_version
+    return (word >> 24) & 0xFF, (word >> 16) & 0xFF, (word >> 8) & 0xFF, word & 0xFF
+
+
+@pytest.mark.parametrize("args, expected", [
+    ((), (1, 13, 3, mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL)),
+    (("--px4-version", "1.15.4"), (1, 15, 4, mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL))])
+def test_the_plant_reports_its_px4_release(args, expected):
+    with sitl(INSTANCE, 1.0, *args):
+        conn = pymavlink_link(OFFBOARD_PEER + INSTANCE)
+        try:
+            assert reported_version(conn, 1 + INSTANCE) == expected
+        finally:
+            conn.close()
+
+
+def test_torque_mode_is_refused_on_px4_1_14_and_later(tmp_path):
+    (tmp_path / "flight.yaml").write_text(FLIGHT)
+    instance = INSTANCE + 1
+    with sitl(instance, 4.0, "--airframe", "seed000-quad", "--px4-version", "1.15.4"):
+        gcs = pymavlink_link(GCS_PEER + instance)
+        try:
+            proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
+                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}",
+                                   "--config", str(tmp_path / "flight.yaml"), "--run-dir",
+                                   str(tmp_path / "run")], capture_output=True, text=True,
+                                  timeout=90)
+            heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+        finally:
+            gcs.close()
+    assert proc.returncode == 2, proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last == ("companion: refused: PX4 v1.15.4 takes no torque setpoints "
+                    "(SET_ACTUATOR_CONTROL_TARGET was removed in v1.14): use mode: rate")
+    assert not heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # never armed
+
+
+@pytest.mark.parametrize("text", ["1.15", "v1.x.0", "1.15.300"])
+def test_a_bad_px4_version_is_a_one_line_error(text):
+    proc = subprocess.run([sys.executable, "-m", "sitl_plant", "serve", "--instance",
+                           str(INSTANCE), "--px4-version", text], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--px4-version" in lines[0]
