@@ -348,3 +348,17 @@ def test_a_link_gap_after_arming_ends_the_flight_without_resuming():
     assert svc.phase == "done"  # one-shot: the flight is over, nothing resumed
     assert not [m for m in link.sent[sent:] if m.get_type() in
                 ("COMMAND_LONG", "SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")]
+
+
+def test_attitude_mode_sends_the_attitude_setpoint_and_thrust():
+    """The autopilot's own attitude loop closes the fast loop (a link with a long delay)."""
+    svc, link = flying_service(flight(mode="attitude"))
+    fly(svc, 0.0, 10 * DT)
+    sp = link.of("SET_ATTITUDE_TARGET")
+    assert len(sp) == 10
+    ignored = (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+               | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE)
+    assert all(m.type_mask == ignored for m in sp)  # PX4: the yaw rate as feed-forward
+    assert np.allclose(sp[-1].q, [1.0, 0.0, 0.0, 0.0], atol=0.02)  # level, on the reference
+    hover = svc.belief.mass_kg * 9.80665 / svc.config.thrust_curve.max_thrust_n
+    assert sp[-1].thrust == pytest.approx(hover, rel=0.05)

@@ -1,7 +1,7 @@
 """Fuzzing the daemon over its real socket during a lockstep flight.
 
 `sitl-plant serve --lockstep` and `companion run` fly a figure-eight while a third process
-sends random and mutated MAVLink frames to the daemon's port as fast as it can:
+sends random and mutated MAVLink frames to the daemon's port (8000 a second by default):
 
 - random bytes; valid frames truncated; valid frames with corrupted bytes (bad CRC);
 - the autopilot's own messages (its system and component id) with one float field NaN or
@@ -13,13 +13,13 @@ the vehicle's clock (a multiple of its 4 ms period, in order, finite), and the d
 summary counts what it threw away. The frame kinds are :class:`FrameFuzzer`'s; the suite
 runs a short version (tests/test_daemon_fuzz.py).
 
-    python tools/fuzz_daemon.py [--frames 1000000] [--instance 121] [--seed 1] [--json]
+    python tools/fuzz_daemon.py [--frames 1000000] [--rate 8000] [--instance 121] [--seed 1]
+                                [--duration 600] [--json]
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
 import csv
 import json
 import math
@@ -36,18 +36,12 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from companion.mavlink import codec, mavlink  # noqa: E402
-from sitl_plant.launch import Process  # noqa: E402
+from tools.lockstep_flight import (READY_TIMEOUT_S, lockstep_flight, summary,  # noqa: E402
+                                   wait_for)
 
 AUTOPILOT_COMPONENT = 1
+DEFAULT_RATE_HZ = 8000.0  # frames per second: what the daemon reads beside its flight
 PERIOD_MS = 4  # the plant's state period (250 Hz)
-FLIGHT = """
-airframe: seed000-quad
-controller: {{type: icl}}
-trajectory: {{type: figure8, center: [0, 0, -2.5], size: [1.2, 0.6], period_s: 8,
-             yaw_amplitude_deg: 30, yaw_period_s: 4}}
-duration_s: {duration}
-on_complete: hold
-"""
 
 
 class FrameFuzzer:
@@ -137,16 +131,21 @@ class FrameFuzzer:
         return self._foreign()
 
 
-def send_frames(fuzzer: FrameFuzzer, port: int, frames: int, stop: threading.Event) -> int:
-    """Send up to ``frames`` to ``127.0.0.1:port``; returns how many were sent."""
+def send_frames(fuzzer: FrameFuzzer, port: int, frames: int, stop: threading.Event,
+                rate_hz: float) -> int:
+    """Send up to ``frames`` to ``127.0.0.1:port`` at ``rate_hz``; returns how many were
+    sent. Paced: faster than the daemon reads, the kernel would drop most of them (and the
+    vehicle's own telemetry with them) before the daemon ever saw them."""
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sent = 0
+    started = time.monotonic()
     try:
         while sent < frames and not stop.is_set():
             sock.sendto(fuzzer.frame(), ("127.0.0.1", port))
             sent += 1
-            if sent % 64 == 0:
-                time.sleep(0)  # let the flight's processes have the cores too
+            if sent % 32 == 0:
+                ahead = sent / rate_hz - (time.monotonic() - started)
+                time.sleep(max(ahead, 0.0))
     finally:
         sock.close()
     return sent
@@ -168,38 +167,18 @@ def check_setpoints(csv_path: Path) -> dict:
     return {"rows": len(times), "bad_rows": bad, "in_order": ordered}
 
 
-def run(frames: int, instance: int, seed: int, work: Path, duration_s: float) -> dict:
-    port = 14540 + instance
-    (work / "flight.yaml").write_text(FLIGHT.format(duration=duration_s))
-    run_dir = work / "run"
+def run(frames: int, instance: int, seed: int, work: Path, duration_s: float,
+        rate_hz: float = DEFAULT_RATE_HZ) -> dict:
     fuzzer = FrameFuzzer(1 + instance, seed)
     stop = threading.Event()
     result: dict = {}
-    with contextlib.ExitStack() as stack:
-        out = open(work / "daemon.out", "w")
-        stack.callback(out.close)
-        daemon = Process("companion", ["companion", "run", "--connect",
-                                       f"udpin://127.0.0.1:{port}", "--config",
-                                       str(work / "flight.yaml"), "--run-dir", str(run_dir)],
-                         work / "daemon.log", stdout=out)
-        stack.callback(daemon.stop)
-        deadline = time.monotonic() + 300
-        while "link open:" not in daemon.log_text():
-            if daemon.proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"companion not ready: {daemon.last_line()}")
-            time.sleep(0.1)
-        plant = Process("sitl_plant", ["sitl_plant", "serve", "--lockstep", "--instance",
-                                       str(instance), "--airframe", "seed000-quad"],
-                        work / "vehicle.log")
-        stack.callback(plant.stop)
-        while "autopilot: " not in daemon.log_text():  # the vehicle is known: fuzz it
-            if daemon.proc.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError(f"no autopilot: {daemon.last_line()}")
-            time.sleep(0.05)
+    with lockstep_flight(work, instance, duration_s) as (daemon, _):
+        # The vehicle known to the daemon (its system id taken): fuzz it from then on.
+        wait_for(daemon, "autopilot: ", time.monotonic() + READY_TIMEOUT_S)
         started = time.monotonic()
         holder: list[int] = []
         sender = threading.Thread(target=lambda: holder.append(
-            send_frames(fuzzer, port, frames, stop)), daemon=True)
+            send_frames(fuzzer, 14540 + instance, frames, stop, rate_hz)), daemon=True)
         sender.start()
         while sender.is_alive():
             if daemon.proc.poll() is not None:
@@ -208,13 +187,9 @@ def run(frames: int, instance: int, seed: int, work: Path, duration_s: float) ->
         result["fuzz_wall_s"] = round(time.monotonic() - started, 1)
         result["fuzzed_in_flight"] = daemon.proc.poll() is None  # all sent before the end
         daemon.proc.wait(timeout=1200)
-        stop.set()
-        out.flush()
-    lines = (work / "daemon.out").read_text().strip().splitlines()
-    summary = json.loads(lines[-1]) if lines else {"error": daemon.last_line()}
     result.update({"frames_sent": holder[0] if holder else 0, "frames_by_kind": fuzzer.counts,
-                   "daemon_exit": daemon.proc.returncode, "summary": summary,
-                   "setpoints": check_setpoints(run_dir / "controller.csv")})
+                   "daemon_exit": daemon.proc.returncode, "summary": summary(work, daemon),
+                   "setpoints": check_setpoints(work / "run" / "controller.csv")})
     return result
 
 
@@ -223,13 +198,14 @@ def main() -> None:
     parser.add_argument("--frames", type=int, default=1_000_000)
     parser.add_argument("--instance", type=int, default=121)
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument("--rate", type=float, default=DEFAULT_RATE_HZ, help="frames per second")
     parser.add_argument("--duration", type=float, default=600.0,
                         help="the flight's length (s of vehicle time); the fuzzing must end "
                              "within it")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="fuzz-daemon-"))
-    result = run(args.frames, args.instance, args.seed, work, args.duration)
+    result = run(args.frames, args.instance, args.seed, work, args.duration, args.rate)
     result["work_dir"] = str(work)
     print(json.dumps(result, indent=None if args.json else 2))
 

@@ -14,7 +14,6 @@ flight's summary.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import struct
 import sys
@@ -28,18 +27,11 @@ ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
-from sitl_plant.launch import Process  # noqa: E402
+from tools.lockstep_flight import lockstep_flight, summary  # noqa: E402
 
 ATTITUDE_QUATERNION = 31
-FLIGHT = """
-airframe: seed000-quad
-controller: {{type: icl}}
-trajectory: {{type: figure8, center: [0, 0, -2.5], size: [1.2, 0.6], period_s: 8,
-             yaw_amplitude_deg: 30, yaw_period_s: 4}}
-duration_s: {duration}
-on_complete: hold
-"""
 SAMPLE_S = 10.0
+BATTERY_MAH_PER_HOUR = 20_000.0  # the seed000-quad hovers on about 5 A
 STRETCH_S = 600.0  # the first and the last ten minutes are compared
 
 
@@ -80,34 +72,19 @@ def loop_times(vehicle: np.ndarray, wall: np.ndarray) -> np.ndarray:
 
 def run(hours: float, instance: int, work: Path, log_max_mb: float | None) -> dict:
     duration = 3600.0 * hours
-    (work / "flight.yaml").write_text(FLIGHT.format(duration=duration))
-    run_dir = work / "run"
-    args = ["companion", "run", "--connect", f"udpin://127.0.0.1:{14540 + instance}",
-            "--config", str(work / "flight.yaml"), "--run-dir", str(run_dir)]
-    if log_max_mb is not None:
-        args += ["--log-max-mb", str(log_max_mb)]
+    args = [] if log_max_mb is None else ["--log-max-mb", str(log_max_mb)]
     samples = []
-    with contextlib.ExitStack() as stack:
-        out = open(work / "daemon.out", "w")
-        stack.callback(out.close)
-        daemon = Process("companion", args, work / "daemon.log", stdout=out)
-        stack.callback(daemon.stop)
-        while "link open:" not in daemon.log_text():
-            if daemon.proc.poll() is not None:
-                raise RuntimeError(f"companion exited: {daemon.last_line()}")
-            time.sleep(0.1)
-        plant = Process("sitl_plant", ["sitl_plant", "serve", "--lockstep", "--instance",
-                                       str(instance), "--airframe", "seed000-quad"],
-                        work / "vehicle.log")
-        stack.callback(plant.stop)
+    # A pack for the whole soak: the plant's 5000 mAh lands the vehicle after 52 min (the
+    # low-battery failsafe), and its sagging voltage reads as a heavier vehicle meanwhile.
+    battery = [f"--param=BAT1_CAPACITY={BATTERY_MAH_PER_HOUR * hours:g}"]
+    with lockstep_flight(work, instance, duration, args, battery) as (daemon, plant):
         started = time.monotonic()
         while daemon.proc.poll() is None:
             samples.append((time.monotonic() - started, rss_mb(daemon.pid), rss_mb(plant.pid)))
             time.sleep(SAMPLE_S)
         wall_s = time.monotonic() - started
-        out.flush()
-    lines = (work / "daemon.out").read_text().strip().splitlines()
-    summary = json.loads(lines[-1]) if lines else {"error": daemon.last_line()}
+    summary_ = summary(work, daemon)
+    run_dir = work / "run"
     vehicle, wall = state_arrivals(run_dir / "flight.tlog")
     fly = vehicle >= vehicle[-1] - duration  # the tlog also holds the take-off
     per_s = loop_times(vehicle[fly], wall[fly])
@@ -124,7 +101,7 @@ def run(hours: float, instance: int, work: Path, log_max_mb: float | None) -> di
             "last_10_min_median": round(float(np.median(per_s[-stretch:])), 4),
             "last_10_min_p99": round(float(np.percentile(per_s[-stretch:], 99)), 4)},
         "run_dir_mb": round(size / 1e6, 1), "run_dir_mb_per_hour": round(size / 1e6 / hours, 1),
-        "summary": {k: summary.get(k) for k in ("completed", "tracking_rmse_m", "setpoints",
+        "summary": {k: summary_.get(k) for k in ("completed", "tracking_rmse_m", "setpoints",
                                                  "mass", "inertia", "superseded_states")},
     }
 

@@ -80,6 +80,15 @@ class AutopilotProfile:
             t_ms, target, 1, RATES_AND_THRUST, NO_ATTITUDE, float(rates_frd[0]),
             float(rates_frd[1]), float(rates_frd[2]), float(thrust))
 
+    def attitude_message(self, target: int, t_ms: int, q_sp, rates_ff_frd, thrust: float):
+        """Attitude mode: the attitude setpoint, the thrust and the body-rate feed-forward
+        (ArduPilot takes all three rates with the attitude; PX4 only the yaw rate)."""
+        return mavlink.MAVLink_set_attitude_target_message(
+            t_ms, target, 1, self.attitude_mask, [float(c) for c in q_sp],
+            *(float(w) for w in rates_ff_frd), float(thrust))
+
+    attitude_mask = 0  # SET_ATTITUDE_TARGET type_mask in attitude mode: all fields used
+
     def torque_message(self, target: int, t_ms: int, controls):
         raise ProfileError(f"{self.name} does not take torque setpoints: use mode: rate")
 
@@ -126,6 +135,11 @@ class Px4(AutopilotProfile):
             raise ProfileError(
                 f"PX4 v{'.'.join(map(str, version))} takes no torque setpoints "
                 f"(SET_ACTUATOR_CONTROL_TARGET was removed in v1.14): use mode: rate")
+
+    # PX4 flies the attitude with the yaw rate as feed-forward; its roll and pitch rates
+    # are ignored with an attitude, so say so.
+    attitude_mask = (mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_ROLL_RATE_IGNORE
+                     | mavlink.ATTITUDE_TARGET_TYPEMASK_BODY_PITCH_RATE_IGNORE)
 
     def torque_message(self, target: int, t_ms: int, controls):
         return mavlink.MAVLink_set_actuator_control_target_message(

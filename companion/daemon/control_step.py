@@ -3,6 +3,8 @@ the safety checks, one setpoint message out, one row in the run log.
 
 Rate mode sends SET_ATTITUDE_TARGET (body rates toward the tilt-limited attitude setpoint,
 :mod:`companion.control.rate_mode`, and the normalised thrust through the thrust curve);
+attitude mode the tilt-limited attitude setpoint and the thrust (the autopilot's own
+attitude loop then closes the fast loop on board, out of reach of the link's delay);
 torque mode SET_ACTUATOR_CONTROL_TARGET (moments normalised by the mixer's authority). The
 geofence and the divergence check (:mod:`companion.daemon.safety`) act before anything is
 sent: a breach, or a second divergence, asks for the vehicle to be handed back (a first
@@ -23,6 +25,7 @@ from companion.control.rate_mode import body_rate_setpoint
 from companion.daemon.flight_config import FlightConfig
 from companion.daemon.latency import predicted
 from companion.daemon.outbox import Outbox
+from companion.geometry import euler_from_quat
 from companion.daemon.telemetry import Telemetry
 from companion.mavlink import mavlink
 from companion.types import Command, Reference, VehicleState
@@ -121,6 +124,13 @@ class ControlStep:
             rates = self.body_rates(state, cmd)
             self.link.send(profile.rates_message(target, ms, rates, thrust))
             return (thrust, *rates)
+        if cfg.mode == "attitude":
+            q_sp = lim.tilt(cmd.q_sp_ned_frd)
+            ff = cmd.rate_ff_frd_rad_s if cmd.rate_ff_frd_rad_s is not None else np.zeros(3)
+            self.link.send(profile.attitude_message(
+                target, ms, q_sp, np.clip(ff, -lim.max_rate_frd_rad_s, lim.max_rate_frd_rad_s),
+                thrust))
+            return (thrust, *euler_from_quat(q_sp))
         moments = np.clip(cmd.moment_frd_nm / self.authority, -1.0, 1.0)
         self.link.send(profile.torque_message(target, ms, [*moments, thrust]))
         return (thrust, *moments)

@@ -138,9 +138,9 @@ def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
                          "controller.belief", base_dir)
     controller_data = {k: v for k, v in ctl.data.items() if k not in ("belief", "type")}
     cfg = FlightConfig(belief, kind, controller_data, source)
-    cfg.mode = root.str("mode", "rate", choices=("rate", "torque"))
-    if cfg.mode == "rate" and kind not in RATE_MODE_CONTROLLERS:
-        raise root.error("mode", f"rate mode flies {', '.join(RATE_MODE_CONTROLLERS)}; "
+    cfg.mode = root.str("mode", "rate", choices=("rate", "attitude", "torque"))
+    if cfg.mode != "torque" and kind not in RATE_MODE_CONTROLLERS:
+        raise root.error("mode", f"{cfg.mode} mode flies {', '.join(RATE_MODE_CONTROLLERS)}; "
                                  f"controller {kind!r} needs mode: torque (its adaptive laws act "
                                  f"on the moment it commands)")
     cfg.attitude_gains = root.vector("attitude_gains", 3, list(DEFAULT_ATTITUDE_GAINS),

@@ -44,6 +44,7 @@ from companion.daemon.phases import FlightPhases
 from companion.daemon.publisher import EstimatePublisher, estimates_dict
 from companion.daemon.runlog import RunLog
 from companion.daemon.telemetry import Telemetry
+from companion.geometry import euler_from_quat
 from companion.mavlink import mavlink
 from companion.trajectory import Hover, YawMotion, compile_kernels
 from companion.types import VehicleState
@@ -58,6 +59,7 @@ STATE_FILE_VERSION = 2  # 2: the ICL state holds full inertia and the centre of 
 # The estimates are saved to the run directory this often (vehicle time) in flight, so that
 # a daemon killed outright loses at most this much learning (--warm-start from the file).
 SAVE_EVERY_S = 5.0
+VERSION_REQUESTS = 10  # AUTOPILOT_VERSION asked again at most this many times, one a HEARTBEAT
 
 
 def _delegate(part: str, name: str) -> property:
@@ -99,6 +101,7 @@ class CompanionService:
         self._last_wait_log = -math.inf
         self._warm_signatures: frozenset | None = None  # kernels loaded by the warm-up
         self._next_save = SAVE_EVERY_S  # vehicle time of the next periodic estimates save
+        self._version_requests = 0
 
     # What the API, the command line and the tests read (and tests set) on the service.
     phase = _delegate("phases", "phase")
@@ -215,6 +218,7 @@ class CompanionService:
             cmd = self.controller.update(t, state, ref)
             if cmd.q_sp_ned_frd is not None:
                 self.control.body_rates(state, cmd)
+                euler_from_quat(self.config.limits.tilt(cmd.q_sp_ned_frd))  # attitude mode
             if k % 100 == 0:  # a link with a varying delay flies predicted states
                 predicted(state, 0.01)
             if k % 50 == 49:
@@ -343,7 +347,8 @@ class CompanionService:
             if self.config.mode == "torque" and not tm.profile.torque_mode:
                 self.phases.refuse(f"{tm.profile.name} takes no torque setpoints; use mode: rate")
                 return
-        if tm.target is None:
+        first = tm.target is None
+        if first:
             tm.target = msg.get_srcSystem()
             tm.vehicle_type, tm.autopilot_field = msg.type, msg.autopilot
             # A component of the vehicle: it takes the vehicle's system id (MAVLink's rule).
@@ -353,6 +358,9 @@ class CompanionService:
             log.warning("HEARTBEAT says autopilot %d, flying it as %s", msg.autopilot,
                         tm.profile.name)
         tm.heartbeat(msg)
+        if tm.version is None and not first and self._version_requests < VERSION_REQUESTS:
+            self._version_requests += 1  # asked at the first; a lost answer: again, a while
+            self.outbox.request_version()
         self.phases.autopilot_heard()
 
     def _tick(self, msg) -> None:
