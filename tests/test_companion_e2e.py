@@ -192,7 +192,8 @@ def test_rate_mode_learns_an_off_centre_payload_and_its_centre_of_mass(tmp_path)
 
 
 @pytest.mark.parametrize("offset, kind, mode", [(12, "geometric", "rate"), (13, "mrac", "torque"),
-                                               (14, "backstepping", "torque")])
+                                               (14, "backstepping", "torque"),
+                                               (17, "icl", "attitude")])
 def test_every_controller_flies_through_the_daemon(tmp_path, offset, kind, mode):
     """The other controllers from their correct beliefs (no payload before t = 35 s)."""
     flight = (f"airframe: seed000-quad\nmode: {mode}\ncontroller: {{type: {kind}}}\n"
