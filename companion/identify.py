@@ -187,9 +187,8 @@ def fit_motor_lag(samples: FlightSamples, mass_kg: float, speed_range_rad_s: tup
     lo, hi = output_range
     w_min, w_max = speed_range_rad_s
     u = np.clip((samples.outputs[:, :rotors] - lo) / (hi - lo), 0.0, 1.0)
-    # The outputs reported at t_k were applied over the interval that ends there, and
-    # _lagged holds sample k−1 over (t_{k−1}, t_k]: one sample earlier.
-    u = np.vstack([u[1:], u[-1:]])
+    # The report in force at t_k was computed then (PX4 stamps actuator outputs when they
+    # are computed) and holds over (t_k, t_{k+1}], as _lagged holds sample k.
     target = w_min + u * (w_max - w_min)
     best = None
     for tau in LAGS_S:

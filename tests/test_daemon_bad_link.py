@@ -175,3 +175,29 @@ def test_the_run_log_rotates_at_its_cap_and_keeps_the_last_stretch(tmp_path):
     assert float(older[-1]["t_s"]) + DT == pytest.approx(float(rows[0]["t_s"]))  # contiguous
     tlog = mavutil.mavlink_connection(str(tmp_path / "flight.tlog"))
     assert tlog.recv_match(type="SET_ATTITUDE_TARGET") is not None  # a readable tlog
+
+
+def test_no_divergence_is_declared_while_the_thrust_limit_holds_the_error_open():
+    """A vehicle below its reference at full thrust (a heavy payload) is out of reach of
+    its rotors, not of its estimates: the divergence timer waits; above it, it runs."""
+    from companion.daemon.safety import DivergenceMonitor
+
+    monitor = DivergenceMonitor(max_error_m=2.0, hold_s=1.0)
+    assert not any(monitor.diverged(0.01 * k, 3.0, authority_limited=True) for k in range(300))
+    assert any(monitor.diverged(3.0 + 0.01 * k, 3.0) for k in range(150))
+    from companion.types import Command, Reference, VehicleState
+
+    svc, _ = flying_service()
+    ref = Reference.hover([0.0, 0.0, -2.0])
+    full = Command(thrust_n=svc.config.thrust_curve.max_thrust_n, moment_frd_nm=np.zeros(3))
+    idle = Command(thrust_n=0.0, moment_frd_nm=np.zeros(3))
+
+    def state(down_m):
+        return VehicleState(0.0, [0.0, 0.0, down_m], np.zeros(3), [1.0, 0.0, 0.0, 0.0],
+                            np.zeros(3))
+
+    step = svc.control
+    assert step._authority_limited(state(0.0), ref, full)  # below, at full thrust
+    assert not step._authority_limited(state(-4.0), ref, full)  # above at full: runs away
+    assert step._authority_limited(state(-4.0), ref, idle)  # above, at the minimum
+    assert not step._authority_limited(state(0.0), ref, idle)

@@ -98,7 +98,7 @@ class ControlStep:
         if cfg.geofence is not None and (why := cfg.geofence.breached(state.p_ned_m)):
             self.out.say(mavlink.MAV_SEVERITY_CRITICAL, why)
             return cfg.failsafe.on_stop, why
-        if self._divergence.diverged(t, error):
+        if self._divergence.diverged(t, error, self._authority_limited(state, ref, cmd)):
             self.counters["divergences"] += 1
             if self._divergence.events >= 2:
                 self.out.say(mavlink.MAV_SEVERITY_CRITICAL, "EST diverged twice: handing back")
@@ -113,6 +113,13 @@ class ControlStep:
             self.run_log.row(t, phase, state.p_ned_m, ref.p_ned_m, sent,
                              self.controller.estimates())
         return None
+
+    def _authority_limited(self, state: VehicleState, ref: Reference, cmd: Command) -> bool:
+        """The thrust is at its limit on the side that would close the height error."""
+        lim = self.config.limits
+        u = self.config.thrust_curve.normalised(cmd.thrust_n)
+        below = state.p_ned_m[2] > ref.p_ned_m[2]  # NED: down is positive
+        return (u >= lim.thrust_max and below) or (u <= lim.thrust_min and not below)
 
     def _send(self, t: float, state: VehicleState, cmd: Command) -> tuple[float, ...]:
         """The setpoint message for ``cmd``; returns what it carries (thrust, x, y, z)."""

@@ -88,8 +88,17 @@ class DivergenceMonitor:
     _since: float | None = None
     events: int = 0
 
-    def diverged(self, t_s: float, error_m: float) -> bool:
-        """Whether the error has been too large for ``hold_s``; the timer restarts after."""
+    def diverged(self, t_s: float, error_m: float, authority_limited: bool = False) -> bool:
+        """Whether the error has been too large for ``hold_s``; the timer restarts after.
+
+        ``authority_limited``: the thrust sits at its limit in the direction that would close
+        the error (a vehicle below its reference at full thrust). The error is then the
+        rotors' reach, not the estimates': resetting them to the belief makes it worse (a
+        +50 % payload sank the vehicle 2.0-2.4 m with the thrust at its limit while the mass
+        estimate rose toward the truth; the reset threw that away). The timer waits."""
+        if authority_limited and math.isfinite(error_m):
+            self._since = None
+            return False
         if not math.isfinite(error_m) or error_m > self.max_error_m:
             if self._since is None:
                 self._since = t_s
