@@ -9,7 +9,7 @@ import sys
 import threading
 import time
 
-import companion.mavlink  # noqa: E402,F401  (selects MAVLink 2 before pymavlink loads)
+from companion.mavlink import mavlink  # (selects MAVLink 2 before pymavlink loads)
 from pymavlink import mavutil  # noqa: E402
 
 OFFBOARD_PEER, GCS_PEER = 14540, 14550
@@ -120,3 +120,24 @@ class Companion:
     @property
     def stderr(self) -> str:
         return "".join(self._err)
+
+
+def refused_flight(instance: int, config, run_dir, plant_args=(), companion_args=(),
+                   timeout_s: float = 90.0):
+    """``companion run`` once against a served vehicle that it must refuse to fly:
+    (its exit status, its last stderr line, whether the vehicle is armed afterwards, from the
+    ground-station link's HEARTBEAT)."""
+    with sitl(instance, 4.0, *plant_args):
+        gcs = pymavlink_link(GCS_PEER + instance)
+        try:
+            proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
+                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}",
+                                   "--config", str(config), "--run-dir", str(run_dir),
+                                   *companion_args], capture_output=True, text=True,
+                                  timeout=timeout_s)
+            heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
+        finally:
+            gcs.close()
+    lines = proc.stderr.strip().splitlines()
+    return (proc.returncode, lines[-1] if lines else "",
+            bool(heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED))

@@ -13,7 +13,7 @@ import sys
 import pytest
 
 from companion.mavlink import mavlink
-from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, pymavlink_link, sitl
+from tests.sitl_server import OFFBOARD_PEER, pymavlink_link, refused_flight, sitl
 
 INSTANCE = 75
 FLIGHT = """
@@ -47,23 +47,13 @@ def test_the_plant_reports_its_px4_release(args, expected):
 
 def test_torque_mode_is_refused_on_px4_1_14_and_later(tmp_path):
     (tmp_path / "flight.yaml").write_text(FLIGHT)
-    instance = INSTANCE + 1
-    with sitl(instance, 4.0, "--airframe", "seed000-quad", "--px4-version", "1.15.4"):
-        gcs = pymavlink_link(GCS_PEER + instance)
-        try:
-            proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
-                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}",
-                                   "--config", str(tmp_path / "flight.yaml"), "--run-dir",
-                                   str(tmp_path / "run")], capture_output=True, text=True,
-                                  timeout=90)
-            heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
-        finally:
-            gcs.close()
-    assert proc.returncode == 2, proc.stderr
-    last = proc.stderr.strip().splitlines()[-1]
+    status, last, armed = refused_flight(
+        INSTANCE + 1, tmp_path / "flight.yaml", tmp_path / "run",
+        ("--airframe", "seed000-quad", "--px4-version", "1.15.4"))
+    assert status == 2, last
     assert last == ("companion: refused: PX4 v1.15.4 takes no torque setpoints "
                     "(SET_ACTUATOR_CONTROL_TARGET was removed in v1.14): use mode: rate")
-    assert not heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # never armed
+    assert not armed  # never armed
 
 
 @pytest.mark.parametrize("text", ["1.15", "v1.x.0", "1.15.300"])

@@ -26,7 +26,7 @@ from companion.daemon.service import CompanionService
 from companion.mavlink import mavlink
 from tests.test_companion_service import FakeLink
 from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, Companion, mavutil, pymavlink_link,
-                                sitl)
+                                refused_flight, sitl)
 
 INSTANCE = 12
 PAYLOAD_T_S = 35.0
@@ -213,23 +213,13 @@ def test_every_controller_flies_through_the_daemon(tmp_path, offset, kind, mode)
 
 def test_ardupilot_without_thrust_bit_is_refused(tmp_path):
     (tmp_path / "flight.yaml").write_text(FLIGHT + "mode: rate\n")
-    instance = INSTANCE + 4
-    with sitl(instance, 4.0, "--personality", "ardupilot", "--airframe", "seed000-quad"):
-        gcs = pymavlink_link(GCS_PEER + instance)
-        try:
-            proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
-                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}",
-                                   "--autopilot", "ardupilot", "--config",
-                                   str(tmp_path / "flight.yaml"), "--run-dir",
-                                   str(tmp_path / "run")], capture_output=True, text=True,
-                                  timeout=60)
-            heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
-        finally:
-            gcs.close()
-    assert proc.returncode == 2
-    last = proc.stderr.strip().splitlines()[-1]
+    status, last, armed = refused_flight(
+        INSTANCE + 4, tmp_path / "flight.yaml", tmp_path / "run",
+        ("--personality", "ardupilot", "--airframe", "seed000-quad"),
+        ("--autopilot", "ardupilot"))
+    assert status == 2
     assert last.startswith("companion: refused: GUID_OPTIONS = 0: bit 3")
-    assert not heartbeat.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED  # never armed
+    assert not armed  # never armed
 
 
 def px4_mode(gcs):

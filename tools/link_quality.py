@@ -7,7 +7,8 @@ impairs the offboard link both ways (`--link-loss`, `--link-jitter-ms`); the tab
 daemon's tracking RMSE, its final estimates against the truth, and its counters.
 
     python tools/link_quality.py [--cases clean,loss30,loss5-jitter10,loss30-jitter50]
-                                 [--instance 120] [--config FILE] [--json]
+                                 [--instance 120] [--config FILE] [--mode rate|attitude]
+                                 [--predict-delay] [--json]
 """
 
 from __future__ import annotations
@@ -88,19 +89,38 @@ def fly(case: str, extra: list[str], instance: int, work: Path, config: Path) ->
             "out_of_order": summary.get("out_of_order"), "divergences": summary["divergences"]}
 
 
+def flight_config(path: Path, mode: str | None, predict_delay: bool, work: Path) -> Path:
+    """``path``, or a copy of it with ``mode`` and ``predict_delay`` set (top-level keys)."""
+    if mode is None and not predict_delay:
+        return path
+    lines = [line for line in path.read_text().splitlines()
+             if not line.startswith(("mode ", "mode=", "predict_delay"))]
+    first_section = next((i for i, line in enumerate(lines) if line.startswith("[")),
+                         len(lines))
+    extra = ([f'mode = "{mode}"'] if mode else []) + (["predict_delay = true"]
+                                                      if predict_delay else [])
+    copy = work / path.name
+    copy.write_text("\n".join(lines[:first_section] + extra + lines[first_section:]) + "\n")
+    return copy
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--cases", default=",".join(CASES))
     parser.add_argument("--instance", type=int, default=120)
     parser.add_argument("--config", type=Path, default=ROOT / "configs" / "seed000-quad.toml",
                         help="the daemon's configuration")
+    parser.add_argument("--mode", choices=("rate", "attitude", "torque"),
+                        help="fly this mode instead of the configuration's")
+    parser.add_argument("--predict-delay", action="store_true",
+                        help="predict the state over the link's measured delay")
     parser.add_argument("--json", action="store_true")
     args = parser.parse_args()
     work = Path(tempfile.mkdtemp(prefix="link-quality-"))
     (work / "airframe.yaml").write_text(AIRFRAME)
     (work / "figure8.yaml").write_text(TRAJECTORY)
-    rows = [fly(c, CASES[c], args.instance, work, args.config.resolve())
-            for c in args.cases.split(",")]
+    config = flight_config(args.config.resolve(), args.mode, args.predict_delay, work)
+    rows = [fly(c, CASES[c], args.instance, work, config) for c in args.cases.split(",")]
     if args.json:
         print(json.dumps(rows))
         return
