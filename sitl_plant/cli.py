@@ -171,6 +171,56 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _cmd_campaign(args: argparse.Namespace) -> int:
+    from sitl_plant.campaign.runner import read_rows, run_campaign, write_rows
+    from sitl_plant.campaign.spec import load_campaign
+    from sitl_plant.campaign.summary import summarise, table
+
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers: expected 1 or more, got {args.workers}")
+    spec = load_campaign(args.file)
+    out = Path(args.output)
+    if out.suffix.lower() != ".csv":
+        raise ValueError(f"-o {out}: results go to a .csv file")
+    kept = read_rows(out) if args.resume and out.exists() else []
+    done = {int(r["run"]) for r in kept}
+    bar = _Bar(spec.runs - len(done)) if sys.stderr.isatty() else None
+    try:
+        rows = kept + run_campaign(spec, args.workers, done,
+                                   None if bar is None else bar.update)
+    finally:
+        if bar is not None:
+            bar.close()
+    write_rows(out, rows)
+    summary = summarise(rows)
+    failed = sum(n for status, n in summary["status"].items() if status != "ok")
+    if args.json:
+        print(json.dumps({"runs": len(rows), "ok": len(rows) - failed, "failed": failed,
+                          "results": str(out), "summary": summary}))
+    else:
+        print(table(summary))
+        print(f"results: {out}")
+    return EXIT_OK
+
+
+class _Bar:
+    """Runs done, and an estimate of the time left, on one terminal line."""
+
+    def __init__(self, total: int) -> None:
+        import time
+
+        self.total, self.started, self._time = total, time.monotonic(), time.monotonic
+
+    def update(self, done: int, total: int) -> None:
+        elapsed = self._time() - self.started
+        left = elapsed / done * (total - done) if done else float("nan")
+        sys.stderr.write(f"\r{done}/{total} runs, {elapsed:.0f} s, about {left:.0f} s left  ")
+        sys.stderr.flush()
+
+    def close(self) -> None:
+        sys.stderr.write("\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl-plant", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -182,6 +232,15 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--check", action="store_true",
                      help="validate the scenario, then exit (0 or 2) without running it")
     sim.set_defaults(func=_cmd_sim)
+    camp = sub.add_parser("campaign", help="many harness runs of one scenario, values varied "
+                                           "(Monte-Carlo, sweeps) on a local process pool")
+    camp.add_argument("file", help="campaign file: scenario, runs, seed, vary")
+    camp.add_argument("--workers", type=int, help="processes (default: the CPU count)")
+    camp.add_argument("-o", "--output", default="campaign.csv", help="results table (.csv)")
+    camp.add_argument("--resume", action="store_true",
+                      help="keep the runs already in the results and run the rest")
+    camp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    camp.set_defaults(func=_cmd_campaign)
     srv = sub.add_parser("serve", help="run the vehicle as a MAVLink 2 endpoint (PX4 SITL ports)")
     srv.add_argument("--airframe", default="generic-quad-x", help="shipped name or .yaml file")
     srv.add_argument("--scenario", help="scenario YAML: airframe, sensors, events, rates, seed")

@@ -1,0 +1,127 @@
+"""Running a campaign's harness runs on a local process pool, one row per run.
+
+Runs go to the workers in batches (a few per worker: scheduling costs a process round trip
+per task, next to runs of seconds each), each batch a list of run specs; a worker builds
+each run's scenario, flies it with :func:`sitl_plant.harness.runner.run` and returns its
+row. A run that raises is a row with ``status: error`` and the message: it never ends the
+campaign. Rows come back in index order, so the table does not depend on the number of
+workers (each run draws from its own generator, :mod:`sitl_plant.campaign.spec`).
+
+Columns: ``run``, ``seed``, ``vary.<key>`` for each varied key, ``status``, ``error``,
+``sim_time_s``, ``wall_time_s``, the run's tracking figures (``rmse_m``, ...), the
+estimates (``est_mass_kg``, ``est_jxx_kg_m2`` ...), the truth, ``mass_error_rel`` and
+``inertia_error_max_rel`` (the largest of the three axes, by magnitude).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Callable
+
+from companion.config import ConfigError
+from sitl_plant.campaign.spec import CampaignSpec, RunSpec, sample, validated
+
+BATCHES_PER_WORKER = 4  # enough to even out runs of unequal length, few round trips
+AXES = ("xx", "yy", "zz")
+
+
+def run_row(run: RunSpec, base_dir: str | None) -> dict:
+    """Fly one run; its row (an exception becomes ``status: error``)."""
+    from sitl_plant.harness.runner import run as fly
+    from sitl_plant.harness.scenario import scenario_from_mapping
+
+    row: dict = {"run": run.index, "seed": run.seed,
+                 **{f"vary.{k}": v for k, v in run.values.items()}}
+    try:
+        scenario = scenario_from_mapping(run.scenario, f"run {run.index}",
+                                         None if base_dir is None else Path(base_dir))
+        result = fly(scenario)
+    except Exception as exc:  # noqa: BLE001 - a run's failure is a row, not the end
+        row.update(status="error", error=f"{type(exc).__name__}: {exc}".splitlines()[0])
+        return row
+    row.update(status=result.status, error="", sim_time_s=result.sim_time_s,
+               wall_time_s=result.wall_time_s, **result.tracking)
+    row["truth_mass_kg"] = result.truth_mass_kg
+    for axis, value in zip(AXES, result.truth_inertia_kg_m2):
+        row[f"truth_j{axis}_kg_m2"] = value
+    est = result.estimates or {}
+    mass, inertia = est.get("mass"), est.get("inertia")
+    row["est_mass_kg"] = mass
+    row["mass_error_rel"] = (None if mass is None else mass / result.truth_mass_kg - 1.0)
+    errors = []
+    for i, axis in enumerate(AXES):
+        value = None if inertia is None else inertia[i]
+        row[f"est_j{axis}_kg_m2"] = value
+        if value is not None:
+            errors.append(value / result.truth_inertia_kg_m2[i] - 1.0)
+    row["inertia_error_max_rel"] = max(errors, key=abs) if errors else None
+    return row
+
+
+def _run_batch(batch: list[RunSpec], base_dir: str | None) -> list[dict]:
+    return [run_row(run, base_dir) for run in batch]
+
+
+def batches(runs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
+    """Contiguous batches, about BATCHES_PER_WORKER per worker."""
+    size = max(1, math.ceil(len(runs) / (workers * BATCHES_PER_WORKER)))
+    return [runs[i:i + size] for i in range(0, len(runs), size)]
+
+
+def run_campaign(spec: CampaignSpec, workers: int | None = None, done: set[int] = frozenset(),
+                 progress: Callable[[int, int], None] | None = None) -> list[dict]:
+    """The rows of every run not in ``done`` (their indices), in index order;
+    ``progress(finished, total)`` after each batch. Every scenario is validated first."""
+    runs = sample(spec)
+    validated(spec, runs)  # a bad value stops the campaign before anything runs
+    todo = [r for r in runs if r.index not in done]
+    workers = workers or os.cpu_count() or 1
+    base = None if spec.base_dir is None else str(spec.base_dir)
+    rows: list[dict] = []
+    if workers == 1:
+        for batch in batches(todo, 1):
+            rows += _run_batch(batch, base)
+            if progress is not None:
+                progress(len(rows), len(todo))
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as pool:
+            futures = [pool.submit(_run_batch, batch, base) for batch in batches(todo, workers)]
+            for future in futures:
+                rows += future.result()
+                if progress is not None:
+                    progress(len(rows), len(todo))
+    return sorted(rows, key=lambda r: r["run"])
+
+
+def read_rows(path: Path) -> list[dict]:
+    """The rows of a results CSV (numbers as floats, blanks as None)."""
+    def value(text: str):
+        if text == "":
+            return None
+        try:
+            return float(text)
+        except ValueError:
+            return text
+
+    with open(path, newline="") as f:
+        return [{k: value(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+def write_rows(path: Path, rows: list[dict]) -> None:
+    """All rows to a CSV, the union of their columns in first-seen order."""
+    if path.suffix.lower() != ".csv":
+        raise ConfigError(f"-o {path}: results go to a .csv file")
+    columns: dict[str, None] = {}
+    for row in rows:
+        columns.update(dict.fromkeys(row))
+    partial = path.with_name(path.name + ".partial")
+    with open(partial, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(columns), restval="")
+        writer.writeheader()
+        for row in sorted(rows, key=lambda r: r["run"]):
+            writer.writerow({k: "" if v is None else v for k, v in row.items()})
+    os.replace(partial, path)
