@@ -180,8 +180,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         raise ValueError(f"--workers: expected 1 or more, got {args.workers}")
     spec = load_campaign(args.file)
     out = Path(args.output)
-    if out.suffix.lower() != ".csv":
-        raise ValueError(f"-o {out}: results go to a .csv file")
+    if out.suffix.lower() not in (".csv", ".parquet"):
+        raise ValueError(f"-o {out}: results go to a .csv or .parquet file")
     kept = read_rows(out) if args.resume and out.exists() else []
     done = {int(r["run"]) for r in kept}
     bar = _Bar(spec.runs - len(done)) if sys.stderr.isatty() else None
@@ -236,7 +236,8 @@ def build_parser() -> argparse.ArgumentParser:
                                            "(Monte-Carlo, sweeps) on a local process pool")
     camp.add_argument("file", help="campaign file: scenario, runs, seed, vary")
     camp.add_argument("--workers", type=int, help="processes (default: the CPU count)")
-    camp.add_argument("-o", "--output", default="campaign.csv", help="results table (.csv)")
+    camp.add_argument("-o", "--output", default="campaign.csv",
+                      help="results table: .csv, or .parquet (pyarrow: the parquet extra)")
     camp.add_argument("--resume", action="store_true",
                       help="keep the runs already in the results and run the rest")
     camp.add_argument("--json", action="store_true", help="print one JSON object on stdout")

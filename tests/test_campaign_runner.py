@@ -80,8 +80,19 @@ def test_a_bad_value_stops_the_campaign_before_anything_runs(monkeypatch):
                         lambda *a, **k: pytest.fail("a run started"))
     with pytest.raises(ConfigError, match="run 0"):
         run_campaign(bad, workers=1)
-    with pytest.raises(ConfigError, match="results go to a .csv file"):
-        write_rows(Path("results.parquet"), [])
+    with pytest.raises(ConfigError, match="results go to a .csv or .parquet file"):
+        write_rows(Path("results.xlsx"), [])
+
+
+def test_parquet_holds_the_same_table(tmp_path):
+    rows = run_campaign(spec(), workers=1)
+    write_rows(tmp_path / "r.parquet", rows)
+    write_rows(tmp_path / "r.csv", rows)
+    parquet, csv_rows = read_rows(tmp_path / "r.parquet"), read_rows(tmp_path / "r.csv")
+    assert [r["rmse_m"] for r in parquet] == [r["rmse_m"] for r in rows]
+    assert [r["rmse_m"] for r in csv_rows] == pytest.approx([r["rmse_m"] for r in rows],
+                                                            rel=1e-15)
+    assert [r["status"] for r in parquet] == ["ok"] * 4
 
 
 def test_the_command_writes_the_table_resumes_and_reports(tmp_path):

@@ -97,8 +97,31 @@ def run_campaign(spec: CampaignSpec, workers: int | None = None, done: set[int] 
     return sorted(rows, key=lambda r: r["run"])
 
 
+FORMATS = (".csv", ".parquet")
+
+
+def _check_format(path: Path) -> str:
+    suffix = path.suffix.lower()
+    if suffix not in FORMATS:
+        raise ConfigError(f"-o {path}: results go to a .csv or .parquet file")
+    return suffix
+
+
+def _pyarrow(path: Path):
+    try:
+        import pyarrow
+        import pyarrow.parquet
+    except ImportError:
+        raise ConfigError(f"-o {path}: Parquet needs pyarrow (pip install '.[parquet]'), or "
+                          f"write a .csv") from None
+    return pyarrow
+
+
 def read_rows(path: Path) -> list[dict]:
-    """The rows of a results CSV (numbers as floats, blanks as None)."""
+    """The rows of a results table (CSV: numbers as floats, blanks as None)."""
+    if _check_format(path) == ".parquet":
+        return _pyarrow(path).parquet.read_table(path).to_pylist()
+
     def value(text: str):
         if text == "":
             return None
@@ -112,16 +135,22 @@ def read_rows(path: Path) -> list[dict]:
 
 
 def write_rows(path: Path, rows: list[dict]) -> None:
-    """All rows to a CSV, the union of their columns in first-seen order."""
-    if path.suffix.lower() != ".csv":
-        raise ConfigError(f"-o {path}: results go to a .csv file")
+    """All rows, in index order, the union of their columns in first-seen order (missing
+    values blank, or null in Parquet); written whole or not at all."""
+    suffix = _check_format(path)
     columns: dict[str, None] = {}
     for row in rows:
         columns.update(dict.fromkeys(row))
+    ordered = sorted(rows, key=lambda r: r["run"])
     partial = path.with_name(path.name + ".partial")
-    with open(partial, "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(columns), restval="")
-        writer.writeheader()
-        for row in sorted(rows, key=lambda r: r["run"]):
-            writer.writerow({k: "" if v is None else v for k, v in row.items()})
+    if suffix == ".parquet":
+        pa = _pyarrow(path)
+        table = pa.Table.from_pylist([{k: r.get(k) for k in columns} for r in ordered])
+        pa.parquet.write_table(table, partial)
+    else:
+        with open(partial, "w", newline="") as f:
+            writer = csv.DictWriter(f, fieldnames=list(columns), restval="")
+            writer.writeheader()
+            for row in ordered:
+                writer.writerow({k: "" if v is None else v for k, v in row.items()})
     os.replace(partial, path)
