@@ -192,6 +192,10 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
         if bar is not None:
             bar.close()
     write_rows(out, rows)
+    if args.plot:
+        from sitl_plant.campaign.plots import plot_campaign
+
+        plot_campaign(rows, Path(args.plot), Path(args.file).name)
     summary = summarise(rows)
     failed = sum(n for status, n in summary["status"].items() if status != "ok")
     if args.json:
@@ -240,6 +244,9 @@ def build_parser() -> argparse.ArgumentParser:
                       help="results table: .csv, or .parquet (pyarrow: the parquet extra)")
     camp.add_argument("--resume", action="store_true",
                       help="keep the runs already in the results and run the rest")
+    camp.add_argument("--plot", metavar="DIR",
+                      help="write the errors' distributions and each error against each "
+                           "varied key")
     camp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     camp.set_defaults(func=_cmd_campaign)
     srv = sub.add_parser("serve", help="run the vehicle as a MAVLink 2 endpoint (PX4 SITL ports)")

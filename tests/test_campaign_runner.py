@@ -107,13 +107,15 @@ def test_the_command_writes_the_table_resumes_and_reports(tmp_path):
                                         "vary": {"airframe.mass": {"uniform": [1.0, 1.4]}}}))
     out = tmp_path / "results.csv"
     cmd = [sys.executable, "-m", "sitl_plant", "campaign", str(campaign), "-o", str(out),
-           "--workers", "1", "--json"]
+           "--workers", "1", "--json", "--plot", str(tmp_path / "plots")]
     first = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert first.returncode == 0, first.stderr
     report = json.loads(first.stdout)
     assert {"runs", "ok", "failed", "results", "summary"} <= set(report)
     assert report["runs"] == 2 and report["ok"] == 2 and report["results"] == str(out)
     assert report["summary"]["errors"]["rmse_m"]["runs"] == 2
+    plots = sorted(p.name for p in (tmp_path / "plots").iterdir())
+    assert plots == ["distributions.png", "vs_airframe_mass.png"]
     again = subprocess.run(cmd + ["--resume"], capture_output=True, text=True, timeout=300)
     assert json.loads(again.stdout)["runs"] == 2  # nothing left to run, the table kept
     assert [int(r["run"]) for r in read_rows(out)] == [0, 1]
