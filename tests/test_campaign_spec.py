@@ -47,8 +47,9 @@ def test_grids_multiply_and_random_draws_fill_the_runs():
               for r in runs]
     assert sorted(set(combos)) == sorted((p, g) for p in (0.1, 0.2, 0.3) for g in (0.0, 0.01))
     assert all(combos.count(c) == 2 for c in set(combos))  # 12 runs over 6 combinations
-    with pytest.raises(ConfigError, match="runs: 10 is not a whole multiple of the grid's 6"):
-        spec(vary, runs=10)
+    uneven = [(r.values["events.0.payload.mass"], r.values["sensors.gyro_noise_std"])
+              for r in sample(spec(vary, runs=10))]
+    assert sorted(uneven.count(c) for c in set(uneven)) == [1, 1, 2, 2, 2, 2]  # 10 over 6
 
 
 def test_the_draws_follow_their_distributions():

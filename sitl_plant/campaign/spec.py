@@ -9,9 +9,9 @@
       sensors.gyro_noise_std: {choice: [0.0, 0.005, 0.01]}
       events.0.payload.mass: {grid: [0.1, 0.2, 0.3]}
 
-Grids multiply: their combinations are taken in turn (run ``i`` flies combination
-``i mod G``), and ``runs`` must be a whole multiple of ``G``; random draws (uniform, normal,
-choice) are made for every run. Each run's random numbers come from its own generator,
+Grids multiply: their ``G`` combinations are taken in turn (run ``i`` flies combination
+``i mod G``, so each gets ``runs / G`` runs, the first ones one more when it does not
+divide); random draws (uniform, normal, choice) are made for every run. Each run's random numbers come from its own generator,
 ``SeedSequence([seed, i])``, so a run is the same whatever the number of runs, workers or
 the backend, and a resumed campaign draws what the first one did. The run's ``seed`` (the
 scenario's sensor noise and gusts) is drawn from the same generator.
@@ -121,10 +121,6 @@ def campaign_from_mapping(doc: Any, source: str, base_dir: Path | None = None) -
         raise ConfigError(f"{source}: vary: expected a mapping of dotted keys")
     spec = CampaignSpec(raw, scenario_dir, source, runs, seed,
                         tuple(_variation(k, v, source) for k, v in vary.items()))
-    combos = len(spec.grid)
-    if runs % combos:
-        raise ConfigError(f"{source}: runs: {runs} is not a whole multiple of the grid's "
-                          f"{combos} combinations")
     return spec
 
 
