@@ -82,15 +82,12 @@ class ControlStep:
             learnt_cmd = self.controller.update(learnt_state.t_s, learnt_state, learnt_ref)
             if learnt_state.t_s == t and horizon == 0.0:
                 cmd = learnt_cmd
-        if cmd is None:
-            learnt = self.controller.state
-            if horizon > 0.0:
-                self.counters["predicted_states"] += 1
-                cmd = self.controller.update(t + horizon, predicted(state, horizon),
-                                             reference_at(t + horizon))
-            else:
-                cmd = self.controller.update(t, state, ref)
-            self.controller.state = learnt
+        if cmd is None and horizon > 0.0:
+            self.counters["predicted_states"] += 1
+            cmd = self._command_only(t + horizon, predicted(state, horizon),
+                                     reference_at(t + horizon))
+        elif cmd is None:
+            cmd = self._command_only(t, state, ref)
         error = float(np.linalg.norm(state.p_ned_m - ref.p_ned_m))
         self.last_error_m = error
         self._error_sq_sum += error * error
@@ -158,7 +155,12 @@ class ControlStep:
         from a light belief let it sink half a metre meanwhile. Nothing is streamed outside
         these phases and the flight: a vehicle switched to OFFBOARD by someone else while
         the daemon is not flying must refuse it."""
+        self._send(t, state, self._command_only(t, state, ref))
+
+    def _command_only(self, t: float, state: VehicleState, ref: Reference) -> Command:
+        """The controller's command for ``state``, its own adaptation discarded (the
+        controller's state is immutable: kept and put back)."""
         learnt = self.controller.state
         cmd = self.controller.update(t, state, ref)
         self.controller.state = learnt
-        self._send(t, state, cmd)
+        return cmd

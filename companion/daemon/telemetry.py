@@ -91,6 +91,7 @@ class Telemetry:
         self.learning = LearningTimeline()  # the states in time order, for the estimators
         self.latency = LinkLatency()
         self.horizon_s = 0.0  # how far ahead to predict the last state (daemon.latency)
+        self._fresh = None  # (t, t_prev, state) of the last state built for control
         self._stale_since: float | None = None
         self._last_rejection_log = -math.inf  # wall clock: only to rate-limit the log
         self._streams_from: float | None = None  # the first state's time
@@ -231,6 +232,9 @@ class Telemetry:
         :mod:`companion.daemon.learning`); positions stale or states invalid are left out."""
         out = []
         for t, t_prev, msg in self.learning.settled(self._state_t):
+            if self._fresh is not None and self._fresh[:2] == (t, t_prev):
+                out.append(self._fresh[2])  # a clean link: the state just flown
+                continue
             p_t, p, v = self._position_at(t)
             if t - p_t > self.config.failsafe.stale_s + 1e-9:
                 continue
@@ -261,7 +265,8 @@ class Telemetry:
         t_prev = self._state_t
         self._state_t = self.t_now = t
         received = getattr(msg, "_received", None)
-        self.horizon_s = 0.0 if received is None else self.latency.on_state(t, received)
+        self.horizon_s = (self.latency.on_state(t, received)
+                          if received is not None and self.config.predict_delay else 0.0)
         self._check_streams(t)
         p_t, p, v = self._position_at(t)
         if t - p_t > self.config.failsafe.stale_s + 1e-9:  # times are whole milliseconds
@@ -271,7 +276,9 @@ class Telemetry:
             return None, t - self._stale_since
         self._stale_since = None
         try:
-            return self._paired(t, t_prev, msg, p, v), 0.0
+            state = self._paired(t, t_prev, msg, p, v)
+            self._fresh = (t, t_prev, state)  # learnt from as it is, when it settles at once
+            return state, 0.0
         except (NonFiniteError, ValueError) as exc:
             self.counters["rejected_states"] += 1
             if time.monotonic() - self._last_rejection_log >= 1.0:  # once a second at most
