@@ -5,22 +5,28 @@ PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
+# The suite also runs the optional engines (Ray, the QP solver, Parquet); the demo needs none.
+TEST_STAMP := $(VENV)/.installed-extras
 
 .PHONY: demo test bench clean
 
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test,solvers,parquet]'
+	$(BIN)/python -m pip install --quiet -e .
 	@touch $(STAMP)
+
+$(TEST_STAMP): $(STAMP)
+	$(BIN)/python -m pip install --quiet -e '.[test,solvers,parquet,ray]'
+	@touch $(TEST_STAMP)
 
 demo: $(STAMP)
 	$(BIN)/python tools/demo.py --plot demo.png
 
-test: $(STAMP)
+test: $(TEST_STAMP)
 	$(BIN)/python -m pytest -q
 
-bench: $(STAMP)
+bench: $(TEST_STAMP)
 	$(BIN)/python tools/bench/sim_speed.py
 	$(BIN)/python tools/bench/geometry_speed.py
 	$(BIN)/python tools/bench/controller_speed.py

@@ -178,6 +178,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
 
     if args.workers is not None and args.workers < 1:
         raise ValueError(f"--workers: expected 1 or more, got {args.workers}")
+    if args.ray_address and args.backend != "ray":
+        raise ValueError("--ray-address: only with --backend ray")
     spec = load_campaign(args.file)
     out = Path(args.output)
     if out.suffix.lower() not in (".csv", ".parquet"):
@@ -187,7 +189,8 @@ def _cmd_campaign(args: argparse.Namespace) -> int:
     bar = _Bar(spec.runs - len(done)) if sys.stderr.isatty() else None
     try:
         rows = kept + run_campaign(spec, args.workers, done,
-                                   None if bar is None else bar.update)
+                                   None if bar is None else bar.update, args.backend,
+                                   args.ray_address)
     finally:
         if bar is not None:
             bar.close()
@@ -239,7 +242,12 @@ def build_parser() -> argparse.ArgumentParser:
     camp = sub.add_parser("campaign", help="many harness runs of one scenario, values varied "
                                            "(Monte-Carlo, sweeps) on a local process pool")
     camp.add_argument("file", help="campaign file: scenario, runs, seed, vary")
-    camp.add_argument("--workers", type=int, help="processes (default: the CPU count)")
+    camp.add_argument("--backend", choices=("local", "ray"), default="local",
+                      help="local: a process pool; ray: a Ray cluster or a local Ray instance")
+    camp.add_argument("--workers", type=int,
+                      help="processes (default: the CPU count); with ray, a local instance's CPUs")
+    camp.add_argument("--ray-address", metavar="ADDR",
+                      help="a running Ray cluster (host:port of its head); default: start one here")
     camp.add_argument("-o", "--output", default="campaign.csv",
                       help="results table: .csv, or .parquet (pyarrow: the parquet extra)")
     camp.add_argument("--resume", action="store_true",

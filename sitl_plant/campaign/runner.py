@@ -1,11 +1,19 @@
-"""Running a campaign's harness runs on a local process pool, one row per run.
+"""Running a campaign's harness runs on a backend, one row per run.
 
-Runs go to the workers in batches (a few per worker: scheduling costs a process round trip
-per task, next to runs of seconds each), each batch a list of run specs; a worker builds
-each run's scenario, flies it with :func:`sitl_plant.harness.runner.run` and returns its
-row. A run that raises is a row with ``status: error`` and the message: it never ends the
-campaign. Rows come back in index order, so the table does not depend on the number of
-workers (each run draws from its own generator, :mod:`sitl_plant.campaign.spec`).
+Backends: ``local``, a process pool on this machine (``workers`` processes, default the CPU
+count; one worker runs in this process), and ``ray``, tasks on a Ray cluster (``ray_address``,
+or a local Ray instance started for the campaign and stopped after it; ``workers`` then
+caps the CPUs of that local instance, a cluster uses the CPUs it has).
+
+Runs go to the workers in batches, each batch a list of run specs (a few small mappings):
+about BATCHES_PER_WORKER batches per worker, so a task's scheduling (a process round trip
+locally, a few milliseconds on Ray) is paid once per several runs of seconds each, while
+runs of unequal length still even out across workers. A worker builds each run's scenario,
+flies it with :func:`sitl_plant.harness.runner.run` and returns its row. A run that raises
+is a row with ``status: error`` and the message: it never ends the campaign. Rows come back
+in index order, so the table does not depend on the backend or the number of workers (each
+run draws from its own generator, :mod:`sitl_plant.campaign.spec`); only ``wall_time_s``
+differs.
 
 Columns: ``run``, ``seed``, ``vary.<key>`` for each varied key, ``status``, ``error``,
 ``sim_time_s``, ``wall_time_s``, the run's tracking figures (``rmse_m``, ...), the
@@ -18,7 +26,8 @@ from __future__ import annotations
 import csv
 import math
 import os
-from concurrent.futures import ProcessPoolExecutor
+import socket
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Callable
 
@@ -72,29 +81,97 @@ def batches(runs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
     return [runs[i:i + size] for i in range(0, len(runs), size)]
 
 
+BACKENDS = ("local", "ray")
+Progress = Callable[[int, int], None]
+
+
 def run_campaign(spec: CampaignSpec, workers: int | None = None, done: set[int] = frozenset(),
-                 progress: Callable[[int, int], None] | None = None) -> list[dict]:
+                 progress: Progress | None = None, backend: str = "local",
+                 ray_address: str | None = None) -> list[dict]:
     """The rows of every run not in ``done`` (their indices), in index order;
     ``progress(finished, total)`` after each batch. Every scenario is validated first."""
+    if backend not in BACKENDS:
+        raise ConfigError(f"backend: expected one of {', '.join(BACKENDS)}, got {backend!r}")
+    if workers is not None and workers < 1:
+        raise ConfigError(f"workers: expected 1 or more, got {workers}")
     runs = sample(spec)
     validated(spec, runs)  # a bad value stops the campaign before anything runs
     todo = [r for r in runs if r.index not in done]
-    workers = workers or os.cpu_count() or 1
     base = None if spec.base_dir is None else str(spec.base_dir)
     rows: list[dict] = []
-    if workers == 1:
+
+    def finished(batch_rows: list[dict]) -> None:
+        rows.extend(batch_rows)
+        if progress is not None:
+            progress(len(rows), len(todo))
+
+    if backend == "ray":
+        _run_on_ray(todo, base, workers, ray_address, finished)
+    elif (workers or os.cpu_count() or 1) == 1:
         for batch in batches(todo, 1):
-            rows += _run_batch(batch, base)
-            if progress is not None:
-                progress(len(rows), len(todo))
+            finished(_run_batch(batch, base))
     else:
+        workers = workers or os.cpu_count() or 1
         with ProcessPoolExecutor(max_workers=workers) as pool:
             futures = [pool.submit(_run_batch, batch, base) for batch in batches(todo, workers)]
-            for future in futures:
-                rows += future.result()
-                if progress is not None:
-                    progress(len(rows), len(todo))
+            for future in as_completed(futures):
+                finished(future.result())
     return sorted(rows, key=lambda r: r["run"])
+
+
+def _ray():
+    try:
+        import ray
+    except ImportError:
+        raise ConfigError("backend ray: needs ray (pip install '.[ray]')") from None
+    return ray
+
+
+RAY_CONNECT_TIMEOUT_S = 5.0
+
+
+def _probe(address: str) -> None:
+    """Fail in seconds, naming the address, where nothing listens (Ray itself retries for
+    minutes). ``auto`` (the cluster this machine belongs to) is left to Ray."""
+    target = address.removeprefix("ray://")
+    if target == "auto":
+        return
+    host, _, port = target.rpartition(":")
+    if not host or not port.isdigit():
+        raise ConfigError(f"--ray-address {address}: expected HOST:PORT, ray://HOST:PORT or auto")
+    try:
+        socket.create_connection((host, int(port)), RAY_CONNECT_TIMEOUT_S).close()
+    except OSError as exc:
+        raise ConfigError(f"--ray-address {address}: no Ray head there ({exc})") from None
+
+
+def _run_on_ray(todo: list[RunSpec], base: str | None, workers: int | None,
+                address: str | None, finished: Callable[[list[dict]], None]) -> None:
+    """The batches as Ray tasks (one CPU each), collected as they finish. Connects to
+    ``address`` (a cluster: ``ray start --head`` on one machine), or to the instance this
+    process already has, or starts a local one and stops it afterwards, whatever happens."""
+    ray = _ray()
+    started = not ray.is_initialized()
+    if started:
+        if address:
+            _probe(address)
+        try:
+            # "local": a new instance, never a cluster found on this machine by accident.
+            ray.init(address=address or "local", num_cpus=None if address else workers,
+                     include_dashboard=False, log_to_driver=False,
+                     configure_logging=True, logging_level="warning")
+        except ConnectionError as exc:
+            raise ConfigError(f"--ray-address {address}: {exc}".splitlines()[0]) from None
+    try:
+        cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
+        task = ray.remote(num_cpus=1, max_retries=0)(_run_batch)
+        pending = [task.remote(batch, base) for batch in batches(todo, cpus)]
+        while pending:
+            ready, pending = ray.wait(pending, num_returns=1)
+            finished(ray.get(ready[0]))
+    finally:
+        if started:
+            ray.shutdown()
 
 
 FORMATS = (".csv", ".parquet")
