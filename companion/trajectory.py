@@ -143,6 +143,38 @@ def piecewise_sample(breaks, coeffs, times):
     return out
 
 
+@njit(cache=True)
+def _yaw_at(t, rate, ramp_s, yaw, a):
+    """``ψ = yaw + a sin φ(t)`` and its first two derivatives."""
+    ph = phase(t, rate, ramp_s)
+    s, c = math.sin(ph[0]), math.cos(ph[0])
+    return yaw + a * s, a * c * ph[1], -a * s * ph[1] ** 2 + a * c * ph[2]
+
+
+@njit(cache=True)
+def _yaw_sample(times, rate, ramp_s, yaw, a):
+    """:func:`_yaw_at` at each of ``times``: (len(times), 3)."""
+    out = np.empty((times.shape[0], 3))
+    for i in range(times.shape[0]):
+        out[i, 0], out[i, 1], out[i, 2] = _yaw_at(times[i], rate, ramp_s, yaw, a)
+    return out
+
+
+@njit(cache=True)
+def _periodic_sample(times, rate, ramp_s, figure8, center, size_a, size_b, phase0):
+    """The derivatives of a figure-eight (``size_a``, ``size_b``: half extents, ``phase0``
+    added to the phase) or a circle (radius ``size_a``, climb ``size_b`` per radian) at each of
+    ``times``: (len(times), 5, 3), as their ``derivatives`` give them one at a time."""
+    out = np.empty((times.shape[0], 5, 3))
+    for i in range(times.shape[0]):
+        ph = phase(times[i], rate, ramp_s)
+        if figure8:
+            out[i] = _chain(_figure8_path(ph[0] + phase0, center, size_a, size_b), ph)
+        else:
+            out[i] = _chain(_circle_path(ph[0], center, size_a, size_b), ph)
+    return out
+
+
 @dataclass(frozen=True)
 class YawMotion:
     """``ψ = yaw + amplitude sin(φ(t))`` with φ ramped like the path's phase."""
@@ -155,10 +187,18 @@ class YawMotion:
     def at(self, t_s: float) -> tuple[float, float, float]:
         if self.amplitude_rad == 0.0 or self.period_s <= 0.0:
             return self.yaw_rad, 0.0, 0.0
-        ph = phase(t_s, 2.0 * math.pi / self.period_s, self.ramp_s)
-        s, c = math.sin(ph[0]), math.cos(ph[0])
-        a = self.amplitude_rad
-        return (self.yaw_rad + a * s, a * c * ph[1], -a * s * ph[1] ** 2 + a * c * ph[2])
+        return _yaw_at(t_s, 2.0 * math.pi / self.period_s, self.ramp_s, self.yaw_rad,
+                       self.amplitude_rad)
+
+    def sample(self, times_s: np.ndarray) -> np.ndarray:
+        """(len(times), 3): :meth:`at` at each time, in one compiled loop."""
+        times = np.ascontiguousarray(times_s, dtype=float)
+        if self.amplitude_rad == 0.0 or self.period_s <= 0.0:
+            out = np.zeros((len(times), 3))
+            out[:, 0] = self.yaw_rad
+            return out
+        return _yaw_sample(times, 2.0 * math.pi / self.period_s, self.ramp_s, self.yaw_rad,
+                           self.amplitude_rad)
 
 
 class PiecewiseYaw:
@@ -194,11 +234,12 @@ class Trajectory:
 
     def sample(self, times_s) -> tuple[np.ndarray, np.ndarray]:
         """Vectorised over ``times_s``: derivatives (n, 5, 3) as :meth:`derivatives` and yaw
-        (n, 3): yaw, rate, acceleration."""
-        times = np.asarray(times_s, dtype=float).reshape(-1)
-        d = np.array([self.derivatives(t) for t in times]).reshape(len(times), 5, 3)
-        yaw = np.array([self.yaw.at(t) for t in times]).reshape(len(times), 3)
-        return d, yaw
+        (n, 3): yaw, rate, acceleration, each the same values as one time at a time."""
+        times = np.ascontiguousarray(np.asarray(times_s, dtype=float).reshape(-1))
+        return self._sample_path(times), self.yaw.sample(times)
+
+    def _sample_path(self, times: np.ndarray) -> np.ndarray:
+        return np.array([self.derivatives(t) for t in times]).reshape(len(times), 5, 3)
 
     def reference(self, t_s: float) -> Reference:
         d = self.derivatives(t_s)
@@ -219,6 +260,9 @@ class Hover(Trajectory):
 
     def derivatives(self, t_s: float) -> np.ndarray:
         return self._d
+
+    def _sample_path(self, times: np.ndarray) -> np.ndarray:
+        return np.repeat(self._d[None], len(times), axis=0)
 
 
 class Figure8(Trajectory):
@@ -242,6 +286,10 @@ class Figure8(Trajectory):
         return _chain(_figure8_path(ph[0] + self.phase_rad, self.center, self.half_x,
                                     self.half_y), ph)
 
+    def _sample_path(self, times: np.ndarray) -> np.ndarray:
+        return _periodic_sample(times, self.rate, self.ramp_s, True, self.center, self.half_x,
+                                self.half_y, self.phase_rad)
+
 
 class Circle(Trajectory):
     kind = "circle"
@@ -259,6 +307,10 @@ class Circle(Trajectory):
     def derivatives(self, t_s: float) -> np.ndarray:
         ph = phase(t_s, self.rate, self.ramp_s)
         return _chain(_circle_path(ph[0], self.center, self.radius, self.dz_dphi), ph)
+
+    def _sample_path(self, times: np.ndarray) -> np.ndarray:
+        return _periodic_sample(times, self.rate, self.ramp_s, False, self.center, self.radius,
+                                self.dz_dphi, 0.0)
 
 
 class PiecewisePolynomial(Trajectory):
@@ -290,12 +342,8 @@ class PiecewisePolynomial(Trajectory):
     def derivatives(self, t_s: float) -> np.ndarray:
         return piecewise_eval(self.breaks, self.coeffs, t_s)
 
-    def sample(self, times_s) -> tuple[np.ndarray, np.ndarray]:
-        times = np.ascontiguousarray(np.asarray(times_s, dtype=float).reshape(-1))
-        d = piecewise_sample(self.breaks, self.coeffs, times)
-        if isinstance(self.yaw, PiecewiseYaw):
-            return d, self.yaw.sample(times)
-        return d, np.array([self.yaw.at(t) for t in times]).reshape(len(times), 3)
+    def _sample_path(self, times: np.ndarray) -> np.ndarray:
+        return piecewise_sample(self.breaks, self.coeffs, times)
 
     def to_mapping(self) -> dict:
         """The ``polynomial`` trajectory mapping of this trajectory (JSON-ready)."""

@@ -21,13 +21,17 @@ class NonFiniteError(ValueError):
     """A value that must be finite is NaN or infinite."""
 
 
+_F64 = np.dtype(np.float64)
+_NONE = np.zeros(0)  # stands for an absent optional vector in compiled checks
+
+
 def _frozen_vector(value, n: int) -> np.ndarray:
     """A read-only float64 copy of ``value`` with shape ``(n,)``."""
-    if type(value) is np.ndarray and value.dtype == np.float64 and value.shape == (n,):
+    if type(value) is np.ndarray and value.dtype is _F64 and value.shape == (n,):
         arr = value.copy()  # the fast path: the producer's array, never aliased
     else:
         arr = np.array(value, dtype=float).reshape(n)
-    arr.flags.writeable = False
+    arr.setflags(write=False)
     return arr
 
 
@@ -78,40 +82,48 @@ class VehicleState:
     motor_outputs_complete: bool = True
 
     def __post_init__(self) -> None:
-        p, v, q, w = (np.asarray(a, dtype=float) for a in
-                      (self.p_ned_m, self.v_ned_m_s, self.q_ned_frd, self.omega_frd_rad_s))
+        # Every control step builds one: numpy copies and one compiled check (returning a
+        # float, the cheapest value to box) instead of a compiled call returning arrays.
+        p, v, q, w = self.p_ned_m, self.v_ned_m_s, self.q_ned_frd, self.omega_frd_rad_s
+        if not (type(p) is np.ndarray and type(v) is np.ndarray and type(q) is np.ndarray
+                and type(w) is np.ndarray and p.dtype is _F64 and v.dtype is _F64
+                and q.dtype is _F64 and w.dtype is _F64):
+            p, v, q, w = (np.asarray(a, dtype=float) for a in (p, v, q, w))
         if p.shape != (3,) or v.shape != (3,) or q.shape != (4,) or w.shape != (3,):
             raise ValueError(f"VehicleState: expected 3-vectors and a 4-vector quaternion, got "
                              f"shapes {p.shape}, {v.shape}, {q.shape}, {w.shape}")
-        finite, norm, p, v, q, w = _state_copies(p, v, q, w)
-        if not finite or not math.isfinite(self.t_s):
+        u, f = self.motor_outputs, self.specific_force_frd_m_s2
+        if u is not None:
+            u = np.array(u, dtype=float).reshape(-1)
+        if f is not None:
+            f = np.array(f, dtype=float).reshape(3)
+        t = float(self.t_s)
+        norm = _state_check(p, v, q, w, t, _NONE if u is None else u, _NONE if f is None else f)
+        if not math.isfinite(norm):  # name the first field at fault
             _check_finite("VehicleState", p_ned_m=p, v_ned_m_s=v, q_ned_frd=q,
-                          omega_frd_rad_s=w, t_s=np.array([self.t_s]))
+                          omega_frd_rad_s=w, t_s=np.array([t]))
+            if u is not None:
+                _check_finite("VehicleState", motor_outputs=u)
+            if f is not None:
+                _check_finite("VehicleState", specific_force_frd_m_s2=f)
         if abs(norm - 1.0) > 1e-3:
             raise ValueError(f"VehicleState.q_ned_frd is not a unit quaternion (norm {norm:.6f})")
         set_ = object.__setattr__
-        for name, arr in (("p_ned_m", p), ("v_ned_m_s", v), ("q_ned_frd", q),
-                          ("omega_frd_rad_s", w)):
-            arr.flags.writeable = False
+        for name, arr in (("p_ned_m", p.copy()), ("v_ned_m_s", v.copy()),
+                          ("q_ned_frd", q / norm), ("omega_frd_rad_s", w.copy()),
+                          ("motor_outputs", u), ("specific_force_frd_m_s2", f)):
+            if arr is not None:
+                arr.setflags(write=False)
             set_(self, name, arr)
-        if self.motor_outputs is not None:
-            u = np.array(self.motor_outputs, dtype=float).reshape(-1)
-            _check_finite("VehicleState", motor_outputs=u)
-            u.flags.writeable = False
-            set_(self, "motor_outputs", u)
-        if self.specific_force_frd_m_s2 is not None:
-            f = np.array(self.specific_force_frd_m_s2, dtype=float).reshape(3)
-            _check_finite("VehicleState", specific_force_frd_m_s2=f)
-            f.flags.writeable = False
-            set_(self, "specific_force_frd_m_s2", f)
 
 
 @njit(cache=True)
-def _state_copies(p, v, q, w):
-    """Finite?, |q|, and fresh copies (q normalised) of a state's arrays, in one call."""
-    finite = _finite(p) and _finite(v) and _finite(q) and _finite(w)
-    norm = math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
-    return finite, norm, p.copy(), v.copy(), q / norm, w.copy()
+def _state_check(p, v, q, w, t, u, f):
+    """``|q|`` if every value is finite, else NaN."""
+    if not (_finite(p) and _finite(v) and _finite(q) and _finite(w) and math.isfinite(t)
+            and _finite(u) and _finite(f)):
+        return math.nan
+    return math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
 
 
 @dataclass(frozen=True, slots=True)
@@ -130,14 +142,30 @@ class Reference:
 
     def __post_init__(self) -> None:
         flat = self.flat_ned
-        if type(flat) is np.ndarray and flat.dtype == np.float64 and flat.shape == (5, 3):
+        if type(flat) is np.ndarray and flat.dtype is _F64 and flat.shape == (5, 3):
             flat = flat.copy()
         else:
             flat = np.array(flat, dtype=float).reshape(5, 3)
-        flat.flags.writeable = False
+        flat.setflags(write=False)
         object.__setattr__(self, "flat_ned", flat)
-        yaw = np.array([self.yaw_rad, self.yaw_rate_rad_s, self.yaw_acc_rad_s2])
-        _check_finite("Reference", flat_ned=flat.reshape(15), yaw=yaw)
+        yaw = (self.yaw_rad, self.yaw_rate_rad_s, self.yaw_acc_rad_s2)
+        if not (_finite(flat.reshape(15)) and math.isfinite(yaw[0]) and math.isfinite(yaw[1])
+                and math.isfinite(yaw[2])):
+            _check_finite("Reference", flat_ned=flat.reshape(15), yaw=np.array(yaw, dtype=float))
+
+    @classmethod
+    def checked(cls, flat_ned: np.ndarray, yaw_rad: float, yaw_rate_rad_s: float,
+                yaw_acc_rad_s2: float) -> "Reference":
+        """A reference from a row of a table already validated whole (:func:`reference_table`):
+        ``flat_ned`` a read-only, finite (5, 3) float64 array, taken as it is, without the
+        copy and checks of the constructor (one per control step in the harness)."""
+        ref = object.__new__(cls)
+        set_ = object.__setattr__
+        set_(ref, "flat_ned", flat_ned)
+        set_(ref, "yaw_rad", yaw_rad)
+        set_(ref, "yaw_rate_rad_s", yaw_rate_rad_s)
+        set_(ref, "yaw_acc_rad_s2", yaw_acc_rad_s2)
+        return ref
 
     @classmethod
     def from_derivatives(cls, p_ned_m, v_ned_m_s=(0.0, 0.0, 0.0), a_ned_m_s2=(0.0, 0.0, 0.0),
@@ -170,6 +198,19 @@ class Reference:
     @property
     def s_ned_m_s4(self) -> np.ndarray:
         return self.flat_ned[4]
+
+
+def reference_table(flat_ned: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, list]:
+    """A table of references, validated once: ``flat_ned`` (n, 5, 3) made read-only and
+    ``yaw`` (n, 3) as a list of float triples, for :meth:`Reference.checked` row by row."""
+    flat = np.array(flat_ned, dtype=float).reshape(-1, 5, 3)
+    yaw = np.array(yaw, dtype=float).reshape(len(flat), 3)
+    if not (_finite(flat.reshape(-1)) and _finite(yaw.reshape(-1))):
+        bad = int(np.flatnonzero(~(np.isfinite(flat).all(axis=(1, 2))
+                                   & np.isfinite(yaw).all(axis=1)))[0])
+        _check_finite(f"Reference[{bad}]", flat_ned=flat[bad].reshape(15), yaw=yaw[bad])
+    flat.setflags(write=False)
+    return flat, yaw.tolist()
 
 
 @dataclass(frozen=True, slots=True)

@@ -27,6 +27,7 @@ from numba import njit
 from companion.allocation import Mixer
 from companion.control import build_controller
 from companion.control.base import Controller
+from companion.types import Reference, reference_table
 from sitl_plant.harness.scenario import Scenario, apply_event
 from sitl_plant.physics.plant import Plant
 from sitl_plant.physics.sensors import Sensors
@@ -155,6 +156,8 @@ def run(scenario: Scenario, controller: Controller | None = None,
     events = collections.deque(scenario.events)
 
     n_ctrl = int(round(scenario.duration_s * scenario.control_rate_hz))
+    # Every step's reference in one compiled pass (the trajectory does not depend on the flight).
+    flat_refs, yaw_refs = reference_table(*traj.sample(np.arange(n_ctrl) * dt_c))
     rows = np.full((n_ctrl, len(COLUMNS)), np.nan)
     status = "ok"
     k_done = 0
@@ -169,7 +172,7 @@ def run(scenario: Scenario, controller: Controller | None = None,
                           if scenario.sensors.accelerometer else None)
         state = sensors.measure(t, plant.p_ned_m, plant.v_ned_m_s, plant.q_ned_frd,
                                 plant.omega_frd_rad_s, specific_force, plant.landed, u_applied)
-        ref = traj.reference(t)
+        ref = Reference.checked(flat_refs[k], *yaw_refs[k])
         cmd = controller.update(t, state, ref)
         u = mixer.motor_commands(cmd.thrust_n, cmd.moment_frd_nm)
 

@@ -1,29 +1,49 @@
-"""Simulator speed: simulated seconds per wall-clock second of the in-process harness.
+"""Simulator speed: simulated seconds per wall-clock second of the in-process harness, for
+every controller type.
 
-Runs the foundation example (examples/figure8.yaml: seed000-quad, geometric controller,
-1000 Hz physics, 250 Hz control) several times after a warm-up (numba compiles on first use)
-and prints the best and median figures. Where rotorpy is installed in the same environment,
-it also times rotorpy's own closed loop (its Multirotor with scipy solve_ivp per step and its
-SE3 controller) on a circle for the same simulated time, and prints the ratio.
+Each type flies seed 000's quadrotor (examples/figure8.yaml, its controller type replaced)
+on the figure-eight with a yaw oscillation (30 deg, 4 s: the motion the inertia estimate
+needs) for 60 s, 1000 Hz physics and 250 Hz control, told a mass of 1.0 kg against the
+truth's 1.16; with ``--noise`` the gyro is noisy (0.005 rad/s), which turns the ICL
+controller's rate observer on. One warm-up run per type (numba compiles or loads its cache
+on first use), then the best and median of ``--repeat`` runs. Where rotorpy is installed in
+the same environment, rotorpy's own closed loop (its Multirotor with scipy solve_ivp per
+step and its SE3 controller, on a circle) is timed in the same run for comparison.
 
-    python tools/bench/sim_speed.py [--repeat N] [--scenario FILE]
+    python tools/bench/sim_speed.py [--repeat N] [--duration S] [--noise] [--types T ...]
 """
 
 from __future__ import annotations
 
 import argparse
+import copy
 import statistics
 import time
 from pathlib import Path
 
+import yaml
+
+from companion.control import CONTROLLER_TYPES
 from sitl_plant.harness.runner import run
-from sitl_plant.harness.scenario import load_scenario
+from sitl_plant.harness.scenario import scenario_from_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
+TARGET = 100.0  # x real time per worker (issue 15)
 
 
-def time_ours(scenario_path: Path, repeat: int) -> list[float]:
-    scenario = load_scenario(scenario_path)
+def scenario_for(kind: str, duration_s: float, noise: bool):
+    doc = yaml.safe_load((ROOT / "examples" / "figure8.yaml").read_text())
+    doc = copy.deepcopy(doc)
+    doc["controller"]["type"] = kind
+    doc["trajectory"].update(yaw_amplitude_deg=30.0, yaw_period_s=4.0)
+    doc["events"] = []
+    doc["duration_s"] = duration_s
+    doc["sensors"] = {"gyro_noise_std": 0.005 if noise else 0.0}
+    return scenario_from_mapping(doc, f"sim_speed {kind}", ROOT / "examples")
+
+
+def time_ours(kind: str, duration_s: float, noise: bool, repeat: int) -> list[float]:
+    scenario = scenario_for(kind, duration_s, noise)
     run(scenario)  # warm-up: compiles or loads the numba cache
     rates = []
     for _ in range(repeat):
@@ -53,21 +73,28 @@ def time_rotorpy(sim_seconds: float, sim_rate_hz: float) -> float | None:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--repeat", type=int, default=5)
-    parser.add_argument("--scenario", type=Path, default=ROOT / "examples" / "figure8.yaml")
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--duration", type=float, default=60.0, help="simulated seconds per run")
+    parser.add_argument("--noise", action="store_true", help="noisy gyro (rate observer on)")
+    parser.add_argument("--types", nargs="+", default=list(CONTROLLER_TYPES),
+                        choices=list(CONTROLLER_TYPES))
     args = parser.parse_args()
-    rates = time_ours(args.scenario, args.repeat)
-    scenario = load_scenario(args.scenario)
-    print(f"scenario: {args.scenario.name}, {scenario.duration_s:g} s simulated, "
-          f"physics {scenario.physics_rate_hz:g} Hz, control {scenario.control_rate_hz:g} Hz")
-    print(f"adaptive-companion harness: best {max(rates):.1f}x, median "
-          f"{statistics.median(rates):.1f}x real time ({len(rates)} runs)")
+    print(f"seed000-quad, figure-eight with yaw, {args.duration:g} s simulated, physics 1000 Hz, "
+          f"control 250 Hz, gyro noise {'0.005 rad/s' if args.noise else 'none'}; "
+          f"{args.repeat} runs per type after a warm-up")
+    print(f"{'controller':<14}{'best':>9}{'median':>9}  (x real time; target {TARGET:g}x)")
+    medians = []
+    for kind in args.types:
+        rates = time_ours(kind, args.duration, args.noise, args.repeat)
+        medians.append(statistics.median(rates))
+        mark = "" if medians[-1] >= TARGET else "  below target"
+        print(f"{kind:<14}{max(rates):>8.1f}x{medians[-1]:>8.1f}x{mark}")
     peer = time_rotorpy(sim_seconds=5.0, sim_rate_hz=500.0)
     if peer is None:
         print("rotorpy: not installed (pip install rotorpy to compare)")
     else:
-        print(f"rotorpy (500 Hz, solve_ivp per step): {peer:.2f}x real time; "
-              f"ratio {statistics.median(rates) / peer:.0f}x")
+        print(f"rotorpy (500 Hz, solve_ivp per step): {peer:.2f}x real time; the slowest type "
+              f"here is {min(medians) / peer:.0f}x faster")
 
 
 if __name__ == "__main__":
