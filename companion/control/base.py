@@ -56,6 +56,28 @@ class Controller(abc.ABC):
         """Current parameter estimates; ``None`` for a controller that does not estimate."""
         return None
 
+    def estimate_vector(self) -> np.ndarray | None:
+        """The estimates a time series records, as one vector (``ESTIMATE_VECTOR``; NaN where
+        the controller has none), or ``None`` for a controller that does not estimate. The
+        harness reads it every control step; adaptive controllers whose state holds these
+        values override it to skip building an :class:`Estimates`."""
+        est = self.estimates()
+        if est is None:
+            return None
+        out = np.full(len(ESTIMATE_VECTOR), np.nan)
+        for start, value in ((0, est.mass_kg), (1, est.inertia_kg_m2),
+                             (4, est.disturbance_force_ned_n), (7, est.com_offset_xy_frd_m)):
+            if value is not None:
+                values = np.atleast_1d(np.asarray(value, dtype=float))
+                out[start:start + len(values)] = values
+        return out
+
+
+# The layout of Controller.estimate_vector: mass (kg), inertia diagonal (kg m², FRD), the
+# disturbance force (N, NED), the centre of mass (x, y) from the rotor-plane centre (m, FRD).
+ESTIMATE_VECTOR = ("mass_kg", "jxx_kg_m2", "jyy_kg_m2", "jzz_kg_m2", "disturbance_n_n",
+                   "disturbance_e_n", "disturbance_d_n", "com_x_m", "com_y_m")
+
 
 def as_gain_vector(value, name: str) -> np.ndarray:
     """A positive 3-vector from a scalar or three numbers."""

@@ -102,25 +102,26 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
 from companion.allocation import Mixer
-from companion.control.base import Controller, valid_interval
+from companion.control import icl_step as k
+from companion.control.base import Controller
 from companion.control.geometric import (DEFAULT_MAX_POSITION_ERROR_M, DEFAULT_MAX_TILT_RAD,
                                          SEED000_INERTIA_KG_M2, SEED000_MASS_KG,
                                          GeometricGains)
-from companion.control.se3 import (attitude_errors, desired_attitude, force_vector_derivatives,
-                                   omega_bar)
-from companion.estimation.actuators import MotorOutputModel
-from companion.estimation.angular_velocity import observe_rates
-from companion.estimation.history import HistoryConfig
-from companion.estimation.icl import RegressionWindow
-from companion.estimation.mass import MassEstimate, MassICL, disturbance_force
+from companion.control.icl_kernels import (  # the kernels, importable from here as before
+    DAMPING_MAX_PER_S, INERTIA_PRIOR_FRACTION, N_J, N_NU, N_ROT, PRODUCT_FRACTION_MAX,
+    adapt_rotational, icl_law, inertia_from_parameters, offset_moment, rate_quadratics,
+    rotational_increments, rotational_regressor)
+from companion.estimation.history import HistoryConfig, HistoryStack
+from companion.estimation.mass import (DRAG_MAX_PER_KG, N_DISTURBANCE, WIND_FORCE_MAX_G)
 from companion.estimation.projection import project_inertia
-from companion.geometry import quat_to_rotmat, rotmat_to_quat
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
-
+__all__ = ["AdaptationGains", "Bounds", "Diagnostics", "ICLController", "ICLState", "MODELS",
+           "DAMPING_MAX_PER_S", "INERTIA_PRIOR_FRACTION", "N_J", "N_NU", "N_ROT",
+           "PRODUCT_FRACTION_MAX", "adapt_rotational", "icl_law", "inertia_from_parameters",
+           "offset_moment", "rate_quadratics", "rotational_increments", "rotational_regressor"]
 
 MODELS = ("extended", "seed")
 
@@ -176,23 +177,54 @@ class Bounds:
 
 @dataclass(frozen=True)
 class ICLState:
-    """Everything the controller remembers; replaced (never mutated) by each update."""
+    """Everything the controller remembers; replaced (never mutated) by each update.
 
-    mass: MassEstimate
-    theta_j: np.ndarray  # [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz], kg m², FRD
-    theta_nu: np.ndarray  # [c_x, c_y] offset from the belief's CoM (m, FRD), [q] rate damping (N m s)
-    inertia: RegressionWindow  # of θ_rot = [θ_J, ν] (the seed's model: J's diagonal only)
-    rotor_speeds_rad_s: np.ndarray
-    omega_hat_frd_rad_s: np.ndarray
-    t_prev_s: float  # NaN before the first sample
-    omega_prev_frd_rad_s: np.ndarray  # the gyro rate at the previous sample
-    quadratics_prev: np.ndarray  # rate_quadratics at the previous sample
-    last_moment_frd_nm: np.ndarray
-    last_thrust_n: float
+    ``x`` is the state vector of :mod:`companion.control.icl_step` (estimates, the previous
+    sample, the rotors' speeds, the two regressions' filters and windows); the properties
+    name its parts. ``mass_stack`` and ``inertia_stack`` are the two history stacks
+    (the inertia's of θ_rot = [θ_J, ν]; the seed's model: J's diagonal only)."""
+
+    x: np.ndarray
+    mass_stack: HistoryStack
+    inertia_stack: HistoryStack
+
+    def __post_init__(self) -> None:
+        self.x.setflags(write=False)
 
     @property
     def theta_m(self) -> float:
-        return self.mass.mass_kg
+        return float(self.x[k.X_MASS])
+
+    @property
+    def theta_j(self) -> np.ndarray:
+        """[J_xx, J_yy, J_zz, J_xy, J_xz, J_yz], kg m², FRD."""
+        return self.x[k.X_THETA_J:k.X_THETA_J + N_J]
+
+    @property
+    def theta_nu(self) -> np.ndarray:
+        """[c_x, c_y] offset from the belief's centre of mass (m, FRD), [q] rate damping (N m s)."""
+        return self.x[k.X_THETA_NU:k.X_THETA_NU + N_NU]
+
+    @property
+    def disturbance(self) -> np.ndarray:
+        """ψ̂ = [d_x, d_y, d_z, b_N, b_E] (:mod:`companion.estimation.mass`)."""
+        return self.x[k.X_PSI:k.X_PSI + N_DISTURBANCE]
+
+    @property
+    def t_prev_s(self) -> float:
+        return float(self.x[k.X_T_PREV])
+
+    @property
+    def last_thrust_n(self) -> float:
+        return float(self.x[k.X_LAST_THRUST])
+
+    @property
+    def last_moment_frd_nm(self) -> np.ndarray:
+        return self.x[k.X_LAST_MOMENT:k.X_LAST_MOMENT + 3]
+
+    @property
+    def omega_hat_frd_rad_s(self) -> np.ndarray:
+        return self.x[k.X_OMEGA_HAT:k.X_OMEGA_HAT + 3]
 
 
 @dataclass(frozen=True)
@@ -206,169 +238,15 @@ class Diagnostics:
     psi: float
     adapting: bool
 
-
-N_J = 6  # θ_J = [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz] (FRD, about the centre of mass)
-N_NU = 5  # ν = [c_x, c_y, q_x, q_y, q_z]: centre-of-mass offset, aerodynamic rate damping
-N_ROT = N_J + N_NU  # θ_rot = [θ_J, ν]
-DAMPING_MAX_PER_S = 20.0  # q_i <= 20 J_ii (1/s): no damping time constant below 50 ms
-PRODUCT_FRACTION_MAX = 0.3  # |J_ij| <= 0.3 √(J_ii J_jj): keeps Ĵ positive definite
-# The inertia believed to within this fraction (1σ) before any data: the ridge of the
-# normalised ICL term (HistoryStack.partial_fit), so that what the stack knows no better
-# than its noise does not move the estimate.
-INERTIA_PRIOR_FRACTION = 0.5
+    @classmethod
+    def from_outputs(cls, out: np.ndarray) -> "Diagnostics":
+        return cls(out[k.OUT_E_X:k.OUT_E_X + 3], out[k.OUT_E_V:k.OUT_E_V + 3],
+                   out[k.OUT_E_R:k.OUT_E_R + 3], out[k.OUT_E_OMEGA:k.OUT_E_OMEGA + 3],
+                   float(out[k.OUT_PSI]), bool(out[k.OUT_ADAPTING]))
 
 
-@njit(cache=True)
-def inertia_from_parameters(theta_j):
-    """The symmetric inertia matrix of ``θ_J`` (six values)."""
-    j = np.empty((3, 3))
-    j[0, 0], j[1, 1], j[2, 2] = theta_j[0], theta_j[1], theta_j[2]
-    j[0, 1] = j[1, 0] = theta_j[3]
-    j[0, 2] = j[2, 0] = theta_j[4]
-    j[1, 2] = j[2, 1] = theta_j[5]
-    return j
-
-
-@njit(cache=True)
-def rate_quadratics(w):
-    """``(Ω₂Ω₃, Ω₁Ω₃, Ω₁Ω₂, Ω₁², Ω₂², Ω₃²)``: what ``Ω × JΩ`` is linear in."""
-    out = np.empty(6)
-    out[0], out[1], out[2] = w[1] * w[2], w[0] * w[2], w[0] * w[1]
-    out[3], out[4], out[5] = w[0] * w[0], w[1] * w[1], w[2] * w[2]
-    return out
-
-
-@njit(cache=True)
-def rotational_regressor(omega, omega_bar_vec):
-    """``Y_J`` (3×6) with ``Y_J θ_J = J Ω̄ − Ω × JΩ`` for the symmetric ``J`` of ``θ_J``."""
-    y = np.empty((3, N_J))
-    w1, w2, w3 = omega[0], omega[1], omega[2]
-    b1, b2, b3 = omega_bar_vec[0], omega_bar_vec[1], omega_bar_vec[2]
-    y[0, 0], y[0, 1], y[0, 2] = b1, w2 * w3, -w2 * w3
-    y[0, 3], y[0, 4], y[0, 5] = b2 + w1 * w3, b3 - w1 * w2, w3 * w3 - w2 * w2
-    y[1, 0], y[1, 1], y[1, 2] = -w1 * w3, b2, w1 * w3
-    y[1, 3], y[1, 4], y[1, 5] = b1 - w2 * w3, w1 * w1 - w3 * w3, b3 + w1 * w2
-    y[2, 0], y[2, 1], y[2, 2] = w1 * w2, -w1 * w2, b3
-    y[2, 3], y[2, 4], y[2, 5] = w2 * w2 - w1 * w1, b1 + w2 * w3, b2 - w1 * w3
-    return y
-
-
-@njit(cache=True)
-def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean):
-    """``[y_rot (3×11 row-major), M̄ (3)]`` over one interval: ``y_rot θ_rot = ∫ M``.
-
-    ``∫(JΩ̇ + Ω × JΩ) = ∫ M_c`` about the centre of mass, and ``M_c = M + f (c × e3) −
-    diag(q) Ω`` with ``M`` the applied moment (about the belief's centre of mass, rebuilt
-    from the motor outputs) and ``q`` the rotors' aerodynamic rate damping (rotor drag on
-    the rotors' own motion for yaw, axial inflow for roll and pitch: both linear in Ω at a
-    given rotor speed). So the offset's columns are ``[[0, −∫f], [∫f, 0], [0, 0]]`` and the
-    damping's ``diag(∫Ω)``. ΔΩ is exact, the rate quadratics and ∫Ω trapezoidal, ``∫ M``
-    and ``∫ f`` the exact mean applied moment and thrust times ``dt``.
-    """
-    out = np.empty(3 * N_ROT + 3)
-    iq = 0.5 * (quad_prev + quad) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂, ∫Ω₁², ∫Ω₂², ∫Ω₃²
-    d1, d2, d3 = w[0] - w_prev[0], w[1] - w_prev[1], w[2] - w_prev[2]
-    fi = f_mean * dt
-    i1, i2, i3 = (0.5 * (w_prev[0] + w[0]) * dt, 0.5 * (w_prev[1] + w[1]) * dt,
-                  0.5 * (w_prev[2] + w[2]) * dt)
-    row = (d1, -iq[0], iq[0], d2 - iq[1], d3 + iq[2], iq[4] - iq[5], 0.0, -fi, i1, 0.0, 0.0,
-           iq[1], d2, -iq[1], d1 + iq[0], iq[5] - iq[3], d3 - iq[2], fi, 0.0, 0.0, i2, 0.0,
-           -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0, 0.0, 0.0, i3)
-    for i in range(3 * N_ROT):
-        out[i] = row[i]
-    for i in range(3):
-        out[3 * N_ROT + i] = m_mean[i] * dt
-    return out
-
-
-@njit(cache=True)
-def offset_moment(f, c):
-    """``f (c × e3)``: the moment about the centre of mass of thrust ``f`` through a point
-    ``c = (c_x, c_y)`` off it (FRD)."""
-    out = np.empty(3)
-    out[0], out[1], out[2] = f * c[1], -f * c[0], 0.0
-    return out
-
-
-@njit(cache=True)
-def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, theta_nu, psi_d,
-            gains, limits, g):
-    """Thrust, moment, attitude setpoint and the regressors of the ICL controller at one
-    sample, in one compiled call (it runs every control step).
-
-    ``psi_d`` are the disturbance parameters (:mod:`companion.estimation.mass`; empty without
-    the extension): their force ``F̂_d`` (NED) is compensated in the thrust vector (its own
-    derivatives are left out of Ȧ, Ä: it changes slowly next to the reference). The law's
-    moment is about the centre of mass; the rotors are allocated about the belief's, so the
-    thrust's lever arm through the estimated offset ``ν[:2]`` is taken off and the
-    aerodynamic damping ``ν[2:] Ω`` the rotors meet is added.
-    """
-    kx, kv, kr, komega = gains[0], gains[1], gains[2], gains[3]
-    r = quat_to_rotmat(q)
-    f_dist = disturbance_force(r, v, psi_d) if psi_d.shape[0] > 0 else np.zeros(3)
-    e_x = p - flat_d[0]
-    e_v = v - flat_d[1]
-    y_m = -flat_d[2].copy()
-    y_m[2] += g
-    a_vec, a_dot, a_ddot, f, limited = force_vector_derivatives(
-        e_x, e_v, r, flat_d[3], flat_d[4], y_m * theta_m + f_dist, kx, kv, theta_m, g, limits[0],
-        limits[1])
-    r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
-    e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
-    y_j = rotational_regressor(omega, omega_bar(r, omega, r_d, omega_d, omega_d_dot))
-    moment = (-kr * e_r - komega * e_omega - y_j @ theta_j - offset_moment(f, theta_nu[:2])
-              + theta_nu[2:] * omega)
-    m = r_d.T @ r
-    psi = 0.5 * (3.0 - m[0, 0] - m[1, 1] - m[2, 2])
-    return (f, moment, rotmat_to_quat(r_d), omega - e_omega, e_x, e_v, e_r, e_omega, psi, y_m,
-            y_j, limited, r, f_dist)
-
-
-@njit(cache=True)
-def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2,
-                     k_cl_j, rate_j, extended, s_yy, s_yb, nu0, n_nu, s_bar_inv, j_lo, j_hi,
-                     c_max, q_max):
-    """One step of the inertia law (forward Euler) and the nuisance fit, then projection.
-
-    ``extended``: the nuisance parameters ν (offset, damping) are not integrated: given θ̂_J
-    they are the stack's least-squares values ``ν̂ = ν₀ − N θ̂_J``
-    (:meth:`~companion.estimation.history.HistoryStack.partial_fit`). The inertia's ICL term
-    is then ``r = s_J − S_JJ θ̂_J − S_Jν ν̂ = S̄ θ̃_J``, ``S̄`` the Schur complement, so the
-    offset, whose columns are a hundred times the inertia's, never drags the inertia through
-    their cross-correlation while it converges. ``r`` is scaled by ``(S̄ + δI)⁻¹`` (``δ``
-    0.1 % of its mean eigenvalue): θ̂_J then approaches the stack's least-squares fit at
-    ``rate_j`` (1/s) whatever the vehicle's size and the excitation, which a fixed gain
-    cannot do (its rate is ``Γ k_cl λ(S)``). Otherwise (the seed as published): diagonal
-    inertia, no nuisance parameters, the fixed gain ``Γ_J k_cl``.
-    """
-    if not extended:  # the stack holds the three diagonal columns only
-        rate3 = k_cl_j * gamma_j[:3] * (s_yb - s_yy @ theta_j[:3])
-        if gradient_on:
-            rate3 += gamma_j[:3] * (np.ascontiguousarray(y_j[:, :3].T) @ (e_omega + c2 * e_r))
-        out = np.zeros(N_J)
-        out[:3] = project_inertia(theta_j[:3] + dt * rate3, j_lo, j_hi)
-        return out, theta_nu.copy()
-    nu = theta_nu.copy()
-    if s_yy[N_J, N_J] > 0.0:
-        nu = nu0 - n_nu @ theta_j
-        for i in range(2):
-            nu[i] = min(max(nu[i], -c_max), c_max)
-        for i in range(2, N_NU):
-            nu[i] = min(max(nu[i], 0.0), q_max[i - 2])
-    residual = s_yb[:N_J].copy()
-    for i in range(N_J):
-        for k in range(N_ROT):
-            residual[i] -= s_yy[i, k] * (theta_j[k] if k < N_J else nu[k - N_J])
-    rate = rate_j * (s_bar_inv @ residual)
-    if gradient_on:
-        rate += gamma_j * (y_j.T @ (e_omega + c2 * e_r))
-    theta_new = theta_j + dt * rate
-    out = np.empty(N_J)
-    out[:3] = project_inertia(theta_new[:3], j_lo, j_hi)
-    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
-        limit = PRODUCT_FRACTION_MAX * math.sqrt(out[i] * out[j])
-        out[3 + k] = min(max(theta_new[3 + k], -limit), limit)
-    return out, nu
+_EMPTY = np.zeros(0)
+_NO_FIT = (np.zeros(0), np.zeros((0, 1)))
 
 
 class ICLController(Controller):
@@ -402,36 +280,73 @@ class ICLController(Controller):
         self._gamma_j = np.concatenate([g, np.sqrt([g[0] * g[1], g[0] * g[2], g[1] * g[2]])])
         self._rate_j = a.rate_j if learn else 0.0
         self._extended = a.model == "extended"  # else the seed's stack: J's diagonal columns
-        self._no_disturbance = np.zeros(0)
         self._inertia_prior_std = INERTIA_PRIOR_FRACTION * float(
             np.linalg.norm(belief.inertia_diagonal))
-        self._no_partial = (np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J)))
-        self._mass = MassICL(a.gamma_m, a.c1, a.k_cl_m if learn else 0.0, self.bounds.mass_kg,
-                             self.history, GRAVITY_M_S2,
-                             disturbance=self._extended and a.disturbance)
-        self._motors = MotorOutputModel(belief)
+        self._disturbance = self._extended and a.disturbance
+        self._p_mass = 1 + (N_DISTURBANCE if self._disturbance else 0)
+        self._p_rot = N_ROT if self._extended else 3
+        self._nm, self._ni = 3 * self._p_mass + 3, 3 * self._p_rot + 3
         self._mixer = Mixer(belief)
+        m, bnd = belief.motor, self.bounds
+        prm = np.zeros(k.P_SIZE)
+        prm[k.P_K_F], prm[k.P_W_MIN] = m.k_f_n_s2, m.speed_min_rad_s
+        prm[k.P_W_MAX], prm[k.P_TAU] = m.speed_max_rad_s, m.time_constant_s
+        prm[k.P_OBSERVER_GAIN] = rate_observer_gain or 0.0
+        prm[k.P_G] = GRAVITY_M_S2
+        prm[k.P_FILTER_S], prm[k.P_WINDOW_S] = (self.history.regressor_filter_s,
+                                                self.history.window_s)
+        k_cl_m = a.k_cl_m if learn else 0.0
+        prm[k.P_GAMMA_M], prm[k.P_C1], prm[k.P_K_CL_GAMMA_M] = a.gamma_m, a.c1, k_cl_m * a.gamma_m
+        prm[k.P_D_MAX] = DRAG_MAX_PER_KG * bnd.mass_kg[1]
+        prm[k.P_B_MAX] = WIND_FORCE_MAX_G * bnd.mass_kg[1] * GRAVITY_M_S2
+        prm[k.P_MASS_LO], prm[k.P_MASS_HI] = bnd.mass_kg
+        prm[k.P_C2], prm[k.P_RATE_J], prm[k.P_C_MAX] = a.c2, self._rate_j, bnd.com_offset_max_m
+        prm[k.P_RECORD_MASS] = 1.0 if k_cl_m > 0.0 else 0.0
+        prm[k.P_RECORD_INERTIA] = 1.0 if learn else 0.0
+        prm[k.P_EXTENDED] = 1.0 if self._extended else 0.0
+        prm[k.P_DISTURBANCE] = 1.0 if self._disturbance else 0.0
+        prm[k.P_MOMENT_APPLIED] = 1.0  # torque mode until told otherwise (rate mode)
+        self._prm = prm
+        self._b_alloc = np.ascontiguousarray(belief.allocation_matrix())
+        self._constants = (self._b_alloc, self._gains, self._limits, self._gamma_j,
+                           self._k_cl_j, bnd.inertia_min_kg_m2, bnd.inertia_max_kg_m2,
+                           np.ascontiguousarray(bnd.damping_max_nm_s, dtype=float))
+        self._fits: tuple = (None, None, ())  # the stacks the cached law inputs are for
         self.wrench_source: str | None = None
-        self._f_dist: np.ndarray | None = None  # the disturbance force of the last update
-        self.diagnostics: Diagnostics | None = None
+        self._out: np.ndarray | None = None  # the outputs of the last update
         self.state = self.initial_state(belief.mass_kg, belief.inertia_diagonal)
+
+    @property
+    def moment_applied(self) -> bool:  # type: ignore[override]
+        return self._prm[k.P_MOMENT_APPLIED] != 0.0
+
+    @moment_applied.setter
+    def moment_applied(self, value: bool) -> None:
+        self._prm[k.P_MOMENT_APPLIED] = 1.0 if value else 0.0
+
+    @property
+    def diagnostics(self) -> Diagnostics | None:
+        """The errors of the last update (None before the first)."""
+        return None if self._out is None else Diagnostics.from_outputs(self._out)
 
     # -- estimates: reset and warm start --------------------------------------------------
     def initial_state(self, mass_kg: float, inertia_diag: np.ndarray) -> ICLState:
         """A fresh state with the given estimates (projected onto the bounds), empty stacks."""
         b = self.bounds
-        mass = self._mass.initial(mass_kg)
-        theta_j = np.zeros(N_J)
-        theta_j[:3] = project_inertia(np.asarray(inertia_diag, dtype=float),
-                                      b.inertia_min_kg_m2, b.inertia_max_kg_m2)
-        hover = mass.mass_kg * GRAVITY_M_S2 / self.belief.rotor_count
-        speeds = np.full(self.belief.rotor_count,
-                         math.sqrt(hover / self.belief.motor.k_f_n_s2))
-        nan3 = np.full(3, np.nan)
-        return ICLState(mass, theta_j, np.zeros(N_NU),
-                        RegressionWindow.empty(self.history, 3, N_ROT if self._extended else 3),
-                        speeds, nan3, math.nan,
-                        nan3, np.full(6, np.nan), np.zeros(3), mass.mass_kg * GRAVITY_M_S2)
+        n = self.belief.rotor_count
+        x = np.zeros(k.state_size(n, self._nm, self._ni))
+        mass = min(max(float(mass_kg), b.mass_kg[0]), b.mass_kg[1])
+        x[k.X_MASS] = mass
+        x[k.X_THETA_J:k.X_THETA_J + 3] = project_inertia(np.asarray(inertia_diag, dtype=float),
+                                                         b.inertia_min_kg_m2, b.inertia_max_kg_m2)
+        speeds = k.offsets(n, self._nm, self._ni)[0]
+        x[speeds:speeds + n] = math.sqrt(mass * GRAVITY_M_S2 / n / self.belief.motor.k_f_n_s2)
+        for start, size in ((k.X_OMEGA_HAT, 3), (k.X_OMEGA_PREV, 3), (k.X_QUAD_PREV, 6),
+                            (k.X_T_PREV, 1), (k.X_V_PREV, 3), (k.X_B3_PREV, 3)):
+            x[start:start + size] = np.nan
+        x[k.X_LAST_THRUST] = mass * GRAVITY_M_S2
+        return ICLState(x, HistoryStack.empty(self.history, 3, self._p_mass),
+                        HistoryStack.empty(self._inertia_history, 3, self._p_rot))
 
     def reset(self, mass_kg: float | None = None, inertia_diag: np.ndarray | None = None) -> None:
         """Start estimating again from the given values (default: the belief; the centre of
@@ -444,108 +359,103 @@ class ICLController(Controller):
     def estimates(self) -> Estimates:
         s = self.state
         extended = self._extended
-        return Estimates(mass_kg=float(s.theta_m), inertia_kg_m2=s.theta_j[:3].copy(),
-                         excitation_mass=s.mass.excitation,
-                         excitation_inertia=s.inertia.stack.excitation,
+        f_dist = None
+        if self._disturbance and self._out is not None:
+            f_dist = self._out[k.OUT_F_DIST:k.OUT_F_DIST + 3].copy()
+        return Estimates(mass_kg=s.theta_m, inertia_kg_m2=s.theta_j[:3].copy(),
+                         excitation_mass=s.mass_stack.excitation,
+                         excitation_inertia=s.inertia_stack.excitation,
                          com_offset_xy_frd_m=(self.belief.com_offset_frd_m[:2] + s.theta_nu[:2]
                                               if extended else None),
                          inertia_products_kg_m2=s.theta_j[3:].copy() if extended else None,
                          wrench_source=self.wrench_source,
-                         disturbance_force_ned_n=self._f_dist,
-                         drag_frd_n_s_m=(None if s.mass.disturbance is None
-                                         else s.mass.disturbance[:3].copy()),
+                         disturbance_force_ned_n=f_dist,
+                         drag_frd_n_s_m=s.disturbance[:3].copy() if self._disturbance else None,
                          rate_damping_frd_nm_s=s.theta_nu[2:].copy() if extended else None)
 
+    def estimate_vector(self) -> np.ndarray:
+        x = self.state.x
+        out = np.full(9, np.nan)
+        out[0] = x[k.X_MASS]
+        out[1:4] = x[k.X_THETA_J:k.X_THETA_J + 3]
+        if self._disturbance and self._out is not None:
+            out[4:7] = self._out[k.OUT_F_DIST:k.OUT_F_DIST + 3]
+        if self._extended:
+            out[7:9] = self.belief.com_offset_frd_m[:2] + x[k.X_THETA_NU:k.X_THETA_NU + 2]
+        return out
+
     # -- the update -----------------------------------------------------------------------
+    def _law_inputs(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> tuple:
+        """The stacks' sums and partial fits the update laws read, computed once per pair of
+        stacks (they change only when a window is recorded)."""
+        cached_mass, cached_inertia, inputs = self._fits
+        if cached_mass is mass_stack and cached_inertia is inertia_stack:
+            return inputs
+        fit = self._disturbance and mass_stack.count > 0
+        nu0, n_nu = mass_stack.partial_fit(1)[:2] if fit else _NO_FIT
+        if self._extended:
+            i_nu0, i_n_nu, s_bar_inv = inertia_stack.partial_fit(N_J, self._inertia_prior_std)
+        else:
+            i_nu0, i_n_nu, s_bar_inv = np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J))
+        inputs = (mass_stack.s_yy, mass_stack.s_yb, nu0, n_nu, fit, inertia_stack.s_yy,
+                  inertia_stack.s_yb, i_nu0, i_n_nu, s_bar_inv)
+        self._fits = (mass_stack, inertia_stack, inputs)
+        return inputs
+
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
         s = self.state
-        dt = t_s - s.t_prev_s  # NaN on the first sample
-        interval_ok = valid_interval(dt)
-        outputs, source = state.motor_outputs, "reported"
+        outputs, source = state.motor_outputs, k.SOURCE_REPORTED
         if outputs is None and self.moment_applied:
             # No outputs reported: the rotors follow what was commanded, through the same
             # mixer and lag model (without the lag J_xx came out 36 % high at 5 ms).
-            outputs, source = self._mixer.motor_commands(s.last_thrust_n,
-                                                         s.last_moment_frd_nm), "commanded"
+            outputs = self._mixer.motor_commands(s.last_thrust_n, s.last_moment_frd_nm)
+            source = k.SOURCE_COMMANDED
         elif outputs is None:
-            source = "none"  # rate mode: the autopilot makes the moment; nothing to learn from
-        if interval_ok and outputs is not None:
-            speeds, f_applied, m_applied, saturated = self._motors.applied(
-                s.rotor_speeds_rad_s, outputs, dt)
-        else:
-            speeds = s.rotor_speeds_rad_s
-            if outputs is not None:
-                speeds = self._motors.steady_speeds(outputs)
-            f_applied, m_applied, saturated = s.last_thrust_n, s.last_moment_frd_nm, False
+            source = k.SOURCE_NONE  # rate mode: the autopilot makes the moment
+        mass_stack, inertia_stack = s.mass_stack, s.inertia_stack
+        laws = self._law_inputs(mass_stack, inertia_stack)
+        x, out = k.icl_step(s.x, t_s, _EMPTY if outputs is None else outputs,
+                            outputs is not None, source, state.motor_outputs_complete,
+                            state.landed, state.p_ned_m, state.v_ned_m_s, state.q_ned_frd,
+                            state.omega_frd_rad_s, reference.flat_ned, reference.yaw_rad,
+                            reference.yaw_rate_rad_s, reference.yaw_acc_rad_s2, self._prm,
+                            *self._constants, *laws, self._nm, self._ni)
+        if out[k.OUT_STAGE]:  # a window closed: the stacks first, then the laws
+            mass_stack, inertia_stack = self._offer(out, t_s, mass_stack, inertia_stack)
+            k.icl_laws(x, out, t_s - s.t_prev_s, self._prm, *self._constants[3:],
+                       *self._law_inputs(mass_stack, inertia_stack))
+        self.state = ICLState(x, mass_stack, inertia_stack)
+        self.wrench_source = _SOURCES[source]
+        self._out = out
+        return Command(thrust_n=float(out[k.OUT_THRUST]),
+                       moment_frd_nm=out[k.OUT_MOMENT:k.OUT_MOMENT + 3],
+                       q_sp_ned_frd=out[k.OUT_Q_SP:k.OUT_Q_SP + 4],
+                       rate_ff_frd_rad_s=out[k.OUT_RATE_FF:k.OUT_RATE_FF + 3])  # RᵀR_dΩ_d
 
-        omega_meas = state.omega_frd_rad_s
-        if self.rate_observer_gain is None:
-            omega = omega_meas
-        elif interval_ok:  # the model's moment is about the estimated centre of mass
-            omega = observe_rates(s.omega_hat_frd_rad_s,
-                                  m_applied + offset_moment(f_applied, s.theta_nu[:2])
-                                  - s.theta_nu[2:] * s.omega_hat_frd_rad_s,
-                                  inertia_from_parameters(s.theta_j), dt, omega_meas,
-                                  self.rate_observer_gain)
-        else:
-            omega = omega_meas.copy()
+    def _offer(self, out: np.ndarray, t_s: float, mass_stack: HistoryStack,
+               inertia_stack: HistoryStack) -> tuple[HistoryStack, HistoryStack]:
+        """The closed windows to their stacks. Change is judged on the mass's windows
+        (nearly noise-free): those of the inertia disagree also in a glitch's violent
+        recovery, and a restart from them was worse than the glitch. Its outliers are held
+        out all the same. A payload that changed the mass changed the inertia too."""
+        changed = False
+        closed = k.OUT_FIXED
+        if out[k.OUT_OFFER_MASS]:
+            window = out[closed:closed + self._nm + 1]
+            kp = 3 * self._p_mass
+            mass_stack, changed = mass_stack.offer(window[:kp].reshape(3, self._p_mass),
+                                                   window[kp:-1].copy(), t_s, self.history,
+                                                   True)
+        closed += self._nm + 1
+        if out[k.OUT_OFFER_INERTIA]:
+            window = out[closed:closed + self._ni + 1]
+            kp = 3 * self._p_rot
+            inertia_stack, _ = inertia_stack.offer(window[:kp].reshape(3, self._p_rot),
+                                                   window[kp:-1].copy(), t_s,
+                                                   self._inertia_history, False)
+        if changed:
+            inertia_stack = inertia_stack.restarted(self._inertia_history)
+        return mass_stack, inertia_stack
 
-        psi_d = s.mass.disturbance
-        (f, moment, q_sp, rate_ff, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r_now,
-         f_dist) = icl_law(state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, omega,
-                           reference.flat_ned, reference.yaw_rad, reference.yaw_rate_rad_s,
-                           reference.yaw_acc_rad_s2, s.theta_m, s.theta_j, s.theta_nu,
-                           self._no_disturbance if psi_d is None else psi_d, self._gains,
-                           self._limits, GRAVITY_M_S2)
-        self._f_dist = None if psi_d is None else f_dist
-        b3 = r_now[:, 2].copy()
 
-        adapting = interval_ok and not state.landed
-        gradient_on = not (saturated or limited)
-        # The regressors use the gyro itself (low-pass filtered in the window), never the
-        # observer's output: that output follows the model with the current Ĵ and pulls the
-        # estimate toward it (7 % off, noise-free, on the seed-000 run).
-        w = omega_meas
-        quad = rate_quadratics(w)
-        theta_j, theta_nu, inertia = s.theta_j, s.theta_nu, s.inertia
-        if adapting:
-            mass, changed = self._mass.step(s.mass, dt, t_s, state.v_ned_m_s, b3, f_applied,
-                                            y_m, e_x, e_v, gradient_on, r_now)
-            if source == "none":  # the mass learns from the thrust sent; the inertia holds
-                inertia = inertia.restarted_window()
-            else:
-                increments = None  # outputs partly lost on the link: the interval is left out
-                if source == "commanded" or state.motor_outputs_complete:
-                    increments = rotational_increments(dt, s.omega_prev_frd_rad_s, w,
-                                                       s.quadratics_prev, quad, m_applied,
-                                                       f_applied)
-                    if not self._extended:
-                        y = increments[:3 * N_ROT].reshape(3, N_ROT)[:, :3]
-                        increments = np.concatenate([y.ravel(), increments[3 * N_ROT:]])
-                # Change is judged on the mass's windows (nearly noise-free): those of the
-                # inertia disagree also in a glitch's violent recovery, and a restart from
-                # them was worse than the glitch. Its outliers are held out all the same.
-                inertia, _ = inertia.advance(increments, dt, t_s, self._inertia_history,
-                                             record=self.variant == "icl")
-            if changed:  # a payload that changed the mass changed the inertia too
-                inertia = inertia.with_stack(inertia.stack.restarted(self._inertia_history))
-            if source != "none":
-                b = self.bounds
-                stack = inertia.stack
-                nu0, n_nu, s_bar_inv = (stack.partial_fit(N_J, self._inertia_prior_std)
-                                        if self._extended else self._no_partial)
-                theta_j, theta_nu = adapt_rotational(
-                    theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on and self.moment_applied,
-                    self._gamma_j, self.adaptation.c2, self._k_cl_j, self._rate_j, self._extended,
-                    stack.s_yy, stack.s_yb, nu0, n_nu, s_bar_inv, b.inertia_min_kg_m2,
-                    b.inertia_max_kg_m2, b.com_offset_max_m, b.damping_max_nm_s)
-        else:
-            mass = self._mass.hold(s.mass, state.v_ned_m_s, b3, r_now)
-            inertia = inertia.restarted_window()  # a gap or ground contact breaks the integrals
-
-        self.state = ICLState(mass, theta_j, theta_nu, inertia, speeds, omega, t_s, w, quad,
-                              moment, f)
-        self.wrench_source = source
-        self.diagnostics = Diagnostics(e_x, e_v, e_r, e_omega, psi, adapting)
-        return Command(thrust_n=f, moment_frd_nm=moment, q_sp_ned_frd=q_sp,
-                       rate_ff_frd_rad_s=rate_ff)  # Ω − e_Ω = RᵀR_dΩ_d
+_SOURCES = {k.SOURCE_REPORTED: "reported", k.SOURCE_COMMANDED: "commanded", k.SOURCE_NONE: "none"}

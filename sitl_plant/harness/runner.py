@@ -93,6 +93,17 @@ def _record(row, t, x, flat_ref, thrust_n, moment_nm, mass_kg, inertia):
     row[31] = inertia[2, 2]
 
 
+_EST_COM = _COL["est_com_x_m"]
+
+
+@njit(cache=True)
+def _record_estimates(row, est):
+    """The estimate columns from :meth:`Controller.estimate_vector` (NaN where none)."""
+    row[24:28] = est[0:4]
+    row[32:35] = est[4:7]
+    row[_EST_COM:_EST_COM + 2] = est[7:9]
+
+
 @njit(cache=True)
 def _diverged(x, flat_ref):
     """Non-finite state, too far from the reference, or spinning faster than any gyro reads."""
@@ -179,16 +190,9 @@ def run(scenario: Scenario, controller: Controller | None = None,
         row = rows[k]
         _record(row, t, plant.x, ref.flat_ned, cmd.thrust_n, cmd.moment_frd_nm, plant.mass_kg,
                 plant.inertia_kg_m2)
-        est = controller.estimates()
+        est = controller.estimate_vector()
         if est is not None:
-            if est.mass_kg is not None:
-                row[24] = est.mass_kg
-            if est.inertia_kg_m2 is not None:
-                row[25:28] = est.inertia_kg_m2
-            if est.disturbance_force_ned_n is not None:
-                row[32:35] = est.disturbance_force_ned_n
-            if est.com_offset_xy_frd_m is not None:
-                row[_COL["est_com_x_m"]:_COL["est_com_y_m"] + 1] = est.com_offset_xy_frd_m
+            _record_estimates(row, est)
         row[_COL["truth_com_x_m"]:_COL["truth_com_y_m"] + 1] = plant.com_offset_frd_m[:2]
         k_done = k + 1
 

@@ -1,0 +1,179 @@
+"""The compiled kernels of the ICL controller (:mod:`companion.control.icl`, whose docstring
+derives them): the inertia parameterisation, the rotational regressors and increments, the
+law of one sample and the inertia's update law."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from companion.control.se3 import (attitude_errors, desired_attitude, force_vector_derivatives,
+                                   omega_bar)
+from companion.estimation.mass import disturbance_force
+from companion.estimation.projection import project_inertia
+from companion.geometry import quat_to_rotmat, rotmat_to_quat
+
+N_J = 6  # θ_J = [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz] (FRD, about the centre of mass)
+N_NU = 5  # ν = [c_x, c_y, q_x, q_y, q_z]: centre-of-mass offset, aerodynamic rate damping
+N_ROT = N_J + N_NU  # θ_rot = [θ_J, ν]
+DAMPING_MAX_PER_S = 20.0  # q_i <= 20 J_ii (1/s): no damping time constant below 50 ms
+PRODUCT_FRACTION_MAX = 0.3  # |J_ij| <= 0.3 √(J_ii J_jj): keeps Ĵ positive definite
+# The inertia believed to within this fraction (1σ) before any data: the ridge of the
+# normalised ICL term (HistoryStack.partial_fit), so that what the stack knows no better
+# than its noise does not move the estimate.
+INERTIA_PRIOR_FRACTION = 0.5
+
+
+@njit(cache=True)
+def inertia_from_parameters(theta_j):
+    """The symmetric inertia matrix of ``θ_J`` (six values)."""
+    j = np.empty((3, 3))
+    j[0, 0], j[1, 1], j[2, 2] = theta_j[0], theta_j[1], theta_j[2]
+    j[0, 1] = j[1, 0] = theta_j[3]
+    j[0, 2] = j[2, 0] = theta_j[4]
+    j[1, 2] = j[2, 1] = theta_j[5]
+    return j
+
+
+@njit(cache=True)
+def rate_quadratics(w):
+    """``(Ω₂Ω₃, Ω₁Ω₃, Ω₁Ω₂, Ω₁², Ω₂², Ω₃²)``: what ``Ω × JΩ`` is linear in."""
+    out = np.empty(6)
+    out[0], out[1], out[2] = w[1] * w[2], w[0] * w[2], w[0] * w[1]
+    out[3], out[4], out[5] = w[0] * w[0], w[1] * w[1], w[2] * w[2]
+    return out
+
+
+@njit(cache=True)
+def rotational_regressor(omega, omega_bar_vec):
+    """``Y_J`` (3×6) with ``Y_J θ_J = J Ω̄ − Ω × JΩ`` for the symmetric ``J`` of ``θ_J``."""
+    y = np.empty((3, N_J))
+    w1, w2, w3 = omega[0], omega[1], omega[2]
+    b1, b2, b3 = omega_bar_vec[0], omega_bar_vec[1], omega_bar_vec[2]
+    y[0, 0], y[0, 1], y[0, 2] = b1, w2 * w3, -w2 * w3
+    y[0, 3], y[0, 4], y[0, 5] = b2 + w1 * w3, b3 - w1 * w2, w3 * w3 - w2 * w2
+    y[1, 0], y[1, 1], y[1, 2] = -w1 * w3, b2, w1 * w3
+    y[1, 3], y[1, 4], y[1, 5] = b1 - w2 * w3, w1 * w1 - w3 * w3, b3 + w1 * w2
+    y[2, 0], y[2, 1], y[2, 2] = w1 * w2, -w1 * w2, b3
+    y[2, 3], y[2, 4], y[2, 5] = w2 * w2 - w1 * w1, b1 + w2 * w3, b2 - w1 * w3
+    return y
+
+
+@njit(cache=True)
+def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean):
+    """``[y_rot (3×11 row-major), M̄ (3)]`` over one interval: ``y_rot θ_rot = ∫ M``.
+
+    ``∫(JΩ̇ + Ω × JΩ) = ∫ M_c`` about the centre of mass, and ``M_c = M + f (c × e3) −
+    diag(q) Ω`` with ``M`` the applied moment (about the belief's centre of mass, rebuilt
+    from the motor outputs) and ``q`` the rotors' aerodynamic rate damping (rotor drag on
+    the rotors' own motion for yaw, axial inflow for roll and pitch: both linear in Ω at a
+    given rotor speed). So the offset's columns are ``[[0, −∫f], [∫f, 0], [0, 0]]`` and the
+    damping's ``diag(∫Ω)``. ΔΩ is exact, the rate quadratics and ∫Ω trapezoidal, ``∫ M``
+    and ``∫ f`` the exact mean applied moment and thrust times ``dt``.
+    """
+    out = np.empty(3 * N_ROT + 3)
+    iq = 0.5 * (quad_prev + quad) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂, ∫Ω₁², ∫Ω₂², ∫Ω₃²
+    d1, d2, d3 = w[0] - w_prev[0], w[1] - w_prev[1], w[2] - w_prev[2]
+    fi = f_mean * dt
+    i1, i2, i3 = (0.5 * (w_prev[0] + w[0]) * dt, 0.5 * (w_prev[1] + w[1]) * dt,
+                  0.5 * (w_prev[2] + w[2]) * dt)
+    row = (d1, -iq[0], iq[0], d2 - iq[1], d3 + iq[2], iq[4] - iq[5], 0.0, -fi, i1, 0.0, 0.0,
+           iq[1], d2, -iq[1], d1 + iq[0], iq[5] - iq[3], d3 - iq[2], fi, 0.0, 0.0, i2, 0.0,
+           -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0, 0.0, 0.0, i3)
+    for i in range(3 * N_ROT):
+        out[i] = row[i]
+    for i in range(3):
+        out[3 * N_ROT + i] = m_mean[i] * dt
+    return out
+
+
+@njit(cache=True)
+def offset_moment(f, c):
+    """``f (c × e3)``: the moment about the centre of mass of thrust ``f`` through a point
+    ``c = (c_x, c_y)`` off it (FRD)."""
+    out = np.empty(3)
+    out[0], out[1], out[2] = f * c[1], -f * c[0], 0.0
+    return out
+
+
+@njit(cache=True)
+def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, theta_nu, psi_d,
+            gains, limits, g):
+    """Thrust, moment, attitude setpoint and the regressors of the ICL controller at one
+    sample, in one compiled call (it runs every control step).
+
+    ``psi_d`` are the disturbance parameters (:mod:`companion.estimation.mass`; empty without
+    the extension): their force ``F̂_d`` (NED) is compensated in the thrust vector (its own
+    derivatives are left out of Ȧ, Ä: it changes slowly next to the reference). The law's
+    moment is about the centre of mass; the rotors are allocated about the belief's, so the
+    thrust's lever arm through the estimated offset ``ν[:2]`` is taken off and the
+    aerodynamic damping ``ν[2:] Ω`` the rotors meet is added.
+    """
+    kx, kv, kr, komega = gains[0], gains[1], gains[2], gains[3]
+    r = quat_to_rotmat(q)
+    f_dist = disturbance_force(r, v, psi_d) if psi_d.shape[0] > 0 else np.zeros(3)
+    e_x = p - flat_d[0]
+    e_v = v - flat_d[1]
+    y_m = -flat_d[2].copy()
+    y_m[2] += g
+    a_vec, a_dot, a_ddot, f, limited = force_vector_derivatives(
+        e_x, e_v, r, flat_d[3], flat_d[4], y_m * theta_m + f_dist, kx, kv, theta_m, g, limits[0],
+        limits[1])
+    r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
+    e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
+    y_j = rotational_regressor(omega, omega_bar(r, omega, r_d, omega_d, omega_d_dot))
+    moment = (-kr * e_r - komega * e_omega - y_j @ theta_j - offset_moment(f, theta_nu[:2])
+              + theta_nu[2:] * omega)
+    m = r_d.T @ r
+    psi = 0.5 * (3.0 - m[0, 0] - m[1, 1] - m[2, 2])
+    return (f, moment, rotmat_to_quat(r_d), omega - e_omega, e_x, e_v, e_r, e_omega, psi, y_m,
+            y_j, limited, r, f_dist)
+
+
+@njit(cache=True)
+def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2,
+                     k_cl_j, rate_j, extended, s_yy, s_yb, nu0, n_nu, s_bar_inv, j_lo, j_hi,
+                     c_max, q_max):
+    """One step of the inertia law (forward Euler) and the nuisance fit, then projection.
+
+    ``extended``: the nuisance parameters ν (offset, damping) are not integrated: given θ̂_J
+    they are the stack's least-squares values ``ν̂ = ν₀ − N θ̂_J``
+    (:meth:`~companion.estimation.history.HistoryStack.partial_fit`). The inertia's ICL term
+    is then ``r = s_J − S_JJ θ̂_J − S_Jν ν̂ = S̄ θ̃_J``, ``S̄`` the Schur complement, so the
+    offset, whose columns are a hundred times the inertia's, never drags the inertia through
+    their cross-correlation while it converges. ``r`` is scaled by ``(S̄ + δI)⁻¹`` (``δ``
+    0.1 % of its mean eigenvalue): θ̂_J then approaches the stack's least-squares fit at
+    ``rate_j`` (1/s) whatever the vehicle's size and the excitation, which a fixed gain
+    cannot do (its rate is ``Γ k_cl λ(S)``). Otherwise (the seed as published): diagonal
+    inertia, no nuisance parameters, the fixed gain ``Γ_J k_cl``.
+    """
+    if not extended:  # the stack holds the three diagonal columns only
+        rate3 = k_cl_j * gamma_j[:3] * (s_yb - s_yy @ theta_j[:3])
+        if gradient_on:
+            rate3 += gamma_j[:3] * (np.ascontiguousarray(y_j[:, :3].T) @ (e_omega + c2 * e_r))
+        out = np.zeros(N_J)
+        out[:3] = project_inertia(theta_j[:3] + dt * rate3, j_lo, j_hi)
+        return out, theta_nu.copy()
+    nu = theta_nu.copy()
+    if s_yy[N_J, N_J] > 0.0:
+        nu = nu0 - n_nu @ theta_j
+        for i in range(2):
+            nu[i] = min(max(nu[i], -c_max), c_max)
+        for i in range(2, N_NU):
+            nu[i] = min(max(nu[i], 0.0), q_max[i - 2])
+    residual = s_yb[:N_J].copy()
+    for i in range(N_J):
+        for k in range(N_ROT):
+            residual[i] -= s_yy[i, k] * (theta_j[k] if k < N_J else nu[k - N_J])
+    rate = rate_j * (s_bar_inv @ residual)
+    if gradient_on:
+        rate += gamma_j * (y_j.T @ (e_omega + c2 * e_r))
+    theta_new = theta_j + dt * rate
+    out = np.empty(N_J)
+    out[:3] = project_inertia(theta_new[:3], j_lo, j_hi)
+    for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
+        limit = PRODUCT_FRACTION_MAX * math.sqrt(out[i] * out[j])
+        out[3 + k] = min(max(theta_new[3 + k], -limit), limit)
+    return out, nu

@@ -1,0 +1,296 @@
+"""One update of the ICL controller (:mod:`companion.control.icl`) as one compiled call.
+
+The controller's memory is one float vector (layout below) plus the two history stacks.
+Each update used to be a dozen compiled kernels (the applied wrench, the rate observer,
+the law, the regressors, two windows, two update laws) glued by Python, each call paying
+for its arguments and, mostly, for boxing the arrays it returned: about 60 us of a
+control step on the harness's machine, the compiled work a tenth of it. Here the same
+kernels run inside :func:`icl_step`, which returns two arrays: the new state vector and
+the outputs (command, errors, flags). The arithmetic is the kernels' own, in the same
+order, so the estimates and commands are those of the composed version.
+
+Only a window that closes and is recorded needs Python (the stacks' selection, ageing and
+outlier tests, :meth:`~companion.estimation.history.HistoryStack.offer`, about once per
+``history.window_s``): then :func:`icl_step` stops before the update laws, sets
+``out[OUT_STAGE]`` and leaves the closed windows in ``out``; the controller offers them and
+calls :func:`icl_laws` with the new stacks.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from companion.control.base import DT_MAX_S, DT_MIN_S
+from companion.control.icl_kernels import (N_ROT, adapt_rotational, icl_law,
+                                           inertia_from_parameters, offset_moment,
+                                           rate_quadratics, rotational_increments)
+from companion.estimation.actuators import advance_rotors
+from companion.estimation.angular_velocity import observe_rates
+from companion.estimation.icl import MIN_KNOWN_FRACTION, accumulate
+from companion.estimation.mass import (disturbance_increments, drag_regressor, mass_law,
+                                       translational_increments)
+
+# -- the state vector ---------------------------------------------------------------------
+X_OMEGA_HAT = 0  # 3: the rates flown on (observer output, or the gyro)
+X_OMEGA_PREV = 3  # 3: the gyro at the previous sample
+X_QUAD_PREV = 6  # 6: rate_quadratics at the previous sample
+X_LAST_MOMENT = 12  # 3: the moment commanded last
+X_LAST_THRUST = 15
+X_T_PREV = 16  # NaN before the first sample
+X_THETA_J = 17  # 6: [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz]
+X_THETA_NU = 23  # 5: [c_x, c_y, q_x, q_y, q_z]
+X_MASS = 28
+X_PSI = 29  # 5: disturbance parameters (extended model with disturbance)
+X_V_PREV = 34  # 3
+X_B3_PREV = 37  # 3: R e3 at the previous sample
+X_DRAG_PREV = 40  # 9: R diag(Rᵀv) at the previous sample (row-major)
+X_DRAG_KNOWN = 49  # 1 once X_DRAG_PREV holds a value
+X_MASS_KNOWN_S = 50  # of the mass window's elapsed time, how much had known data
+X_INERTIA_KNOWN_S = 51
+X_FIXED = 52  # then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1),
+#               the inertia regression's filter (ni) and window (ni + 1)
+
+
+def state_size(rotors: int, nm: int, ni: int) -> int:
+    return X_FIXED + rotors + 2 * nm + 1 + 2 * ni + 1
+
+
+@njit(cache=True)
+def _offsets(rotors, nm, ni):
+    speeds = X_FIXED
+    m_filtered = speeds + rotors
+    m_window = m_filtered + nm
+    i_filtered = m_window + nm + 1
+    i_window = i_filtered + ni
+    return speeds, m_filtered, m_window, i_filtered, i_window
+
+
+def offsets(rotors: int, nm: int, ni: int) -> tuple[int, int, int, int, int]:
+    """Where the rotor speeds and the two regressions' filters and windows start."""
+    return _offsets(rotors, nm, ni)
+
+
+# -- the outputs ----------------------------------------------------------------------------
+OUT_THRUST = 0
+OUT_MOMENT = 1  # 3
+OUT_Q_SP = 4  # 4
+OUT_RATE_FF = 8  # 3
+OUT_E_X = 11  # 3
+OUT_E_V = 14
+OUT_E_R = 17
+OUT_E_OMEGA = 20
+OUT_PSI = 23  # attitude error function Ψ
+OUT_ADAPTING = 24
+OUT_F_DIST = 25  # 3: the compensated disturbance force (NED)
+OUT_STAGE = 28  # 1: windows closed, the laws wait for the offers (OUT_OFFER_*)
+OUT_OFFER_MASS = 29
+OUT_OFFER_INERTIA = 30
+OUT_GRADIENT = 31  # the gradient terms are on (nothing saturated or limited)
+OUT_ROTATIONAL = 32  # the inertia law runs this step (the moment is known)
+OUT_Y_M = 33  # 3
+OUT_Y_J = 36  # 18: Y_J (3×6, row-major)
+OUT_FIXED = 54  # then: the closed mass window (nm + 1), the closed inertia window (ni + 1)
+
+# -- the constants (ICLController._prm) -------------------------------------------------------
+P_K_F, P_W_MIN, P_W_MAX, P_TAU = 0, 1, 2, 3
+P_OBSERVER_GAIN = 4  # 0: no observer
+P_G = 5
+P_FILTER_S, P_WINDOW_S = 6, 7
+P_GAMMA_M, P_C1, P_K_CL_GAMMA_M = 8, 9, 10
+P_D_MAX, P_B_MAX, P_MASS_LO, P_MASS_HI = 11, 12, 13, 14
+P_C2, P_RATE_J, P_C_MAX = 15, 16, 17
+P_RECORD_MASS, P_RECORD_INERTIA = 18, 19  # 1: offer closed windows to the stack
+P_MOMENT_APPLIED, P_EXTENDED, P_DISTURBANCE = 20, 21, 22
+P_SIZE = 23
+
+SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
+
+
+@njit(cache=True)
+def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, omega_meas,
+             flat_d, yaw, yaw_rate, yaw_acc, prm, b_alloc, gains, limits, gamma_j, k_cl_j,
+             j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit, i_s_yy, i_s_yb, i_nu0,
+             i_n_nu, i_s_bar_inv, nm, ni):
+    """The new state vector and the outputs of one update (see the module's notes; the
+    steps are those of :meth:`companion.control.icl.ICLController.update`)."""
+    rotors = b_alloc.shape[1]
+    o_speeds, o_mf, o_mw, o_if, o_iw = _offsets(rotors, nm, ni)
+    new = x.copy()
+    out = np.zeros(OUT_FIXED + nm + 1 + ni + 1)
+    dt = t - x[X_T_PREV]  # NaN on the first sample
+    interval_ok = DT_MIN_S <= dt <= DT_MAX_S
+    theta_j = x[X_THETA_J:X_THETA_J + 6]
+    theta_nu = x[X_THETA_NU:X_THETA_NU + 5]
+    extended = prm[P_EXTENDED] != 0.0
+    disturbance = prm[P_DISTURBANCE] != 0.0
+
+    # The wrench the rotors applied over the interval.
+    speeds_prev = x[o_speeds:o_speeds + rotors]
+    saturated = False
+    if interval_ok and have_outputs:
+        speeds, thrusts, saturated = advance_rotors(speeds_prev, outputs, dt, prm[P_K_F],
+                                                    prm[P_W_MIN], prm[P_W_MAX], prm[P_TAU])
+        wrench = b_alloc @ thrusts
+        f_applied = wrench[0]
+        m_applied = wrench[1:]
+    else:
+        speeds = speeds_prev
+        if have_outputs:
+            speeds = prm[P_W_MIN] + np.minimum(np.maximum(outputs, 0.0), 1.0) * (
+                prm[P_W_MAX] - prm[P_W_MIN])
+        f_applied = x[X_LAST_THRUST]
+        m_applied = x[X_LAST_MOMENT:X_LAST_MOMENT + 3]
+    new[o_speeds:o_speeds + rotors] = speeds
+
+    # The rates flown on: the observer's (its model's moment about the estimated centre of
+    # mass) or the gyro's.
+    omega_hat_prev = x[X_OMEGA_HAT:X_OMEGA_HAT + 3]
+    gain = prm[P_OBSERVER_GAIN]
+    if gain > 0.0 and interval_ok:
+        omega = observe_rates(omega_hat_prev,
+                              m_applied + offset_moment(f_applied, theta_nu[:2])
+                              - theta_nu[2:] * omega_hat_prev,
+                              inertia_from_parameters(theta_j), dt, omega_meas, gain)
+    else:
+        omega = omega_meas
+    psi_d = x[X_PSI:X_PSI + 5] if disturbance else x[X_PSI:X_PSI]
+    (f, moment, q_sp, rate_ff, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r_now,
+     f_dist) = icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, x[X_MASS], theta_j,
+                       theta_nu, psi_d, gains, limits, prm[P_G])
+    b3 = r_now[:, 2].copy()
+    quad = rate_quadratics(omega_meas)
+    adapting = interval_ok and not landed
+    gradient_on = not (saturated or limited)
+
+    out[OUT_THRUST] = f
+    out[OUT_MOMENT:OUT_MOMENT + 3] = moment
+    out[OUT_Q_SP:OUT_Q_SP + 4] = q_sp
+    out[OUT_RATE_FF:OUT_RATE_FF + 3] = rate_ff
+    out[OUT_E_X:OUT_E_X + 3] = e_x
+    out[OUT_E_V:OUT_E_V + 3] = e_v
+    out[OUT_E_R:OUT_E_R + 3] = e_r
+    out[OUT_E_OMEGA:OUT_E_OMEGA + 3] = e_omega
+    out[OUT_PSI] = psi
+    out[OUT_ADAPTING] = 1.0 if adapting else 0.0
+    if disturbance:
+        out[OUT_F_DIST:OUT_F_DIST + 3] = f_dist
+    out[OUT_GRADIENT] = 1.0 if gradient_on else 0.0
+    out[OUT_Y_M:OUT_Y_M + 3] = y_m
+    out[OUT_Y_J:OUT_Y_J + 18] = y_j.ravel()
+
+    new[X_OMEGA_HAT:X_OMEGA_HAT + 3] = omega
+    new[X_OMEGA_PREV:X_OMEGA_PREV + 3] = omega_meas
+    new[X_QUAD_PREV:X_QUAD_PREV + 6] = quad
+    new[X_LAST_MOMENT:X_LAST_MOMENT + 3] = moment
+    new[X_LAST_THRUST] = f
+    new[X_T_PREV] = t
+    new[X_V_PREV:X_V_PREV + 3] = v
+    new[X_B3_PREV:X_B3_PREV + 3] = b3
+    if disturbance:
+        new[X_DRAG_PREV:X_DRAG_PREV + 9] = drag_regressor(r_now, v).ravel()
+        new[X_DRAG_KNOWN] = 1.0
+
+    if not adapting:  # a gap or ground contact breaks both windows' integrals
+        new[o_mf:o_iw + ni + 1] = 0.0
+        new[X_MASS_KNOWN_S] = 0.0
+        new[X_INERTIA_KNOWN_S] = 0.0
+        return new, out
+
+    # The mass's window.
+    if disturbance:
+        drag_now = new[X_DRAG_PREV:X_DRAG_PREV + 9].reshape(3, 3)
+        drag_prev = (x[X_DRAG_PREV:X_DRAG_PREV + 9].reshape(3, 3) if x[X_DRAG_KNOWN] != 0.0
+                     else drag_now)
+        increments = disturbance_increments(dt, prm[P_G], x[X_V_PREV:X_V_PREV + 3], v,
+                                            x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied,
+                                            drag_prev, drag_now)
+    else:
+        increments = translational_increments(dt, prm[P_G], x[X_V_PREV:X_V_PREV + 3], v,
+                                              x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied)
+    offer_mass = _advance_window(new, out, o_mf, o_mw, nm, X_MASS_KNOWN_S, OUT_FIXED,
+                                 increments, dt, prm, prm[P_RECORD_MASS] != 0.0, True)
+
+    # The inertia's window (the moment rebuilt from the outputs; none in rate mode without
+    # reported outputs, and an interval whose outputs were partly lost contributes nothing).
+    offer_inertia = False
+    rotational = source != SOURCE_NONE
+    if not rotational:
+        new[o_if:o_iw + ni + 1] = 0.0
+        new[X_INERTIA_KNOWN_S] = 0.0
+    else:
+        known = source == SOURCE_COMMANDED or complete
+        increments = np.zeros(ni)
+        if known:
+            full = rotational_increments(dt, x[X_OMEGA_PREV:X_OMEGA_PREV + 3], omega_meas,
+                                         x[X_QUAD_PREV:X_QUAD_PREV + 6], quad, m_applied,
+                                         f_applied)
+            if extended:
+                increments = full
+            else:  # the seed's model: J's diagonal columns only
+                for i in range(3):
+                    for k in range(3):
+                        increments[3 * i + k] = full[N_ROT * i + k]
+                    increments[9 + i] = full[3 * N_ROT + i]
+        offer_inertia = _advance_window(new, out, o_if, o_iw, ni, X_INERTIA_KNOWN_S,
+                                        OUT_FIXED + nm + 1, increments, dt, prm,
+                                        prm[P_RECORD_INERTIA] != 0.0, known)
+    out[OUT_ROTATIONAL] = 1.0 if rotational else 0.0
+    if offer_mass or offer_inertia:
+        out[OUT_STAGE] = 1.0
+        out[OUT_OFFER_MASS] = 1.0 if offer_mass else 0.0
+        out[OUT_OFFER_INERTIA] = 1.0 if offer_inertia else 0.0
+        return new, out
+    icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0,
+             m_n_nu, m_fit, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
+    return new, out
+
+
+@njit(cache=True)
+def _advance_window(new, out, o_filtered, o_window, n, x_known, o_closed, increments, dt, prm,
+                    record, known):
+    """Filter ``increments`` into the window at ``o_window`` (:func:`accumulate`); a window
+    that has lasted ``window_s`` closes: copied to ``out[o_closed:]`` and restarted. Returns
+    whether the closed window goes to the stack (recorded, and known for long enough)."""
+    filtered, window = accumulate(new[o_filtered:o_filtered + n], new[o_window:o_window + n + 1],
+                                  increments, dt, prm[P_FILTER_S])
+    known_s = new[x_known] + dt if known else new[x_known]
+    offer = False
+    if window[n] >= prm[P_WINDOW_S] - 1e-9:
+        offer = record and known_s >= MIN_KNOWN_FRACTION * window[n]
+        out[o_closed:o_closed + n + 1] = window
+        window[:] = 0.0
+        known_s = 0.0
+    new[o_filtered:o_filtered + n] = filtered
+    new[o_window:o_window + n + 1] = window
+    new[x_known] = known_s
+    return offer
+
+
+@njit(cache=True)
+def icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0,
+             m_n_nu, m_fit, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv):
+    """The update laws of mass (with the disturbance fit) and inertia, in place in ``new``,
+    on the stacks as they are after this step's offers."""
+    gradient_on = out[OUT_GRADIENT] != 0.0
+    y_m = out[OUT_Y_M:OUT_Y_M + 3]
+    e_x = out[OUT_E_X:OUT_E_X + 3]
+    e_v = out[OUT_E_V:OUT_E_V + 3]
+    mass, psi_fit = mass_law(new[X_MASS], dt, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit,
+                             prm[P_D_MAX], prm[P_B_MAX], prm[P_K_CL_GAMMA_M], prm[P_GAMMA_M],
+                             gradient_on, y_m, e_v, e_x, prm[P_C1], prm[P_MASS_LO],
+                             prm[P_MASS_HI])
+    new[X_MASS] = mass
+    if m_fit:
+        new[X_PSI:X_PSI + 5] = psi_fit
+    if out[OUT_ROTATIONAL] == 0.0:
+        return
+    theta_j, theta_nu = adapt_rotational(
+        new[X_THETA_J:X_THETA_J + 6], new[X_THETA_NU:X_THETA_NU + 5], dt,
+        out[OUT_Y_J:OUT_Y_J + 18].reshape(3, 6), out[OUT_E_R:OUT_E_R + 3],
+        out[OUT_E_OMEGA:OUT_E_OMEGA + 3], gradient_on and prm[P_MOMENT_APPLIED] != 0.0, gamma_j,
+        prm[P_C2], k_cl_j, prm[P_RATE_J], prm[P_EXTENDED] != 0.0, i_s_yy, i_s_yb, i_nu0, i_n_nu,
+        i_s_bar_inv, j_lo, j_hi, prm[P_C_MAX], q_max)
+    new[X_THETA_J:X_THETA_J + 6] = theta_j
+    new[X_THETA_NU:X_THETA_NU + 5] = theta_nu
+
