@@ -278,3 +278,16 @@ def test_reset_and_restore_state():
     assert ctl.estimates().mass_kg == 1.3
     ctl.state = saved
     assert ctl.estimates().mass_kg == pytest.approx(0.812)
+
+
+def test_the_estimate_vector_is_the_estimates(states_and_refs):
+    """The harness records ICLController.estimate_vector (read from the state vector); it
+    must hold what estimates() reports, through the base class's generic construction."""
+    from companion.control.base import Controller
+
+    belief = load_airframe({"base": "seed000-quad", **WRONG_BELIEF})
+    for model in ("extended", "seed"):
+        ctl = ICLController(belief, adaptation=AdaptationGains(model=model))
+        for t, state, ref in states_and_refs[:10]:
+            ctl.update(t, state, ref)
+            np.testing.assert_array_equal(ctl.estimate_vector(), Controller.estimate_vector(ctl))

@@ -93,6 +93,10 @@ Discrete-time choices, and where this departs from the seed:
   ``M`` above) the inertia law's gradient term ``Γ_J Y_Jᵀ(e_Ω + c₂ e_R)`` is off, since its
   derivation assumes ``M`` is applied; the ICL term alone learns θ_J from the moments rebuilt
   from the reported motor outputs. The mass law is unchanged (the thrust is flown as sent).
+
+The compiled kernels are in :mod:`companion.control.icl_kernels`; an update runs them as one
+compiled call on a state vector (:mod:`companion.control.icl_step`), Python taking over only
+when a window is recorded into a history stack.
 """
 
 from __future__ import annotations

@@ -157,9 +157,14 @@ def _run_on_ray(todo: list[RunSpec], base: str | None, workers: int | None,
             _probe(address)
         try:
             # "local": a new instance, never a cluster found on this machine by accident.
-            ray.init(address=address or "local", num_cpus=None if address else workers,
-                     include_dashboard=False, log_to_driver=False,
-                     configure_logging=True, logging_level="warning")
+            # Ray starts its workers at nice 15, to leave a shared node responsive; the
+            # instance started here exists for the campaign alone, and at nice 15 a run
+            # took 26 % longer (2 cores, Ray's own processes busy beside it) than at 0.
+            local = {} if address else {"num_cpus": workers,
+                                        "_system_config": {"worker_niceness": 0}}
+            ray.init(address=address or "local", include_dashboard=False,
+                     log_to_driver=False, configure_logging=True, logging_level="warning",
+                     **local)
         except ConnectionError as exc:
             raise ConfigError(f"--ray-address {address}: {exc}".splitlines()[0]) from None
     try:

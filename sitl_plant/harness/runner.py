@@ -24,11 +24,12 @@ from typing import Callable
 import numpy as np
 from numba import njit
 
-from companion.allocation import Mixer
+from companion.allocation import Mixer, allocate
 from companion.control import build_controller
 from companion.control.base import Controller
-from companion.types import Reference, reference_table
+from companion.types import Reference, reference_table, thrust_to_command
 from sitl_plant.harness.scenario import Scenario, apply_event
+from sitl_plant.physics.dynamics import step as dynamics_step
 from sitl_plant.physics.plant import Plant
 from sitl_plant.physics.sensors import Sensors
 from sitl_plant.physics.wind import DrydenGusts
@@ -94,6 +95,8 @@ def _record(row, t, x, flat_ref, thrust_n, moment_nm, mass_kg, inertia):
 
 
 _EST_COM = _COL["est_com_x_m"]
+_TRUTH_COM = _COL["truth_com_x_m"]
+_NO_ESTIMATES = np.zeros(0)
 
 
 @njit(cache=True)
@@ -119,6 +122,29 @@ def _diverged(x, flat_ref):
         if abs(x[i]) > DIVERGED_RATE_RAD_S:
             return True
     return False
+
+
+@njit(cache=True)
+def _mix_record_step(row, t, flat_ref, thrust_n, moment_nm, est, b_pinv, t_min, t_max, k_f,
+                     speed_min, speed_max, mass_kg, inertia, com, x, n_steps, dt, prm,
+                     motor_model, j, j_inv, r_rotor, spin, eff, drag, wind_v, f_ext):
+    """One control period after the controller: the mixer's motor commands (the belief's
+    allocation and thrust curve, as :class:`~companion.allocation.Mixer`), the row (truth
+    before the step, reference, command, estimates), ``n_steps`` physics steps with the
+    commands held (none: the caller delays them), and whether the vehicle diverged.
+    Returns ``(commands, landed, impact_m_s, diverged)``."""
+    u = thrust_to_command(allocate(b_pinv, thrust_n, moment_nm, t_min, t_max), k_f, speed_min,
+                          speed_max)
+    _record(row, t, x, flat_ref, thrust_n, moment_nm, mass_kg, inertia)
+    if est.shape[0] > 0:
+        _record_estimates(row, est)
+    row[_TRUTH_COM] = com[0]
+    row[_TRUTH_COM + 1] = com[1]
+    landed, impact = False, 0.0
+    if n_steps > 0:
+        landed, impact = dynamics_step(x, u, n_steps, dt, prm, motor_model, j, j_inv, r_rotor,
+                                       spin, eff, drag, wind_v, f_ext)
+    return u, landed, impact, _diverged(x, flat_ref)
 
 
 def tracking_metrics(t_s: np.ndarray, error_ned_m: np.ndarray, metrics_from_s: float) -> dict:
@@ -159,6 +185,10 @@ def run(scenario: Scenario, controller: Controller | None = None,
                             scenario.wind_velocity_ned_m_s, dt_c, rng)
     sensors = Sensors(scenario.sensors, rng, dt_c)
     mixer = Mixer(scenario.belief)
+    motor = scenario.belief.motor
+    mixing = (mixer.b_pinv, mixer.t_min, mixer.t_max, motor.k_f_n_s2, motor.speed_min_rad_s,
+              motor.speed_max_rad_s)
+    dynamics = None
     traj = scenario.trajectory
     steps_per = scenario.physics_steps_per_control
     delay_steps = int(round(scenario.control_delay_s * scenario.physics_rate_hz))
@@ -177,6 +207,7 @@ def run(scenario: Scenario, controller: Controller | None = None,
         t = k * dt_c
         while events and events[0].t_s <= t + 1e-9:
             apply_event(plant, events.popleft())
+            dynamics = None  # the plant's parameters may have changed
         if gusts is not None:
             plant.set_gust(gusts.step())
         specific_force = (plant.specific_force_frd_m_s2(u_applied)
@@ -185,20 +216,20 @@ def run(scenario: Scenario, controller: Controller | None = None,
                                 plant.omega_frd_rad_s, specific_force, plant.landed, u_applied)
         ref = Reference.checked(flat_refs[k], *yaw_refs[k])
         cmd = controller.update(t, state, ref)
-        u = mixer.motor_commands(cmd.thrust_n, cmd.moment_frd_nm)
-
-        row = rows[k]
-        _record(row, t, plant.x, ref.flat_ned, cmd.thrust_n, cmd.moment_frd_nm, plant.mass_kg,
-                plant.inertia_kg_m2)
         est = controller.estimate_vector()
-        if est is not None:
-            _record_estimates(row, est)
-        row[_COL["truth_com_x_m"]:_COL["truth_com_y_m"] + 1] = plant.com_offset_frd_m[:2]
+        if dynamics is None or gusts is not None:
+            dynamics = plant.dynamics()
+        # The mixer, the row, the physics steps and the divergence test in one compiled call.
+        u, landed, impact, diverged = _mix_record_step(
+            rows[k], t, ref.flat_ned, cmd.thrust_n, cmd.moment_frd_nm,
+            _NO_ESTIMATES if est is None else est, *mixing, plant.mass_kg, plant.inertia_kg_m2,
+            plant.com_offset_frd_m, plant.x, steps_per if delay_steps == 0 else 0, plant.dt_s,
+            *dynamics)
         k_done = k + 1
 
         if delay_steps == 0:
             u_applied = u
-            plant.step(u_applied, steps_per)
+            plant.stepped(steps_per, landed, impact)
         else:
             start = k * steps_per
             end = start + steps_per
@@ -210,11 +241,12 @@ def run(scenario: Scenario, controller: Controller | None = None,
                 stop = min(end, pending[0][0]) if pending else end
                 plant.step(u_applied, stop - start)
                 start = stop
+            diverged = _diverged(plant.x, ref.flat_ned)
 
         if plant.last_impact_m_s > CRASH_IMPACT_M_S:
             status = "crashed"
             break
-        if _diverged(plant.x, ref.flat_ned):
+        if diverged:
             status = "diverged"
             break
         if progress is not None and t >= next_progress:

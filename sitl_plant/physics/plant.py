@@ -181,20 +181,28 @@ class Plant:
     def set_gust(self, gust_ned_m_s: np.ndarray) -> None:
         self.gust_ned_m_s = gust_ned_m_s
 
-    def step(self, motor_commands: np.ndarray, n_steps: int) -> None:
-        """Advance ``n_steps`` physics steps with the normalised motor commands held."""
+    def dynamics(self) -> tuple:
+        """What :func:`dynamics.step` and :func:`dynamics.state_derivative` take after the
+        state and the commands: the parameters and the wind as it is now (steady plus gust).
+        For callers that fuse the step into a compiled call of their own (the harness);
+        valid until the next event or gust."""
         np.add(self.wind_ned_m_s, self.gust_ned_m_s, out=self._wind_total)
-        self.landed, self.last_impact_m_s = dyn.step(
-            self.x, motor_commands, n_steps, self.dt_s, self.prm, self.motor_model, self.j,
-            self.j_inv, self.r_rotor, self.spin, self.efficiency, self.drag, self._wind_total,
-            self.force_ext_ned_n)
+        return (self.prm, self.motor_model, self.j, self.j_inv, self.r_rotor, self.spin,
+                self.efficiency, self.drag, self._wind_total, self.force_ext_ned_n)
+
+    def stepped(self, n_steps: int, landed: bool, impact_m_s: float) -> None:
+        """Record that ``n_steps`` physics steps ran on ``x`` (what :func:`dynamics.step`
+        returned)."""
+        self.landed, self.last_impact_m_s = landed, impact_m_s
         self.t_s += n_steps * self.dt_s
 
+    def step(self, motor_commands: np.ndarray, n_steps: int) -> None:
+        """Advance ``n_steps`` physics steps with the normalised motor commands held."""
+        self.stepped(n_steps, *dyn.step(self.x, motor_commands, n_steps, self.dt_s,
+                                        *self.dynamics()))
+
     def derivative(self, motor_commands: np.ndarray) -> np.ndarray:
-        np.add(self.wind_ned_m_s, self.gust_ned_m_s, out=self._wind_total)
-        return dyn.state_derivative(self.x, motor_commands, self.prm, self.motor_model, self.j,
-                                    self.j_inv, self.r_rotor, self.spin, self.efficiency,
-                                    self.drag, self._wind_total, self.force_ext_ned_n)
+        return dyn.state_derivative(self.x, motor_commands, *self.dynamics())
 
     def specific_force_frd_m_s2(self, motor_commands: np.ndarray) -> np.ndarray:
         """What an ideal accelerometer at the centre of mass reads: Rᵀ (a − g e3)."""
