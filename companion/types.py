@@ -117,6 +117,27 @@ class VehicleState:
             set_(self, name, arr)
 
 
+    @classmethod
+    def checked(cls, t_s: float, p_ned_m: np.ndarray, v_ned_m_s: np.ndarray,
+                q_ned_frd: np.ndarray, omega_frd_rad_s: np.ndarray, landed: bool = False,
+                specific_force_frd_m_s2: np.ndarray | None = None,
+                motor_outputs: np.ndarray | None = None,
+                motor_outputs_complete: bool = True) -> "VehicleState":
+        """A state from a producer that checked it itself (the plant's sensors, every
+        control step): read-only, finite float64 arrays of the right shapes, the quaternion
+        already unit, none of them written again; taken as they are."""
+        state = object.__new__(cls)
+        set_ = object.__setattr__
+        for name, value in (("t_s", t_s), ("p_ned_m", p_ned_m), ("v_ned_m_s", v_ned_m_s),
+                            ("q_ned_frd", q_ned_frd), ("omega_frd_rad_s", omega_frd_rad_s),
+                            ("landed", landed),
+                            ("specific_force_frd_m_s2", specific_force_frd_m_s2),
+                            ("motor_outputs", motor_outputs),
+                            ("motor_outputs_complete", motor_outputs_complete)):
+            set_(state, name, value)
+        return state
+
+
 @njit(cache=True)
 def _state_check(p, v, q, w, t, u, f):
     """``|q|`` if every value is finite, else NaN."""
@@ -228,6 +249,19 @@ class Command:
     moment_frd_nm: np.ndarray
     q_sp_ned_frd: np.ndarray | None = None
     rate_ff_frd_rad_s: np.ndarray | None = None
+
+    @classmethod
+    def checked(cls, thrust_n: float, moment_frd_nm: np.ndarray, q_sp_ned_frd: np.ndarray,
+                rate_ff_frd_rad_s: np.ndarray) -> "Command":
+        """A command from a producer that checked it finite itself, its arrays read-only
+        float64 of the right shapes, taken as they are (a compiled controller, every step)."""
+        cmd = object.__new__(cls)
+        set_ = object.__setattr__
+        set_(cmd, "thrust_n", thrust_n)
+        set_(cmd, "moment_frd_nm", moment_frd_nm)
+        set_(cmd, "q_sp_ned_frd", q_sp_ned_frd)
+        set_(cmd, "rate_ff_frd_rad_s", rate_ff_frd_rad_s)
+        return cmd
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "moment_frd_nm", _frozen_vector(self.moment_frd_nm, 3))

@@ -310,6 +310,7 @@ class ICLController(Controller):
         prm[k.P_EXTENDED] = 1.0 if self._extended else 0.0
         prm[k.P_DISTURBANCE] = 1.0 if self._disturbance else 0.0
         prm[k.P_MOMENT_APPLIED] = 1.0  # torque mode until told otherwise (rate mode)
+        prm[k.P_BELIEF_COM:k.P_BELIEF_COM + 2] = belief.com_offset_frd_m[:2]
         self._prm = prm
         self._b_alloc = np.ascontiguousarray(belief.allocation_matrix())
         self._constants = (self._b_alloc, self._gains, self._limits, self._gamma_j,
@@ -318,6 +319,7 @@ class ICLController(Controller):
         self._fits: tuple = (None, None, ())  # the stacks the cached law inputs are for
         self.wrench_source: str | None = None
         self._out: np.ndarray | None = None  # the outputs of the last update
+        self._out_state: ICLState | None = None  # the state that update left
         self.state = self.initial_state(belief.mass_kg, belief.inertia_diagonal)
 
     @property
@@ -378,15 +380,9 @@ class ICLController(Controller):
                          rate_damping_frd_nm_s=s.theta_nu[2:].copy() if extended else None)
 
     def estimate_vector(self) -> np.ndarray:
-        x = self.state.x
-        out = np.full(9, np.nan)
-        out[0] = x[k.X_MASS]
-        out[1:4] = x[k.X_THETA_J:k.X_THETA_J + 3]
-        if self._disturbance and self._out is not None:
-            out[4:7] = self._out[k.OUT_F_DIST:k.OUT_F_DIST + 3]
-        if self._extended:
-            out[7:9] = self.belief.com_offset_frd_m[:2] + x[k.X_THETA_NU:k.X_THETA_NU + 2]
-        return out
+        if self._out is None or self._out_state is not self.state:  # none since this state
+            return super().estimate_vector()
+        return self._out[k.OUT_ESTIMATES:k.OUT_ESTIMATES + 9]  # the update wrote it
 
     # -- the update -----------------------------------------------------------------------
     def _law_inputs(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> tuple:
@@ -430,11 +426,12 @@ class ICLController(Controller):
                        *self._law_inputs(mass_stack, inertia_stack))
         self.state = ICLState(x, mass_stack, inertia_stack)
         self.wrench_source = _SOURCES[source]
-        self._out = out
-        return Command(thrust_n=float(out[k.OUT_THRUST]),
-                       moment_frd_nm=out[k.OUT_MOMENT:k.OUT_MOMENT + 3],
-                       q_sp_ned_frd=out[k.OUT_Q_SP:k.OUT_Q_SP + 4],
-                       rate_ff_frd_rad_s=out[k.OUT_RATE_FF:k.OUT_RATE_FF + 3])  # RᵀR_dΩ_d
+        out.setflags(write=False)  # the command, diagnostics and estimates are views of it
+        self._out, self._out_state = out, self.state
+        command = Command.checked if out[k.OUT_FINITE] else Command  # which names what is not
+        return command(float(out[k.OUT_THRUST]), out[k.OUT_MOMENT:k.OUT_MOMENT + 3],
+                       out[k.OUT_Q_SP:k.OUT_Q_SP + 4],
+                       out[k.OUT_RATE_FF:k.OUT_RATE_FF + 3])  # RᵀR_dΩ_d
 
     def _offer(self, out: np.ndarray, t_s: float, mass_stack: HistoryStack,
                inertia_stack: HistoryStack) -> tuple[HistoryStack, HistoryStack]:

@@ -18,6 +18,8 @@ calls :func:`icl_laws` with the new stacks.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
@@ -90,7 +92,9 @@ OUT_GRADIENT = 31  # the gradient terms are on (nothing saturated or limited)
 OUT_ROTATIONAL = 32  # the inertia law runs this step (the moment is known)
 OUT_Y_M = 33  # 3
 OUT_Y_J = 36  # 18: Y_J (3×6, row-major)
-OUT_FIXED = 54  # then: the closed mass window (nm + 1), the closed inertia window (ni + 1)
+OUT_ESTIMATES = 54  # 9: Controller.estimate_vector after this update
+OUT_FINITE = 63  # 1 when the command (thrust, moment, setpoint, feed-forward) is finite
+OUT_FIXED = 64  # then: the closed mass window (nm + 1), the closed inertia window (ni + 1)
 
 # -- the constants (ICLController._prm) -------------------------------------------------------
 P_K_F, P_W_MIN, P_W_MAX, P_TAU = 0, 1, 2, 3
@@ -102,7 +106,8 @@ P_D_MAX, P_B_MAX, P_MASS_LO, P_MASS_HI = 11, 12, 13, 14
 P_C2, P_RATE_J, P_C_MAX = 15, 16, 17
 P_RECORD_MASS, P_RECORD_INERTIA = 18, 19  # 1: offer closed windows to the stack
 P_MOMENT_APPLIED, P_EXTENDED, P_DISTURBANCE = 20, 21, 22
-P_SIZE = 23
+P_BELIEF_COM = 23  # 2: the belief's centre of mass (x, y) from the rotor-plane centre
+P_SIZE = 25
 
 SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 
@@ -178,6 +183,10 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     out[OUT_GRADIENT] = 1.0 if gradient_on else 0.0
     out[OUT_Y_M:OUT_Y_M + 3] = y_m
     out[OUT_Y_J:OUT_Y_J + 18] = y_j.ravel()
+    finite = True
+    for i in range(OUT_THRUST, OUT_RATE_FF + 3):
+        finite = finite and math.isfinite(out[i])
+    out[OUT_FINITE] = 1.0 if finite else 0.0
 
     new[X_OMEGA_HAT:X_OMEGA_HAT + 3] = omega
     new[X_OMEGA_PREV:X_OMEGA_PREV + 3] = omega_meas
@@ -195,6 +204,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         new[o_mf:o_iw + ni + 1] = 0.0
         new[X_MASS_KNOWN_S] = 0.0
         new[X_INERTIA_KNOWN_S] = 0.0
+        _estimate_vector(new, out, prm)
         return new, out
 
     # The mass's window.
@@ -247,6 +257,21 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
 
 
 @njit(cache=True)
+def _estimate_vector(new, out, prm):
+    """``out[OUT_ESTIMATES:]``: mass, inertia diagonal, disturbance force, centre of mass
+    (``companion.control.base.ESTIMATE_VECTOR``; NaN where the model has none)."""
+    e = OUT_ESTIMATES
+    out[e:e + 9] = math.nan
+    out[e] = new[X_MASS]
+    out[e + 1:e + 4] = new[X_THETA_J:X_THETA_J + 3]
+    if prm[P_DISTURBANCE] != 0.0:
+        out[e + 4:e + 7] = out[OUT_F_DIST:OUT_F_DIST + 3]
+    if prm[P_EXTENDED] != 0.0:
+        for i in range(2):
+            out[e + 7 + i] = prm[P_BELIEF_COM + i] + new[X_THETA_NU + i]
+
+
+@njit(cache=True)
 def _advance_window(new, out, o_filtered, o_window, n, x_known, o_closed, increments, dt, prm,
                     record, known):
     """Filter ``increments`` into the window at ``o_window`` (:func:`accumulate`); a window
@@ -283,8 +308,16 @@ def icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, m_s_yy, m_s_
     new[X_MASS] = mass
     if m_fit:
         new[X_PSI:X_PSI + 5] = psi_fit
-    if out[OUT_ROTATIONAL] == 0.0:
-        return
+    if out[OUT_ROTATIONAL] != 0.0:
+        _adapt_rotational(new, out, dt, prm, gradient_on, gamma_j, k_cl_j, j_lo, j_hi, q_max,
+                          i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
+    _estimate_vector(new, out, prm)
+
+
+@njit(cache=True)
+def _adapt_rotational(new, out, dt, prm, gradient_on, gamma_j, k_cl_j, j_lo, j_hi, q_max,
+                      i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv):
+    """The inertia's update law and the nuisance fit, in place in ``new``."""
     theta_j, theta_nu = adapt_rotational(
         new[X_THETA_J:X_THETA_J + 6], new[X_THETA_NU:X_THETA_NU + 5], dt,
         out[OUT_Y_J:OUT_Y_J + 18].reshape(3, 6), out[OUT_E_R:OUT_E_R + 3],

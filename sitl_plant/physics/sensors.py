@@ -15,14 +15,14 @@ run is reproducible.
 
 from __future__ import annotations
 
-import collections
 import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from companion.geometry import quat_multiply, rotvec_to_quat
-from companion.types import VehicleState
+from companion.types import VehicleState, _finite
 
 
 @dataclass(frozen=True)
@@ -39,6 +39,83 @@ class SensorConfig:
     imu_rate_hz: float | None = None  # None: every control step
     position_rate_hz: float | None = None
     motor_outputs: bool = True  # the state carries the motor outputs (as an autopilot reports)
+
+
+# The sampler's memory (Sensors._mem): the previous sample's time, the ring of delayed
+# fixes, the biases and the values held between samples.
+M_LAST_T, M_FIX_COUNT, M_FIX_HEAD = 0, 1, 2
+M_GYRO_BIAS, M_ACCEL_BIAS = 3, 6
+M_OMEGA, M_Q, M_ACCEL, M_P, M_V = 9, 12, 16, 19, 22
+M_SIZE = 25
+# The configuration (Sensors._cfg): the standard deviations.
+C_GYRO, C_GYRO_WALK, C_ACCEL, C_ACCEL_WALK, C_ATTITUDE, C_POSITION, C_VELOCITY = range(7)
+
+
+@njit(cache=True)
+def _sample(t, p, v, q, omega, specific_force, has_accel, imu_due, pos_due, noise, cfg, mem,
+            fixes):
+    """One reading of every sensor at ``t``: ``[p (3), v (3), q (4, unit), ω (3), specific
+    force (3)]``. ``noise`` holds this sample's standard normal draws, consumed in the order
+    of :meth:`Sensors.draws` (one generator call per sample: passing the generator itself
+    into compiled code costs more than the whole sample)."""
+    dt = 0.0 if math.isnan(mem[M_LAST_T]) else t - mem[M_LAST_T]
+    mem[M_LAST_T] = t
+    used = 0
+    if cfg[C_GYRO_WALK] > 0.0:
+        mem[M_GYRO_BIAS:M_GYRO_BIAS + 3] += noise[used:used + 3] * (
+            cfg[C_GYRO_WALK] * math.sqrt(dt))
+        used += 3
+    if cfg[C_ACCEL_WALK] > 0.0:
+        mem[M_ACCEL_BIAS:M_ACCEL_BIAS + 3] += noise[used:used + 3] * (
+            cfg[C_ACCEL_WALK] * math.sqrt(dt))
+        used += 3
+    if imu_due:
+        w = omega.copy()
+        if cfg[C_GYRO] > 0.0:
+            w = omega + noise[used:used + 3] * cfg[C_GYRO]
+            used += 3
+        if cfg[C_GYRO_WALK] > 0.0:
+            w += mem[M_GYRO_BIAS:M_GYRO_BIAS + 3]
+        mem[M_OMEGA:M_OMEGA + 3] = w
+        if cfg[C_ATTITUDE] > 0.0:
+            mem[M_Q:M_Q + 4] = quat_multiply(q, rotvec_to_quat(noise[used:used + 3]
+                                                                 * cfg[C_ATTITUDE]))
+            used += 3
+        else:
+            mem[M_Q:M_Q + 4] = q
+        if has_accel:
+            a = specific_force.copy()
+            if cfg[C_ACCEL] > 0.0:
+                a = specific_force + noise[used:used + 3] * cfg[C_ACCEL]
+                used += 3
+            mem[M_ACCEL:M_ACCEL + 3] = a + mem[M_ACCEL_BIAS:M_ACCEL_BIAS + 3]
+    if pos_due:
+        n = fixes.shape[0]  # the delay in samples, plus one
+        slot = int(mem[M_FIX_HEAD] + mem[M_FIX_COUNT]) % n
+        if mem[M_FIX_COUNT] == n:  # full: the oldest goes
+            mem[M_FIX_HEAD] = (mem[M_FIX_HEAD] + 1) % n
+        else:
+            mem[M_FIX_COUNT] += 1
+        fixes[slot, :3] = p
+        if cfg[C_POSITION] > 0.0:
+            fixes[slot, :3] = p + noise[used:used + 3] * cfg[C_POSITION]
+            used += 3
+        fixes[slot, 3:] = v
+        if cfg[C_VELOCITY] > 0.0:
+            fixes[slot, 3:] = v + noise[used:used + 3] * cfg[C_VELOCITY]
+            used += 3
+        oldest = int(mem[M_FIX_HEAD])
+        mem[M_P:M_P + 3] = fixes[oldest, :3]
+        mem[M_V:M_V + 3] = fixes[oldest, 3:]
+    out = np.empty(16)
+    out[0:3] = mem[M_P:M_P + 3]
+    out[3:6] = mem[M_V:M_V + 3]
+    qh = mem[M_Q:M_Q + 4]
+    norm = math.sqrt(qh[0] * qh[0] + qh[1] * qh[1] + qh[2] * qh[2] + qh[3] * qh[3])
+    out[6:10] = qh / norm  # as VehicleState normalises
+    out[10:13] = mem[M_OMEGA:M_OMEGA + 3]
+    out[13:16] = mem[M_ACCEL:M_ACCEL + 3]
+    return out
 
 
 class _Held:
@@ -61,49 +138,60 @@ class Sensors:
     def __init__(self, config: SensorConfig, rng: np.random.Generator, dt_control_s: float):
         self.cfg = config
         self.rng = rng
-        self.gyro_bias = np.zeros(3)
-        self.accel_bias = np.zeros(3)
+        pos_period = dt_control_s if config.position_rate_hz is None else 1.0 / config.position_rate_hz
+        delay_samples = int(round(config.latency_s / pos_period))
+        self._cfg = np.array([config.gyro_noise_std, config.gyro_bias_walk,
+                              config.accel_noise_std, config.accel_bias_walk,
+                              config.attitude_noise_std, config.position_noise_std,
+                              config.velocity_noise_std])
         self._imu = _Held(config.imu_rate_hz)
         self._pos = _Held(config.position_rate_hz)
-        pos_period = dt_control_s if config.position_rate_hz is None else 1.0 / config.position_rate_hz
-        self._delay_samples = int(round(config.latency_s / pos_period))
-        self._fixes: collections.deque = collections.deque(maxlen=self._delay_samples + 1)
-        self._last_t = None
-        self.omega = np.zeros(3)
-        self.q = np.array([1.0, 0.0, 0.0, 0.0])
-        self.accel = np.zeros(3)
-        self.p = np.zeros(3)
-        self.v = np.zeros(3)
+        c = config
+        self._walk_draws = 3 * ((c.gyro_bias_walk > 0.0) + (c.accel_bias_walk > 0.0))
+        self._imu_draws = 3 * ((c.gyro_noise_std > 0.0) + (c.attitude_noise_std > 0.0))
+        self._accel_draws = 3 * (c.accel_noise_std > 0.0)
+        self._pos_draws = 3 * ((c.position_noise_std > 0.0) + (c.velocity_noise_std > 0.0))
+        self._mem = np.zeros(M_SIZE)
+        self._mem[M_LAST_T] = math.nan
+        self._mem[M_Q] = 1.0
+        self._fixes = np.zeros((delay_samples + 1, 6))
 
-    def _noisy_copy(self, value: np.ndarray, std: float) -> np.ndarray:
-        return value + self.rng.standard_normal(3) * std if std > 0.0 else value.copy()
+    @property
+    def gyro_bias(self) -> np.ndarray:
+        return self._mem[M_GYRO_BIAS:M_GYRO_BIAS + 3].copy()
+
+    @property
+    def accel_bias(self) -> np.ndarray:
+        return self._mem[M_ACCEL_BIAS:M_ACCEL_BIAS + 3].copy()
 
     def measure(self, t_s: float, p, v, q, omega, specific_force=None, landed=False,
                 motor_outputs=None) -> VehicleState:
         """The state a controller sees at ``t_s``; ``motor_outputs`` (the normalised commands
         applied since the last sample) pass through as the autopilot would report them."""
-        cfg = self.cfg
-        dt = 0.0 if self._last_t is None else t_s - self._last_t
-        self._last_t = t_s
-        if cfg.gyro_bias_walk > 0.0:
-            self.gyro_bias += self.rng.standard_normal(3) * (cfg.gyro_bias_walk * math.sqrt(dt))
-        if cfg.accel_bias_walk > 0.0:
-            self.accel_bias += self.rng.standard_normal(3) * (cfg.accel_bias_walk * math.sqrt(dt))
-        if self._imu.due(t_s):
-            self.omega = self._noisy_copy(omega, cfg.gyro_noise_std)
-            if cfg.gyro_bias_walk > 0.0:
-                self.omega += self.gyro_bias
-            if cfg.attitude_noise_std > 0.0:
-                tilt = self.rng.standard_normal(3) * cfg.attitude_noise_std
-                self.q = quat_multiply(q, rotvec_to_quat(tilt))
-            else:
-                self.q = q.copy()  # held between IMU samples: never alias the truth
-            if specific_force is not None:
-                self.accel = self._noisy_copy(specific_force, cfg.accel_noise_std) + self.accel_bias
-        if self._pos.due(t_s):
-            self._fixes.append((self._noisy_copy(p, cfg.position_noise_std),
-                                self._noisy_copy(v, cfg.velocity_noise_std)))
-            self.p, self.v = self._fixes[0]
-        return VehicleState(t_s, self.p, self.v, self.q, self.omega, landed,
-                            self.accel if specific_force is not None else None,
-                            motor_outputs if cfg.motor_outputs else None)
+        has_accel = specific_force is not None
+        imu_due, pos_due = self._imu.due(t_s), self._pos.due(t_s)
+        # This sample's draws, in the order _sample consumes them: bias walks, then gyro
+        # and attitude (and accelerometer) if the IMU is due, then position and velocity.
+        draws = (self._walk_draws
+                 + (self._imu_draws + (self._accel_draws if has_accel else 0) if imu_due else 0)
+                 + (self._pos_draws if pos_due else 0))
+        noise = self.rng.standard_normal(draws) if draws else _NO_NOISE
+        out = _sample(float(t_s), p, v, q, omega,
+                      specific_force if has_accel else _NO_ACCEL, has_accel, imu_due, pos_due,
+                      noise, self._cfg, self._mem, self._fixes)
+        if not self.cfg.motor_outputs:
+            motor_outputs = None
+        if not _finite(out) or (motor_outputs is not None and not _finite(motor_outputs)):
+            # Let the constructor name the field at fault (the truth itself is not finite).
+            return VehicleState(t_s, out[0:3], out[3:6], out[6:10], out[10:13], landed,
+                                out[13:16] if has_accel else None, motor_outputs)
+        out.setflags(write=False)
+        if motor_outputs is not None:
+            motor_outputs = np.array(motor_outputs, dtype=float)
+            motor_outputs.setflags(write=False)
+        return VehicleState.checked(t_s, out[0:3], out[3:6], out[6:10], out[10:13], landed,
+                                    out[13:16] if has_accel else None, motor_outputs)
+
+
+_NO_ACCEL = np.zeros(3)
+_NO_NOISE = np.zeros(0)
