@@ -65,7 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from companion.control.base import Controller, valid_interval
+from companion.control.base import DT_MAX_S, DT_MIN_S, Controller
 from companion.control.se3 import unit_vector_derivatives
 from companion.geometry import cross, quat_to_rotmat
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
@@ -195,6 +195,10 @@ class BacksteppingController(Controller):
         if self.gains.yaw not in ("zero_sideslip", "rate_damping"):
             raise ValueError(f"yaw must be zero_sideslip or rate_damping, got {self.gains.yaw!r}")
         self._j = np.ascontiguousarray(belief.inertia_kg_m2)
+        g, m = self.gains, belief.mass_kg
+        self._prm = np.array([m, g.gravity_m_s2, g.k1, g.c2, g.c3, g.c4, g.gamma, g.p_max,
+                              1.0 if g.yaw == "zero_sideslip" else 0.0, g.k3, g.l1, g.l2,
+                              MIN_THRUST_FRACTION * m * g.gravity_m_s2, belief.thrust_max_n])
         self.reset()
 
     def reset(self, b_hat_ned_n: np.ndarray | None = None) -> None:
@@ -206,31 +210,40 @@ class BacksteppingController(Controller):
         return Estimates(disturbance_force_ned_n=self.state.b_hat_ned_n.copy())
 
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
-        g, s, m = self.gains, self.state, self.belief.mass_kg
-        dt = t_s - s.t_prev_s
-        dt = dt if valid_interval(dt) else 0.0
-        r = quat_to_rotmat(state.q_ned_frd)
-        omega = state.omega_frd_rad_s
-        u_bar, b_hat_dot, e1, e2, e3, e4 = backstepping_law(
-            state.p_ned_m, state.v_ned_m_s, r, omega, reference.flat_ned, s.thrust_n,
-            s.thrust_rate_n_s, s.b_hat_ned_n, m, g.gravity_m_s2, g.k1, g.c2, g.c3, g.c4, g.gamma,
-            g.p_max)
-        a_hat = (g.gravity_m_s2 * np.array([0.0, 0.0, 1.0]) - s.thrust_n / m * r[:, 2]
-                 + s.b_hat_ned_n / m)
-        r3_dot = r @ cross(omega, np.array([0.0, 0.0, 1.0]))
-        jerk = -(s.thrust_rate_n_s * r[:, 2] + s.thrust_n * r3_dot) / m
-        tau3 = yaw_torque(r, omega, state.v_ned_m_s, a_hat, jerk, u_bar[1:], g.yaw == "zero_sideslip",
-                          g.k3, g.l1, g.l2, SIDESLIP_MIN_SPEED_M_S)
-        tau = np.array([u_bar[1], u_bar[2], tau3])
-        moment = self._j @ tau + cross(omega, self._j @ omega)  # n = J τ + ω × J ω
-        thrust = s.thrust_n
-        t_min = MIN_THRUST_FRACTION * m * g.gravity_m_s2
-        t_max = self.belief.thrust_max_n
-        new_thrust = min(max(thrust + dt * s.thrust_rate_n_s + 0.5 * dt * dt * u_bar[0], t_min),
-                         t_max)
-        new_rate = s.thrust_rate_n_s + dt * u_bar[0]
-        if new_thrust in (t_min, t_max):
-            new_rate = 0.0  # the thrust state sits at a limit: stop its integrator winding up
-        b_hat = s.b_hat_ned_n + dt * b_hat_dot
-        self.state = BacksteppingState(new_thrust, new_rate, b_hat, t_s)
-        return Command(thrust_n=thrust, moment_frd_nm=moment)
+        s = self.state
+        moment, thrust, rate, b_hat = backstepping_step(
+            t_s, state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, state.omega_frd_rad_s,
+            reference.flat_ned, s.thrust_n, s.thrust_rate_n_s, s.b_hat_ned_n, s.t_prev_s,
+            self._prm, self._j)
+        self.state = BacksteppingState(thrust, rate, b_hat, t_s)
+        return Command(thrust_n=s.thrust_n, moment_frd_nm=moment)
+
+
+@njit(cache=True)
+def backstepping_step(t, p, v, q, omega, flat_d, thrust, thrust_rate, b_hat, t_prev, prm, j):
+    """One update in one compiled call: the moment ``n = J τ + ω × J ω`` for this sample's
+    ``ū`` and yaw torque, and the thrust, its rate and b̂ integrated (forward Euler) over
+    the measured Δt (none when Δt is outside [DT_MIN_S, DT_MAX_S]). ``prm``:
+    :attr:`BacksteppingController._prm`."""
+    mass, g_c = prm[0], prm[1]
+    dt = t - t_prev
+    if not DT_MIN_S <= dt <= DT_MAX_S:
+        dt = 0.0
+    r = quat_to_rotmat(q)
+    u_bar, b_hat_dot, _, _, _, _ = backstepping_law(p, v, r, omega, flat_d, thrust, thrust_rate,
+                                                    b_hat, mass, g_c, prm[2], prm[3], prm[4],
+                                                    prm[5], prm[6], prm[7])
+    e3v = np.array([0.0, 0.0, 1.0])
+    a_hat = g_c * e3v - thrust / mass * r[:, 2] + b_hat / mass
+    r3_dot = r @ cross(omega, e3v)
+    jerk = -(thrust_rate * r[:, 2] + thrust * r3_dot) / mass
+    tau3 = yaw_torque(r, omega, v, a_hat, jerk, u_bar[1:], prm[8] != 0.0, prm[9], prm[10],
+                      prm[11], SIDESLIP_MIN_SPEED_M_S)
+    tau = np.array([u_bar[1], u_bar[2], tau3])
+    moment = j @ tau + cross(omega, j @ omega)
+    t_min, t_max = prm[12], prm[13]
+    new_thrust = min(max(thrust + dt * thrust_rate + 0.5 * dt * dt * u_bar[0], t_min), t_max)
+    new_rate = thrust_rate + dt * u_bar[0]
+    if new_thrust == t_min or new_thrust == t_max:
+        new_rate = 0.0  # the thrust state sits at a limit: stop its integrator winding up
+    return moment, new_thrust, new_rate, b_hat + dt * b_hat_dot

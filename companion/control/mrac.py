@@ -185,6 +185,54 @@ def mrac_adapt(theta_hat, lambda_hat, tau_d_hat, e, phi, tau, dt, g_theta, g_lam
     return th, lam, td
 
 
+@njit(cache=True)
+def attitude_step(q_c, omega_c, omega_m, theta_hat, lambda_hat, tau_d_hat, last_tau_c, dt, q,
+                  omega, q_r, applied, adaptive_on, adapting, saturated, prm, j_d, j_d_inv,
+                  theta_d):
+    """One step of the attitude loop in one compiled call (:meth:`AttitudeMRAC.step`):
+    the new ``(q_c, ω_c, ω_m, Θ̂, Λ̂, τ̂_d)`` and τ_c. ``prm``: :attr:`AttitudeMRAC._prm`."""
+    k_q, k_w, k_e = prm[0], prm[1], prm[2]
+    q_c, omega_c, omega_c_dot = command_filter(q_c, omega_c, q_r, dt, prm[3], prm[4])
+    tau_c, phi, omega_c_b, r_m, _ = mrac_torque(q, omega, q_c, omega_c, omega_c_dot, theta_hat,
+                                                lambda_hat, tau_d_hat, j_d, j_d_inv, theta_d,
+                                                k_q, k_w, adaptive_on)
+    if not adaptive_on:  # e = 0 when adaptation starts
+        return q_c, omega_c, omega.copy(), theta_hat, lambda_hat, tau_d_hat, tau_c
+    e = omega_m - omega
+    theta_new, lambda_new, tau_d_new = theta_hat, lambda_hat, tau_d_hat
+    if adapting:
+        theta_new, lambda_new, tau_d_new = mrac_adapt(
+            theta_hat, lambda_hat, tau_d_hat, e, phi, applied, dt, prm[5], prm[6], prm[7],
+            prm[8], theta_d, j_d_inv, prm[9] != 0.0, prm[10], prm[11], prm[12])
+    hedge = lambda_hat @ (last_tau_c - applied) if saturated else np.zeros(3)
+    omega_m = reference_model_step(omega_m, omega, omega_c_b, r_m - hedge, k_w, k_e, dt)
+    return q_c, omega_c, omega_m, theta_new, lambda_new, tau_d_new, tau_c
+
+
+@njit(cache=True)
+def inertia_from_lambda(lambda_hat):
+    """The inertia diagonal that Λ̂ ≈ J⁻¹ implies (its symmetric part, inverted)."""
+    return np.diag(np.linalg.inv(0.5 * (lambda_hat + lambda_hat.T))).copy()
+
+
+@njit(cache=True)
+def position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt):
+    """The position loop (eqs. 37-39) in one compiled call: the thrust, the reference
+    attitude ``q_r``, ``R e3`` and what the mass law reads (``Y_m``, e_x, e_v, whether the
+    tilt limit acted)."""
+    e_x = p - flat[0]
+    e_v = v - flat[1]
+    y_m = -flat[2].copy()
+    y_m[2] += g
+    # A = −m̂ u_pd = m̂ (K_p e_x + K_d e_v + g e3 − p̈_d): the desired force, e3 down.
+    a_vec = m_hat * (k_p * e_x + k_d * e_v + y_m)
+    limited = limit_force_vector(a_vec, m_hat, g, tan_max_tilt)
+    thrust = math.sqrt(a_vec @ a_vec)
+    zero = np.zeros(3)
+    r_d, _, _ = desired_attitude(a_vec, zero, zero, yaw, 0.0, 0.0)
+    return thrust, rotmat_to_quat(r_d), quat_to_rotmat(q)[:, 2].copy(), y_m, e_x, e_v, limited
+
+
 def gyroscopic_coefficients(inertia_diag: np.ndarray) -> np.ndarray:
     """Θ = diag((J_z − J_y)/J_x, (J_x − J_z)/J_y, (J_y − J_x)/J_z)."""
     jx, jy, jz = inertia_diag
@@ -202,6 +250,11 @@ class AttitudeMRAC:
         self.theta_d = gyroscopic_coefficients(belief.inertia_diagonal)
         j_lo, j_hi = inertia_bounds
         self.lam_lo, self.lam_hi = 1.0 / float(np.max(j_hi)), 1.0 / float(np.min(j_lo))
+        g = gains
+        self._prm = np.array([g.k_q, g.k_w, g.k_e, g.filter_omega0, g.filter_damping,
+                              g.gamma_theta, g.gamma_lambda, g.gamma_tau, g.e_modification,
+                              1.0 if g.projection else 0.0, self.lam_lo, self.lam_hi,
+                              g.tau_d_max])
 
     def initial(self, q: np.ndarray, omega: np.ndarray) -> AttitudeState:
         return AttitudeState(np.array(q, dtype=float), np.zeros(3), np.array(omega, dtype=float),
@@ -219,32 +272,15 @@ class AttitudeMRAC:
         Λ̂ law sees the applied moment: otherwise the model runs ahead of a plant that cannot
         follow and the estimates wind up.
         """
-        g = self.gains
-        q_c, omega_c, omega_c_dot = command_filter(s.q_c, s.omega_c, q_r, dt, g.filter_omega0,
-                                                   g.filter_damping)
-        adaptive_on = t_s >= g.adapt_from_s
-        tau_c, phi, omega_c_b, r_m, _ = mrac_torque(
-            q, omega, q_c, omega_c, omega_c_dot, s.theta_hat, s.lambda_hat, s.tau_d_hat,
-            self.j_d, self.j_d_inv, self.theta_d, g.k_q, g.k_w, adaptive_on)
-        theta_hat, lambda_hat, tau_d_hat = s.theta_hat, s.lambda_hat, s.tau_d_hat
-        if adaptive_on:
-            e = s.omega_m - omega
-            applied = s.last_tau_c if applied_moment is None else applied_moment
-            if adapting:
-                theta_hat, lambda_hat, tau_d_hat = mrac_adapt(
-                    theta_hat, lambda_hat, tau_d_hat, e, phi, applied, dt, g.gamma_theta,
-                    g.gamma_lambda, g.gamma_tau, g.e_modification, self.theta_d, self.j_d_inv,
-                    g.projection, self.lam_lo, self.lam_hi, g.tau_d_max)
-            hedge = s.lambda_hat @ (s.last_tau_c - applied) if saturated else np.zeros(3)
-            omega_m = reference_model_step(s.omega_m, omega, omega_c_b, r_m - hedge, g.k_w,
-                                           g.k_e, dt)
-        else:
-            omega_m = np.array(omega, dtype=float)  # e = 0 when adaptation starts
-        return AttitudeState(q_c, omega_c, omega_m, theta_hat, lambda_hat, tau_d_hat,
-                             tau_c), tau_c
+        applied = s.last_tau_c if applied_moment is None else applied_moment
+        *new, tau_c = attitude_step(s.q_c, s.omega_c, s.omega_m, s.theta_hat, s.lambda_hat,
+                                    s.tau_d_hat, s.last_tau_c, dt, q, omega, q_r, applied,
+                                    t_s >= self.gains.adapt_from_s, adapting, saturated,
+                                    self._prm, self.j_d, self.j_d_inv, self.theta_d)
+        return AttitudeState(*new, tau_c), tau_c
 
     def inertia_estimate(self, s: AttitudeState) -> np.ndarray:
-        return np.diag(np.linalg.inv(0.5 * (s.lambda_hat + s.lambda_hat.T))).copy()
+        return inertia_from_lambda(s.lambda_hat)
 
 
 @dataclass(frozen=True)
@@ -290,24 +326,22 @@ class MracController(Controller):
         return Estimates(mass_kg=s.mass.mass_kg, inertia_kg_m2=inertia,
                          excitation_mass=s.mass.excitation)
 
+    def estimate_vector(self) -> np.ndarray:
+        s = self.state
+        out = _NO_ESTIMATE.copy()
+        out[0] = s.mass.mass_kg
+        out[1:4] = (self.belief.inertia_diagonal if s.attitude is None
+                    else inertia_from_lambda(s.attitude.lambda_hat))
+        return out
+
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
         s = self.state
         dt = t_s - s.t_prev_s
         interval_ok = valid_interval(dt)
-        m_hat = s.mass.mass_kg
-        flat = reference.flat_ned
-        e_x = state.p_ned_m - flat[0]
-        e_v = state.v_ned_m_s - flat[1]
-        y_m = -flat[2].copy()
-        y_m[2] += GRAVITY_M_S2
-        # A = −m̂ u_pd = m̂ (K_p e_x + K_d e_v + g e3 − p̈_d): the desired force, e3 down.
-        a_vec = m_hat * (self.k_p * e_x + self.k_d * e_v + y_m)
-        limited = limit_force_vector(a_vec, m_hat, GRAVITY_M_S2, self._tan_max_tilt)
-        thrust = float(np.linalg.norm(a_vec))
-        zero = np.zeros(3)
-        r_d, _, _ = desired_attitude(a_vec, zero, zero, reference.yaw_rad, 0.0, 0.0)
-        q_r = rotmat_to_quat(r_d)
-        b3 = quat_to_rotmat(state.q_ned_frd)[:, 2].copy()
+        thrust, q_r, b3, y_m, e_x, e_v, limited = position_loop(
+            state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, reference.flat_ned,
+            reference.yaw_rad, s.mass.mass_kg, self.k_p, self.k_d, GRAVITY_M_S2,
+            self._tan_max_tilt)
 
         speeds, f_applied, m_applied, saturated = s.rotor_speeds_rad_s, thrust, None, False
         if interval_ok and state.motor_outputs is not None:
@@ -326,3 +360,6 @@ class MracController(Controller):
             mass = self._mass.hold(s.mass, state.v_ned_m_s, b3)
         self.state = MracState(att, mass, speeds, t_s)
         return Command(thrust_n=thrust, moment_frd_nm=moment, q_sp_ned_frd=q_r)
+
+
+_NO_ESTIMATE = np.full(9, np.nan)  # Controller.estimate_vector's layout, nothing known
