@@ -268,7 +268,8 @@ class Command:
         if not math.isfinite(self.thrust_n):
             raise NonFiniteError(f"Command.thrust_n is not finite: {self.thrust_n}")
         if self.rate_ff_frd_rad_s is None:
-            _check_finite("Command", moment_frd_nm=self.moment_frd_nm)
+            if not _finite(self.moment_frd_nm):  # one compiled call: this runs every update
+                _check_finite("Command", moment_frd_nm=self.moment_frd_nm)
             return
         ff = _frozen_vector(self.rate_ff_frd_rad_s, 3)
         object.__setattr__(self, "rate_ff_frd_rad_s", ff)

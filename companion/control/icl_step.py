@@ -27,7 +27,7 @@ from companion.control.base import DT_MAX_S, DT_MIN_S
 from companion.control.icl_kernels import (N_ROT, adapt_rotational, icl_law,
                                            inertia_from_parameters, offset_moment,
                                            rate_quadratics, rotational_increments)
-from companion.estimation.actuators import advance_rotors
+from companion.estimation.actuators import applied_wrench
 from companion.estimation.angular_velocity import observe_rates
 from companion.estimation.icl import MIN_KNOWN_FRACTION, accumulate
 from companion.estimation.mass import (disturbance_increments, drag_regressor, mass_law,
@@ -134,11 +134,9 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     speeds_prev = x[o_speeds:o_speeds + rotors]
     saturated = False
     if interval_ok and have_outputs:
-        speeds, thrusts, saturated = advance_rotors(speeds_prev, outputs, dt, prm[P_K_F],
-                                                    prm[P_W_MIN], prm[P_W_MAX], prm[P_TAU])
-        wrench = b_alloc @ thrusts
-        f_applied = wrench[0]
-        m_applied = wrench[1:]
+        speeds, f_applied, m_applied, saturated = applied_wrench(
+            speeds_prev, outputs, dt, prm[P_K_F], prm[P_W_MIN], prm[P_W_MAX], prm[P_TAU],
+            b_alloc)
     else:
         speeds = speeds_prev
         if have_outputs:

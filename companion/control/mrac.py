@@ -75,7 +75,7 @@ from numba import njit
 
 from companion.control.base import Controller, valid_interval
 from companion.control.se3 import desired_attitude, limit_force_vector
-from companion.estimation.actuators import MotorOutputModel
+from companion.estimation.actuators import MotorOutputModel, applied_wrench
 from companion.estimation.history import HistoryConfig
 from companion.estimation.mass import MassEstimate, MassICL
 from companion.geometry import (cross, hat, quat_conjugate, quat_exp, quat_log, quat_multiply,
@@ -217,9 +217,8 @@ def inertia_from_lambda(lambda_hat):
 
 @njit(cache=True)
 def position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt):
-    """The position loop (eqs. 37-39) in one compiled call: the thrust, the reference
-    attitude ``q_r``, ``R e3`` and what the mass law reads (``Y_m``, e_x, e_v, whether the
-    tilt limit acted)."""
+    """The position loop (eqs. 37-39): the thrust, the reference attitude ``q_r``, ``R e3``
+    and what the mass law reads (``Y_m``, e_x, e_v, whether the tilt limit acted)."""
     e_x = p - flat[0]
     e_v = v - flat[1]
     y_m = -flat[2].copy()
@@ -231,6 +230,22 @@ def position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt):
     zero = np.zeros(3)
     r_d, _, _ = desired_attitude(a_vec, zero, zero, yaw, 0.0, 0.0)
     return thrust, rotmat_to_quat(r_d), quat_to_rotmat(q)[:, 2].copy(), y_m, e_x, e_v, limited
+
+
+@njit(cache=True)
+def mrac_front(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt, speeds, outputs, dt,
+               apply_outputs, k_f, w_min, w_max, tau, b_alloc):
+    """The position loop and, over an interval with motor outputs (``apply_outputs``), the
+    wrench they applied (:func:`applied_wrench`), in one compiled call; without, the speeds
+    held, the thrust as commanded and no moment."""
+    thrust, q_r, b3, y_m, e_x, e_v, limited = position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d,
+                                                            g, tan_max_tilt)
+    if apply_outputs:
+        speeds, f_applied, m_applied, saturated = applied_wrench(speeds, outputs, dt, k_f,
+                                                                 w_min, w_max, tau, b_alloc)
+    else:
+        f_applied, m_applied, saturated = thrust, np.zeros(0), False
+    return thrust, q_r, b3, y_m, e_x, e_v, limited, speeds, f_applied, m_applied, saturated
 
 
 def gyroscopic_coefficients(inertia_diag: np.ndarray) -> np.ndarray:
@@ -338,15 +353,17 @@ class MracController(Controller):
         s = self.state
         dt = t_s - s.t_prev_s
         interval_ok = valid_interval(dt)
-        thrust, q_r, b3, y_m, e_x, e_v, limited = position_loop(
-            state.p_ned_m, state.v_ned_m_s, state.q_ned_frd, reference.flat_ned,
-            reference.yaw_rad, s.mass.mass_kg, self.k_p, self.k_d, GRAVITY_M_S2,
-            self._tan_max_tilt)
-
-        speeds, f_applied, m_applied, saturated = s.rotor_speeds_rad_s, thrust, None, False
-        if interval_ok and state.motor_outputs is not None:
-            speeds, f_applied, m_applied, saturated = self._motors.applied(
-                s.rotor_speeds_rad_s, state.motor_outputs, dt)
+        outputs = state.motor_outputs
+        mo = self._motors
+        (thrust, q_r, b3, y_m, e_x, e_v, limited, speeds, f_applied, m_applied,
+         saturated) = mrac_front(state.p_ned_m, state.v_ned_m_s, state.q_ned_frd,
+                                 reference.flat_ned, reference.yaw_rad, s.mass.mass_kg, self.k_p,
+                                 self.k_d, GRAVITY_M_S2, self._tan_max_tilt,
+                                 s.rotor_speeds_rad_s, _NO_OUTPUTS if outputs is None else outputs,
+                                 dt, interval_ok and outputs is not None, mo.k_f, mo.w_min,
+                                 mo.w_max, mo.tau, mo.b)
+        if m_applied.shape[0] == 0:
+            m_applied = None  # nothing reported: the attitude loop takes its own last command
         adapting = interval_ok and not state.landed
         att = s.attitude or self.attitude.initial(q_r, state.omega_frd_rad_s)
         step_dt = dt if interval_ok else 0.0
@@ -363,3 +380,4 @@ class MracController(Controller):
 
 
 _NO_ESTIMATE = np.full(9, np.nan)  # Controller.estimate_vector's layout, nothing known
+_NO_OUTPUTS = np.zeros(0)

@@ -52,6 +52,16 @@ def advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau):
     return new_speeds, mean_thrust, saturated
 
 
+@njit(cache=True)
+def applied_wrench(speeds, outputs, h, k_f, w_min, w_max, tau, b_alloc):
+    """:func:`advance_rotors` and the mean wrench through the allocation matrix: the new
+    speeds, the mean thrust (N) and moment (N m) over the interval, and whether any output
+    sat at a limit."""
+    new_speeds, thrusts, saturated = advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau)
+    wrench = b_alloc @ thrusts
+    return new_speeds, wrench[0], wrench[1:], saturated
+
+
 class MotorOutputModel:
     """Belief of the rotors: thrust curve, lag and allocation matrix of one airframe."""
 
@@ -71,7 +81,6 @@ class MotorOutputModel:
                 ) -> tuple[np.ndarray, float, np.ndarray, bool]:
         """Rotor speeds after an interval of ``dt`` with ``outputs`` held, the mean thrust (N)
         and moment (N m) over it, and whether any output sat at a limit."""
-        speeds, thrusts, saturated = advance_rotors(speeds, outputs, dt, self.k_f, self.w_min,
-                                                    self.w_max, self.tau)
-        wrench = self.b @ thrusts
-        return speeds, float(wrench[0]), wrench[1:], saturated
+        speeds, f, m, saturated = applied_wrench(speeds, outputs, dt, self.k_f, self.w_min,
+                                                 self.w_max, self.tau, self.b)
+        return speeds, f, m, saturated

@@ -137,14 +137,35 @@ def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
     parameters (a stack that just determines θ fits itself exactly and would call every new
     window an outlier) or a parameter they do not determine (``λ_min`` below 1e-12 of the
     trace)."""
+    grams, crosses = _window_products(ys, bs, count)
+    return _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor)
+
+
+@njit(cache=True)
+def _window_products(ys, bs, count):
+    """Each window's ``yᵀy`` and ``yᵀb``: the terms of the stack's sums, computed once for
+    the many sums over all windows but one that :func:`worst_window` needs."""
+    p = ys.shape[2]
+    grams = np.empty((count, p, p))
+    crosses = np.empty((count, p))
+    for j in range(count):
+        grams[j] = ys[j].T @ ys[j]
+        crosses[j] = ys[j].T @ bs[j]
+    return grams, crosses
+
+
+@njit(cache=True)
+def _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor):
+    """:func:`outlier_score` from the windows' products (summed in window order, as the
+    stack's sums are)."""
     k, p = ys.shape[1], ys.shape[2]
     s_yy = np.zeros((p, p))
     s_yb = np.zeros(p)
     used = 0
     for j in range(count):
         if j != skip:
-            s_yy += ys[j].T @ ys[j]
-            s_yb += ys[j].T @ bs[j]
+            s_yy += grams[j]
+            s_yb += crosses[j]
             used += 1
     if used * k < 2 * p:
         return 0.0
@@ -175,9 +196,10 @@ def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
 @njit(cache=True)
 def worst_window(ys, bs, count, ratio, floor):
     """The stack's window that disagrees most with the fit of the others, and its score."""
+    grams, crosses = _window_products(ys, bs, count)
     worst, worst_score = -1, 0.0
     for j in range(count):
-        score = outlier_score(ys, bs, count, j, ys[j], bs[j], ratio, floor)
+        score = _score(grams, crosses, ys, bs, count, j, ys[j], bs[j], ratio, floor)
         if score > worst_score:
             worst, worst_score = j, score
     return worst, worst_score

@@ -203,28 +203,33 @@ def run(scenario: Scenario, controller: Controller | None = None,
     status = "ok"
     k_done = 0
     next_progress = 1.0
+    # The loop runs 250 times per simulated second: what it calls is looked up once.
+    measure, update, estimate_vector = (sensors.measure, controller.update,
+                                        controller.estimate_vector)
+    accelerometer, x, fused_steps = (scenario.sensors.accelerometer, plant.x,
+                                     steps_per if delay_steps == 0 else 0)
     for k in range(n_ctrl):
         t = k * dt_c
-        while events and events[0].t_s <= t + 1e-9:
-            apply_event(plant, events.popleft())
+        if events and events[0].t_s <= t + 1e-9:
+            while events and events[0].t_s <= t + 1e-9:
+                apply_event(plant, events.popleft())
             dynamics = None  # the plant's parameters may have changed
         if gusts is not None:
             plant.set_gust(gusts.step())
-        specific_force = (plant.specific_force_frd_m_s2(u_applied)
-                          if scenario.sensors.accelerometer else None)
-        state = sensors.measure(t, plant.p_ned_m, plant.v_ned_m_s, plant.q_ned_frd,
-                                plant.omega_frd_rad_s, specific_force, plant.landed, u_applied)
-        ref = Reference.checked(flat_refs[k], *yaw_refs[k])
-        cmd = controller.update(t, state, ref)
-        est = controller.estimate_vector()
-        if dynamics is None or gusts is not None:
-            dynamics = plant.dynamics()
+            dynamics = None
+        if dynamics is None:
+            dynamics = (plant.mass_kg, plant.inertia_kg_m2, plant.com_offset_frd_m, x,
+                        fused_steps, plant.dt_s, *plant.dynamics())
+        state = measure(t, x[0:3], x[3:6], x[6:10], x[10:13],
+                        plant.specific_force_frd_m_s2(u_applied) if accelerometer else None,
+                        plant.landed, u_applied)
+        flat = flat_refs[k]
+        cmd = update(t, state, Reference.checked(flat, *yaw_refs[k]))
+        est = estimate_vector()
         # The mixer, the row, the physics steps and the divergence test in one compiled call.
         u, landed, impact, diverged = _mix_record_step(
-            rows[k], t, ref.flat_ned, cmd.thrust_n, cmd.moment_frd_nm,
-            _NO_ESTIMATES if est is None else est, *mixing, plant.mass_kg, plant.inertia_kg_m2,
-            plant.com_offset_frd_m, plant.x, steps_per if delay_steps == 0 else 0, plant.dt_s,
-            *dynamics)
+            rows[k], t, flat, cmd.thrust_n, cmd.moment_frd_nm,
+            _NO_ESTIMATES if est is None else est, *mixing, *dynamics)
         k_done = k + 1
 
         if delay_steps == 0:
@@ -241,7 +246,7 @@ def run(scenario: Scenario, controller: Controller | None = None,
                 stop = min(end, pending[0][0]) if pending else end
                 plant.step(u_applied, stop - start)
                 start = stop
-            diverged = _diverged(plant.x, ref.flat_ned)
+            diverged = _diverged(x, flat)
 
         if plant.last_impact_m_s > CRASH_IMPACT_M_S:
             status = "crashed"

@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from companion.geometry import quat_multiply, rotvec_to_quat
-from companion.types import VehicleState, _finite
+from companion.types import VehicleState
 
 
 @dataclass(frozen=True)
@@ -49,15 +49,18 @@ M_OMEGA, M_Q, M_ACCEL, M_P, M_V = 9, 12, 16, 19, 22
 M_SIZE = 25
 # The configuration (Sensors._cfg): the standard deviations.
 C_GYRO, C_GYRO_WALK, C_ACCEL, C_ACCEL_WALK, C_ATTITUDE, C_POSITION, C_VELOCITY = range(7)
+# The reading (_sample's result) after p, v, q, ω and the specific force.
+OUT_FINITE, OUT_OUTPUTS = 16, 17
 
 
 @njit(cache=True)
 def _sample(t, p, v, q, omega, specific_force, has_accel, imu_due, pos_due, noise, cfg, mem,
-            fixes):
+            fixes, outputs):
     """One reading of every sensor at ``t``: ``[p (3), v (3), q (4, unit), ω (3), specific
-    force (3)]``. ``noise`` holds this sample's standard normal draws, consumed in the order
-    of :meth:`Sensors.draws` (one generator call per sample: passing the generator itself
-    into compiled code costs more than the whole sample)."""
+    force (3), 1 if all of it and the motor outputs are finite, the motor outputs]``.
+    ``noise`` holds this sample's standard normal draws, consumed in the order
+    :meth:`Sensors.measure` counts them (one generator call per sample: passing the
+    generator itself into compiled code costs more than the whole sample)."""
     dt = 0.0 if math.isnan(mem[M_LAST_T]) else t - mem[M_LAST_T]
     mem[M_LAST_T] = t
     used = 0
@@ -107,7 +110,7 @@ def _sample(t, p, v, q, omega, specific_force, has_accel, imu_due, pos_due, nois
         oldest = int(mem[M_FIX_HEAD])
         mem[M_P:M_P + 3] = fixes[oldest, :3]
         mem[M_V:M_V + 3] = fixes[oldest, 3:]
-    out = np.empty(16)
+    out = np.empty(OUT_OUTPUTS + outputs.shape[0])
     out[0:3] = mem[M_P:M_P + 3]
     out[3:6] = mem[M_V:M_V + 3]
     qh = mem[M_Q:M_Q + 4]
@@ -115,6 +118,11 @@ def _sample(t, p, v, q, omega, specific_force, has_accel, imu_due, pos_due, nois
     out[6:10] = qh / norm  # as VehicleState normalises
     out[10:13] = mem[M_OMEGA:M_OMEGA + 3]
     out[13:16] = mem[M_ACCEL:M_ACCEL + 3]
+    out[OUT_OUTPUTS:] = outputs
+    finite = True
+    for i in range(out.shape[0]):
+        finite = finite and math.isfinite(out[i])
+    out[OUT_FINITE] = 1.0 if finite else 0.0
     return out
 
 
@@ -176,21 +184,20 @@ class Sensors:
                  + (self._imu_draws + (self._accel_draws if has_accel else 0) if imu_due else 0)
                  + (self._pos_draws if pos_due else 0))
         noise = self.rng.standard_normal(draws) if draws else _NO_NOISE
-        out = _sample(float(t_s), p, v, q, omega,
-                      specific_force if has_accel else _NO_ACCEL, has_accel, imu_due, pos_due,
-                      noise, self._cfg, self._mem, self._fixes)
         if not self.cfg.motor_outputs:
             motor_outputs = None
-        if not _finite(out) or (motor_outputs is not None and not _finite(motor_outputs)):
-            # Let the constructor name the field at fault (the truth itself is not finite).
-            return VehicleState(t_s, out[0:3], out[3:6], out[6:10], out[10:13], landed,
-                                out[13:16] if has_accel else None, motor_outputs)
+        out = _sample(float(t_s), p, v, q, omega,
+                      specific_force if has_accel else _NO_ACCEL, has_accel, imu_due, pos_due,
+                      noise, self._cfg, self._mem, self._fixes,
+                      _NO_NOISE if motor_outputs is None else motor_outputs)
+        accel = out[13:16] if has_accel else None
+        outputs = None if motor_outputs is None else out[OUT_OUTPUTS:]
+        if not out[OUT_FINITE]:  # let the constructor name the field at fault
+            return VehicleState(t_s, out[0:3], out[3:6], out[6:10], out[10:13], landed, accel,
+                                outputs)
         out.setflags(write=False)
-        if motor_outputs is not None:
-            motor_outputs = np.array(motor_outputs, dtype=float)
-            motor_outputs.setflags(write=False)
         return VehicleState.checked(t_s, out[0:3], out[3:6], out[6:10], out[10:13], landed,
-                                    out[13:16] if has_accel else None, motor_outputs)
+                                    accel, outputs)
 
 
 _NO_ACCEL = np.zeros(3)

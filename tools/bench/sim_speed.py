@@ -42,15 +42,19 @@ def scenario_for(kind: str, duration_s: float, noise: bool):
     return scenario_from_mapping(doc, f"sim_speed {kind}", ROOT / "examples")
 
 
-def time_ours(kind: str, duration_s: float, noise: bool, repeat: int) -> list[float]:
+def time_ours(kind: str, duration_s: float, noise: bool, repeat: int
+              ) -> tuple[list[float], list[float]]:
+    """Simulated over wall-clock seconds, and over this process's CPU seconds, per run (on a
+    virtual machine the CPU figure leaves out the time the host gave to others)."""
     scenario = scenario_for(kind, duration_s, noise)
     run(scenario)  # warm-up: compiles or loads the numba cache
-    rates = []
+    wall, cpu = [], []
     for _ in range(repeat):
-        start = time.perf_counter()
+        start, start_cpu = time.perf_counter(), time.process_time()
         result = run(scenario)
-        rates.append(result.sim_time_s / (time.perf_counter() - start))
-    return rates
+        wall.append(result.sim_time_s / (time.perf_counter() - start))
+        cpu.append(result.sim_time_s / (time.process_time() - start_cpu))
+    return wall, cpu
 
 
 def time_rotorpy(sim_seconds: float, sim_rate_hz: float) -> float | None:
@@ -82,13 +86,15 @@ def main() -> None:
     print(f"seed000-quad, figure-eight with yaw, {args.duration:g} s simulated, physics 1000 Hz, "
           f"control 250 Hz, gyro noise {'0.005 rad/s' if args.noise else 'none'}; "
           f"{args.repeat} runs per type after a warm-up")
-    print(f"{'controller':<14}{'best':>9}{'median':>9}  (x real time; target {TARGET:g}x)")
+    print(f"{'controller':<14}{'best':>9}{'median':>9}{'CPU':>9}  (x real time; CPU: simulated "
+          f"per CPU second, median; target {TARGET:g}x)")
     medians = []
     for kind in args.types:
-        rates = time_ours(kind, args.duration, args.noise, args.repeat)
+        rates, cpu = time_ours(kind, args.duration, args.noise, args.repeat)
         medians.append(statistics.median(rates))
         mark = "" if medians[-1] >= TARGET else "  below target"
-        print(f"{kind:<14}{max(rates):>8.1f}x{medians[-1]:>8.1f}x{mark}")
+        print(f"{kind:<14}{max(rates):>8.1f}x{medians[-1]:>8.1f}x{statistics.median(cpu):>8.1f}x"
+              f"{mark}")
     peer = time_rotorpy(sim_seconds=5.0, sim_rate_hz=500.0)
     if peer is None:
         print("rotorpy: not installed (pip install rotorpy to compare)")
