@@ -4,7 +4,8 @@ Ray instance, and the per-run overhead of a campaign against the bare harness.
 The campaign is examples/campaign-payload.yaml (ICL, seed 000's quadrotor, a figure-eight
 with yaw for 30 s, a payload at 10 s, gyro noise), ``--runs`` of it. First the same runs
 are flown one after another in this process with :func:`sitl_plant.harness.runner.run`
-(warm numba cache: the bare harness), then as campaigns:
+(warm numba cache: the bare harness), then as campaigns (each configuration twice, the
+faster kept, since this machine's speed wanders):
 
 - local, 1 worker (in this process): its time per run against the bare harness's is the
   campaign's own overhead (sampling, validating every scenario, building each run's
@@ -24,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import math
 import time
 from pathlib import Path
 
@@ -39,18 +41,25 @@ def without_wall_time(rows: list[dict]) -> list[dict]:
     return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
 
 
+REPEAT = 2  # each configuration, the best kept: this machine's speed wanders by 20-30 %
+
+
 def timed(label: str, runs: int, fn, workers: int = 1) -> tuple[float, list]:
-    """Wall time and rows of ``fn()``; with rows, the workers' busy fraction (the runs' own
-    wall times over the campaign's, per worker)."""
-    start = time.perf_counter()
-    rows = fn()
-    wall = time.perf_counter() - start
+    """The best wall time of REPEAT calls of ``fn()`` and its rows; with rows, the workers'
+    busy fraction (the runs' own wall times over the campaign's, per worker)."""
+    best, rows = math.inf, []
+    for _ in range(REPEAT):
+        start = time.perf_counter()
+        result = fn()
+        wall = time.perf_counter() - start
+        if wall < best:
+            best, rows = wall, result
     busy = ""
     if rows and isinstance(rows[0], dict):
-        busy = f"  busy {100.0 * sum(r['wall_time_s'] for r in rows) / (wall * workers):.0f} %"
-    print(f"{label:<34}{wall:>8.1f} s  {60.0 * runs / wall:>7.1f} runs/min  "
-          f"{wall / runs:>6.3f} s/run{busy}")
-    return wall, rows
+        busy = f"  busy {100.0 * sum(r['wall_time_s'] for r in rows) / (best * workers):.0f} %"
+    print(f"{label:<34}{best:>8.1f} s  {60.0 * runs / best:>7.1f} runs/min  "
+          f"{best / runs:>6.3f} s/run{busy}")
+    return best, rows
 
 
 def main() -> None:
