@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import csv
 import math
+import multiprocessing
 import os
 import socket
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -34,7 +35,7 @@ from typing import Callable
 from companion.config import ConfigError
 from sitl_plant.campaign.spec import CampaignSpec, RunSpec, sample, validated
 
-BATCHES_PER_WORKER = 4  # enough to even out runs of unequal length, few round trips
+BATCHES_PER_WORKER = 8  # runs of unequal length even out across workers; still few round trips
 AXES = ("xx", "yy", "zz")
 
 
@@ -73,6 +74,21 @@ def run_row(run: RunSpec, base_dir: str | None) -> dict:
 
 def _run_batch(batch: list[RunSpec], base_dir: str | None) -> list[dict]:
     return [run_row(run, base_dir) for run in batch]
+
+
+_CHILD: ProcessPoolExecutor | None = None  # a Ray worker's own interpreter for its batches
+
+
+def _run_batch_in_child(batch: list[RunSpec], base_dir: str | None) -> list[dict]:
+    """:func:`_run_batch` in a child interpreter this process keeps (started on its first
+    batch, with the numba cache loaded once). Inside a Ray worker the harness ran 20 %
+    slower than in a process of its own (73x against 92x real time, the same runs, the
+    same machine): Ray's runtime in the process costs the interpreter that much, and a
+    child started from the worker runs at full speed."""
+    global _CHILD
+    if _CHILD is None:
+        _CHILD = ProcessPoolExecutor(max_workers=1, mp_context=multiprocessing.get_context("spawn"))
+    return _CHILD.submit(_run_batch, batch, base_dir).result()
 
 
 def batches(runs: list[RunSpec], workers: int) -> list[list[RunSpec]]:
@@ -169,7 +185,7 @@ def _run_on_ray(todo: list[RunSpec], base: str | None, workers: int | None,
             raise ConfigError(f"--ray-address {address}: {exc}".splitlines()[0]) from None
     try:
         cpus = max(1, int(ray.cluster_resources().get("CPU", 1)))
-        task = ray.remote(num_cpus=1, max_retries=0)(_run_batch)
+        task = ray.remote(num_cpus=1, max_retries=0)(_run_batch_in_child)
         pending = [task.remote(batch, base) for batch in batches(todo, cpus)]
         while pending:
             ready, pending = ray.wait(pending, num_returns=1)
