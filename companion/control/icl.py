@@ -386,8 +386,9 @@ class ICLController(Controller):
 
     # -- the update -----------------------------------------------------------------------
     def _law_inputs(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> tuple:
-        """The stacks' sums and partial fits the update laws read, computed once per pair of
-        stacks (they change only when a window is recorded)."""
+        """The stacks' sums and partial fits the update laws read (and icl_step's arguments
+        from the constants on), computed once per pair of stacks (they change only when a
+        window is recorded)."""
         cached_mass, cached_inertia, inputs = self._fits
         if cached_mass is mass_stack and cached_inertia is inertia_stack:
             return inputs
@@ -397,8 +398,10 @@ class ICLController(Controller):
             i_nu0, i_n_nu, s_bar_inv = inertia_stack.partial_fit(N_J, self._inertia_prior_std)
         else:
             i_nu0, i_n_nu, s_bar_inv = np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J))
-        inputs = (mass_stack.s_yy, mass_stack.s_yb, nu0, n_nu, fit, inertia_stack.s_yy,
-                  inertia_stack.s_yb, i_nu0, i_n_nu, s_bar_inv)
+        laws = (mass_stack.s_yy, mass_stack.s_yb, nu0, n_nu, fit, inertia_stack.s_yy,
+                inertia_stack.s_yb, i_nu0, i_n_nu, s_bar_inv)
+        # icl_step's arguments after the constants, whole: one tuple per pair of stacks.
+        inputs = (laws, (*self._constants, *laws, self._nm, self._ni))
         self._fits = (mass_stack, inertia_stack, inputs)
         return inputs
 
@@ -413,17 +416,16 @@ class ICLController(Controller):
         elif outputs is None:
             source = k.SOURCE_NONE  # rate mode: the autopilot makes the moment
         mass_stack, inertia_stack = s.mass_stack, s.inertia_stack
-        laws = self._law_inputs(mass_stack, inertia_stack)
         x, out = k.icl_step(s.x, t_s, _EMPTY if outputs is None else outputs,
                             outputs is not None, source, state.motor_outputs_complete,
                             state.landed, state.p_ned_m, state.v_ned_m_s, state.q_ned_frd,
                             state.omega_frd_rad_s, reference.flat_ned, reference.yaw_rad,
                             reference.yaw_rate_rad_s, reference.yaw_acc_rad_s2, self._prm,
-                            *self._constants, *laws, self._nm, self._ni)
+                            *self._law_inputs(mass_stack, inertia_stack)[1])
         if out[k.OUT_STAGE]:  # a window closed: the stacks first, then the laws
             mass_stack, inertia_stack = self._offer(out, t_s, mass_stack, inertia_stack)
             k.icl_laws(x, out, t_s - s.t_prev_s, self._prm, *self._constants[3:],
-                       *self._law_inputs(mass_stack, inertia_stack))
+                       *self._law_inputs(mass_stack, inertia_stack)[0])
         self.state = ICLState(x, mass_stack, inertia_stack)
         self.wrench_source = _SOURCES[source]
         out.setflags(write=False)  # the command, diagnostics and estimates are views of it
