@@ -71,17 +71,20 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg
-from numba import njit
 
-from companion.control.base import Controller, valid_interval
-from companion.control.se3 import desired_attitude, limit_force_vector
-from companion.estimation.actuators import MotorOutputModel, applied_wrench
-from companion.estimation.history import HistoryConfig
-from companion.estimation.mass import MassEstimate, MassICL
-from companion.geometry import (cross, hat, quat_conjugate, quat_exp, quat_log, quat_multiply,
-                                quat_positive, quat_to_rotmat, rotmat_to_quat)
+from companion.control import mrac_step as k
+from companion.control.base import Controller
+from companion.control.mrac_kernels import (  # the kernels, importable from here as before
+    attitude_step, command_filter, inertia_from_lambda, mrac_adapt, mrac_front, mrac_torque,
+    position_loop, reference_model_step)
+from companion.estimation.actuators import MotorOutputModel
+from companion.estimation.history import HistoryConfig, HistoryStack
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
+__all__ = ["AttitudeMRAC", "AttitudeState", "MracController", "MracGains", "MracState",
+           "attitude_step", "command_filter", "gyroscopic_coefficients", "inertia_from_lambda",
+           "lqr_position_gains", "mrac_adapt", "mrac_front", "mrac_torque", "position_loop",
+           "reference_model_step"]
 
 
 def lqr_position_gains(q_position: float = 10.0, q_velocity: float = 1.0,
@@ -121,131 +124,6 @@ class AttitudeState:
     lambda_hat: np.ndarray  # 3×3
     tau_d_hat: np.ndarray
     last_tau_c: np.ndarray  # the moment commanded at the previous sample
-
-
-@njit(cache=True)
-def command_filter(q_c, omega_c, q_r, dt, omega0, damping):
-    """One step of the second-order attitude command filter: new q_c, ω_c and ω̇_c."""
-    err = quat_log(quat_multiply(quat_conjugate(q_r), q_c))  # logv((q̄_r ⊗ q_c)⁺)
-    omega_c_dot = -2.0 * omega0 * omega0 * err - 2.0 * damping * omega0 * omega_c
-    omega_new = omega_c + dt * omega_c_dot
-    q_new = quat_multiply(q_c, quat_exp(0.5 * dt * omega_new))
-    return q_new / math.sqrt(q_new @ q_new), omega_new, omega_c_dot
-
-
-@njit(cache=True)
-def mrac_torque(q, omega, q_c, omega_c, omega_c_dot, theta_hat, lambda_hat, tau_d_hat, j_d,
-                j_d_inv, theta_d, k_q, k_w, adaptive_on):
-    """Baseline and adaptive torque, and the terms the reference model needs."""
-    q_e = quat_multiply(quat_conjugate(q_c), q)
-    r_e = quat_to_rotmat(q_e)
-    omega_c_b = r_e.T @ omega_c
-    omega_c_dot_b = r_e.T @ omega_c_dot
-    log_e = quat_log(quat_positive(q_e))
-    omega_bc = omega - omega_c_b
-    tau_b = cross(omega, j_d @ omega) + j_d @ (omega_c_dot_b - cross(omega, omega_c_b)
-                                               - k_q * log_e - k_w * omega_bc)
-    phi = -np.array([omega[1] * omega[2], omega[0] * omega[2], omega[0] * omega[1]])
-    if adaptive_on:
-        lam_inv = np.linalg.inv(lambda_hat)
-        tau_a = (lam_inv @ (-(theta_hat - theta_d) @ phi - tau_d_hat)
-                 - (np.eye(3) - lam_inv @ j_d_inv) @ tau_b)
-        tau_c = tau_b + tau_a
-    else:
-        tau_c = tau_b
-    r_m = omega_c_dot_b - k_q * log_e + k_w * omega_c_b
-    return tau_c, phi, omega_c_b, r_m, log_e
-
-
-@njit(cache=True)
-def reference_model_step(omega_m, omega, omega_c_b, r_m, k_w, k_e, dt):
-    """``ω̇_m = A_m ω_m + r_m − k_e (ω_m − ω)``, ``A_m = −(k_ω I − [ω_c^B]×)``."""
-    a_m = -(k_w * np.eye(3) - hat(omega_c_b))
-    return omega_m + dt * (a_m @ omega_m + r_m - k_e * (omega_m - omega))
-
-
-@njit(cache=True)
-def mrac_adapt(theta_hat, lambda_hat, tau_d_hat, e, phi, tau, dt, g_theta, g_lambda, g_tau,
-               sigma, theta_d, lambda_d, projection, lam_lo, lam_hi, tau_d_max):
-    """Euler step of laws (32)-(34) with P = I, e-modification and projection."""
-    en = math.sqrt(e @ e)
-    d_tau = -g_tau * (e + sigma * en * tau_d_hat)
-    d_theta = -g_theta * (np.outer(e, phi) + sigma * en * (theta_hat - theta_d))
-    d_lambda = -g_lambda * (np.outer(e, tau) + sigma * en * (lambda_hat - lambda_d))
-    th = theta_hat + dt * d_theta
-    lam = lambda_hat + dt * d_lambda
-    td = tau_d_hat + dt * d_tau
-    if projection:
-        th = np.minimum(np.maximum(th, -1.0), 1.0)
-        sym = 0.5 * (lam + lam.T)
-        w, v = np.linalg.eigh(sym)
-        w = np.minimum(np.maximum(w, lam_lo), lam_hi)
-        lam = v @ np.diag(w) @ v.T
-        td = np.minimum(np.maximum(td, -tau_d_max), tau_d_max)
-    return th, lam, td
-
-
-@njit(cache=True)
-def attitude_step(q_c, omega_c, omega_m, theta_hat, lambda_hat, tau_d_hat, last_tau_c, dt, q,
-                  omega, q_r, applied, adaptive_on, adapting, saturated, prm, j_d, j_d_inv,
-                  theta_d):
-    """One step of the attitude loop in one compiled call (:meth:`AttitudeMRAC.step`):
-    the new ``(q_c, ω_c, ω_m, Θ̂, Λ̂, τ̂_d)`` and τ_c. ``prm``: :attr:`AttitudeMRAC._prm`."""
-    k_q, k_w, k_e = prm[0], prm[1], prm[2]
-    q_c, omega_c, omega_c_dot = command_filter(q_c, omega_c, q_r, dt, prm[3], prm[4])
-    tau_c, phi, omega_c_b, r_m, _ = mrac_torque(q, omega, q_c, omega_c, omega_c_dot, theta_hat,
-                                                lambda_hat, tau_d_hat, j_d, j_d_inv, theta_d,
-                                                k_q, k_w, adaptive_on)
-    if not adaptive_on:  # e = 0 when adaptation starts
-        return q_c, omega_c, omega.copy(), theta_hat, lambda_hat, tau_d_hat, tau_c
-    e = omega_m - omega
-    theta_new, lambda_new, tau_d_new = theta_hat, lambda_hat, tau_d_hat
-    if adapting:
-        theta_new, lambda_new, tau_d_new = mrac_adapt(
-            theta_hat, lambda_hat, tau_d_hat, e, phi, applied, dt, prm[5], prm[6], prm[7],
-            prm[8], theta_d, j_d_inv, prm[9] != 0.0, prm[10], prm[11], prm[12])
-    hedge = lambda_hat @ (last_tau_c - applied) if saturated else np.zeros(3)
-    omega_m = reference_model_step(omega_m, omega, omega_c_b, r_m - hedge, k_w, k_e, dt)
-    return q_c, omega_c, omega_m, theta_new, lambda_new, tau_d_new, tau_c
-
-
-@njit(cache=True)
-def inertia_from_lambda(lambda_hat):
-    """The inertia diagonal that Λ̂ ≈ J⁻¹ implies (its symmetric part, inverted)."""
-    return np.diag(np.linalg.inv(0.5 * (lambda_hat + lambda_hat.T))).copy()
-
-
-@njit(cache=True)
-def position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt):
-    """The position loop (eqs. 37-39): the thrust, the reference attitude ``q_r``, ``R e3``
-    and what the mass law reads (``Y_m``, e_x, e_v, whether the tilt limit acted)."""
-    e_x = p - flat[0]
-    e_v = v - flat[1]
-    y_m = -flat[2].copy()
-    y_m[2] += g
-    # A = −m̂ u_pd = m̂ (K_p e_x + K_d e_v + g e3 − p̈_d): the desired force, e3 down.
-    a_vec = m_hat * (k_p * e_x + k_d * e_v + y_m)
-    limited = limit_force_vector(a_vec, m_hat, g, tan_max_tilt)
-    thrust = math.sqrt(a_vec @ a_vec)
-    zero = np.zeros(3)
-    r_d, _, _ = desired_attitude(a_vec, zero, zero, yaw, 0.0, 0.0)
-    return thrust, rotmat_to_quat(r_d), quat_to_rotmat(q)[:, 2].copy(), y_m, e_x, e_v, limited
-
-
-@njit(cache=True)
-def mrac_front(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt, speeds, outputs, dt,
-               apply_outputs, k_f, w_min, w_max, tau, b_alloc):
-    """The position loop and, over an interval with motor outputs (``apply_outputs``), the
-    wrench they applied (:func:`applied_wrench`), in one compiled call; without, the speeds
-    held, the thrust as commanded and no moment."""
-    thrust, q_r, b3, y_m, e_x, e_v, limited = position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d,
-                                                            g, tan_max_tilt)
-    if apply_outputs:
-        speeds, f_applied, m_applied, saturated = applied_wrench(speeds, outputs, dt, k_f,
-                                                                 w_min, w_max, tau, b_alloc)
-    else:
-        f_applied, m_applied, saturated = thrust, np.zeros(0), False
-    return thrust, q_r, b3, y_m, e_x, e_v, limited, speeds, f_applied, m_applied, saturated
 
 
 def gyroscopic_coefficients(inertia_diag: np.ndarray) -> np.ndarray:
@@ -300,10 +178,34 @@ class AttitudeMRAC:
 
 @dataclass(frozen=True)
 class MracState:
-    attitude: AttitudeState | None
-    mass: MassEstimate
-    rotor_speeds_rad_s: np.ndarray
-    t_prev_s: float
+    """Everything the controller remembers; replaced (never mutated) by each update.
+
+    ``x`` is the state vector of :mod:`companion.control.mrac_step` (the attitude loop's
+    filter, model and estimates, the mass, the previous sample, the rotors' speeds, the mass
+    regression's filter and window); ``mass_stack`` its history stack."""
+
+    x: np.ndarray
+    mass_stack: HistoryStack
+
+    def __post_init__(self) -> None:
+        self.x.setflags(write=False)
+
+    @property
+    def mass_kg(self) -> float:
+        return float(self.x[k.X_MASS])
+
+    @property
+    def t_prev_s(self) -> float:
+        return float(self.x[k.X_T_PREV])
+
+    @property
+    def lambda_hat(self) -> np.ndarray:
+        return self.x[k.X_LAMBDA:k.X_LAMBDA + 9].reshape(3, 3)
+
+    @property
+    def inertia_kg_m2(self) -> np.ndarray:
+        """The inertia diagonal Λ̂ implies (the belief's before the first update)."""
+        return self.x[k.X_INERTIA:k.X_INERTIA + 3]
 
 
 class MracController(Controller):
@@ -324,60 +226,63 @@ class MracController(Controller):
         self.attitude = AttitudeMRAC(belief, self.gains, inertia_bounds or (0.2 * j, 5.0 * j))
         gamma_m, c1, k_cl_m = mass_law
         self.history = history or HistoryConfig()
-        self._mass = MassICL(gamma_m, c1, k_cl_m, mass_bounds or
-                             (0.25 * belief.mass_kg, 4.0 * belief.mass_kg), self.history,
-                             GRAVITY_M_S2)
-        self._motors = MotorOutputModel(belief)
-        self._tan_max_tilt = math.tan(max_tilt_rad)
-        hover = belief.mass_kg * GRAVITY_M_S2 / belief.rotor_count
-        self.state = MracState(None, self._mass.initial(belief.mass_kg),
-                               np.full(belief.rotor_count, math.sqrt(hover / belief.motor.k_f_n_s2)),
-                               math.nan)
+        lo, hi = mass_bounds or (0.25 * belief.mass_kg, 4.0 * belief.mass_kg)
+        motors = MotorOutputModel(belief)
+        prm = np.zeros(k.P_SIZE)
+        prm[k.P_K_P], prm[k.P_K_D], prm[k.P_G] = self.k_p, self.k_d, GRAVITY_M_S2
+        prm[k.P_TAN_TILT] = math.tan(max_tilt_rad)
+        prm[k.P_K_F], prm[k.P_W_MIN], prm[k.P_W_MAX], prm[k.P_TAU] = (
+            motors.k_f, motors.w_min, motors.w_max, motors.tau)
+        prm[k.P_ADAPT_FROM] = self.gains.adapt_from_s
+        prm[k.P_FILTER_S], prm[k.P_WINDOW_S] = (self.history.regressor_filter_s,
+                                                self.history.window_s)
+        prm[k.P_RECORD] = 1.0 if k_cl_m > 0.0 else 0.0
+        prm[k.P_GAMMA_M], prm[k.P_C1], prm[k.P_K_CL_GAMMA_M] = gamma_m, c1, k_cl_m * gamma_m
+        prm[k.P_MASS_LO], prm[k.P_MASS_HI] = lo, hi
+        self._prm = prm
+        a = self.attitude
+        self._constants = (motors.b, a._prm, a.j_d, a.j_d_inv, a.theta_d)
+        x = np.zeros(k.state_size(belief.rotor_count))
+        x[k.X_T_PREV] = math.nan
+        mass = min(max(float(belief.mass_kg), lo), hi)
+        x[k.X_MASS] = mass
+        x[k.X_V_PREV:k.X_B3_PREV + 3] = math.nan
+        x[k.X_INERTIA:k.X_INERTIA + 3] = j
+        hover = mass * GRAVITY_M_S2 / belief.rotor_count
+        x[k.X_FIXED:k.X_FIXED + belief.rotor_count] = math.sqrt(hover / belief.motor.k_f_n_s2)
+        self.state = MracState(x, HistoryStack.empty(self.history, 3, 1))
+        self._out: np.ndarray | None = None
+        self._out_state: MracState | None = None
 
     def estimates(self) -> Estimates:
         s = self.state
-        inertia = (self.belief.inertia_diagonal if s.attitude is None
-                   else self.attitude.inertia_estimate(s.attitude))
-        return Estimates(mass_kg=s.mass.mass_kg, inertia_kg_m2=inertia,
-                         excitation_mass=s.mass.excitation)
+        return Estimates(mass_kg=s.mass_kg, inertia_kg_m2=s.inertia_kg_m2.copy(),
+                         excitation_mass=s.mass_stack.excitation)
 
     def estimate_vector(self) -> np.ndarray:
-        s = self.state
-        out = _NO_ESTIMATE.copy()
-        out[0] = s.mass.mass_kg
-        out[1:4] = (self.belief.inertia_diagonal if s.attitude is None
-                    else inertia_from_lambda(s.attitude.lambda_hat))
-        return out
+        if self._out is None or self._out_state is not self.state:  # none since this state
+            return super().estimate_vector()
+        return self._out[k.OUT_ESTIMATES:k.OUT_ESTIMATES + 9]  # the update wrote it
 
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
         s = self.state
-        dt = t_s - s.t_prev_s
-        interval_ok = valid_interval(dt)
         outputs = state.motor_outputs
-        mo = self._motors
-        (thrust, q_r, b3, y_m, e_x, e_v, limited, speeds, f_applied, m_applied,
-         saturated) = mrac_front(state.p_ned_m, state.v_ned_m_s, state.q_ned_frd,
-                                 reference.flat_ned, reference.yaw_rad, s.mass.mass_kg, self.k_p,
-                                 self.k_d, GRAVITY_M_S2, self._tan_max_tilt,
-                                 s.rotor_speeds_rad_s, _NO_OUTPUTS if outputs is None else outputs,
-                                 dt, interval_ok and outputs is not None, mo.k_f, mo.w_min,
-                                 mo.w_max, mo.tau, mo.b)
-        if m_applied.shape[0] == 0:
-            m_applied = None  # nothing reported: the attitude loop takes its own last command
-        adapting = interval_ok and not state.landed
-        att = s.attitude or self.attitude.initial(q_r, state.omega_frd_rad_s)
-        step_dt = dt if interval_ok else 0.0
-        att, moment = self.attitude.step(att, t_s, step_dt, state.q_ned_frd,
-                                         state.omega_frd_rad_s, q_r, m_applied, adapting,
-                                         saturated)
-        if adapting and t_s >= self.gains.adapt_from_s:
-            mass, _ = self._mass.step(s.mass, dt, t_s, state.v_ned_m_s, b3, f_applied, y_m,
-                                      e_x, e_v, not (saturated or limited))
-        else:
-            mass = self._mass.hold(s.mass, state.v_ned_m_s, b3)
-        self.state = MracState(att, mass, speeds, t_s)
-        return Command(thrust_n=thrust, moment_frd_nm=moment, q_sp_ned_frd=q_r)
+        stack = s.mass_stack
+        x, out = k.mrac_step(s.x, t_s, state.p_ned_m, state.v_ned_m_s, state.q_ned_frd,
+                             state.omega_frd_rad_s, reference.flat_ned, reference.yaw_rad,
+                             _NO_OUTPUTS if outputs is None else outputs, outputs is not None,
+                             state.landed, self._prm, *self._constants, stack.s_yy, stack.s_yb)
+        if out[k.OUT_STAGE]:  # a window closed: the stack first, then the mass law
+            window = out[k.OUT_CLOSED:k.OUT_CLOSED + k.N_MASS + 1]
+            stack, _ = stack.offer(window[:3].reshape(3, 1), window[3:-1].copy(), t_s,
+                                   self.history, True)
+            k.mrac_mass_law(x, out, t_s - s.t_prev_s, self._prm, stack.s_yy, stack.s_yb)
+        self.state = MracState(x, stack)
+        out.setflags(write=False)  # the command and the estimates are views of it
+        self._out, self._out_state = out, self.state
+        command = Command.checked if out[k.OUT_FINITE] else Command  # which names what is not
+        return command(float(out[k.OUT_THRUST]), out[k.OUT_MOMENT:k.OUT_MOMENT + 3],
+                       out[k.OUT_Q_SP:k.OUT_Q_SP + 4], None)
 
 
-_NO_ESTIMATE = np.full(9, np.nan)  # Controller.estimate_vector's layout, nothing known
 _NO_OUTPUTS = np.zeros(0)
