@@ -25,12 +25,46 @@ from numba import njit
 from companion.geometry import cross, hat, vee
 
 
+# 3-vectors and 3×3 matrices by hand: numba sends ``@`` on arrays this small to BLAS, whose
+# call costs five times the arithmetic (the laws run these some twenty times a step).
+@njit(cache=True, inline="always")
+def dot3(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+@njit(cache=True, inline="always")
+def mat_t_mat3(a, b):
+    """``aᵀ b``."""
+    out = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a[0, i] * b[0, j] + a[1, i] * b[1, j] + a[2, i] * b[2, j]
+    return out
+
+
+@njit(cache=True, inline="always")
+def mat_vec3(a, v):
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = a[i, 0] * v[0] + a[i, 1] * v[1] + a[i, 2] * v[2]
+    return out
+
+
+@njit(cache=True, inline="always")
+def mat_t_vec3(a, v):
+    """``aᵀ v``."""
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = a[0, i] * v[0] + a[1, i] * v[1] + a[2, i] * v[2]
+    return out
+
+
 @njit(cache=True)
 def unit_vector_derivatives(a, a_dot, a_ddot):
     """``u = a/‖a‖`` and its first two time derivatives."""
-    n = math.sqrt(a @ a)
-    n_dot = (a @ a_dot) / n
-    n_ddot = (a_dot @ a_dot + a @ a_ddot) / n - (a @ a_dot) ** 2 / n**3
+    n = math.sqrt(dot3(a, a))
+    n_dot = dot3(a, a_dot) / n
+    n_ddot = (dot3(a_dot, a_dot) + dot3(a, a_ddot)) / n - dot3(a, a_dot) ** 2 / n**3
     u = a / n
     u_dot = a_dot / n - a * n_dot / n**2
     u_ddot = (a_ddot / n - 2.0 * a_dot * n_dot / n**2 - a * n_ddot / n**2
@@ -60,9 +94,9 @@ def desired_attitude(a, a_dot, a_ddot, yaw, yaw_rate, yaw_acc):
         r_d[i, 0], r_d[i, 1], r_d[i, 2] = b1[i], b2[i], b3[i]
         r_d_dot[i, 0], r_d_dot[i, 1], r_d_dot[i, 2] = b1_dot[i], b2_dot[i], b3_dot[i]
         r_d_ddot[i, 0], r_d_ddot[i, 1], r_d_ddot[i, 2] = b1_ddot[i], b2_ddot[i], b3_ddot[i]
-    omega_d = vee(r_d.T @ r_d_dot)
+    omega_d = vee(mat_t_mat3(r_d, r_d_dot))
     h = hat(omega_d)
-    omega_d_dot = vee(r_d.T @ r_d_ddot - h @ h)
+    omega_d_dot = vee(mat_t_mat3(r_d, r_d_ddot) - mat_t_mat3(h.T.copy(), h))
     return r_d, omega_d, omega_d_dot
 
 
@@ -102,12 +136,12 @@ def saturated_position_error(e_x, e_v, max_error_m):
     ``p_max`` it is the identity, and the law is Lee's. Outside,
     ``σ̇ = (p_max/‖e_x‖)(I − u uᵀ) e_v`` with ``u = e_x/‖e_x‖``.
     """
-    n = math.sqrt(e_x @ e_x)
+    n = math.sqrt(dot3(e_x, e_x))
     if n <= max_error_m:
         return e_x, e_v
     u = e_x / n
     k = max_error_m / n
-    return e_x * k, k * (e_v - u * (u @ e_v))
+    return e_x * k, k * (e_v - u * dot3(u, e_v))
 
 
 @njit(cache=True)
@@ -131,19 +165,19 @@ def force_vector_derivatives(e_x, e_v, r, j_d, s_d, feedforward, kx, kv, mass, g
     sigma, sigma_dot = saturated_position_error(e_x, e_v, max_error_m)
     a_vec = kx * sigma + kv * e_v + feedforward
     if limit_force_vector(a_vec, mass, g, tan_max_tilt):
-        return a_vec, np.zeros(3), np.zeros(3), a_vec @ b3, True
+        return a_vec, np.zeros(3), np.zeros(3), dot3(a_vec, b3), True
     a_dot = kx * sigma_dot - mass * j_d
     a_ddot = -mass * s_d
-    position_limited = (e_x @ e_x) > max_error_m * max_error_m
-    return a_vec, a_dot, a_ddot, a_vec @ b3, position_limited
+    position_limited = dot3(e_x, e_x) > max_error_m * max_error_m
+    return a_vec, a_dot, a_ddot, dot3(a_vec, b3), position_limited
 
 
 @njit(cache=True)
 def attitude_errors(r, omega, r_d, omega_d):
     """``e_R = ½ vee(R_dᵀR − RᵀR_d)`` and ``e_Ω = Ω − RᵀR_d Ω_d`` (seed 000)."""
-    m = r_d.T @ r
+    m = mat_t_mat3(r_d, r)
     e_r = 0.5 * vee(m - m.T)
-    e_omega = omega - m.T @ omega_d
+    e_omega = omega - mat_t_vec3(m, omega_d)
     return e_r, e_omega
 
 
@@ -151,5 +185,5 @@ def attitude_errors(r, omega, r_d, omega_d):
 def omega_bar(r, omega, r_d, omega_d, omega_d_dot):
     """``Ω̄ = hat(Ω) RᵀR_d Ω_d − RᵀR_d Ω̇_d``, so that the feed-forward moment is
     ``Ω × JΩ − J Ω̄`` (seed 000, rotational control)."""
-    rt_rd = r.T @ r_d
-    return cross(omega, rt_rd @ omega_d) - rt_rd @ omega_d_dot
+    rt_rd = mat_t_mat3(r, r_d)
+    return cross(omega, mat_vec3(rt_rd, omega_d)) - mat_vec3(rt_rd, omega_d_dot)
