@@ -50,6 +50,40 @@ def vee(m):
     return out
 
 
+@njit(cache=True, inline="always")
+def dot(a, b):
+    """``a · b`` for short vectors, summed in order (see :func:`matvec`)."""
+    acc = 0.0
+    for i in range(a.shape[0]):
+        acc += a[i] * b[i]
+    return acc
+
+
+@njit(cache=True, inline="always")
+def matvec(a, v):
+    """``a @ v`` for a small matrix, summed in column order: numba hands ``@`` to BLAS,
+    whose call costs several times the arithmetic at the sizes the laws use."""
+    out = np.zeros(a.shape[0])
+    for i in range(a.shape[0]):
+        acc = 0.0
+        for j in range(a.shape[1]):
+            acc += a[i, j] * v[j]
+        out[i] = acc
+    return out
+
+
+@njit(cache=True, inline="always")
+def matvec_t(a, v):
+    """``aᵀ @ v`` for a small matrix, as :func:`matvec`."""
+    out = np.zeros(a.shape[1])
+    for j in range(a.shape[1]):
+        acc = 0.0
+        for i in range(a.shape[0]):
+            acc += a[i, j] * v[i]
+        out[j] = acc
+    return out
+
+
 @njit(cache=True)
 def cross(a, b):
     out = np.empty(3)

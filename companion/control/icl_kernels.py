@@ -13,7 +13,7 @@ from companion.control.se3 import (attitude_errors, desired_attitude, force_vect
                                    omega_bar)
 from companion.estimation.mass import disturbance_force
 from companion.estimation.projection import project_inertia
-from companion.geometry import quat_to_rotmat, rotmat_to_quat
+from companion.geometry import matvec, matvec_t, quat_to_rotmat, rotmat_to_quat
 
 N_J = 6  # θ_J = [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz] (FRD, about the centre of mass)
 N_NU = 5  # ν = [c_x, c_y, q_x, q_y, q_z]: centre-of-mass offset, aerodynamic rate damping
@@ -124,7 +124,7 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, th
     r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
     e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
     y_j = rotational_regressor(omega, omega_bar(r, omega, r_d, omega_d, omega_d_dot))
-    moment = (-kr * e_r - komega * e_omega - y_j @ theta_j - offset_moment(f, theta_nu[:2])
+    moment = (-kr * e_r - komega * e_omega - matvec(y_j, theta_j) - offset_moment(f, theta_nu[:2])
               + theta_nu[2:] * omega)
     m = r_d.T @ r
     psi = 0.5 * (3.0 - m[0, 0] - m[1, 1] - m[2, 2])
@@ -158,7 +158,7 @@ def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamm
         return out, theta_nu.copy()
     nu = theta_nu.copy()
     if s_yy[N_J, N_J] > 0.0:
-        nu = nu0 - n_nu @ theta_j
+        nu = nu0 - matvec(n_nu, theta_j)
         for i in range(2):
             nu[i] = min(max(nu[i], -c_max), c_max)
         for i in range(2, N_NU):
@@ -167,9 +167,9 @@ def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamm
     for i in range(N_J):
         for k in range(N_ROT):
             residual[i] -= s_yy[i, k] * (theta_j[k] if k < N_J else nu[k - N_J])
-    rate = rate_j * (s_bar_inv @ residual)
+    rate = rate_j * matvec(s_bar_inv, residual)
     if gradient_on:
-        rate += gamma_j * (y_j.T @ (e_omega + c2 * e_r))
+        rate += gamma_j * matvec_t(y_j, e_omega + c2 * e_r)
     theta_new = theta_j + dt * rate
     out = np.empty(N_J)
     out[:3] = project_inertia(theta_new[:3], j_lo, j_hi)

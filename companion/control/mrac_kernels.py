@@ -11,8 +11,9 @@ from numba import njit
 
 from companion.control.se3 import desired_attitude, limit_force_vector
 from companion.estimation.actuators import applied_wrench
-from companion.geometry import (cross, hat, quat_conjugate, quat_exp, quat_log, quat_multiply,
-                                quat_positive, quat_to_rotmat, rotmat_to_quat)
+from companion.geometry import (cross, dot, hat, matvec, matvec_t, quat_conjugate, quat_exp,
+                                quat_log, quat_multiply, quat_positive, quat_to_rotmat,
+                                rotmat_to_quat)
 
 
 @njit(cache=True)
@@ -22,7 +23,7 @@ def command_filter(q_c, omega_c, q_r, dt, omega0, damping):
     omega_c_dot = -2.0 * omega0 * omega0 * err - 2.0 * damping * omega0 * omega_c
     omega_new = omega_c + dt * omega_c_dot
     q_new = quat_multiply(q_c, quat_exp(0.5 * dt * omega_new))
-    return q_new / math.sqrt(q_new @ q_new), omega_new, omega_c_dot
+    return q_new / math.sqrt(dot(q_new, q_new)), omega_new, omega_c_dot
 
 
 @njit(cache=True)
@@ -31,17 +32,17 @@ def mrac_torque(q, omega, q_c, omega_c, omega_c_dot, theta_hat, lambda_hat, tau_
     """Baseline and adaptive torque, and the terms the reference model needs."""
     q_e = quat_multiply(quat_conjugate(q_c), q)
     r_e = quat_to_rotmat(q_e)
-    omega_c_b = r_e.T @ omega_c
-    omega_c_dot_b = r_e.T @ omega_c_dot
+    omega_c_b = matvec_t(r_e, omega_c)
+    omega_c_dot_b = matvec_t(r_e, omega_c_dot)
     log_e = quat_log(quat_positive(q_e))
     omega_bc = omega - omega_c_b
-    tau_b = cross(omega, j_d @ omega) + j_d @ (omega_c_dot_b - cross(omega, omega_c_b)
+    tau_b = cross(omega, matvec(j_d, omega)) + matvec(j_d, omega_c_dot_b - cross(omega, omega_c_b)
                                                - k_q * log_e - k_w * omega_bc)
     phi = -np.array([omega[1] * omega[2], omega[0] * omega[2], omega[0] * omega[1]])
     if adaptive_on:
         lam_inv = np.linalg.inv(lambda_hat)
-        tau_a = (lam_inv @ (-(theta_hat - theta_d) @ phi - tau_d_hat)
-                 - (np.eye(3) - lam_inv @ j_d_inv) @ tau_b)
+        tau_a = (matvec(lam_inv, -matvec(theta_hat - theta_d, phi) - tau_d_hat)
+                 - matvec(np.eye(3) - lam_inv @ j_d_inv, tau_b))
         tau_c = tau_b + tau_a
     else:
         tau_c = tau_b
@@ -53,14 +54,14 @@ def mrac_torque(q, omega, q_c, omega_c, omega_c_dot, theta_hat, lambda_hat, tau_
 def reference_model_step(omega_m, omega, omega_c_b, r_m, k_w, k_e, dt):
     """``ω̇_m = A_m ω_m + r_m − k_e (ω_m − ω)``, ``A_m = −(k_ω I − [ω_c^B]×)``."""
     a_m = -(k_w * np.eye(3) - hat(omega_c_b))
-    return omega_m + dt * (a_m @ omega_m + r_m - k_e * (omega_m - omega))
+    return omega_m + dt * (matvec(a_m, omega_m) + r_m - k_e * (omega_m - omega))
 
 
 @njit(cache=True)
 def mrac_adapt(theta_hat, lambda_hat, tau_d_hat, e, phi, tau, dt, g_theta, g_lambda, g_tau,
                sigma, theta_d, lambda_d, projection, lam_lo, lam_hi, tau_d_max):
     """Euler step of laws (32)-(34) with P = I, e-modification and projection."""
-    en = math.sqrt(e @ e)
+    en = math.sqrt(dot(e, e))
     d_tau = -g_tau * (e + sigma * en * tau_d_hat)
     d_theta = -g_theta * (np.outer(e, phi) + sigma * en * (theta_hat - theta_d))
     d_lambda = -g_lambda * (np.outer(e, tau) + sigma * en * (lambda_hat - lambda_d))
@@ -96,7 +97,7 @@ def attitude_step(q_c, omega_c, omega_m, theta_hat, lambda_hat, tau_d_hat, last_
         theta_new, lambda_new, tau_d_new = mrac_adapt(
             theta_hat, lambda_hat, tau_d_hat, e, phi, applied, dt, prm[5], prm[6], prm[7],
             prm[8], theta_d, j_d_inv, prm[9] != 0.0, prm[10], prm[11], prm[12])
-    hedge = lambda_hat @ (last_tau_c - applied) if saturated else np.zeros(3)
+    hedge = matvec(lambda_hat, last_tau_c - applied) if saturated else np.zeros(3)
     omega_m = reference_model_step(omega_m, omega, omega_c_b, r_m - hedge, k_w, k_e, dt)
     return q_c, omega_c, omega_m, theta_new, lambda_new, tau_d_new, tau_c
 
@@ -118,7 +119,7 @@ def position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt):
     # A = −m̂ u_pd = m̂ (K_p e_x + K_d e_v + g e3 − p̈_d): the desired force, e3 down.
     a_vec = m_hat * (k_p * e_x + k_d * e_v + y_m)
     limited = limit_force_vector(a_vec, m_hat, g, tan_max_tilt)
-    thrust = math.sqrt(a_vec @ a_vec)
+    thrust = math.sqrt(dot(a_vec, a_vec))
     zero = np.zeros(3)
     r_d, _, _ = desired_attitude(a_vec, zero, zero, yaw, 0.0, 0.0)
     return thrust, rotmat_to_quat(r_d), quat_to_rotmat(q)[:, 2].copy(), y_m, e_x, e_v, limited

@@ -22,6 +22,7 @@ import math
 import numpy as np
 from numba import njit
 
+from companion.geometry import matvec
 from companion.types import Airframe
 
 OUTPUT_LIMIT_EPS = 1e-6  # an output this close to 0 or 1 counts as saturated
@@ -58,7 +59,7 @@ def applied_wrench(speeds, outputs, h, k_f, w_min, w_max, tau, b_alloc):
     speeds, the mean thrust (N) and moment (N m) over the interval, and whether any output
     sat at a limit."""
     new_speeds, thrusts, saturated = advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau)
-    wrench = b_alloc @ thrusts
+    wrench = matvec(b_alloc, thrusts)
     return new_speeds, wrench[0], wrench[1:], saturated
 
 

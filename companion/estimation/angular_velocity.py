@@ -18,13 +18,13 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from companion.geometry import cross
+from companion.geometry import cross, matvec
 
 
 @njit(cache=True)
 def observe_rates(omega_hat, moment_frd_nm, inertia_kg_m2, dt, omega_meas, gain):
     """One observer step; ``inertia_kg_m2`` is the (symmetric) inertia matrix estimate."""
-    j_omega = inertia_kg_m2 @ omega_hat
+    j_omega = matvec(inertia_kg_m2, omega_hat)
     predicted = omega_hat + dt * np.linalg.solve(inertia_kg_m2,
                                                  moment_frd_nm - cross(omega_hat, j_omega))
     return predicted + gain * (omega_meas - predicted)

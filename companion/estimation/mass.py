@@ -32,6 +32,7 @@ import numpy as np
 from numba import njit
 
 from companion.estimation.history import HistoryConfig
+from companion.geometry import matvec
 from companion.estimation.icl import RegressionWindow
 
 
@@ -95,7 +96,7 @@ def disturbance_fit(theta_m, nu0, n_nu, d_max, b_max):
 @njit(cache=True)
 def disturbance_force(r, v, psi):
     """``F̂_d = −R D̂ Rᵀ v + (b̂_N, b̂_E, 0)`` (N, NED)."""
-    out = -drag_regressor(r, v) @ psi[:3]
+    out = -matvec(drag_regressor(r, v), psi[:3])
     out[0] += psi[3]
     out[1] += psi[4]
     return out
