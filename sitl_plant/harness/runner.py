@@ -23,6 +23,7 @@ from typing import Callable
 
 import numpy as np
 from numba import njit
+from threadpoolctl import threadpool_limits
 
 from companion.allocation import Mixer, allocate
 from companion.control import build_controller
@@ -169,6 +170,16 @@ def tracking_metrics(t_s: np.ndarray, error_ned_m: np.ndarray, metrics_from_s: f
 def run(scenario: Scenario, controller: Controller | None = None,
         progress: Callable[[float], None] | None = None) -> RunResult:
     """Fly ``scenario``; ``progress(sim_time_s)`` is called about every simulated second."""
+    # A run is one core's work. The BLAS libraries' threads (numpy's and scipy's OpenBLAS,
+    # which the compiled kernels call for 3x3 eigenproblems and inverses) only spin at these
+    # sizes: MRAC used 20 % more CPU than wall time with them, and in a campaign they take
+    # the core of the worker beside it.
+    with threadpool_limits(limits=1):
+        return _fly(scenario, controller, progress)
+
+
+def _fly(scenario: Scenario, controller: Controller | None,
+         progress: Callable[[float], None] | None) -> RunResult:
     wall_start = time.perf_counter()
     rng = np.random.default_rng(scenario.seed)
     if controller is None:
