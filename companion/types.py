@@ -126,16 +126,17 @@ class VehicleState:
         """A state from a producer that checked it itself (the plant's sensors, every
         control step): read-only, finite float64 arrays of the right shapes, the quaternion
         already unit, none of them written again; taken as they are."""
-        state = object.__new__(cls)
-        set_ = object.__setattr__
-        for name, value in (("t_s", t_s), ("p_ned_m", p_ned_m), ("v_ned_m_s", v_ned_m_s),
-                            ("q_ned_frd", q_ned_frd), ("omega_frd_rad_s", omega_frd_rad_s),
-                            ("landed", landed),
-                            ("specific_force_frd_m_s2", specific_force_frd_m_s2),
-                            ("motor_outputs", motor_outputs),
-                            ("motor_outputs_complete", motor_outputs_complete)):
-            set_(state, name, value)
-        return state
+        return _unchecked(cls, (t_s, p_ned_m, v_ned_m_s, q_ned_frd, omega_frd_rad_s, landed,
+                                specific_force_frd_m_s2, motor_outputs, motor_outputs_complete))
+
+
+def _unchecked(cls, values: tuple):
+    """An instance of the frozen, slotted dataclass ``cls`` with its fields (in order) set to
+    ``values`` as they are: the ``checked`` constructors, for producers that validated."""
+    obj = object.__new__(cls)
+    for name, value in zip(cls.__slots__, values):
+        object.__setattr__(obj, name, value)
+    return obj
 
 
 @njit(cache=True)
@@ -180,13 +181,7 @@ class Reference:
         """A reference from a row of a table already validated whole (:func:`reference_table`):
         ``flat_ned`` a read-only, finite (5, 3) float64 array, taken as it is, without the
         copy and checks of the constructor (one per control step in the harness)."""
-        ref = object.__new__(cls)
-        set_ = object.__setattr__
-        set_(ref, "flat_ned", flat_ned)
-        set_(ref, "yaw_rad", yaw_rad)
-        set_(ref, "yaw_rate_rad_s", yaw_rate_rad_s)
-        set_(ref, "yaw_acc_rad_s2", yaw_acc_rad_s2)
-        return ref
+        return _unchecked(cls, (flat_ned, yaw_rad, yaw_rate_rad_s, yaw_acc_rad_s2))
 
     @classmethod
     def from_derivatives(cls, p_ned_m, v_ned_m_s=(0.0, 0.0, 0.0), a_ned_m_s2=(0.0, 0.0, 0.0),
@@ -255,13 +250,7 @@ class Command:
                 rate_ff_frd_rad_s: np.ndarray) -> "Command":
         """A command from a producer that checked it finite itself, its arrays read-only
         float64 of the right shapes, taken as they are (a compiled controller, every step)."""
-        cmd = object.__new__(cls)
-        set_ = object.__setattr__
-        set_(cmd, "thrust_n", thrust_n)
-        set_(cmd, "moment_frd_nm", moment_frd_nm)
-        set_(cmd, "q_sp_ned_frd", q_sp_ned_frd)
-        set_(cmd, "rate_ff_frd_rad_s", rate_ff_frd_rad_s)
-        return cmd
+        return _unchecked(cls, (thrust_n, moment_frd_nm, q_sp_ned_frd, rate_ff_frd_rad_s))
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "moment_frd_nm", _frozen_vector(self.moment_frd_nm, 3))

@@ -92,3 +92,24 @@ def test_accelerometer_reads_specific_force():
     np.testing.assert_allclose(dyn_free, [0, 0, 0], atol=1e-12)
     plant.reset([0, 0, 0], np.zeros(3), LEVEL, np.zeros(3), on_ground=True)
     np.testing.assert_allclose(plant.specific_force_frd_m_s2(np.zeros(4)), [0, 0, -GRAVITY_M_S2])
+
+
+def test_the_checked_constructors_build_what_the_validating_ones_do():
+    """VehicleState/Reference/Command.checked (for producers that validated: the harness's
+    sensors, a reference table, a compiled controller) hold the same fields as the
+    constructors that check."""
+    from companion.types import Command, Reference, VehicleState
+
+    p, v, w = (np.array(x, dtype=float) for x in ([1, 2, -3], [0.1, 0, 0], [0, 0.2, 0]))
+    q, u = np.array([1.0, 0, 0, 0]), np.array([0.4, 0.5, 0.5, 0.6])
+    for arr in (p, v, w, q, u):
+        arr.setflags(write=False)
+    made = [(VehicleState(1.0, p, v, q, w, False, None, u), VehicleState.checked(
+                1.0, p, v, q, w, False, None, u)),
+            (Reference(np.ones((5, 3)), 0.1, 0.2, 0.3), Reference.checked(
+                np.ones((5, 3)), 0.1, 0.2, 0.3)),
+            (Command(2.0, w, q, v), Command.checked(2.0, w, q, v))]
+    for validated, trusted in made:
+        for name in type(validated).__slots__:
+            a, b = getattr(validated, name), getattr(trusted, name)
+            assert (a is None and b is None) or np.array_equal(a, b), name

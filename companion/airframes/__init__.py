@@ -32,6 +32,8 @@ aerodynamics.*  optional, all 0 by default (:class:`companion.types.Aerodynamics
 
 from __future__ import annotations
 
+import copy
+import functools
 import logging
 import math
 from importlib import resources
@@ -67,7 +69,15 @@ def _shipped_document(name: str, source: str, key: str) -> tuple[dict, str]:
     if not path.is_file():
         raise ConfigError(f"{source}: {key}: unknown airframe {name!r} "
                           f"(shipped: {', '.join(shipped_names())}; or give a .yaml path)")
-    return load_yaml(Path(str(path))), f"airframe {name}"
+    return copy.deepcopy(_parsed(str(path))), f"airframe {name}"
+
+
+@functools.lru_cache(maxsize=None)
+def _parsed(path: str) -> Any:
+    """A shipped airframe file, parsed once per process: a campaign builds each of its
+    scenarios twice (validated up front, flown in a worker), and parsing the YAML took 90 %
+    of that (5 ms a file)."""
+    return load_yaml(Path(path))
 
 
 MAX_BASE_DEPTH = 8  # files naming bases naming bases: deeper is a loop

@@ -35,7 +35,7 @@ from typing import Callable
 from companion.config import ConfigError
 from sitl_plant.campaign.spec import CampaignSpec, RunSpec, sample, validated
 
-BATCHES_PER_WORKER = 8  # runs of unequal length even out across workers; still few round trips
+BATCHES_PER_WORKER = 16  # runs of unequal length even out across workers; still few round trips
 AXES = ("xx", "yy", "zz")
 
 
