@@ -29,7 +29,7 @@ from companion.control.icl_kernels import (N_ROT, adapt_rotational, icl_law,
                                            rate_quadratics, rotational_increments)
 from companion.estimation.actuators import applied_wrench
 from companion.estimation.angular_velocity import observe_rates
-from companion.estimation.icl import MIN_KNOWN_FRACTION, accumulate
+from companion.estimation.icl import advance_window
 from companion.estimation.mass import (disturbance_increments, drag_regressor, mass_law,
                                        translational_increments)
 
@@ -216,8 +216,9 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     else:
         increments = translational_increments(dt, prm[P_G], x[X_V_PREV:X_V_PREV + 3], v,
                                               x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied)
-    offer_mass = _advance_window(new, out, o_mf, o_mw, nm, X_MASS_KNOWN_S, OUT_FIXED,
-                                 increments, dt, prm, prm[P_RECORD_MASS] != 0.0, True)
+    offer_mass = advance_window(new, out, o_mf, o_mw, nm, X_MASS_KNOWN_S, OUT_FIXED,
+                                increments, dt, prm[P_FILTER_S], prm[P_WINDOW_S],
+                                prm[P_RECORD_MASS] != 0.0, True)
 
     # The inertia's window (the moment rebuilt from the outputs; none in rate mode without
     # reported outputs, and an interval whose outputs were partly lost contributes nothing).
@@ -240,9 +241,9 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
                     for k in range(3):
                         increments[3 * i + k] = full[N_ROT * i + k]
                     increments[9 + i] = full[3 * N_ROT + i]
-        offer_inertia = _advance_window(new, out, o_if, o_iw, ni, X_INERTIA_KNOWN_S,
-                                        OUT_FIXED + nm + 1, increments, dt, prm,
-                                        prm[P_RECORD_INERTIA] != 0.0, known)
+        offer_inertia = advance_window(new, out, o_if, o_iw, ni, X_INERTIA_KNOWN_S,
+                                       OUT_FIXED + nm + 1, increments, dt, prm[P_FILTER_S],
+                                       prm[P_WINDOW_S], prm[P_RECORD_INERTIA] != 0.0, known)
     out[OUT_ROTATIONAL] = 1.0 if rotational else 0.0
     if offer_mass or offer_inertia:
         out[OUT_STAGE] = 1.0
@@ -267,27 +268,6 @@ def _estimate_vector(new, out, prm):
     if prm[P_EXTENDED] != 0.0:
         for i in range(2):
             out[e + 7 + i] = prm[P_BELIEF_COM + i] + new[X_THETA_NU + i]
-
-
-@njit(cache=True)
-def _advance_window(new, out, o_filtered, o_window, n, x_known, o_closed, increments, dt, prm,
-                    record, known):
-    """Filter ``increments`` into the window at ``o_window`` (:func:`accumulate`); a window
-    that has lasted ``window_s`` closes: copied to ``out[o_closed:]`` and restarted. Returns
-    whether the closed window goes to the stack (recorded, and known for long enough)."""
-    filtered, window = accumulate(new[o_filtered:o_filtered + n], new[o_window:o_window + n + 1],
-                                  increments, dt, prm[P_FILTER_S])
-    known_s = new[x_known] + dt if known else new[x_known]
-    offer = False
-    if window[n] >= prm[P_WINDOW_S] - 1e-9:
-        offer = record and known_s >= MIN_KNOWN_FRACTION * window[n]
-        out[o_closed:o_closed + n + 1] = window
-        window[:] = 0.0
-        known_s = 0.0
-    new[o_filtered:o_filtered + n] = filtered
-    new[o_window:o_window + n + 1] = window
-    new[x_known] = known_s
-    return offer
 
 
 @njit(cache=True)

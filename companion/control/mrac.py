@@ -55,7 +55,8 @@ Departures, and the seed's future work done here:
 - The Λ̂ law uses the moment actually applied, rebuilt from the motor outputs through the
   belief's thrust curve, lag and mixer, not the unsaturated command (the seed's code).
 - Adaptive mass (the seed's future work): seed 000's ICL translational law
-  (:class:`~companion.estimation.mass.MassICL`) supplies m̂ for the position loop.
+  (:func:`~companion.estimation.mass.mass_law`, without the disturbance model) supplies m̂ for
+  the position loop.
 - Adaptation (the attitude laws and the mass law) starts at ``adapt_from_s`` (the seed
   switches it on mid-flight); before that the reference model is reset to the plant (e = 0)
   and τ_c = τ_b.

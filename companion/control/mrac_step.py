@@ -18,7 +18,7 @@ from numba import njit
 
 from companion.control.base import DT_MAX_S, DT_MIN_S
 from companion.control.mrac_kernels import attitude_step, inertia_from_lambda, mrac_front
-from companion.estimation.icl import MIN_KNOWN_FRACTION, accumulate
+from companion.estimation.icl import advance_window
 from companion.estimation.mass import mass_law, translational_increments
 
 # -- the state vector ---------------------------------------------------------------------
@@ -140,19 +140,9 @@ def mrac_step(x, t, p, v, q, omega, flat, yaw, outputs, have_outputs, landed, pr
         _estimate_vector(new, out)
         return new, out
     increments = translational_increments(dt, prm[P_G], v_prev, v, b3_prev, b3, f_applied)
-    filtered, window = accumulate(new[o_filtered:o_filtered + N_MASS],
-                                  new[o_window:o_window + N_MASS + 1], increments, dt,
-                                  prm[P_FILTER_S])
-    known_s = new[X_KNOWN_S] + dt
-    offer = False
-    if window[N_MASS] >= prm[P_WINDOW_S] - 1e-9:
-        offer = prm[P_RECORD] != 0.0 and known_s >= MIN_KNOWN_FRACTION * window[N_MASS]
-        out[OUT_CLOSED:OUT_CLOSED + N_MASS + 1] = window
-        window[:] = 0.0
-        known_s = 0.0
-    new[o_filtered:o_filtered + N_MASS] = filtered
-    new[o_window:o_window + N_MASS + 1] = window
-    new[X_KNOWN_S] = known_s
+    offer = advance_window(new, out, o_filtered, o_window, N_MASS, X_KNOWN_S, OUT_CLOSED,
+                           increments, dt, prm[P_FILTER_S], prm[P_WINDOW_S],
+                           prm[P_RECORD] != 0.0, True)
     if offer:
         out[OUT_STAGE] = 1.0
         return new, out

@@ -3,7 +3,8 @@
 Each control interval contributes the increments of both sides (``y_incr``, ``b_incr``: the
 integrals over the interval); they pass through one first-order low-pass filter
 (``HistoryConfig.regressor_filter_s``) and are summed into a window of ``window_s``. A
-completed window is offered to the :class:`~companion.estimation.history.HistoryStack`. The
+completed window is offered to the :class:`~companion.estimation.history.HistoryStack` (by
+the controller, between compiled calls: :func:`advance_window` reports it). The
 ICL term of an update law is then ``Σ yⱼᵀ(bⱼ − yⱼθ̂) = s_yb − S θ̂``.
 
 Filtering every term of a linear identity with the same linear time-invariant filter keeps it
@@ -15,12 +16,8 @@ estimate.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
-
 import numpy as np
 from numba import njit
-
-from companion.estimation.history import HistoryConfig, HistoryStack
 
 MIN_KNOWN_FRACTION = 0.5
 
@@ -40,48 +37,26 @@ def accumulate(filtered, window, increments, dt, filter_s):
     return new_filtered, new_window
 
 
-@dataclass(frozen=True)
-class RegressionWindow:
-    """The window being integrated, the filter's state and the stack of one regression."""
-
-    k: int
-    p: int
-    window: np.ndarray  # y (k·p, row-major), b (k), elapsed time (s)
-    filtered: np.ndarray  # filtered increments of y and b
-    stack: HistoryStack
-    known_s: float = 0.0  # of the window's elapsed time, how much had known data
-
-    @classmethod
-    def empty(cls, config: HistoryConfig, k: int, p: int) -> "RegressionWindow":
-        n = k * p + k
-        return cls(k, p, np.zeros(n + 1), np.zeros(n), HistoryStack.empty(config, k, p))
-
-    def restarted_window(self) -> "RegressionWindow":
-        """Drop the window in progress (a gap or ground contact breaks its integrals)."""
-        return RegressionWindow(self.k, self.p, np.zeros_like(self.window),
-                                np.zeros_like(self.filtered), self.stack)
-
-    def advance(self, increments: np.ndarray | None, dt: float, t_s: float,
-                config: HistoryConfig, record: bool = True, detect_change: bool = False
-                ) -> tuple["RegressionWindow", bool]:
-        """Add one interval's increments ``[y (k·p), b (k)]`` (None: the interval's data is
-        not known, it contributes nothing); ``record`` offers completed windows to the
-        stack. Returns the new state and whether the stack saw a change."""
-        known_s = self.known_s
-        if increments is None:
-            increments = np.zeros(self.filtered.shape[0])
-        else:
-            known_s += dt
-        filtered, window = accumulate(self.filtered, self.window, increments, dt,
-                                      config.regressor_filter_s)
-        stack, changed = self.stack, False
-        if window[-1] >= config.window_s - 1e-9:
-            if record and known_s >= MIN_KNOWN_FRACTION * window[-1]:
-                kp = self.k * self.p
-                stack, changed = stack.offer(window[:kp].reshape(self.k, self.p),
-                                             window[kp:-1].copy(), t_s, config, detect_change)
-            window, known_s = np.zeros_like(window), 0.0
-        return RegressionWindow(self.k, self.p, window, filtered, stack, known_s), changed
-
-    def with_stack(self, stack: HistoryStack) -> "RegressionWindow":
-        return replace(self, stack=stack)
+@njit(cache=True)
+def advance_window(x, out, o_filtered, o_window, n, x_known, o_closed, increments, dt,
+                   filter_s, window_s, record, known):
+    """One interval into the window of a controller's state vector ``x`` (filter at
+    ``o_filtered``, window at ``o_window``: ``n`` sums and the elapsed time; known time at
+    ``x_known``), in place: :func:`accumulate`, then a window that has lasted ``window_s``
+    closes, copied to ``out[o_closed:]`` and restarted. ``known`` false: the interval's data
+    is not known (it passes as zero increments, and counts toward the window's time but not
+    its known time). Returns whether the closed window goes to the stack: ``record`` and
+    known for at least MIN_KNOWN_FRACTION of it."""
+    filtered, window = accumulate(x[o_filtered:o_filtered + n], x[o_window:o_window + n + 1],
+                                  increments, dt, filter_s)
+    known_s = x[x_known] + dt if known else x[x_known]
+    offer = False
+    if window[n] >= window_s - 1e-9:
+        offer = record and known_s >= MIN_KNOWN_FRACTION * window[n]
+        out[o_closed:o_closed + n + 1] = window
+        window[:] = 0.0
+        known_s = 0.0
+    x[o_filtered:o_filtered + n] = filtered
+    x[o_window:o_window + n + 1] = window
+    x[x_known] = known_s
+    return offer

@@ -26,14 +26,10 @@ the mass (1.3 % on a Crazyflie with rotor drag at 1.6 m/s before).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 from numba import njit
 
-from companion.estimation.history import HistoryConfig
 from companion.geometry import matvec
-from companion.estimation.icl import RegressionWindow
 
 
 @njit(cache=True)
@@ -119,76 +115,3 @@ def mass_law(mass, dt, s_yy, s_yb, nu0, n_nu, fit, d_max, b_max, k_cl_gamma, gam
         for i in range(3):
             rate += gamma * y_m[i] * (e_v[i] + c1 * e_x[i])
     return min(max(mass + dt * rate, lo), hi), psi
-
-
-@dataclass(frozen=True)
-class MassEstimate:
-    mass_kg: float
-    regression: RegressionWindow
-    v_prev_ned_m_s: np.ndarray
-    b3_prev: np.ndarray  # R e3 at the previous sample
-    disturbance: np.ndarray | None = None  # ψ̂ (extended model), else None
-    drag_prev: np.ndarray | None = None  # R diag(Rᵀv) at the previous sample
-
-    @property
-    def excitation(self) -> float:
-        return self.regression.stack.excitation
-
-
-class MassICL:
-    """The law's gains, bounds and window settings; estimates are :class:`MassEstimate`."""
-
-    def __init__(self, gamma_m: float, c1: float, k_cl_m: float, bounds_kg: tuple[float, float],
-                 history: HistoryConfig, g: float, disturbance: bool = False) -> None:
-        self.gamma_m, self.c1, self.k_cl_m = gamma_m, c1, k_cl_m
-        self.lo, self.hi = bounds_kg
-        self.history = history
-        self.g = g
-        self.disturbance = disturbance
-        self.p = 1 + (N_DISTURBANCE if disturbance else 0)
-        self._no_fit = (np.zeros(self.p - 1), np.zeros((self.p - 1, 1)), None)
-        self._d_max, self._b_max = DRAG_MAX_PER_KG * self.hi, WIND_FORCE_MAX_G * self.hi * g
-
-    def initial(self, mass_kg: float) -> MassEstimate:
-        nan3 = np.full(3, np.nan)
-        return MassEstimate(min(max(float(mass_kg), self.lo), self.hi),
-                            RegressionWindow.empty(self.history, 3, self.p), nan3, nan3,
-                            np.zeros(N_DISTURBANCE) if self.disturbance else None)
-
-    def hold(self, est: MassEstimate, v: np.ndarray, b3: np.ndarray,
-             r: np.ndarray | None = None) -> MassEstimate:
-        """No adaptation this sample; the window in progress is dropped."""
-        return MassEstimate(est.mass_kg, est.regression.restarted_window(), v.copy(), b3,
-                            est.disturbance, self._drag(r, v))
-
-    def _drag(self, r, v):
-        return drag_regressor(r, v) if self.disturbance and r is not None else None
-
-    def step(self, est: MassEstimate, dt: float, t_s: float, v: np.ndarray, b3: np.ndarray,
-             f_applied: float, y_m: np.ndarray, e_x: np.ndarray, e_v: np.ndarray,
-             gradient_on: bool, r: np.ndarray | None = None) -> tuple[MassEstimate, bool]:
-        """One sample: integrate the window, then one Euler step of the law. Returns the new
-        estimate and whether the stack detected a change of vehicle. ``r`` (the attitude
-        matrix) is needed with the disturbance extension."""
-        drag_now = self._drag(r, v)
-        psi = est.disturbance
-        if self.disturbance:
-            increments = disturbance_increments(
-                dt, self.g, est.v_prev_ned_m_s, v, est.b3_prev, b3, f_applied,
-                drag_now if est.drag_prev is None else est.drag_prev, drag_now)
-        else:
-            increments = translational_increments(dt, self.g, est.v_prev_ned_m_s, v,
-                                                  est.b3_prev, b3, f_applied)
-        regression, changed = est.regression.advance(increments, dt, t_s, self.history,
-                                                     record=self.k_cl_m > 0.0,
-                                                     detect_change=True)
-        stack = regression.stack
-        fit = self.disturbance and stack.count > 0
-        nu0, n_nu, _ = stack.partial_fit(1) if fit else self._no_fit
-        mass, psi_fit = mass_law(est.mass_kg, dt, stack.s_yy, stack.s_yb, nu0, n_nu, fit,
-                                 self._d_max, self._b_max,
-                                 self.k_cl_m * self.gamma_m, self.gamma_m, gradient_on, y_m,
-                                 e_v, e_x, self.c1, self.lo, self.hi)
-        if fit:
-            psi = psi_fit
-        return MassEstimate(mass, regression, v.copy(), b3, psi, drag_now), changed
