@@ -122,19 +122,30 @@ class Companion:
         return "".join(self._err)
 
 
+# A refusal comes seconds after the first HEARTBEAT, but ``companion run`` warms up first: on a
+# cold numba cache (a fresh clone) its warm-up alone took 45 s on a 2-core machine, and longer
+# beside a vehicle compiling its own (21 s alone). The limit only bounds a hung daemon.
+REFUSAL_TIMEOUT_S = 240.0
+PLANT_WARM_UP_S = 120.0  # a cold vehicle's first HEARTBEAT comes after its warm-up
+
+
 def refused_flight(instance: int, config, run_dir, plant_args=(), companion_args=(),
-                   timeout_s: float = 90.0):
+                   timeout_s: float = REFUSAL_TIMEOUT_S):
     """``companion run`` once against a served vehicle that it must refuse to fly:
     (its exit status, its last stderr line, whether the vehicle is armed afterwards, from the
     ground-station link's HEARTBEAT)."""
     with sitl(instance, 4.0, *plant_args):
-        gcs = pymavlink_link(GCS_PEER + instance)
+        gcs = pymavlink_link(GCS_PEER + instance, PLANT_WARM_UP_S)
         try:
-            proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
-                                   f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}",
-                                   "--config", str(config), "--run-dir", str(run_dir),
-                                   *companion_args], capture_output=True, text=True,
-                                  timeout=timeout_s)
+            try:
+                proc = subprocess.run([sys.executable, "-m", "companion", "run", "--connect",
+                                       f"udpin://127.0.0.1:{OFFBOARD_PEER + instance}",
+                                       "--config", str(config), "--run-dir", str(run_dir),
+                                       *companion_args], capture_output=True, text=True,
+                                      timeout=timeout_s)
+            except subprocess.TimeoutExpired as exc:  # what it did instead of refusing
+                raise AssertionError(f"not refused within {timeout_s:g} s; the daemon's log:\n"
+                                     f"{exc.stderr.decode() if exc.stderr else ''}") from None
             heartbeat = gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=3)
         finally:
             gcs.close()
