@@ -22,6 +22,7 @@ RULES = {
     "companion.estimation": PURE,
     "companion.geometry": PURE,
     "companion.allocation": PURE,
+    "companion.arm": PURE,
     "companion.types": PURE,
     # The rest of the library: may read files (configuration, logs), never a socket.
     "companion": LIBRARY,

@@ -1,0 +1,17 @@
+"""Manipulator control laws of seeds 002 and 004, apart from the multirotor.
+
+- :mod:`~companion.arm.two_link`: seed 002's two-link direct-drive arm (inertia, Coriolis,
+  desired regressor and its time derivative), the controller's model of it.
+- :mod:`~companion.arm.rrp`: seed 004's RRP arm (H, h, the Coriolis matrix, kinetic energy)
+  and its armature-controlled DC drives (time constant, gains).
+- :mod:`~companion.arm.output_feedback`: seed 002's adaptive output feedback (positions only).
+- :mod:`~companion.arm.passivity`: seed 002's comparison law (exact parameters, finite
+  differences).
+- :mod:`~companion.arm.decentralized`: seed 004's PV servo, gravity compensation, local and
+  centralized nominal control.
+- :mod:`~companion.arm.computed_torque`: seed 004's feedback linearization and MRAC.
+
+Seeds 002 and 004 use their own signs (002: ``theta_tilde = theta_hat - theta``; 004: errors
+desired minus actual); each module keeps its seed's signs inside and says so. The simulated arms
+these laws fly are in :mod:`sitl_plant.arm`.
+"""
