@@ -8,6 +8,8 @@ a controller. Arrays are made read-only so that a frozen value is really frozen.
 
 from __future__ import annotations
 
+import dataclasses
+
 import math
 from dataclasses import dataclass, field
 
@@ -116,6 +118,10 @@ class VehicleState:
                 arr.setflags(write=False)
             set_(self, name, arr)
 
+
+    def with_velocity(self, v_ned_m_s: np.ndarray) -> "VehicleState":
+        """The same state with another velocity (an estimate from positions), validated."""
+        return dataclasses.replace(self, v_ned_m_s=np.array(v_ned_m_s, dtype=float))
 
     @classmethod
     def checked(cls, t_s: float, p_ned_m: np.ndarray, v_ned_m_s: np.ndarray,

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from companion.estimation.velocity_observer import VelocitySourceConfig, velocity_source_from_config
 from companion.airframes import with_fields
 from companion.config import ConfigError, Section, load_config
 from companion.control import CONTROLLER_TYPES, build_controller
@@ -76,6 +77,9 @@ class FlightConfig:
     # Fly the state predicted over the link's measured delay (companion.daemon.latency);
     # it acts only on a link with a delay beyond its least, in real time.
     predict_delay: bool = False
+    # Where the controller's velocity comes from: LOCAL_POSITION_NED's (reported), or an
+    # estimate from its positions (motion capture without velocity, a poor velocity estimate).
+    velocity_source: VelocitySourceConfig = field(default_factory=VelocitySourceConfig)
     plan: FlightPlan | None = None
 
     def new_controller(self) -> Controller:
@@ -139,6 +143,7 @@ def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
     controller_data = {k: v for k, v in ctl.data.items() if k not in ("belief", "type")}
     cfg = FlightConfig(belief, kind, controller_data, source)
     cfg.mode = root.str("mode", "rate", choices=("rate", "attitude", "torque"))
+    cfg.velocity_source = velocity_source_from_config(root.section("velocity_source"))
     if cfg.mode != "torque" and kind not in RATE_MODE_CONTROLLERS:
         raise root.error("mode", f"{cfg.mode} mode flies {', '.join(RATE_MODE_CONTROLLERS)}; "
                                  f"controller {kind!r} needs mode: torque (its adaptive laws act "

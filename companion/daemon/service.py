@@ -88,6 +88,7 @@ class CompanionService:
             "superseded_states", "predicted_states", "setpoints", "divergences",
             "link_losses"), 0)
         self.telemetry = Telemetry(config, self.counters, profile)
+        self.telemetry.reference_at = self._reference_at
         link.peer_source = self.telemetry.from_autopilot
         self.outbox = Outbox(link, self.telemetry)
         self.control = ControlStep(config, self.controller, self.telemetry, link, self.outbox,
@@ -362,6 +363,17 @@ class CompanionService:
             self._version_requests += 1  # asked at the first; a lost answer: again, a while
             self.outbox.request_version()
         self.phases.autopilot_heard()
+
+    def _reference_at(self, t: float):
+        """The reference the controller flies at vehicle time ``t`` in this phase, or None
+        (not controlling); the velocity observer of a position-only flight reads it."""
+        if self.plan is None:
+            return None
+        if self.phase == "fly":
+            return self.plan.trajectory.reference(t - self.t_fly)
+        if self.phase in ("prestream", "entering"):
+            return self.plan.trajectory.reference(self.plan_elapsed_s)
+        return None
 
     def _tick(self, msg) -> None:
         """An ATTITUDE_QUATERNION: the state, the next phase step, the setpoint, estimates."""

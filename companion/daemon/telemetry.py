@@ -73,6 +73,10 @@ class Telemetry:
         self.target: int | None = None  # the autopilot's system id, from its first HEARTBEAT
         self.vehicle_type = self.autopilot_field = -1  # and that HEARTBEAT's type, autopilot
         self.p = self.v = self.outputs = None
+        self.velocity = config.velocity_source.build()  # None: LOCAL_POSITION_NED's velocity
+        # The reference the controller flies at a time (set by the service), for the velocity
+        # observer; None outside control (the observer then only filters the positions).
+        self.reference_at = None
         self.p_t = -math.inf
         self.mode = ""
         self.armed = False
@@ -140,12 +144,25 @@ class Telemetry:
             self._take_outputs(msg)
 
     def _take_position(self, msg) -> None:
-        values = (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz)
+        # With velocity_source other than reported, the message's velocity is not read (a
+        # motion-capture setup may leave it NaN): the fix's velocity is estimated from positions.
+        values = ((msg.x, msg.y, msg.z) if self.velocity is not None else
+                  (msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))
         if not all(map(math.isfinite, values)):  # never replaces a good position
             self.counters["rejected_positions"] += 1
             return
         t = msg.time_boot_ms / 1000.0
-        p, v = np.array(values[:3]), np.array(values[3:])
+        p = np.array(values[:3])
+        if self.velocity is None:
+            v = np.array(values[3:])
+        elif _reordered(t, self.p_t):  # a late fix: the newest estimate
+            v = np.zeros(3) if self.v is None else self.v
+        else:
+            if t < self.p_t:  # a new time base: the estimator anew
+                self.velocity = self.config.velocity_source.build()
+            ref = None if self.reference_at is None else self.reference_at(t)
+            v = self.velocity.estimate(t, p, p if ref is None else ref.p_ned_m,
+                                       np.zeros(3) if ref is None else ref.v_ned_m_s)
         if _reordered(t, self.p_t):  # not flown; into its place for the estimators
             self.counters["out_of_order"] += 1
             self._late(t)

@@ -217,6 +217,7 @@ def _fly(scenario: Scenario, controller: Controller | None,
     # The loop runs 250 times per simulated second: what it calls is looked up once.
     measure, update, estimate_vector = (sensors.measure, controller.update,
                                         controller.estimate_vector)
+    velocity = scenario.velocity_source.build()  # None: the sensors' velocity is flown
     accelerometer, x, fused_steps = (scenario.sensors.accelerometer, plant.x,
                                      steps_per if delay_steps == 0 else 0)
     for k in range(n_ctrl):
@@ -235,6 +236,8 @@ def _fly(scenario: Scenario, controller: Controller | None,
                         plant.specific_force_frd_m_s2(u_applied) if accelerometer else None,
                         plant.landed, u_applied)
         flat = flat_refs[k]
+        if velocity is not None:
+            state = state.with_velocity(velocity.estimate(t, state.p_ned_m, flat[0], flat[1]))
         cmd = update(t, state, Reference.checked(flat, *yaw_refs[k]))
         est = estimate_vector()
         # The mixer, the row, the physics steps and the divergence test in one compiled call.

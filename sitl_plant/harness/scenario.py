@@ -17,6 +17,7 @@ import numpy as np
 from companion.airframes import load_airframe, with_fields
 from companion.config import ConfigError, Section, load_yaml
 from companion.control import CONTROLLER_TYPES
+from companion.estimation.velocity_observer import VelocitySourceConfig, velocity_source_from_config
 from companion.geometry import quat_from_euler
 from companion.trajectory import Trajectory, trajectory_from_config
 from companion.types import Airframe
@@ -74,6 +75,7 @@ class Scenario:
     controller: Section
     trajectory: Trajectory
     sensors: SensorConfig
+    velocity_source: VelocitySourceConfig
     wind_velocity_ned_m_s: np.ndarray
     wind_force_ned_n: np.ndarray
     turbulence: Turbulence | None
@@ -136,7 +138,8 @@ def _sensors(section: Section) -> SensorConfig:
         or section.has("accel_bias_walk"),
         imu_rate_hz=section.float("imu_rate_hz", None, min=0.0, min_exclusive=True),
         position_rate_hz=section.float("position_rate_hz", None, min=0.0, min_exclusive=True),
-        motor_outputs=section.bool("motor_outputs", True))
+        motor_outputs=section.bool("motor_outputs", True),
+        velocity=section.bool("velocity", True))
     section.done()
     return cfg
 
@@ -201,9 +204,14 @@ def scenario_from_mapping(doc: Any, source: str, base_dir: Path | None = None) -
     turbulence = _turbulence(wind, trajectory)
     wind.done()
 
+    sensors = _sensors(root.section("sensors"))
+    velocity_source = velocity_source_from_config(root.section("velocity_source"))
+    if not sensors.velocity and velocity_source.kind == "reported":
+        raise root.error("velocity_source", "sensors.velocity is false (positions only): set "
+                                            "velocity_source.type to observer or finite_difference")
     scenario = Scenario(
         source=source, airframe=truth, belief=belief, controller_type=ctl_type, controller=ctl,
-        trajectory=trajectory, sensors=_sensors(root.section("sensors")),
+        trajectory=trajectory, sensors=sensors, velocity_source=velocity_source,
         wind_velocity_ned_m_s=wind_velocity, wind_force_ned_n=wind_force, turbulence=turbulence,
         events=_events(root, root.list("events", []) or [], truth.rotor_count, duration),
         initial=_initial(root.section("initial"), trajectory), duration_s=duration,

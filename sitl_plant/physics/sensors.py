@@ -39,6 +39,7 @@ class SensorConfig:
     imu_rate_hz: float | None = None  # None: every control step
     position_rate_hz: float | None = None
     motor_outputs: bool = True  # the state carries the motor outputs (as an autopilot reports)
+    velocity: bool = True  # False: positions only (motion capture); the velocity reads zero
 
 
 # The sampler's memory (Sensors._mem): the previous sample's time, the ring of delayed
@@ -190,6 +191,8 @@ class Sensors:
                       specific_force if has_accel else _NO_ACCEL, has_accel, imu_due, pos_due,
                       noise, self._cfg, self._mem, self._fixes,
                       _NO_NOISE if motor_outputs is None else motor_outputs)
+        if not self.cfg.velocity:
+            out[3:6] = 0.0  # nothing of the truth's velocity reaches the controller
         accel = out[13:16] if has_accel else None
         outputs = None if motor_outputs is None else out[OUT_OUTPUTS:]
         if not out[OUT_FINITE]:  # let the constructor name the field at fault
