@@ -64,3 +64,36 @@ def test_a_bad_px4_version_is_a_one_line_error(text):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "--px4-version" in lines[0]
+
+
+@pytest.mark.parametrize("version_first", [True, False])
+def test_torque_mode_is_refused_whichever_comes_first_the_release_or_the_first_state(
+        version_first):
+    """In-process: the AUTOPILOT_VERSION reply may reach the daemon before its first state
+    (a busy machine, a vehicle up for long); the release is checked before arming either way.
+    (Before, a reply that came first skipped the check and the daemon armed.)"""
+    from companion.daemon.flight_config import flight_config_from_mapping
+    from companion.daemon.service import CompanionService
+    from tests.test_companion_service import FakeLink, attitude, feed, position
+
+    config = flight_config_from_mapping({"airframe": "seed000-quad", "mode": "torque",
+                                         "controller": {"type": "icl"},
+                                         "trajectory": {"type": "hover",
+                                                        "position": [0, 0, -2.5]},
+                                         "duration_s": 5}, "test")
+    link = FakeLink()
+    svc = CompanionService(link, config, "auto")
+    feed(svc, mavlink.MAVLink_heartbeat_message(2, 12, 0, 0, 3, 3))  # PX4, disarmed
+    word = (1 << 24) | (15 << 16) | (4 << 8) | mavlink.FIRMWARE_VERSION_TYPE_OFFICIAL
+    version = mavlink.MAVLink_autopilot_version_message(0, word, 0, 0, 0, [0] * 8, [0] * 8,
+                                                        [0] * 8, 0, 0, 0, [0] * 18)
+    if version_first:
+        feed(svc, version)
+    for k in range(50):
+        feed(svc, position(k * 0.004, (0.0, 0.0, 0.0)))
+        feed(svc, attitude(k * 0.004))
+        if k == 10 and not version_first:
+            feed(svc, version)
+    assert svc.phase == "done" and "v1.15.4 takes no torque setpoints" in svc.refusal
+    assert not [m for m in link.of("COMMAND_LONG")
+                if m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]  # never armed

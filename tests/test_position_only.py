@@ -5,6 +5,7 @@ docs/results/position_only.md (tools/reproduce/position_only.py, which these fli
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 from pathlib import Path
@@ -94,3 +95,44 @@ def test_the_daemon_flies_positions_without_velocity_when_told_to():
 def test_a_bad_velocity_source_is_a_one_line_error():
     with pytest.raises(ConfigError, match="velocity_source.type"):
         flight(velocity_source={"type": "kalman"})
+
+
+POSITION_ONLY_INSTANCE = 41  # (ports: tests/sitl_server.py; 31 and 51 unused)
+NOISY_VEHICLE = """
+airframe: seed000-quad
+controller: {type: geometric}
+trajectory: {type: hover, position: [0, 0, -2.5]}
+sensors: {position_noise_std: 0.002, velocity_noise_std: 0.3}
+duration_s: 100
+"""
+FIGURE8 = """
+airframe: seed000-quad
+mode: rate
+controller: {type: icl}
+trajectory: {type: figure8, center: [0, 0, -2.5], size: [1.2, 0.6], period_s: 8,
+             yaw_amplitude_deg: 30, yaw_period_s: 4}
+duration_s: 20
+on_complete: hold
+"""
+# A vehicle whose velocity estimate is poor (0.3 m/s of noise) and positions good (2 mm): the
+# daemon told to ignore the velocity tracks within this; measured below (printed).
+IGNORING_RMSE_M = 0.05
+
+
+def test_the_daemon_ignores_a_poor_reported_velocity_over_mavlink(tmp_path):
+    from tests.test_companion_e2e import fly_companion
+
+    results = {}
+    for offset, source in ((0, "reported"), (1, "observer")):
+        run = tmp_path / source
+        run.mkdir()
+        flight = FIGURE8 + f"velocity_source: {{type: {source}}}\n"
+        proc, _ = fly_companion(run, POSITION_ONLY_INSTANCE + offset, flight,
+                                sitl_scenario=NOISY_VEHICLE)
+        assert proc.returncode == 0, proc.stderr
+        results[source] = json.loads(proc.stdout.strip().splitlines()[-1])
+    observed, reported = results["observer"], results["reported"]
+    assert observed["completed"] and observed["tracking_rmse_m"] < IGNORING_RMSE_M
+    assert observed["tracking_rmse_m"] < reported["tracking_rmse_m"]
+    print(f"0.3 m/s velocity noise: tracking RMSE {reported['tracking_rmse_m'] * 100:.2f} cm on "
+          f"the reported velocity, {observed['tracking_rmse_m'] * 100:.2f} cm ignoring it")

@@ -10,6 +10,10 @@
 - :mod:`~companion.arm.decentralized`: seed 004's PV servo, gravity compensation, local and
   centralized nominal control.
 - :mod:`~companion.arm.computed_torque`: seed 004's feedback linearization and MRAC.
+- :mod:`~companion.arm.trajectories`: seed 002's 14-cycle experiment, rest-to-rest quintics.
+
+Seed 002's observer is :mod:`companion.estimation.velocity_observer`, which the multirotor
+uses too (``velocity_source: observer``).
 
 Seeds 002 and 004 use their own signs (002: ``theta_tilde = theta_hat - theta``; 004: errors
 desired minus actual); each module keeps its seed's signs inside and says so. The simulated arms

@@ -120,6 +120,20 @@ class FlightPhases:
         return (self.tm.version is None and not self._version_waived
                 and self.tm.profile.needs_version(self.config.mode))
 
+    def _checks_pass(self) -> bool:
+        """The parameters and the firmware's release (when known) allow the flight; else it is
+        refused. Checked before every arming, whichever came first: the answers or the request
+        (a reply that beat the first state to the daemon once skipped the check)."""
+        prof = self.tm.profile
+        try:
+            prof.check_params(self.tm.params)
+            if self.tm.version is not None:
+                prof.check_version(self.tm.version, self.config.mode)
+        except ProfileError as exc:
+            self.refuse(str(exc))
+            return False
+        return True
+
     # -- the machine ------------------------------------------------------------------------------
     def go(self, phase: str, t: float) -> None:
         log.info("t = %.2f s: %s -> %s", t, self.phase, phase)
@@ -148,6 +162,8 @@ class FlightPhases:
             if (any(name not in self.tm.params for name in prof.checked_params)
                     or self._version_missing()):
                 self.go("checking", t)
+            elif not self._checks_pass():
+                return  # refused
             elif not self.tm.armed:
                 self.go("guided" if prof.modes_before_arming else "arming", t)
             elif self.tm.landed_state == IN_AIR:
@@ -159,12 +175,7 @@ class FlightPhases:
                             "knowing the firmware's release", PARAM_TIMEOUT_S, self.config.mode)
                 self._version_waived = True
             if not missing and not self._version_missing():
-                try:
-                    prof.check_params(self.tm.params)
-                    if self.tm.version is not None:
-                        prof.check_version(self.tm.version, self.config.mode)
-                except ProfileError as exc:
-                    self.refuse(str(exc))
+                if not self._checks_pass():
                     return
                 if prof.checked_params:
                     log.info("autopilot parameters: %s", ", ".join(
