@@ -24,6 +24,7 @@ import numpy as np
 from companion.mavlink import codec, drop_partial_frame, encode, mavlink
 from sitl_plant import telemetry
 from sitl_plant.firmware.autopilot import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
+from sitl_plant.firmware.mission import MissionTransfer
 from sitl_plant.firmware.params import ParamError
 from sitl_plant.impairment import ImpairedPath, LinkImpairment
 from sitl_plant.signing import SigningPolicy
@@ -40,6 +41,11 @@ MAX_MESSAGES_PER_DATAGRAM = 64  # a UDP datagram holds at most ~5 full MAVLink 2
 OUTPUT_MESSAGES = {mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
                    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW}
 STATE_MESSAGE = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # what lockstep waits to be answered
+MISSION_MESSAGES = {mavlink.MAVLINK_MSG_ID_MISSION_COUNT, mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
+                    mavlink.MAVLINK_MSG_ID_MISSION_ITEM, mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST,
+                    mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
+                    mavlink.MAVLINK_MSG_ID_MISSION_REQUEST, mavlink.MAVLINK_MSG_ID_MISSION_CLEAR_ALL,
+                    mavlink.MAVLINK_MSG_ID_MISSION_ACK}
 SETPOINTS = {mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET,
              mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED,
              mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET}
@@ -166,6 +172,9 @@ class Bridge:
             self.offboard.intervals[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = rate
             self.offboard.defaults[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = rate
         self.rejected_setpoints = 0
+        self.missions = MissionTransfer(self.system_id, lambda link, msg: link.send(msg),
+                                        vehicle.autopilot.set_mission)
+        self._mission_current_sent = -1
         self._next_heartbeat = 0.0
         self.setpoint_arrived = asyncio.Event()  # set by every setpoint on the offboard link
 
@@ -215,6 +224,15 @@ class Bridge:
             severity, text = ap.statustext.popleft()
             for link in self.links:
                 link.send(mavlink.MAVLink_statustext_message(severity, text.encode()))
+        self.missions.tick(t_s)
+        while ap.reached:
+            seq = ap.reached.popleft()
+            for link in self.links:
+                link.send(mavlink.MAVLink_mission_item_reached_message(seq))
+        if ap.mission_current != self._mission_current_sent:  # as it changes, and streamed
+            self._mission_current_sent = ap.mission_current
+            for link in self.links:
+                link.send(telemetry.mission_current(self.vehicle))
         state_sent = STATE_MESSAGE in self.offboard.stream(t_s)
         self.gcs.stream(t_s)
         return state_sent
@@ -247,6 +265,13 @@ class Bridge:
             link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0,
                                                           msg.get_srcSystem(),
                                                           msg.get_srcComponent()))
+        elif mid in MISSION_MESSAGES:
+            self.missions.handle(link, msg, t, ap.mission, ap.mission_current)
+        elif mid == mavlink.MAVLINK_MSG_ID_MISSION_SET_CURRENT:
+            if not ap.set_mission_current(msg.seq):
+                link.send(mavlink.MAVLink_mission_ack_message(
+                    msg.get_srcSystem(), msg.get_srcComponent(),
+                    mavlink.MAV_MISSION_INVALID_SEQUENCE, 0))
         elif mid == mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET:
             self._attitude_target(msg, t)
         elif mid == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
@@ -371,6 +396,13 @@ class Bridge:
             return ACCEPTED
         if command == mavlink.MAV_CMD_REQUEST_MESSAGE:
             return self._send_requested(link, int(num(p[0], -1)))
+        if command == mavlink.MAV_CMD_MISSION_START:
+            first = int(num(p[0], 0))
+            if first > 0 and not ap.set_mission_current(first):
+                return DENIED
+            return ap.start_mission(t)
+        if command == mavlink.MAV_CMD_DO_SET_MISSION_CURRENT:
+            return ACCEPTED if ap.set_mission_current(int(num(p[0], -1))) else DENIED
         if command == mavlink.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES:
             link.send(telemetry.autopilot_version(self.vehicle))
             return ACCEPTED

@@ -175,6 +175,20 @@ def autopilot_version(v):
         [0] * 8, 0, 0, 0)
 
 
+def mission_current(v):
+    """MISSION_CURRENT: the current item, the count, and the mission's state (MISSION_STATE)."""
+    ap = v.autopilot
+    if not ap.mission:
+        state = mavlink.MISSION_STATE_NO_MISSION
+    elif ap.mission_runner is not None:
+        state = mavlink.MISSION_STATE_ACTIVE
+    elif ap.mission_finished:
+        state = mavlink.MISSION_STATE_COMPLETE
+    else:
+        state = mavlink.MISSION_STATE_NOT_STARTED
+    return mavlink.MAVLink_mission_current_message(ap.mission_current, len(ap.mission), state)
+
+
 STREAMS = {
     mavlink.MAVLINK_MSG_ID_SYS_STATUS: sys_status,
     mavlink.MAVLINK_MSG_ID_ATTITUDE: attitude,
@@ -190,6 +204,7 @@ STREAMS = {
     mavlink.MAVLINK_MSG_ID_ODOMETRY: odometry,
     mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: servo_output_raw,
     mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: system_time,
+    mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: mission_current,
     mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION: hil_state_quaternion,  # off unless asked
 }
 GROUND_TRUTH_RATE_HZ = 50
@@ -202,6 +217,6 @@ OFFBOARD_RATES = {
     mavlink.MAVLINK_MSG_ID_HOME_POSITION: 0.5, mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 2,
     mavlink.MAVLINK_MSG_ID_BATTERY_STATUS: 1, mavlink.MAVLINK_MSG_ID_HIGHRES_IMU: 50,
     mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 10, mavlink.MAVLINK_MSG_ID_ODOMETRY: 30,
-    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1,
+    mavlink.MAVLINK_MSG_ID_SYSTEM_TIME: 1, mavlink.MAVLINK_MSG_ID_MISSION_CURRENT: 1,
 }
 GCS_RATES = {k: min(r, 10) for k, r in OFFBOARD_RATES.items()}

@@ -13,13 +13,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.types import Airframe, VehicleState
-from sitl_plant.firmware.autopilot import Autopilot
+from sitl_plant.firmware.autopilot import PX4_SITL_HOME, Autopilot
 from sitl_plant.harness.scenario import apply_event
 from sitl_plant.firmware.params import Parameters
 from sitl_plant.physics.plant import Plant
 from sitl_plant.physics.sensors import SensorConfig, Sensors
 
-PX4_SITL_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (lat, lon, alt AMSL)
 
 
 @dataclass
@@ -62,6 +61,7 @@ class SimulatedVehicle:
                                self.autopilot.params["BAT1_CAPACITY"])
         self.events = collections.deque(sorted(events, key=lambda e: e.t_s))
         self.home_geodetic = home_geodetic
+        self.autopilot.geodetic_origin = home_geodetic  # mission items are global
         self.t_s = 0.0
         self.specific_force_frd_m_s2 = np.array([0.0, 0.0, -9.80665])
         # When the firmware computed its current motor outputs (they hold from then to the

@@ -33,6 +33,7 @@ from companion.geometry import euler_from_quat
 from companion.types import GRAVITY_M_S2, Airframe
 from sitl_plant.firmware.control import (PositionController, RateController,
                                          attitude_rate_setpoint)
+from sitl_plant.firmware.mission import MissionItem, MissionRunner
 from sitl_plant.firmware.params import SPECS, Parameters
 
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
@@ -44,7 +45,8 @@ MODES: dict[str, tuple[int, int]] = {
     "AUTO.LAND": (4, 6), "ACRO": (5, 0), "OFFBOARD": (6, 0), "STABILIZED": (7, 0),
 }
 MODE_NAMES = {v: k for k, v in MODES.items()}
-FLYABLE = ("POSCTL", "AUTO.TAKEOFF", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD")
+PX4_SITL_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (lat, lon, alt AMSL)
+FLYABLE = ("POSCTL", "AUTO.TAKEOFF", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD", "AUTO.MISSION")
 TAKEOFF_REACHED_M = 0.1  # AUTO.TAKEOFF ends this close to its altitude
 MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
 IDLE = 0.0
@@ -118,6 +120,14 @@ class Autopilot:
         self._last_t: float | None = None
         self._p = np.zeros(3)
         self._yaw = 0.0  # heading at the last step (rad), for body-frame setpoints
+        # The mission (sitl_plant.firmware.mission): its items, the current one, the runner
+        # while a mission mode flies it; the geodetic origin of the local frame (the vehicle's).
+        self.mission: list[MissionItem] = []
+        self.mission_current = 0
+        self.mission_runner: MissionRunner | None = None
+        self.geodetic_origin = PX4_SITL_HOME  # the vehicle sets its own
+        self.reached: deque[int] = deque(maxlen=64)  # MISSION_ITEM_REACHED to send
+        self.mission_finished = False  # flown to its end since it was loaded or started
 
     @staticmethod
     def _hover_fraction(airframe: Airframe) -> float:
@@ -191,8 +201,50 @@ class Autopilot:
             return self.takeoff(t_s)
         if name == "AUTO.LAND":
             return self.land(t_s)
+        if name == self.mission_mode:
+            return self.start_mission(t_s)
         self._set_mode(name, t_s)
         return ACCEPTED
+
+    # -- missions ---------------------------------------------------------------------------
+    mission_mode = "AUTO.MISSION"
+
+    def set_mission(self, items: list[MissionItem]) -> None:
+        """A completed upload (or a clear) replaces the mission; a mission in flight stops
+        and holds (PX4 does not fly a mission changed under it)."""
+        self.mission, self.mission_current = list(items), 0
+        self.mission_finished = False
+        if self.mission_runner is not None:
+            self.mission_runner = None
+            self._set_mode(self.hold_mode, self._last_t or 0.0)
+
+    def set_mission_current(self, seq: int) -> bool:
+        if not 0 <= seq < len(self.mission):
+            return False
+        self.mission_current = seq
+        if self.mission_runner is not None:
+            self.mission_runner = self._runner(seq)
+        return True
+
+    def _runner(self, start: int) -> MissionRunner:
+        return MissionRunner(self.mission, self.params, self.geodetic_origin, self.home_ned_m,
+                             start)
+
+    def start_mission(self, t_s: float) -> int:
+        if not self.mission:
+            self.say(4, "Mission rejected: no mission")
+            return DENIED
+        if not self.armed:
+            self.say(4, "Mission denied: disarmed")
+            return DENIED
+        if self.mission_current >= len(self.mission):
+            self.mission_current = 0  # a finished mission flies again from its start
+        self.mission_runner = self._runner(self.mission_current)
+        self.mission_finished = False
+        self._set_mode(self.mission_mode, t_s)
+        return ACCEPTED
+
+    hold_mode = "AUTO.LOITER"
 
     def takeoff(self, t_s: float, altitude_m: float | None = None) -> int:
         if not self.armed:
@@ -265,13 +317,15 @@ class Autopilot:
 
     def _leaving_ground(self, t_s: float) -> bool:
         """Whether, armed on the ground, the rotors spin up (else they idle)."""
-        return self.mode in ("AUTO.TAKEOFF", "OFFBOARD")
+        return self.mode in ("AUTO.TAKEOFF", "OFFBOARD", self.mission_mode)
 
     def _taking_off(self) -> bool:
         return self.mode == "AUTO.TAKEOFF"
 
     def _landing(self) -> bool:
-        return self.mode == "AUTO.LAND"
+        return self.mode == "AUTO.LAND" or self._mission_landing
+
+    _mission_landing = False  # the mission's land or return item descends
 
     def attitude_target(self, t_s: float, mask: int, q, rates, thrust: float) -> str | None:
         """SET_ATTITUDE_TARGET with PX4's rules; returns why it is refused, or None."""
@@ -335,6 +389,8 @@ class Autopilot:
                                                sp.acceleration, yaw)
             return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params,
                                                           sp.yaw_rate or 0.0), omega, dt, thrust)
+        if self.mode == self.mission_mode and self.mission_runner is not None:
+            return self._fly_mission(t_s, dt, p, v, q, omega)
         if self.mode == "AUTO.TAKEOFF":
             target = self.takeoff_target
             climb = self.params["MPC_TKO_SPEED"]
@@ -354,6 +410,28 @@ class Autopilot:
                 self.hold_position, self.hold_yaw = p.copy(), self._yaw
             q_sp, thrust = self.pos_ctl.update(p, v, dt, self.hold_position, None, None,
                                                self.hold_yaw)
+        return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params), omega, dt, thrust)
+
+    def _fly_mission(self, t_s, dt, p, v, q, omega) -> np.ndarray:
+        runner = self.mission_runner
+        target = runner.step(t_s, p, self.landed_state == LANDED_ON_GROUND)
+        self.reached.extend(runner.reached)
+        runner.reached.clear()
+        self.mission_current = min(runner.current, max(len(self.mission) - 1, 0))
+        self._mission_landing = target is not None and target.land
+        if target is None:  # the end: hold there (or stay landed, to be disarmed)
+            self.mission_runner = None
+            self.mission_finished = runner.finished
+            self.hold_position, self.hold_yaw = p.copy(), self._yaw
+            self._set_mode(self.hold_mode, t_s)
+            return self._controls(t_s, dt, p, v, q, omega)
+        if target.yaw is not None:
+            self.hold_yaw = target.yaw
+        velocity = target.velocity
+        if target.land:
+            velocity = np.array([0.0, 0.0, self.params["MPC_LAND_SPEED"]])
+        q_sp, thrust = self.pos_ctl.update(p, v, dt, target.position, velocity, None,
+                                           self.hold_yaw)
         return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params), omega, dt, thrust)
 
     def _rate_loop(self, rate_sp, omega, dt, thrust) -> np.ndarray:
