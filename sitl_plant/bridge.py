@@ -24,7 +24,7 @@ import numpy as np
 from companion.mavlink import codec, drop_partial_frame, encode, mavlink
 from sitl_plant import telemetry
 from sitl_plant.firmware.autopilot import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
-from sitl_plant.firmware.mission import MissionTransfer
+from sitl_plant.firmware.mission import MissionItem, MissionTransfer
 from sitl_plant.firmware.params import ParamError
 from sitl_plant.impairment import ImpairedPath, LinkImpairment
 from sitl_plant.signing import SigningPolicy
@@ -261,7 +261,10 @@ class Bridge:
             else:  # COMMAND_INT: x, y are degE7 or scaled integers, z a float
                 params = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
                           float(msg.y), msg.z]
-            result = self.command(link, msg.command, params)
+            if msg.command == mavlink.MAV_CMD_DO_REPOSITION:
+                result = self._reposition(msg, params)
+            else:
+                result = self.command(link, msg.command, params)
             link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0,
                                                           msg.get_srcSystem(),
                                                           msg.get_srcComponent()))
@@ -382,6 +385,8 @@ class Bridge:
             return ap.takeoff_command(t, [num(x, math.nan) for x in p])
         if command == mavlink.MAV_CMD_NAV_LAND:
             return ap.land(t)
+        if command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
+            return ap.return_to_launch(t)
         if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             mid, interval_us = int(num(p[0], -1)), num(p[1], 0.0)
             if mid not in telemetry.STREAMS:
@@ -414,6 +419,38 @@ class Bridge:
                 ap.params.save(self.params_path)
                 return ACCEPTED
         return UNSUPPORTED
+
+    def _reposition(self, msg, p: list[float]) -> int:
+        """MAV_CMD_DO_REPOSITION: param 4 yaw (deg, NaN: unchanged), 5/6 latitude and longitude
+        (degE7 in COMMAND_INT, degrees in COMMAND_LONG), 7 altitude (AMSL, or above home in a
+        relative frame); NaN or 0 position fields keep the current ones, as PX4 does."""
+        ap, v = self.vehicle.autopilot, self.vehicle
+        is_int = msg.get_type() == "COMMAND_INT"
+        frame = msg.frame if is_int else mavlink.MAV_FRAME_GLOBAL
+        if frame not in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT,
+                         mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                         mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+            return UNSUPPORTED
+        lat, lon, alt = telemetry.geodetic(v, v.state.p_ned_m)
+        lat_deg, lon_deg = lat * 1e-7, lon * 1e-7
+        scale = 1e-7 if is_int else 1.0
+        if math.isfinite(p[4]) and p[4] != 0:
+            lat_deg = p[4] * scale
+        if math.isfinite(p[5]) and p[5] != 0:
+            lon_deg = p[5] * scale
+        relative = frame in (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
+                             mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+        if math.isfinite(p[6]):
+            alt = p[6]
+        else:  # the current altitude (AMSL)
+            relative = False
+        item = MissionItem(0, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT if relative else
+                           mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_CMD_NAV_WAYPOINT, 1,
+                           (math.inf, 0.0, 0.0, p[3]), lat_deg, lon_deg, alt)
+        if item.refusal() is not None:
+            return DENIED
+        speed = p[0] if math.isfinite(p[0]) and p[0] > 0 else None  # -1: the default
+        return ap.reposition(self.vehicle.t_s, item, speed)
 
     def _send_requested(self, link: Link, mid: int) -> int:
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:

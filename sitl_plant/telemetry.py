@@ -65,14 +65,14 @@ def local_position_ned(v):
                                                       vel[0], vel[1], vel[2])
 
 
-def _geodetic(v, p_ned):
+def geodetic(v, p_ned):
     lat, lon, alt = pymap3d.ned2geodetic(p_ned[0], p_ned[1], p_ned[2], *v.home_geodetic)
     return int(round(lat * 1e7)), int(round(lon * 1e7)), alt
 
 
 def global_position_int(v):
     p, vel = v.state.p_ned_m, v.state.v_ned_m_s
-    lat, lon, alt = _geodetic(v, p)
+    lat, lon, alt = geodetic(v, p)
     rel = -(p[2] - v.autopilot.home_ned_m[2])
     hdg = int(round(math.degrees(euler_from_quat(v.state.q_ned_frd)[2]) % 360.0 * 100))
     return mavlink.MAVLink_global_position_int_message(
@@ -81,7 +81,7 @@ def global_position_int(v):
 
 
 def gps_raw_int(v):
-    lat, lon, alt = _geodetic(v, v.state.p_ned_m)
+    lat, lon, alt = geodetic(v, v.state.p_ned_m)
     speed = float(np.hypot(*v.state.v_ned_m_s[:2]))
     cog = int(math.degrees(math.atan2(v.state.v_ned_m_s[1], v.state.v_ned_m_s[0])) % 360 * 100)
     return mavlink.MAVLink_gps_raw_int_message(v.time_usec, 3, lat, lon, int(alt * 1000), 80, 120,
@@ -90,7 +90,7 @@ def gps_raw_int(v):
 
 def home_position(v):
     h = v.autopilot.home_ned_m
-    lat, lon, alt = _geodetic(v, h)
+    lat, lon, alt = geodetic(v, h)
     return mavlink.MAVLink_home_position_message(lat, lon, int(alt * 1000), h[0], h[1], h[2],
                                                  [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0,
                                                  v.time_usec)
@@ -152,7 +152,7 @@ def system_time(v):
 def hil_state_quaternion(v):
     """Ground truth (the plant's state, not the sensors'), as PX4 SITL can stream it."""
     p = v.plant
-    lat, lon, alt = _geodetic(v, p.p_ned_m)
+    lat, lon, alt = geodetic(v, p.p_ned_m)
     vel = p.v_ned_m_s
     acc_mg = [int(round(a / 9.80665 * 1000)) for a in v.specific_force_frd_m_s2]
     speed = int(round(float(np.linalg.norm(vel)) * 100))

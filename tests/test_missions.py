@@ -111,7 +111,7 @@ def test_the_vehicle_flies_a_mission_with_a_speed_change_and_returns_to_launch()
     assert ap.set_mode(0.0, 4, 4) == mavlink.MAV_RESULT_ACCEPTED
     reached = fly(v, 60.0)
     assert reached == [0, 1, 2, 3]
-    assert not ap.armed and np.hypot(*v.plant.p_ned_m[:2]) < 1.5  # home, within NAV_ACC_RAD
+    assert not ap.armed and np.hypot(*v.plant.p_ned_m[:2]) < 0.5  # descended over home
     assert ap.mission_finished
 
 

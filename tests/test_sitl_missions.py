@@ -4,14 +4,14 @@ reached; the protocol's refusals and download, with pymavlink."""
 
 from __future__ import annotations
 
+import math
 import threading
-import time
 
 import pymap3d
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.mission_raw import MissionItem, MissionRaw
-from mavsdk.plugins.telemetry import LandedState, Telemetry
+from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
 from companion.mavlink import mavlink
 from sitl_plant.vehicle import PX4_SITL_HOME
@@ -120,3 +120,48 @@ def test_mission_protocol_refusals_and_clear():
             assert conn.recv_match(type="MISSION_COUNT", blocking=True, timeout=3).count == 0
         finally:
             conn.close()
+
+
+GOTO_NED_M = (15.0, 5.0, -10.0)
+GOTO_TOL_M = 1.0  # the go-to holds at its target once there (PX4's reposition does)
+RTL_ALT_M = 12.0
+
+
+def test_mavsdk_goto_location_and_return_to_launch():
+    with sitl(INSTANCE, SPEED, "--param", f"RTL_RETURN_ALT={RTL_ALT_M}"):
+        drone = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+        drone.add_any_connection(f"udpin://0.0.0.0:{OFFBOARD_PEER + INSTANCE}")
+        system = drone.first_autopilot(15.0)
+        tel, act = Telemetry(system), Action(system)
+        try:
+            assert wait_for(lambda: tel.health().is_armable, 5.0)
+            act.arm()
+            assert wait_for(tel.armed, 3.0)
+            act.takeoff()
+            assert wait_for(lambda: tel.landed_state() == LandedState.IN_AIR, 10.0)
+            assert wait_for(lambda: tel.flight_mode() == FlightMode.HOLD, 10.0)
+            lat0, lon0, h0 = PX4_SITL_HOME
+            lat, lon, alt = pymap3d.ned2geodetic(*GOTO_NED_M, lat0, lon0, h0)
+            act.goto_location(lat, lon, alt, 0.0)
+
+            def distance():
+                p = tel.position_velocity_ned().position
+                return math.dist((p.north_m, p.east_m, p.down_m), GOTO_NED_M)
+
+            assert wait_for(lambda: distance() < GOTO_TOL_M, 30.0 / SPEED), distance()
+            assert tel.flight_mode() == FlightMode.HOLD
+            peak = [0.0]
+
+            def home_and_disarmed():
+                p = tel.position_velocity_ned().position
+                peak[0] = max(peak[0], -p.down_m)
+                return not tel.armed()
+
+            act.return_to_launch()
+            assert wait_for(lambda: tel.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 3.0)
+            assert wait_for(home_and_disarmed, 80.0 / SPEED, period_s=0.02), "not home"
+            p = tel.position_velocity_ned().position
+        finally:
+            del drone
+    assert math.hypot(p.north_m, p.east_m) < GOTO_TOL_M and abs(p.down_m) < 0.2
+    assert peak[0] >= RTL_ALT_M - 1.0  # climbed to the return altitude first

@@ -30,10 +30,11 @@ import numpy as np
 
 from companion.allocation import Mixer, torque_authority
 from companion.geometry import euler_from_quat
+from companion.mavlink import mavlink
 from companion.types import GRAVITY_M_S2, Airframe
 from sitl_plant.firmware.control import (PositionController, RateController,
                                          attitude_rate_setpoint)
-from sitl_plant.firmware.mission import MissionItem, MissionRunner
+from sitl_plant.firmware.mission import NAV_RTL, MissionItem, MissionRunner
 from sitl_plant.firmware.params import SPECS, Parameters
 
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
@@ -46,7 +47,8 @@ MODES: dict[str, tuple[int, int]] = {
 }
 MODE_NAMES = {v: k for k, v in MODES.items()}
 PX4_SITL_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (lat, lon, alt AMSL)
-FLYABLE = ("POSCTL", "AUTO.TAKEOFF", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD", "AUTO.MISSION")
+FLYABLE = ("POSCTL", "AUTO.TAKEOFF", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD", "AUTO.MISSION",
+           "AUTO.RTL")
 TAKEOFF_REACHED_M = 0.1  # AUTO.TAKEOFF ends this close to its altitude
 MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
 IDLE = 0.0
@@ -124,7 +126,10 @@ class Autopilot:
         # while a mission mode flies it; the geodetic origin of the local frame (the vehicle's).
         self.mission: list[MissionItem] = []
         self.mission_current = 0
-        self.mission_runner: MissionRunner | None = None
+        # What an auto mode flies: the mission, a return to launch or a go-to (reposition),
+        # each a MissionRunner; with the mode it belongs to (a change of mode drops it).
+        self.runner: MissionRunner | None = None
+        self.runner_mode: str | None = None
         self.geodetic_origin = PX4_SITL_HOME  # the vehicle sets its own
         self.reached: deque[int] = deque(maxlen=64)  # MISSION_ITEM_REACHED to send
         self.mission_finished = False  # flown to its end since it was loaded or started
@@ -169,8 +174,19 @@ class Autopilot:
         if name != self.mode:
             self.mode = name
             self.say(6, f"Mode: {name}")
+        if name != self.runner_mode:
+            self.runner = self.runner_mode = None
+            self._mission_landing = False
         if name in ("AUTO.LOITER", "POSCTL"):
             self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
+
+    @property
+    def mission_runner(self) -> MissionRunner | None:
+        return self.runner if self.runner_mode == self.mission_mode else None
+
+    def _fly(self, runner: MissionRunner, mode: str, t_s: float) -> None:
+        self._set_mode(mode, t_s)
+        self.runner, self.runner_mode = runner, mode
 
     # -- commands -------------------------------------------------------------------------
     def arm(self, t_s: float, arm: bool, force: bool = False) -> int:
@@ -203,6 +219,9 @@ class Autopilot:
             return self.land(t_s)
         if name == self.mission_mode:
             return self.start_mission(t_s)
+        if name == self.rtl_mode:
+            return self.return_to_launch(t_s)
+        self.runner = self.runner_mode = None  # a mode asked for ends a go-to (PX4's Hold stops)
         self._set_mode(name, t_s)
         return ACCEPTED
 
@@ -215,7 +234,6 @@ class Autopilot:
         self.mission, self.mission_current = list(items), 0
         self.mission_finished = False
         if self.mission_runner is not None:
-            self.mission_runner = None
             self._set_mode(self.hold_mode, self._last_t or 0.0)
 
     def set_mission_current(self, seq: int) -> bool:
@@ -223,12 +241,11 @@ class Autopilot:
             return False
         self.mission_current = seq
         if self.mission_runner is not None:
-            self.mission_runner = self._runner(seq)
+            self.runner = self._runner(self.mission, seq)
         return True
 
-    def _runner(self, start: int) -> MissionRunner:
-        return MissionRunner(self.mission, self.params, self.geodetic_origin, self.home_ned_m,
-                             start)
+    def _runner(self, items: list[MissionItem], start: int = 0) -> MissionRunner:
+        return MissionRunner(items, self.params, self.geodetic_origin, self.home_ned_m, start)
 
     def start_mission(self, t_s: float) -> int:
         if not self.mission:
@@ -239,9 +256,32 @@ class Autopilot:
             return DENIED
         if self.mission_current >= len(self.mission):
             self.mission_current = 0  # a finished mission flies again from its start
-        self.mission_runner = self._runner(self.mission_current)
         self.mission_finished = False
-        self._set_mode(self.mission_mode, t_s)
+        self._fly(self._runner(self.mission, self.mission_current), self.mission_mode, t_s)
+        return ACCEPTED
+
+    rtl_mode = "AUTO.RTL"
+
+    def return_to_launch(self, t_s: float) -> int:
+        """Climb to RTL_RETURN_ALT above home (if lower), fly home, land, disarm."""
+        if not self.armed or self.landed_state == LANDED_ON_GROUND:
+            self.say(4, "RTL denied: not flying")
+            return DENIED
+        self._fly(self._runner([MissionItem(0, mavlink.MAV_FRAME_MISSION, NAV_RTL, 1,
+                                            (0.0, 0.0, 0.0, math.nan), 0.0, 0.0, 0.0)]),
+                  self.rtl_mode, t_s)
+        return ACCEPTED
+
+    def reposition(self, t_s: float, item: MissionItem, speed_m_s: float | None = None) -> int:
+        """MAV_CMD_DO_REPOSITION (MAVSDK's goto_location): fly there in the hold mode and stay
+        (``item`` a waypoint held for ever), at ``speed_m_s`` or MPC_XY_CRUISE."""
+        if not self.armed or self.landed_state == LANDED_ON_GROUND:
+            self.say(4, "Reposition denied: not flying")
+            return DENIED
+        runner = self._runner([item])
+        if speed_m_s is not None:
+            runner.cruise_m_s = min(speed_m_s, self.params["MPC_XY_VEL_MAX"])
+        self._fly(runner, self.hold_mode, t_s)
         return ACCEPTED
 
     hold_mode = "AUTO.LOITER"
@@ -389,8 +429,8 @@ class Autopilot:
                                                sp.acceleration, yaw)
             return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params,
                                                           sp.yaw_rate or 0.0), omega, dt, thrust)
-        if self.mode == self.mission_mode and self.mission_runner is not None:
-            return self._fly_mission(t_s, dt, p, v, q, omega)
+        if self.runner is not None and self.mode == self.runner_mode:
+            return self._fly_runner(t_s, dt, p, v, q, omega)
         if self.mode == "AUTO.TAKEOFF":
             target = self.takeoff_target
             climb = self.params["MPC_TKO_SPEED"]
@@ -412,16 +452,17 @@ class Autopilot:
                                                self.hold_yaw)
         return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params), omega, dt, thrust)
 
-    def _fly_mission(self, t_s, dt, p, v, q, omega) -> np.ndarray:
-        runner = self.mission_runner
+    def _fly_runner(self, t_s, dt, p, v, q, omega) -> np.ndarray:
+        runner = self.runner
         target = runner.step(t_s, p, self.landed_state == LANDED_ON_GROUND)
-        self.reached.extend(runner.reached)
+        if runner is self.mission_runner:
+            self.reached.extend(runner.reached)
+            self.mission_current = min(runner.current, max(len(self.mission) - 1, 0))
+            self.mission_finished = runner.finished
         runner.reached.clear()
-        self.mission_current = min(runner.current, max(len(self.mission) - 1, 0))
         self._mission_landing = target is not None and target.land
         if target is None:  # the end: hold there (or stay landed, to be disarmed)
-            self.mission_runner = None
-            self.mission_finished = runner.finished
+            self.runner = self.runner_mode = None
             self.hold_position, self.hold_yaw = p.copy(), self._yaw
             self._set_mode(self.hold_mode, t_s)
             return self._controls(t_s, dt, p, v, q, omega)

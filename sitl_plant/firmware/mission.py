@@ -43,6 +43,7 @@ MISSION_TYPE_MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 RETRY_S = 0.5  # simulation time before an unanswered request is sent again
 RETRIES = 5  # then the transfer is abandoned (MAV_MISSION_OPERATION_CANCELLED)
 MAX_ITEMS = 500  # PX4's dataman holds about this many mission items
+OVER_HOME_M = 1.0  # a return to launch descends once this close to home, not NAV_ACC_RAD away
 
 
 @dataclass(frozen=True)
@@ -301,7 +302,7 @@ class MissionRunner:
                 return Target(np.array([p[0], p[1], altitude]), None, None)
         if self._rtl_leg == 1:
             goal = np.array([home[0], home[1], p[2]])
-            if float(np.hypot(*(goal[:2] - p[:2]))) <= float(self.params["NAV_ACC_RAD"]):
+            if float(np.hypot(*(goal[:2] - p[:2]))) <= OVER_HOME_M:
                 self._rtl_leg = 2
             else:
                 return self._toward(p, goal, None)
