@@ -279,6 +279,8 @@ class Bridge:
             self._attitude_target(msg, t)
         elif mid == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
             self._position_target(msg, t)
+        elif mid == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT:
+            self._position_target(msg, t)
         elif mid == mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET:
             if not ap.takes_torque_setpoints:
                 return  # PX4 v1.14 on has no handler for it: ignored without an answer
@@ -334,9 +336,16 @@ class Bridge:
             self._reject(why)
 
     def _position_target(self, msg, t: float) -> None:
+        """SET_POSITION_TARGET_LOCAL_NED (LOCAL_NED, BODY_NED) or _GLOBAL_INT (GLOBAL_INT with
+        an AMSL altitude, GLOBAL_RELATIVE_ALT_INT and GLOBAL_TERRAIN_ALT_INT above home: the
+        plant's ground is flat at home), the type mask honoured."""
         ap = self.vehicle.autopilot
         mask = msg.type_mask
-        if msg.coordinate_frame not in (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED):
+        is_global = msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT"
+        frames = ((mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                   mavlink.MAV_FRAME_GLOBAL_TERRAIN_ALT_INT) if is_global else
+                  (mavlink.MAV_FRAME_LOCAL_NED, mavlink.MAV_FRAME_BODY_NED))
+        if msg.coordinate_frame not in frames:
             self._reject("position target frame")
             return
 
@@ -346,7 +355,15 @@ class Bridge:
             arr = np.array(values, dtype=float)
             return arr if np.all(np.isfinite(arr)) else "bad"
 
-        position = part(1 | 2 | 4, [msg.x, msg.y, msg.z])
+        position = part(1 | 2 | 4, [msg.lat_int * 1e-7, msg.lon_int * 1e-7, msg.alt] if is_global
+                        else [msg.x, msg.y, msg.z])
+        if is_global and isinstance(position, np.ndarray):
+            item = MissionItem(0, mavlink.MAV_FRAME_GLOBAL if msg.coordinate_frame ==
+                               mavlink.MAV_FRAME_GLOBAL_INT else
+                               mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_CMD_NAV_WAYPOINT,
+                               1, (0.0, 0.0, 0.0, 0.0), *position)
+            position = ("bad" if item.refusal() is not None else
+                        item.position_ned(self.vehicle.home_geodetic, ap.home_ned_m))
         velocity = part(8 | 16 | 32, [msg.vx, msg.vy, msg.vz])
         acceleration = part(64 | 128 | 256, [msg.afx, msg.afy, msg.afz])
         yaw = None if mask & 1024 else float(msg.yaw)

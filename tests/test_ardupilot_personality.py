@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import time
+
 
 import numpy as np
 import pytest
@@ -158,3 +160,77 @@ def test_pymavlink_flies_the_ardupilot_personality_with_its_own_mode_names():
             assert ack_for(gcs, mavutil.mavlink.MAV_CMD_DO_SET_MODE).result == ACCEPTED
         finally:
             gcs.close()
+
+
+GUIDED_TARGET_NED_M = np.array([4.0, 2.0, -3.0])
+GUIDED_TOL_M = 0.2  # position hold of the PX4-like loops, settled
+
+
+def test_guided_position_target_is_flown_to_and_held():
+    """SET_POSITION_TARGET_LOCAL_NED in GUIDED (the issue: ignored before, the vehicle stayed
+    at its take-off point): flown to at WPNAV_SPEED and held without renewal."""
+    from sitl_plant.firmware.autopilot import Setpoint
+
+    c = Copter()
+    c.airborne()
+    c.ap.submit(Setpoint("local", c.t, position=GUIDED_TARGET_NED_M.copy(), velocity=None,
+                         acceleration=None, yaw=None, yaw_rate=None))
+    c.fly(8.0)  # sent once: a position target does not time out
+    assert np.linalg.norm(c.plant.p_ned_m - GUIDED_TARGET_NED_M) < GUIDED_TOL_M
+
+
+def test_guided_velocity_target_stops_when_not_renewed():
+    from sitl_plant.firmware.autopilot import Setpoint
+
+    c = Copter()
+    c.airborne()
+
+    def north(c):
+        c.ap.submit(Setpoint("local", c.t, position=None, velocity=np.array([1.0, 0.0, 0.0]),
+                             acceleration=None, yaw=None, yaw_rate=None))
+    c.fly(4.0, north)
+    assert c.plant.v_ned_m_s[0] == pytest.approx(1.0, abs=CLIMB_TOL_M_S)
+    c.fly(c.ap.params["GUID_TIMEOUT"] + 6.0)  # no renewal: stops and holds
+    assert np.linalg.norm(c.plant.v_ned_m_s) < CLIMB_TOL_M_S and c.ap.mode == "GUIDED"
+
+
+def test_pymavlink_guided_local_and_global_position_targets():
+    """A pymavlink GUIDED script (as DroneKit's simple_goto, SET_POSITION_TARGET_GLOBAL_INT)."""
+    import pymap3d
+    from sitl_plant.vehicle import PX4_SITL_HOME
+
+    with sitl(INSTANCE, 4.0, "--personality", "ardupilot", "--airframe", "seed000-quad"):
+        conn = pymavlink_link(GCS_PEER + INSTANCE)
+        try:
+            target = 1 + INSTANCE
+            conn.target_system, conn.target_component = target, 1
+            conn.set_mode("GUIDED")
+            conn.arducopter_arm()
+            assert ack_for(conn, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM).result == 0
+            conn.mav.command_long_send(target, 1, mavutil.mavlink.MAV_CMD_NAV_TAKEOFF, 0,
+                                       0, 0, 0, 0, 0, 0, 3.0)
+
+            def position(timeout_s=1.0):
+                msg = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=timeout_s)
+                return np.array([msg.x, msg.y, msg.z])
+
+            def settles_at(goal, wall_s):
+                deadline = time.monotonic() + wall_s
+                while time.monotonic() < deadline:
+                    if np.linalg.norm(position() - goal) < GUIDED_TOL_M:
+                        return True
+                return False
+
+            assert settles_at(np.array([0.0, 0.0, -3.0]), 10.0)
+            mask_position = 0b110111111000
+            conn.mav.set_position_target_local_ned_send(
+                0, target, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, mask_position,
+                *GUIDED_TARGET_NED_M, 0, 0, 0, 0, 0, 0, 0, 0)
+            assert settles_at(GUIDED_TARGET_NED_M, 10.0)
+            lat, lon, _ = pymap3d.ned2geodetic(-3.0, 6.0, 0.0, *PX4_SITL_HOME)
+            conn.mav.set_position_target_global_int_send(
+                0, target, 1, mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask_position,
+                int(round(lat * 1e7)), int(round(lon * 1e7)), 5.0, 0, 0, 0, 0, 0, 0, 0, 0)
+            assert settles_at(np.array([-3.0, 6.0, -5.0]), 12.0)
+        finally:
+            conn.close()

@@ -32,6 +32,7 @@ import numpy as np
 from sitl_plant.firmware.autopilot import (ACCEPTED, DENIED, FAILED, LANDED_ON_GROUND, Autopilot,
                                            Setpoint)
 from sitl_plant.firmware.control import attitude_from_thrust, attitude_rate_setpoint
+from sitl_plant.firmware.mission import cruise_toward
 from sitl_plant.firmware.params import SPECS, ParamSpec, Parameters
 
 MODE_NUMBERS = {"STABILIZE": 0, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "LAND": 9,
@@ -49,6 +50,7 @@ ARDUPILOT_SPECS: dict[str, ParamSpec] = {
     **SPECS,
     "GUID_OPTIONS": ParamSpec(0, 0, 255, integer=True, description="guided mode options"),
     "GUID_TIMEOUT": ParamSpec(3.0, 0.1, 5.0, description="guided attitude target timeout, s"),
+    "WPNAV_SPEED": ParamSpec(1000.0, 10.0, 2000.0, description="horizontal speed, cm/s"),
     "WPNAV_SPEED_UP": ParamSpec(250.0, 10.0, 1000.0, description="climb speed, cm/s"),
     "WPNAV_SPEED_DN": ParamSpec(150.0, 10.0, 500.0, description="descent speed, cm/s"),
     "LAND_SPEED": ParamSpec(50.0, 30.0, 200.0, description="final landing speed, cm/s"),
@@ -221,6 +223,8 @@ class ArduCopter(Autopilot):
                                                          else 0.0]), None, self.hold_yaw)
             return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr), omega, dt, thrust)
         sp = self.setpoint
+        if self.mode == "GUIDED" and sp is not None and sp.kind == "local":
+            return self._guided_local(sp, t_s, dt, p, v, q, omega)
         if self.mode in GUIDED_MODES and sp is not None and sp.kind in ("rates", "attitude"):
             if self.offboard_available(t_s):
                 return self._guided_target(sp, dt, p, v, q, omega)
@@ -230,6 +234,31 @@ class ArduCopter(Autopilot):
             return self._rate_loop(attitude_rate_setpoint(q, attitude_from_thrust(
                 np.array([0.0, 0.0, -1.0]), self._yaw), pr), omega, dt, thrust)
         return super()._controls(t_s, dt, p, v, q, omega)
+
+    def _guided_local(self, sp: Setpoint, t_s, dt, p, v, q, omega) -> np.ndarray:
+        """A SET_POSITION_TARGET in GUIDED (mode_guided.cpp): a position is flown to at
+        WPNAV_SPEED and held until the next target; velocity and acceleration targets stop
+        the vehicle when not renewed within GUID_TIMEOUT; yaw or yaw rate if given."""
+        pr = self.params
+        if sp.position is None and not self.offboard_available(t_s):
+            if self.hold_position is None or not self._stopped:
+                self.hold_position, self._stopped = p.copy(), True
+            position, velocity, acceleration = self.hold_position, None, None
+        else:
+            self._stopped = False
+            position, velocity, acceleration = sp.position, sp.velocity, sp.acceleration
+            if position is not None and velocity is None and acceleration is None:
+                position, velocity = cruise_toward(p, position, pr["WPNAV_SPEED"] / 100.0,
+                                                   pr["MPC_XY_P"])
+        if sp.yaw is not None:
+            self.hold_yaw = sp.yaw
+        elif sp.yaw_rate is not None and dt > 0:
+            self.hold_yaw = self.hold_yaw + sp.yaw_rate * dt
+        q_sp, thrust = self.pos_ctl.update(p, v, dt, position, velocity, acceleration,
+                                           self.hold_yaw)
+        return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr), omega, dt, thrust)
+
+    _stopped = False  # a velocity target timed out: holding where it stopped
 
     def _guided_target(self, sp: Setpoint, dt, p, v, q, omega) -> np.ndarray:
         pr = self.params

@@ -195,6 +195,19 @@ class MissionTransfer:
         self._request(len(up["items"]), t_s)
 
 
+def cruise_toward(p: np.ndarray, target: np.ndarray, speed_m_s: float, gain: float
+                  ) -> tuple[np.ndarray, np.ndarray | None]:
+    """(position, velocity) setpoints that fly toward ``target`` in a straight line at
+    ``speed_m_s``, then into position hold where the position loop's own speed (``gain`` x
+    distance, its P gain) falls below it: no jump in the demanded velocity there."""
+    d = target - p
+    horizontal = float(np.hypot(d[0], d[1]))
+    if horizontal * gain <= speed_m_s:
+        return target, None
+    direction = np.array([d[0], d[1], 0.0]) / horizontal
+    return np.array([p[0], p[1], target[2]]), direction * speed_m_s
+
+
 @dataclass(frozen=True)
 class Target:
     """What the position controller flies for the current item."""
@@ -233,15 +246,9 @@ class MissionRunner:
             self.finished = True
 
     def _toward(self, p: np.ndarray, target: np.ndarray, yaw: float | None) -> Target:
-        """Cruise toward ``target`` in a straight line, into position hold where the position
-        loop's own speed, MPC_XY_P x distance, falls below the cruise speed (no jump there)."""
-        d = target - p
-        horizontal = float(np.hypot(d[0], d[1]))
-        gain = float(self.params["MPC_XY_P"])
-        if horizontal * gain <= self.cruise_m_s:
-            return Target(target, None, yaw)
-        direction = np.array([d[0], d[1], 0.0]) / horizontal
-        return Target(np.array([p[0], p[1], target[2]]), direction * self.cruise_m_s, yaw)
+        position, velocity = cruise_toward(p, target, self.cruise_m_s,
+                                           float(self.params["MPC_XY_P"]))
+        return Target(position, velocity, yaw)
 
     def _there(self, p: np.ndarray, target: np.ndarray, radius: float) -> bool:
         return (float(np.hypot(*(target[:2] - p[:2]))) <= radius
