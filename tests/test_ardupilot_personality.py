@@ -57,7 +57,7 @@ def test_heartbeat_identity_and_mode_numbers():
     assert c.ap.autopilot_id == 3 and c.ap.custom_mode == 0  # STABILIZE
     c.ap.set_mode(0.0, 20)
     assert c.ap.custom_mode == 20 and c.ap.base_mode & 8  # GUIDED_NOGPS, GUIDED_ENABLED
-    assert c.ap.set_mode(0.0, 6) == FAILED  # RTL is not emulated: refused, not ignored
+    assert c.ap.set_mode(0.0, 6) == FAILED  # RTL on the ground, disarmed: refused, not ignored
 
 
 def test_takeoff_only_armed_in_guided_then_auto_disarm_on_the_ground():

@@ -35,8 +35,8 @@ from sitl_plant.firmware.control import attitude_from_thrust, attitude_rate_setp
 from sitl_plant.firmware.mission import cruise_toward
 from sitl_plant.firmware.params import SPECS, ParamSpec, Parameters
 
-MODE_NUMBERS = {"STABILIZE": 0, "ALT_HOLD": 2, "GUIDED": 4, "LOITER": 5, "LAND": 9,
-                "BRAKE": 17, "GUIDED_NOGPS": 20}
+MODE_NUMBERS = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
+                "LAND": 9, "BRAKE": 17, "GUIDED_NOGPS": 20}
 MODE_BY_NUMBER = {v: k for k, v in MODE_NUMBERS.items()}
 GUIDED_MODES = ("GUIDED", "GUIDED_NOGPS")
 HOLDING_MODES = ("STABILIZE", "ALT_HOLD", "LOITER", "BRAKE")
@@ -55,7 +55,23 @@ ARDUPILOT_SPECS: dict[str, ParamSpec] = {
     "WPNAV_SPEED_DN": ParamSpec(150.0, 10.0, 500.0, description="descent speed, cm/s"),
     "LAND_SPEED": ParamSpec(50.0, 30.0, 200.0, description="final landing speed, cm/s"),
     "DISARM_DELAY": ParamSpec(10, 0, 127, integer=True, description="auto-disarm delay, s"),
+    "WPNAV_RADIUS": ParamSpec(200.0, 5.0, 1000.0, description="waypoint radius, cm"),
+    "RTL_ALT": ParamSpec(1500.0, 200.0, 300000.0, description="return altitude, cm"),
 }
+
+
+class _MissionParams:
+    """The mission runner's parameters under ArduCopter's names (cm, cm/s)."""
+
+    def __init__(self, params: Parameters) -> None:
+        self.params = params
+
+    def __getitem__(self, name: str) -> float:
+        p = self.params
+        return {"NAV_ACC_RAD": lambda: p["WPNAV_RADIUS"] / 100.0,
+                "MPC_XY_CRUISE": lambda: p["WPNAV_SPEED"] / 100.0,
+                "RTL_RETURN_ALT": lambda: p["RTL_ALT"] / 100.0,
+                }.get(name, lambda: p[name])()
 
 
 class ArduCopter(Autopilot):
@@ -94,11 +110,28 @@ class ArduCopter(Autopilot):
         if name in HOLDING_MODES or name in GUIDED_MODES:
             self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
 
+    # AUTO flies the mission from item 1: item 0 is home (ArduPilot's mission numbering).
+    mission_mode, rtl_mode, hold_mode, first_item = "AUTO", "RTL", "LOITER", 1
+
+    @property
+    def land_speed_m_s(self) -> float:
+        return self.params["LAND_SPEED"] / 100.0
+
+    def _runner(self, items, start: int = 0):
+        runner = super()._runner(items, start)
+        runner.params = _MissionParams(self.params)
+        runner.cruise_m_s = self.params["WPNAV_SPEED"] / 100.0
+        return runner
+
     def set_mode(self, t_s: float, number: int, _sub: int = 0) -> int:
         name = MODE_BY_NUMBER.get(number)
         if name is None:
             self.say(4, f"Flight mode change failed: {number}")
             return FAILED
+        if name in (self.mission_mode, self.rtl_mode):
+            result = (self.start_mission(t_s) if name == self.mission_mode
+                      else self.return_to_launch(t_s))
+            return ACCEPTED if result == ACCEPTED else FAILED
         self._set_mode(name, t_s)
         self.setpoint = None  # a new guided session starts without a target
         return ACCEPTED
@@ -187,14 +220,15 @@ class ArduCopter(Autopilot):
             self._armed_on_ground_t = t_s
 
     def _leaving_ground(self, t_s: float) -> bool:
-        return self._takeoff_active or (self.mode in GUIDED_MODES and self.offboard_available(t_s)
-                                        and self.setpoint.kind in ("rates", "attitude"))
+        return (self._takeoff_active or self.runner is not None
+                or (self.mode in GUIDED_MODES and self.offboard_available(t_s)
+                    and self.setpoint.kind in ("rates", "attitude")))
 
     def _taking_off(self) -> bool:
         return self._takeoff_active
 
     def _landing(self) -> bool:
-        return self.mode == "LAND"
+        return self.mode == "LAND" or self._mission_landing
 
     def _update_landed(self, t_s, v, on_ground) -> None:
         super()._update_landed(t_s, v, on_ground)

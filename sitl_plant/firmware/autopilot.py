@@ -227,6 +227,7 @@ class Autopilot:
 
     # -- missions ---------------------------------------------------------------------------
     mission_mode = "AUTO.MISSION"
+    first_item = 0  # the first item a mission mode flies
 
     def set_mission(self, items: list[MissionItem]) -> None:
         """A completed upload (or a clear) replaces the mission; a mission in flight stops
@@ -254,8 +255,11 @@ class Autopilot:
         if not self.armed:
             self.say(4, "Mission denied: disarmed")
             return DENIED
+        if self.mission_current >= len(self.mission) or self.mission_current < self.first_item:
+            self.mission_current = self.first_item  # a finished mission flies again
         if self.mission_current >= len(self.mission):
-            self.mission_current = 0  # a finished mission flies again from its start
+            self.say(4, "Mission rejected: no mission items")
+            return DENIED
         self.mission_finished = False
         self._fly(self._runner(self.mission, self.mission_current), self.mission_mode, t_s)
         return ACCEPTED
@@ -285,6 +289,10 @@ class Autopilot:
         return ACCEPTED
 
     hold_mode = "AUTO.LOITER"
+
+    @property
+    def land_speed_m_s(self) -> float:
+        return self.params["MPC_LAND_SPEED"]
 
     def takeoff(self, t_s: float, altitude_m: float | None = None) -> int:
         if not self.armed:
@@ -470,7 +478,7 @@ class Autopilot:
             self.hold_yaw = target.yaw
         velocity = target.velocity
         if target.land:
-            velocity = np.array([0.0, 0.0, self.params["MPC_LAND_SPEED"]])
+            velocity = np.array([0.0, 0.0, self.land_speed_m_s])
         q_sp, thrust = self.pos_ctl.update(p, v, dt, target.position, velocity, None,
                                            self.hold_yaw)
         return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params), omega, dt, thrust)
