@@ -20,12 +20,11 @@ INSTANCE = 5
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
 
 
-def test_mavproxy_reads_parameters_sets_one_and_commands_the_vehicle(tmp_path):
-    script = [(5.0, "param set MIS_TAKEOFF_ALT 3.5"), (1.0, "param show MIS_TAKEOFF_ALT"),
-              (1.0, "long DO_SET_MODE 1 3 0"), (2.0, "arm throttle"), (2.0, "disarm"),
-              (1.5, "")]
-    with sitl(INSTANCE, 1.0):
-        proc = subprocess.Popen([MAVPROXY, f"--master=udpin:127.0.0.1:{14550 + INSTANCE}",
+def mavproxy_session(tmp_path, instance: int, speed: float, script, *plant_args) -> str:
+    """MAVProxy on a served vehicle's ground-station link, typed ``script`` ((pause s, line)
+    pairs); returns everything it printed."""
+    with sitl(instance, speed, *plant_args):
+        proc = subprocess.Popen([MAVPROXY, f"--master=udpin:127.0.0.1:{14550 + instance}",
                                  f"--state-basedir={tmp_path}"], stdin=subprocess.PIPE,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                 cwd=tmp_path)
@@ -40,6 +39,14 @@ def test_mavproxy_reads_parameters_sets_one_and_commands_the_vehicle(tmp_path):
         finally:
             if proc.poll() is None:
                 proc.kill()
+    return out
+
+
+def test_mavproxy_reads_parameters_sets_one_and_commands_the_vehicle(tmp_path):
+    script = [(5.0, "param set MIS_TAKEOFF_ALT 3.5"), (1.0, "param show MIS_TAKEOFF_ALT"),
+              (1.0, "long DO_SET_MODE 1 3 0"), (2.0, "arm throttle"), (2.0, "disarm"),
+              (1.5, "")]
+    out = mavproxy_session(tmp_path, INSTANCE, 1.0, script)
     assert f"Received {len(SPECS)} parameters" in out
     assert "MIS_TAKEOFF_ALT  3.5" in out
     assert "DO_SET_MODE: ACCEPTED" in out and "Mode POSCTL" in out
@@ -74,22 +81,8 @@ def test_mavproxy_loads_a_qgc_mission_and_flies_it_in_auto_on_ardupilot(tmp_path
     count = qgc_wpl(tmp_path / "square.txt")
     script = [(5.0, f"wp load {tmp_path / 'square.txt'}"), (3.0, "mode guided"),
               (1.0, "arm throttle"), (1.0, "takeoff 5"), (3.0, "mode auto"), (15.0, "")]
-    with sitl(MISSION_INSTANCE, 2.0, "--personality", "ardupilot"):
-        proc = subprocess.Popen([MAVPROXY, f"--master=udpin:127.0.0.1:{14550 + MISSION_INSTANCE}",
-                                 f"--state-basedir={tmp_path}"], stdin=subprocess.PIPE,
-                                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                                cwd=tmp_path)
-        try:
-            for pause, line in script:
-                time.sleep(pause)
-                proc.stdin.write(line + "\n")
-                proc.stdin.flush()
-            proc.stdin.close()
-            out = proc.stdout.read()
-            proc.wait(timeout=20)
-        finally:
-            if proc.poll() is None:
-                proc.kill()
+    out = mavproxy_session(tmp_path, MISSION_INSTANCE, 2.0, script, "--personality",
+                           "ardupilot")
     assert f"Loaded {count} waypoints" in out, out
     assert "AUTO" in out
     flown = [int(line.split()[-1]) for line in out.splitlines()
