@@ -131,3 +131,22 @@ def test_unsupported_modes_are_denied_and_parameters_validated(tmp_path):
     p.set("MIS_TAKEOFF_ALT", 5.0)
     p.save(tmp_path / "params.json")
     assert Parameters.load(tmp_path / "params.json")["MIS_TAKEOFF_ALT"] == 5.0
+
+
+
+def test_the_heading_setpoint_slews_at_the_auto_yaw_rate_limit_and_wraps():
+    """PX4 limits the heading's rate in position-controlled flight to MPC_YAWRAUTO_MAX: a yaw
+    change is a ramp at that rate with the rate fed forward (the shortest way round)."""
+    import math
+
+    from sitl_plant.firmware.control import YawSlew
+
+    slew, dt, limit = YawSlew(), 0.004, math.radians(45.0)
+    yaw, rate = slew.update(math.radians(90.0), 0.0, dt, limit)
+    assert rate == pytest.approx(limit) and yaw == pytest.approx(limit * dt)
+    for _ in range(int(2.0 / dt)):  # 90 deg at 45 deg/s: 2 s
+        yaw, rate = slew.update(math.radians(90.0), 0.0, dt, limit)
+    assert yaw == pytest.approx(math.radians(90.0)) and rate == 0.0
+    slew.reset()
+    yaw, rate = slew.update(math.radians(-170.0), math.radians(170.0), dt, limit)
+    assert rate > 0  # across +-180 deg: 20 deg the short way, not 340 the long way

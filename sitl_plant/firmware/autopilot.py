@@ -32,7 +32,7 @@ from companion.allocation import Mixer, torque_authority
 from companion.geometry import euler_from_quat
 from companion.mavlink import mavlink
 from companion.types import GRAVITY_M_S2, Airframe
-from sitl_plant.firmware.control import (PositionController, RateController,
+from sitl_plant.firmware.control import (PositionController, RateController, YawSlew,
                                          attitude_rate_setpoint)
 from sitl_plant.firmware.mission import NAV_RTL, MissionItem, MissionRunner
 from sitl_plant.firmware.params import SPECS, Parameters
@@ -108,6 +108,7 @@ class Autopilot:
         self.authority_nm = torque_authority(airframe)
         self.rate_ctl = RateController(self.params)
         self.pos_ctl = PositionController(self.params)
+        self.yaw_slew = YawSlew()
         self.armed = False
         self.mode = "AUTO.LOITER"
         self.landed_state = LANDED_ON_GROUND
@@ -432,11 +433,16 @@ class Autopilot:
             if sp.kind == "attitude":
                 rate_sp = attitude_rate_setpoint(q, sp.q, self.params, sp.yaw_rate or 0.0)
                 return self._rate_loop(rate_sp, omega, dt, sp.thrust)
-            yaw = self._yaw if sp.yaw is None else sp.yaw
+            if sp.yaw is None:  # heading held, or turned at the yaw rate asked for
+                self.yaw_slew.reset()
+                yaw, yaw_rate = self._yaw, sp.yaw_rate or 0.0
+            else:
+                yaw, yaw_rate = self.yaw_slew.update(
+                    sp.yaw, self._yaw, dt, math.radians(self.params["MPC_YAWRAUTO_MAX"]))
             q_sp, thrust = self.pos_ctl.update(p, v, dt, sp.position, sp.velocity,
                                                sp.acceleration, yaw)
-            return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params,
-                                                          sp.yaw_rate or 0.0), omega, dt, thrust)
+            return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params, yaw_rate),
+                                   omega, dt, thrust)
         if self.runner is not None and self.mode == self.runner_mode:
             return self._fly_runner(t_s, dt, p, v, q, omega)
         if self.mode == "AUTO.TAKEOFF":

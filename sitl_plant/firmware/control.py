@@ -22,6 +22,28 @@ from sitl_plant.firmware.params import Parameters
 E3 = np.array([0.0, 0.0, 1.0])
 
 
+class YawSlew:
+    """The heading setpoint of the position-controlled modes, moved toward the demanded yaw at
+    no more than MPC_YAWRAUTO_MAX (PX4's auto yaw rate limit), with that rate fed forward, so a
+    90 deg yaw change is a ramp the attitude loop follows instead of a step it overshoots."""
+
+    def __init__(self) -> None:
+        self.yaw: float | None = None
+
+    def reset(self) -> None:
+        self.yaw = None
+
+    def update(self, target: float, heading: float, dt: float, max_rate_rad_s: float
+               ) -> tuple[float, float]:
+        """(yaw setpoint, its rate) for this step; starts from ``heading``."""
+        if self.yaw is None:
+            self.yaw = heading
+        error = math.remainder(target - self.yaw, 2 * math.pi)
+        step = max(-max_rate_rad_s * dt, min(max_rate_rad_s * dt, error))
+        self.yaw = math.remainder(self.yaw + step, 2 * math.pi)
+        return self.yaw, (step / dt if dt > 0 else 0.0)
+
+
 class RateController:
     """Body-rate PID, normalised torque out."""
 

@@ -60,6 +60,7 @@ SPECS: dict[str, ParamSpec] = {
     "MPC_TKO_SPEED": ParamSpec(1.5, 1.0, 5.0, description="take-off climb m/s"),
     "MPC_LAND_SPEED": ParamSpec(0.7, 0.6, 3.0, description="landing descent m/s"),
     "MIS_TAKEOFF_ALT": ParamSpec(2.5, 0.0, 100.0, description="m above home"),
+    "MPC_YAWRAUTO_MAX": ParamSpec(45.0, 0.0, 360.0, description="auto yaw rate limit, deg/s"),
     "MPC_XY_CRUISE": ParamSpec(5.0, 3.0, 20.0, description="mission cruise speed, m/s"),
     "NAV_ACC_RAD": ParamSpec(10.0, 0.05, 200.0,
                              description="waypoint acceptance radius, m (an item's own wins)"),
