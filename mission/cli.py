@@ -242,9 +242,11 @@ def build_parser() -> argparse.ArgumentParser:
     preview.set_defaults(func=_cmd_preview)
     from mission.fly import add_fly_parser
     from mission.report import add_report_parser
+    from mission.upload import add_upload_parser
 
     add_fly_parser(sub)
     add_report_parser(sub)
+    add_upload_parser(sub)
     return parser
 
 

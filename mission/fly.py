@@ -44,6 +44,7 @@ POLL_S = 0.5
 START_TOLERANCE_M = 0.05  # a first waypoint this close to the take-off point is the start
 GEOFENCE_MARGIN_M = 10.0
 CONNECTED_TIME_FACTOR = 4.0  # a daemon's vehicle may be simulated slower than real time
+PATH_SAMPLE_HZ = 100.0  # the planned path's samples: 2 cm apart at 2 m/s
 
 
 class FlightError(Exception):
@@ -74,6 +75,12 @@ def add_fly_parser(sub) -> None:
     fly.add_argument("--json", action="store_true", help="print one JSON object")
     fly.add_argument("--v-max", type=float, help="speed limit, m/s (overrides the file's)")
     fly.add_argument("--a-max", type=float, help="acceleration limit, m/s^2")
+    fly.add_argument("--autopilot-mission", action="store_true",
+                     help="--sim: no companion; upload the plan as a MAVLink mission and let "
+                          "the autopilot fly it (AUTO.MISSION), for comparison")
+    fly.add_argument("--payload-kg", type=float, default=0.0,
+                     help="--sim: a payload the vehicle carries from the start, unknown to the "
+                          "companion's belief (kg)")
     fly.set_defaults(func=cmd_fly)
 
 
@@ -83,6 +90,10 @@ def cmd_fly(args: argparse.Namespace) -> int:
     mission, result, _ = plan_mission(args.file, args.v_max, args.a_max)
     if not (math.isfinite(args.speed) and args.speed > 0):
         raise ConfigError("--speed: expected a positive number")
+    if not (math.isfinite(args.payload_kg) and args.payload_kg >= 0):
+        raise ConfigError("--payload-kg: expected a mass of 0 kg or more")
+    if (args.autopilot_mission or args.payload_kg) and not args.sim:
+        raise ConfigError("--autopilot-mission and --payload-kg fly the SITL plant: use --sim")
     run_dir = Path(args.run_dir) if args.run_dir else Path(
         tempfile.mkdtemp(prefix="mission-fly-"))
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -95,7 +106,9 @@ def cmd_fly(args: argparse.Namespace) -> int:
     progress = _Progress(sys.stderr.isatty() and not args.json)
     try:
         with contextlib.ExitStack() as stack:
-            if args.sim:
+            if args.autopilot_mission:
+                outcome = _fly_autopilot_mission(args, mission, run_dir, stack, progress)
+            elif args.sim:
                 outcome = _fly_sim(args, run_dir, takeoff_m, result, stack, progress)
             else:
                 outcome = _fly_connected(args, run_dir, result, progress)
@@ -113,7 +126,14 @@ def cmd_fly(args: argparse.Namespace) -> int:
     progress.end()
     flown_dir = Path(outcome.get("daemon", {}).get("run_dir") or run_dir)
     try:
-        outcome.update(_flown(flown_dir, waypoints))
+        if args.autopilot_mission:  # no time-parametrized reference: the path only
+            outcome.update(tracking={"rmse_m": None, "max_error_m": None},
+                           **_flown_path(_truth_track(run_dir), waypoints, result))
+        else:
+            outcome.update(_flown(flown_dir, waypoints))
+            if args.sim:
+                outcome.update(path=_flown_path(_truth_track(run_dir), waypoints,
+                                                result)["path"])
     except FlightError as exc:
         print(f"mission: {exc}", file=sys.stderr)
         return EXIT_FAILED
@@ -188,7 +208,8 @@ def _fly_sim(args, run_dir: Path, takeoff_m: float, result, stack: contextlib.Ex
                      run_dir / "daemon.log", stdout=out)
     stack.callback(daemon.stop)
     plant = Process("vehicle", ["sitl_plant", "serve", "--lockstep", "--speed", str(args.speed),
-                                "--instance", str(instance), "--airframe", str(args.airframe),
+                                "--instance", str(instance),
+                                *_vehicle_arguments(args, run_dir),
                                 # PX4 takes off to MIS_TAKEOFF_ALT: where the plan starts
                                 "--param", f"MIS_TAKEOFF_ALT={takeoff_m!r}",
                                 "--truth-log", str(run_dir / "truth.csv")],
@@ -225,6 +246,133 @@ def _fly_sim(args, run_dir: Path, takeoff_m: float, result, stack: contextlib.Ex
     if truth is not None:
         outcome["truth"] = truth
     return outcome
+
+
+def _vehicle_arguments(args, run_dir: Path) -> list[str]:
+    """The served vehicle: the airframe, or a scenario carrying ``--payload-kg`` from t = 0."""
+    if not args.payload_kg:
+        return ["--airframe", str(args.airframe)]
+    scenario = {"airframe": str(args.airframe), "controller": {"type": "geometric"},
+                "trajectory": {"type": "hover", "position": [0.0, 0.0, 0.0]},
+                "duration_s": 1e6, "events": [{"t": 0.0, "payload": {"mass": args.payload_kg}}]}
+    path = run_dir / "vehicle.json"
+    path.write_text(json.dumps(scenario) + "\n")
+    return ["--scenario", str(path)]
+
+
+def _fly_autopilot_mission(args, mission, run_dir: Path, stack: contextlib.ExitStack,
+                           progress: "_Progress") -> dict:
+    """The plan as a MAVLink mission flown by the vehicle's own autopilot (no companion)."""
+    from pymavlink import mavutil
+
+    from mission.upload import UploadError, connect, upload_mission
+    from sitl_plant.launch import Process, free_instance, ports_free
+
+    instance = args.instance if args.instance is not None else free_instance()
+    if not ports_free(instance):
+        raise FlightError(f"the ports of SITL instance {instance} are in use: choose another "
+                          f"--instance", 2)
+    airframe = load_airframe(args.airframe, "--airframe", "airframe")
+    plant = Process("vehicle", ["sitl_plant", "serve", "--speed", str(args.speed),
+                                "--instance", str(instance), *_vehicle_arguments(args, run_dir),
+                                "--truth-log", str(run_dir / "truth.csv")],
+                    run_dir / "vehicle.log")
+    stack.callback(plant.stop)
+    (run_dir / "pids").write_text(f"{plant.pid}\n")
+    progress.say("vehicle: warming up (a first run compiles for a while)")
+    url = f"udpin://127.0.0.1:{14550 + instance}"
+    try:
+        upload = upload_mission(mission, url, land=True)
+    except UploadError as exc:
+        raise FlightError(f"upload: {exc}") from None
+    try:
+        conn, _ = connect(url)  # (a udpin socket can answer only once it has heard the vehicle)
+    except UploadError as exc:
+        raise FlightError(str(exc)) from None
+    stack.callback(conn.close)
+    target = upload["system_id"]
+    conn.mav.command_long_send(target, 1, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 0,
+                               1, 0, 0, 0, 0, 0, 0)
+    conn.mav.command_long_send(target, 1, mavutil.mavlink.MAV_CMD_MISSION_START, 0,
+                               0, 0, 0, 0, 0, 0, 0)
+    armed_seen, reached = False, 0
+    deadline = time.monotonic() + FLIGHT_MARGIN_S + 600.0 / args.speed
+    while time.monotonic() < deadline:
+        if plant.proc.poll() is not None:
+            raise FlightError(f"vehicle exited {plant.proc.returncode}: {plant.last_line()}")
+        msg = conn.recv_match(type=["HEARTBEAT", "MISSION_ITEM_REACHED", "COMMAND_ACK"],
+                              blocking=True, timeout=POLL_S)
+        if msg is None:
+            continue
+        kind = msg.get_type()
+        if kind == "COMMAND_ACK" and msg.result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
+            raise FlightError(f"the autopilot refused command {msg.command} (result "
+                              f"{msg.result})")
+        if kind == "MISSION_ITEM_REACHED":
+            reached += 1
+            progress.say(f"autopilot mission: item {msg.seq} reached")
+        if kind == "HEARTBEAT" and msg.get_srcSystem() == target:
+            armed = bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            armed_seen = armed_seen or armed
+            if armed_seen and not armed:
+                break
+    else:
+        raise FlightError("the autopilot's mission did not end in time")
+    plant.stop()  # the truth log is closed and complete
+    outcome = {"status": "ok" if reached == upload["items"] else "failed",
+               "autopilot_mission": {"items": upload["items"], "reached": reached},
+               "instance": instance, "airframe": airframe.name, "estimates": None}
+    truth = _truth(run_dir / "truth.csv")
+    if truth is not None:
+        outcome["truth"] = truth
+    return outcome
+
+
+def _truth_track(run_dir: Path) -> np.ndarray:
+    """The true positions (NED) of the truth log, in flight (more than 0.3 m up)."""
+    path = run_dir / "truth.csv"
+    if not path.exists():
+        raise FlightError(f"{path}: missing (the vehicle wrote no truth log)")
+    with open(path, newline="") as f:
+        rows = [(float(r["p_n_m"]), float(r["p_e_m"]), float(r["p_d_m"]))
+                for r in csv.DictReader(f)]
+    p = np.array(rows).reshape(-1, 3)
+    return p[p[:, 2] < -0.3]
+
+
+def _passes(p: np.ndarray, waypoints: np.ndarray) -> list[int]:
+    """The sample at which the flight passed each waypoint, in order: the indices
+    i_0 <= i_1 <= ... that minimise the summed distances (dynamic programming; a loop that ends
+    where it began is matched at its start and at its end)."""
+    cost = np.linalg.norm(p - waypoints[0], axis=1)
+    back = []
+    for w in waypoints[1:]:
+        best = np.minimum.accumulate(cost)  # the cheapest earlier pass, up to each sample
+        arg = np.zeros(len(cost), dtype=int)
+        for i in range(1, len(cost)):  # where that cheapest pass was
+            arg[i] = arg[i - 1] if cost[arg[i - 1]] <= cost[i] else i
+        back.append(arg)
+        cost = best + np.linalg.norm(p - w, axis=1)
+    at = [int(np.argmin(cost))]
+    for arg in reversed(back):
+        at.append(int(arg[at[-1]]))
+    return at[::-1]
+
+
+def _flown_path(p: np.ndarray, waypoints: np.ndarray, result) -> dict:
+    """How far the flown path was from the planned one, whatever its timing: each flown
+    position's distance to the planned path (sampled at PATH_SAMPLE_HZ of its time), from the
+    first waypoint's closest approach to the last's; and each waypoint's closest approach."""
+    if len(p) == 0:
+        raise FlightError("the vehicle never flew (no position above 0.3 m)")
+    times = np.linspace(0.0, result.duration_s, max(2, int(result.duration_s * PATH_SAMPLE_HZ)))
+    planned = result.trajectory.sample(times)[0][:, 0]
+    at = _passes(p, waypoints)
+    closest = [float(np.linalg.norm(p[i] - w)) for i, w in zip(at, waypoints)]
+    leg = p[at[0]:at[-1] + 1]
+    d = np.array([np.min(np.linalg.norm(planned - x, axis=1)) for x in leg])
+    return {"path": {"rmse_m": float(np.sqrt(np.mean(d ** 2))), "max_m": float(d.max())},
+            "waypoint_errors_m": closest, "max_waypoint_error_m": max(closest)}
 
 
 def _check_alive(daemon, plant) -> None:

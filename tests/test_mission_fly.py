@@ -97,3 +97,35 @@ def test_fly_connect_hands_the_plan_to_a_running_daemon(tmp_path):
     finally:
         daemon.proc.send_signal(2)
         assert daemon.wait(60) == 0
+
+
+AUTOPILOT_WAYPOINT_TOL_M = 1.0  # the uploaded items' acceptance radius (mission upload's default)
+PAYLOAD_KG = 0.348  # +30 % of seed000-quad's 1.16 kg
+
+
+def test_fly_the_plan_as_the_autopilots_own_mission_with_a_payload(tmp_path):
+    """``--autopilot-mission``: no companion; the plan uploaded as a MAVLink mission and flown
+    by the vehicle's AUTO.MISSION, the payload on board; every item reached, every waypoint
+    passed within the acceptance radius, the vehicle process stopped."""
+    proc = subprocess.run([sys.executable, "-m", "mission", "fly", str(MISSION), "--sim",
+                           "--autopilot-mission", "--payload-kg", str(PAYLOAD_KG), "--json",
+                           "--run-dir", str(tmp_path)], capture_output=True, text=True,
+                          timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads(proc.stdout)
+    assert result["status"] == "ok"
+    items = result["autopilot_mission"]
+    assert items["reached"] == items["items"]
+    assert result["tracking"]["rmse_m"] is None  # the autopilot follows no timed reference
+    assert result["truth"]["mass_kg"] == pytest.approx(1.16 + PAYLOAD_KG)
+    assert max(result["waypoint_errors_m"]) <= AUTOPILOT_WAYPOINT_TOL_M, result
+    assert result["path"]["rmse_m"] > 0
+    for pid in map(int, (tmp_path / "pids").read_text().split()):
+        assert not alive(pid)
+
+
+def test_autopilot_mission_needs_the_sim():
+    proc = subprocess.run([sys.executable, "-m", "mission", "fly", str(MISSION), "--connect",
+                           "unix:/nonexistent", "--autopilot-mission"], capture_output=True,
+                          text=True, timeout=60)
+    assert proc.returncode == 2 and "--sim" in proc.stderr.strip().splitlines()[-1]
