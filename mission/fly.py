@@ -190,13 +190,9 @@ def _flight_config(args, airframe, run_dir: Path, takeoff_m: float,
 
 def _fly_sim(args, run_dir: Path, takeoff_m: float, result, stack: contextlib.ExitStack,
              progress: "_Progress") -> dict:
-    from sitl_plant.launch import Process, free_instance, ports_free
+    from sitl_plant.launch import Process
 
-    instance = args.instance if args.instance is not None else free_instance()
-    if not ports_free(instance):
-        raise FlightError(f"the ports of SITL instance {instance} are in use: choose another "
-                          f"--instance", 2)
-    airframe = load_airframe(args.airframe, "--airframe", "airframe")
+    instance, airframe = _sim_vehicle(args)
     config = _flight_config(args, airframe, run_dir, takeoff_m, result.waypoints_ned_m)
     api = run_dir / "api.sock"
     out = open(run_dir / "daemon.out", "w")
@@ -248,6 +244,17 @@ def _fly_sim(args, run_dir: Path, takeoff_m: float, result, stack: contextlib.Ex
     return outcome
 
 
+def _sim_vehicle(args):
+    """(SITL instance, airframe) of a --sim flight: the instance's ports free."""
+    from sitl_plant.launch import free_instance, ports_free
+
+    instance = args.instance if args.instance is not None else free_instance()
+    if not ports_free(instance):
+        raise FlightError(f"the ports of SITL instance {instance} are in use: choose another "
+                          f"--instance", 2)
+    return instance, load_airframe(args.airframe, "--airframe", "airframe")
+
+
 def _vehicle_arguments(args, run_dir: Path) -> list[str]:
     """The served vehicle: the airframe, or a scenario carrying ``--payload-kg`` from t = 0."""
     if not args.payload_kg:
@@ -266,13 +273,9 @@ def _fly_autopilot_mission(args, mission, run_dir: Path, stack: contextlib.ExitS
     from pymavlink import mavutil
 
     from mission.upload import UploadError, connect, upload_mission
-    from sitl_plant.launch import Process, free_instance, ports_free
+    from sitl_plant.launch import Process
 
-    instance = args.instance if args.instance is not None else free_instance()
-    if not ports_free(instance):
-        raise FlightError(f"the ports of SITL instance {instance} are in use: choose another "
-                          f"--instance", 2)
-    airframe = load_airframe(args.airframe, "--airframe", "airframe")
+    instance, airframe = _sim_vehicle(args)
     plant = Process("vehicle", ["sitl_plant", "serve", "--speed", str(args.speed),
                                 "--instance", str(instance), *_vehicle_arguments(args, run_dir),
                                 "--truth-log", str(run_dir / "truth.csv")],
