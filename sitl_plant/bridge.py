@@ -404,6 +404,8 @@ class Bridge:
             return ap.land(t)
         if command == mavlink.MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return ap.return_to_launch(t)
+        if command == mavlink.MAV_CMD_CONDITION_YAW:
+            return ap.condition_yaw(t, [num(x, math.nan) for x in p])
         if command == mavlink.MAV_CMD_SET_MESSAGE_INTERVAL:
             mid, interval_us = int(num(p[0], -1)), num(p[1], 0.0)
             if mid not in telemetry.STREAMS:

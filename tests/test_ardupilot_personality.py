@@ -234,3 +234,24 @@ def test_pymavlink_guided_local_and_global_position_targets():
             assert settles_at(np.array([-3.0, 6.0, -5.0]), 12.0)
         finally:
             conn.close()
+
+
+def test_condition_yaw_turns_to_the_heading_at_the_rate_asked_for():
+    import math
+
+    from companion.geometry import euler_from_quat
+
+    c = Copter()
+    c.airborne()
+    rate_deg_s = 30.0
+    assert c.ap.condition_yaw(c.t, [90.0, rate_deg_s, 0.0, 0.0]) == ACCEPTED
+    c.fly(1.0)
+    after_1s = math.degrees(euler_from_quat(c.plant.q_ned_frd)[2])
+    assert after_1s < 1.5 * rate_deg_s  # a ramp at the rate, not a step to 90 deg
+    c.fly(8.0)  # 3 s of ramp, then the slow yaw loop's settling (see the README's table)
+    assert math.degrees(euler_from_quat(c.plant.q_ned_frd)[2]) == pytest.approx(90.0, abs=2.0)
+    assert c.ap.condition_yaw(c.t, [30.0, 0.0, -1.0, 1.0]) == ACCEPTED  # 30 deg to the left
+    c.fly(8.0)
+    assert math.degrees(euler_from_quat(c.plant.q_ned_frd)[2]) == pytest.approx(60.0, abs=2.0)
+    c.ap.set_mode(c.t, 5)  # LOITER
+    assert c.ap.condition_yaw(c.t, [0.0, 0.0, 0.0, 0.0]) == FAILED  # GUIDED only

@@ -45,6 +45,9 @@ THRUST_AS_THRUST = 8  # GUID_OPTIONS bit 3
 THROTTLE_IGNORE = 64  # SET_ATTITUDE_TARGET type_mask bit 6
 ATTITUDE_IGNORE = 128
 LAND_DISARM_S = 1.0
+# CONDITION_YAW without a rate: this emulation turns at 60 deg/s (ArduCopter then turns as
+# fast as its attitude controller's yaw slew allows).
+DEFAULT_YAW_RATE_DEG_S = 60.0
 
 ARDUPILOT_SPECS: dict[str, ParamSpec] = {
     **SPECS,
@@ -240,6 +243,10 @@ class ArduCopter(Autopilot):
     # -- the loop -------------------------------------------------------------------------
     def _controls(self, t_s, dt, p, v, q, omega) -> np.ndarray:
         pr = self.params
+        if self.mode != "GUIDED":
+            self.yaw_goal = None
+        elif self.setpoint is None or self.setpoint.kind != "local":
+            self._slew_yaw(dt)  # holding in GUIDED: the heading CONDITION_YAW asked for
         if self.mode == "LAND":
             hold = self.hold_position
             q_sp, thrust = self.pos_ctl.update(p, v, dt, np.array([hold[0], hold[1], p[2]]),
@@ -269,6 +276,31 @@ class ArduCopter(Autopilot):
                 np.array([0.0, 0.0, -1.0]), self._yaw), pr), omega, dt, thrust)
         return super()._controls(t_s, dt, p, v, q, omega)
 
+    def condition_yaw(self, t_s: float, params: list[float]) -> int:
+        """MAV_CMD_CONDITION_YAW in GUIDED (ArduCopter's mode_guided): param 1 the heading
+        (deg), 2 the turn rate (deg/s, 0: the default), 3 direction (-1 counter-clockwise,
+        1 clockwise, 0 the shortest), 4 relative (1) or absolute (0). Held until the next
+        target that sets a yaw."""
+        angle, rate, direction, relative = params[:4]
+        if self.mode not in GUIDED_MODES or not math.isfinite(angle):
+            return FAILED
+        rate = rate if math.isfinite(rate) and rate > 0 else DEFAULT_YAW_RATE_DEG_S
+        if relative >= 0.5:
+            sign = -1.0 if direction < 0 else 1.0
+            target = self._yaw + sign * math.radians(abs(angle))
+        else:
+            target = math.radians(angle)
+        self.yaw_goal = (math.remainder(target, 2 * math.pi), math.radians(rate))
+        self.yaw_slew.reset()
+        return ACCEPTED
+
+    yaw_goal: tuple[float, float] | None = None  # CONDITION_YAW: heading, rate (rad, rad/s)
+
+    def _slew_yaw(self, dt: float) -> None:
+        if self.yaw_goal is not None:
+            self.hold_yaw, _ = self.yaw_slew.update(self.yaw_goal[0], self._yaw, dt,
+                                                    self.yaw_goal[1])
+
     def _guided_local(self, sp: Setpoint, t_s, dt, p, v, q, omega) -> np.ndarray:
         """A SET_POSITION_TARGET in GUIDED (mode_guided.cpp): a position is flown to at
         WPNAV_SPEED and held until the next target; velocity and acceleration targets stop
@@ -285,9 +317,11 @@ class ArduCopter(Autopilot):
                 position, velocity = cruise_toward(p, position, pr["WPNAV_SPEED"] / 100.0,
                                                    pr["MPC_XY_P"])
         if sp.yaw is not None:
-            self.hold_yaw = sp.yaw
+            self.hold_yaw, self.yaw_goal = sp.yaw, None
         elif sp.yaw_rate is not None and dt > 0:
-            self.hold_yaw = self.hold_yaw + sp.yaw_rate * dt
+            self.hold_yaw, self.yaw_goal = self.hold_yaw + sp.yaw_rate * dt, None
+        else:
+            self._slew_yaw(dt)
         q_sp, thrust = self.pos_ctl.update(p, v, dt, position, velocity, acceleration,
                                            self.hold_yaw)
         return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr), omega, dt, thrust)

@@ -319,6 +319,10 @@ class Autopilot:
         self._set_mode("AUTO.LAND", t_s)
         return ACCEPTED
 
+    def condition_yaw(self, t_s: float, params: list[float]) -> int:
+        """MAV_CMD_CONDITION_YAW: PX4 takes it only inside a mission (not emulated)."""
+        return UNSUPPORTED
+
     # -- offboard setpoints ---------------------------------------------------------------
     def offboard_available(self, t_s: float) -> bool:
         return (self.setpoint is not None
