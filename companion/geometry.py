@@ -74,14 +74,8 @@ def matvec(a, v):
 
 @njit(cache=True, inline="always")
 def matvec_t(a, v):
-    """``aᵀ @ v`` for a small matrix, as :func:`matvec`."""
-    out = np.zeros(a.shape[1])
-    for j in range(a.shape[1]):
-        acc = 0.0
-        for i in range(a.shape[0]):
-            acc += a[i, j] * v[i]
-        out[j] = acc
-    return out
+    """``aᵀ @ v`` for a small matrix, as :func:`matvec` (the same sums, in the same order)."""
+    return matvec(a.T, v)
 
 
 @njit(cache=True)

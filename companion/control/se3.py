@@ -22,16 +22,11 @@ import math
 import numpy as np
 from numba import njit
 
-from companion.geometry import cross, hat, vee
+from companion.geometry import cross, dot, hat, matvec, matvec_t, vee
 
 
-# 3-vectors and 3×3 matrices by hand: numba sends ``@`` on arrays this small to BLAS, whose
-# call costs five times the arithmetic (the laws run these some twenty times a step).
-@njit(cache=True, inline="always")
-def dot3(a, b):
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
+# 3×3 products by hand (the vector ones are companion.geometry's dot, matvec, matvec_t): numba
+# sends ``@`` on arrays this small to BLAS, whose call costs five times the arithmetic.
 @njit(cache=True, inline="always")
 def mat_t_mat3(a, b):
     """``aᵀ b``."""
@@ -42,29 +37,12 @@ def mat_t_mat3(a, b):
     return out
 
 
-@njit(cache=True, inline="always")
-def mat_vec3(a, v):
-    out = np.empty(3)
-    for i in range(3):
-        out[i] = a[i, 0] * v[0] + a[i, 1] * v[1] + a[i, 2] * v[2]
-    return out
-
-
-@njit(cache=True, inline="always")
-def mat_t_vec3(a, v):
-    """``aᵀ v``."""
-    out = np.empty(3)
-    for i in range(3):
-        out[i] = a[0, i] * v[0] + a[1, i] * v[1] + a[2, i] * v[2]
-    return out
-
-
 @njit(cache=True)
 def unit_vector_derivatives(a, a_dot, a_ddot):
     """``u = a/‖a‖`` and its first two time derivatives."""
-    n = math.sqrt(dot3(a, a))
-    n_dot = dot3(a, a_dot) / n
-    n_ddot = (dot3(a_dot, a_dot) + dot3(a, a_ddot)) / n - dot3(a, a_dot) ** 2 / n**3
+    n = math.sqrt(dot(a, a))
+    n_dot = dot(a, a_dot) / n
+    n_ddot = (dot(a_dot, a_dot) + dot(a, a_ddot)) / n - dot(a, a_dot) ** 2 / n**3
     u = a / n
     u_dot = a_dot / n - a * n_dot / n**2
     u_ddot = (a_ddot / n - 2.0 * a_dot * n_dot / n**2 - a * n_ddot / n**2
@@ -136,12 +114,12 @@ def saturated_position_error(e_x, e_v, max_error_m):
     ``p_max`` it is the identity, and the law is Lee's. Outside,
     ``σ̇ = (p_max/‖e_x‖)(I − u uᵀ) e_v`` with ``u = e_x/‖e_x‖``.
     """
-    n = math.sqrt(dot3(e_x, e_x))
+    n = math.sqrt(dot(e_x, e_x))
     if n <= max_error_m:
         return e_x, e_v
     u = e_x / n
     k = max_error_m / n
-    return e_x * k, k * (e_v - u * dot3(u, e_v))
+    return e_x * k, k * (e_v - u * dot(u, e_v))
 
 
 @njit(cache=True)
@@ -165,11 +143,11 @@ def force_vector_derivatives(e_x, e_v, r, j_d, s_d, feedforward, kx, kv, mass, g
     sigma, sigma_dot = saturated_position_error(e_x, e_v, max_error_m)
     a_vec = kx * sigma + kv * e_v + feedforward
     if limit_force_vector(a_vec, mass, g, tan_max_tilt):
-        return a_vec, np.zeros(3), np.zeros(3), dot3(a_vec, b3), True
+        return a_vec, np.zeros(3), np.zeros(3), dot(a_vec, b3), True
     a_dot = kx * sigma_dot - mass * j_d
     a_ddot = -mass * s_d
-    position_limited = dot3(e_x, e_x) > max_error_m * max_error_m
-    return a_vec, a_dot, a_ddot, dot3(a_vec, b3), position_limited
+    position_limited = dot(e_x, e_x) > max_error_m * max_error_m
+    return a_vec, a_dot, a_ddot, dot(a_vec, b3), position_limited
 
 
 @njit(cache=True)
@@ -177,7 +155,7 @@ def attitude_errors(r, omega, r_d, omega_d):
     """``e_R = ½ vee(R_dᵀR − RᵀR_d)`` and ``e_Ω = Ω − RᵀR_d Ω_d`` (seed 000)."""
     m = mat_t_mat3(r_d, r)
     e_r = 0.5 * vee(m - m.T)
-    e_omega = omega - mat_t_vec3(m, omega_d)
+    e_omega = omega - matvec_t(m, omega_d)
     return e_r, e_omega
 
 
@@ -186,4 +164,4 @@ def omega_bar(r, omega, r_d, omega_d, omega_d_dot):
     """``Ω̄ = hat(Ω) RᵀR_d Ω_d − RᵀR_d Ω̇_d``, so that the feed-forward moment is
     ``Ω × JΩ − J Ω̄`` (seed 000, rotational control)."""
     rt_rd = mat_t_mat3(r, r_d)
-    return cross(omega, mat_vec3(rt_rd, omega_d)) - mat_vec3(rt_rd, omega_d_dot)
+    return cross(omega, matvec(rt_rd, omega_d)) - matvec(rt_rd, omega_d_dot)

@@ -66,15 +66,15 @@ ARDUPILOT_SPECS: dict[str, ParamSpec] = {
 class _MissionParams:
     """The mission runner's parameters under ArduCopter's names (cm, cm/s)."""
 
+    CENTIMETRES = {"NAV_ACC_RAD": "WPNAV_RADIUS", "MPC_XY_CRUISE": "WPNAV_SPEED",
+                   "RTL_RETURN_ALT": "RTL_ALT"}
+
     def __init__(self, params: Parameters) -> None:
         self.params = params
 
     def __getitem__(self, name: str) -> float:
-        p = self.params
-        return {"NAV_ACC_RAD": lambda: p["WPNAV_RADIUS"] / 100.0,
-                "MPC_XY_CRUISE": lambda: p["WPNAV_SPEED"] / 100.0,
-                "RTL_RETURN_ALT": lambda: p["RTL_ALT"] / 100.0,
-                }.get(name, lambda: p[name])()
+        alias = self.CENTIMETRES.get(name)
+        return self.params[name] if alias is None else self.params[alias] / 100.0
 
 
 class ArduCopter(Autopilot):

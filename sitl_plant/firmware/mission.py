@@ -228,12 +228,13 @@ class MissionRunner:
                  start: int = 0) -> None:
         self.items = items
         self.params = params
-        self.origin = origin_geodetic
         self.home_ned = np.array(home_ned, dtype=float)
         self.current = start
         self.reached: list[int] = []
         self.finished = False
         self.cruise_m_s = float(params["MPC_XY_CRUISE"])
+        # Each item's local position, once (geodesy is not for every control step).
+        self.targets = [item.position_ned(origin_geodetic, self.home_ned) for item in items]
         self._arrived_t: float | None = None
         self._rtl_leg = 0  # return to launch: 0 climb, 1 fly home, 2 land
 
@@ -270,7 +271,7 @@ class MissionRunner:
         yaw = None if not math.isfinite(item.params[3]) else math.radians(item.params[3])
         if item.command == NAV_RTL:
             return self._return(p, landed)
-        target = item.position_ned(self.origin, self.home_ned)
+        target = self.targets[self.current]
         if item.command == NAV_TAKEOFF:
             goal = np.array([p[0], p[1], target[2]])
             if abs(p[2] - goal[2]) <= float(self.params["NAV_MC_ALT_RAD"]):
