@@ -28,6 +28,7 @@ test: $(TEST_STAMP)
 
 bench: $(TEST_STAMP)
 	$(BIN)/python tools/bench/sim_speed.py
+	$(BIN)/python tools/bench/firmware_speed.py
 	$(BIN)/python tools/bench/geometry_speed.py
 	$(BIN)/python tools/bench/controller_speed.py
 	$(BIN)/python tools/bench/lockstep_speed.py

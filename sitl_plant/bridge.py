@@ -41,6 +41,9 @@ MAX_MESSAGES_PER_DATAGRAM = 64  # a UDP datagram holds at most ~5 full MAVLink 2
 OUTPUT_MESSAGES = {mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS,
                    mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW}
 STATE_MESSAGE = mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION  # what lockstep waits to be answered
+# MISSION_ITEM(_INT) with current = 2: not part of an upload but a go-to (ArduPilot's guided
+# request: MAVProxy's and older ground stations' "fly to here").
+GUIDED_REQUEST = 2
 MISSION_MESSAGES = {mavlink.MAVLINK_MSG_ID_MISSION_COUNT, mavlink.MAVLINK_MSG_ID_MISSION_ITEM_INT,
                     mavlink.MAVLINK_MSG_ID_MISSION_ITEM, mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_LIST,
                     mavlink.MAVLINK_MSG_ID_MISSION_REQUEST_INT,
@@ -269,6 +272,14 @@ class Bridge:
                                                           msg.get_srcSystem(),
                                                           msg.get_srcComponent()))
         elif mid in MISSION_MESSAGES:
+            if getattr(msg, "current", 0) == GUIDED_REQUEST:
+                done = ap.guided_request(t, MissionItem.from_message(msg))
+                if done is not None:
+                    link.send(mavlink.MAVLink_mission_ack_message(
+                        msg.get_srcSystem(), msg.get_srcComponent(),
+                        mavlink.MAV_MISSION_ACCEPTED if done else mavlink.MAV_MISSION_ERROR,
+                        mavlink.MAV_MISSION_TYPE_MISSION))
+                    return
             self.missions.handle(link, msg, t, ap.mission, ap.mission_current)
         elif mid == mavlink.MAVLINK_MSG_ID_MISSION_SET_CURRENT:
             if not ap.set_mission_current(msg.seq):
@@ -469,7 +480,9 @@ class Bridge:
         if item.refusal() is not None:
             return DENIED
         speed = p[0] if math.isfinite(p[0]) and p[0] > 0 else None  # -1: the default
-        return ap.reposition(self.vehicle.t_s, item, speed)
+        flags = int(p[1]) if math.isfinite(p[1]) else 0
+        change_mode = bool(flags & mavlink.MAV_DO_REPOSITION_FLAGS_CHANGE_MODE)
+        return ap.reposition(self.vehicle.t_s, item, speed, change_mode)
 
     def _send_requested(self, link: Link, mid: int) -> int:
         if mid == mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION:

@@ -20,6 +20,8 @@ RATES_ONLY = 128  # SET_ATTITUDE_TARGET type_mask: attitude ignored
 ALT_TOL_M = 0.1  # position hold of the PX4-like loops settles within a few cm
 INSTANCE = 10
 CLIMB_TOL_M_S = 0.1  # the PX4-like vertical velocity loop, settled after 4 s
+VELOCITY_TOL_M_S = 0.15  # the horizontal velocity loop after 6 simulated s of a 1 m/s target
+GUID_TIMEOUT_WALL_S = 3.0  # at speed 4: GUID_TIMEOUT (3 s) and 9 s to stop and settle
 
 
 class Copter:
@@ -232,8 +234,95 @@ def test_pymavlink_guided_local_and_global_position_targets():
                 0, target, 1, mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, mask_position,
                 int(round(lat * 1e7)), int(round(lon * 1e7)), 5.0, 0, 0, 0, 0, 0, 0, 0, 0)
             assert settles_at(np.array([-3.0, 6.0, -5.0]), 12.0)
+            # A velocity target, renewed at 10 Hz (wall), then left to time out: it stops.
+            mask_velocity = 0b110111000111
+            deadline = time.monotonic() + 1.5
+            while time.monotonic() < deadline:
+                conn.mav.set_position_target_local_ned_send(
+                    0, target, 1, mavutil.mavlink.MAV_FRAME_LOCAL_NED, mask_velocity,
+                    0, 0, 0, 1.0, 0.0, 0.0, 0, 0, 0, 0, 0)
+                time.sleep(0.1)
+            drain(conn)
+            moving = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1.0)
+            assert moving.vx == pytest.approx(1.0, abs=VELOCITY_TOL_M_S)
+            time.sleep(GUID_TIMEOUT_WALL_S)
+            drain(conn)
+            stopped = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1.0)
+            assert np.hypot(stopped.vx, stopped.vy) < VELOCITY_TOL_M_S
+            # MAVProxy's and older ground stations' "fly to here": a MISSION_ITEM_INT with
+            # current = 2, answered with a MISSION_ACK.
+            lat, lon, _ = pymap3d.ned2geodetic(2.0, -4.0, 0.0, *PX4_SITL_HOME)
+            conn.mav.mission_item_int_send(
+                target, 1, 0, mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                mavutil.mavlink.MAV_CMD_NAV_WAYPOINT, 2, 0, 0, 0, 0, 0,
+                int(round(lat * 1e7)), int(round(lon * 1e7)), 4.0)
+            ack = conn.recv_match(type="MISSION_ACK", blocking=True, timeout=5.0)
+            assert ack is not None and ack.type == mavutil.mavlink.MAV_MISSION_ACCEPTED
+            assert settles_at(np.array([2.0, -4.0, -4.0]), 12.0)
         finally:
             conn.close()
+
+
+def _heading_deg(c) -> float:
+    import math
+
+    from companion.geometry import euler_from_quat
+
+    return math.degrees(euler_from_quat(c.plant.q_ned_frd)[2])
+
+
+HEADING_TOL_DEG = 2.0  # the heading loop settled; the bearing frozen 2 m before the target
+
+
+@pytest.mark.parametrize("behaviour, expected_deg", [(2, 26.57), (0, 0.0)])
+def test_a_guided_destination_is_faced_by_wp_yaw_behavior(behaviour, expected_deg):
+    """ArduCopter turns toward a position target that has no yaw (WP_YAW_BEHAVIOR 1 or 2; the
+    default 2): (4, 2) m from the take-off point is a bearing of atan2(2, 4) = 26.57 deg."""
+    from sitl_plant.firmware.autopilot import Setpoint
+
+    c = Copter()
+    c.ap.params.set("WP_YAW_BEHAVIOR", behaviour)
+    c.airborne()
+    c.ap.submit(Setpoint("local", c.t, position=GUIDED_TARGET_NED_M.copy()))
+    c.fly(8.0)
+    assert np.linalg.norm(c.plant.p_ned_m - GUIDED_TARGET_NED_M) < GUIDED_TOL_M
+    assert _heading_deg(c) == pytest.approx(expected_deg, abs=HEADING_TOL_DEG)
+
+
+def _waypoint(north_m, east_m, up_m, command=16, params=(0.0, 0.0, 0.0, 0.0)):
+    import pymap3d
+
+    from sitl_plant.firmware.mission import MissionItem
+    from sitl_plant.vehicle import PX4_SITL_HOME
+
+    lat, lon, _ = pymap3d.ned2geodetic(north_m, east_m, 0.0, *PX4_SITL_HOME)
+    return MissionItem(0, mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, command, 1, params,
+                       lat, lon, up_m)
+
+
+def test_guided_requests_and_reposition_fly_to_a_destination_in_guided_only():
+    """MISSION_ITEM with current = 2 (guided request) needs GUIDED; DO_REPOSITION switches to
+    GUIDED when its CHANGE_MODE flag is set, and is denied outside GUIDED without it."""
+    from sitl_plant.firmware.autopilot import DENIED
+
+    c = Copter()
+    c.airborne()
+    goal = np.array([3.0, -3.0, -4.0])
+    assert c.ap.guided_request(c.t, _waypoint(3.0, -3.0, 4.0)) is True
+    c.fly(8.0)
+    assert np.linalg.norm(c.plant.p_ned_m - goal) < GUIDED_TOL_M
+    assert c.ap.guided_request(c.t, _waypoint(0, 0, 0, command=115,
+                                              params=(90.0, 45.0, 0.0, 0.0))) is True  # yaw
+    c.fly(5.0)
+    assert _heading_deg(c) == pytest.approx(90.0, abs=HEADING_TOL_DEG)
+    assert c.ap.guided_request(c.t, _waypoint(0, 0, 4.0, command=21)) is False  # a land item
+    assert c.ap.set_mode(c.t, 5) == ACCEPTED  # LOITER
+    assert c.ap.guided_request(c.t, _waypoint(0.0, 0.0, 4.0)) is False
+    assert c.ap.reposition(c.t, _waypoint(0.0, 0.0, 4.0), change_mode=False) == DENIED
+    assert c.ap.reposition(c.t, _waypoint(0.0, 0.0, 4.0), change_mode=True) == ACCEPTED
+    assert c.ap.mode == "GUIDED"
+    c.fly(8.0)
+    assert np.linalg.norm(c.plant.p_ned_m - np.array([0.0, 0.0, -4.0])) < GUIDED_TOL_M
 
 
 def test_condition_yaw_turns_to_the_heading_at_the_rate_asked_for():

@@ -134,19 +134,122 @@ def test_unsupported_modes_are_denied_and_parameters_validated(tmp_path):
 
 
 
-def test_the_heading_setpoint_slews_at_the_auto_yaw_rate_limit_and_wraps():
-    """PX4 limits the heading's rate in position-controlled flight to MPC_YAWRAUTO_MAX: a yaw
-    change is a ramp at that rate with the rate fed forward (the shortest way round)."""
-    import math
+def test_the_heading_setpoint_turns_within_the_rate_and_acceleration_limits_and_wraps():
+    """PX4's auto-mode heading smoothing: a yaw change is a turn whose rate stays within
+    MPC_YAWRAUTO_MAX and whose acceleration within MPC_YAWRAUTO_ACC, that reaches the demanded
+    heading at rest without passing it (the shortest way round)."""
+    from sitl_plant.firmware.control import HeadingSmoothing
 
-    from sitl_plant.firmware.control import YawSlew
-
-    slew, dt, limit = YawSlew(), 0.004, math.radians(45.0)
-    yaw, rate = slew.update(math.radians(90.0), 0.0, dt, limit)
-    assert rate == pytest.approx(limit) and yaw == pytest.approx(limit * dt)
-    for _ in range(int(2.0 / dt)):  # 90 deg at 45 deg/s: 2 s
-        yaw, rate = slew.update(math.radians(90.0), 0.0, dt, limit)
-    assert yaw == pytest.approx(math.radians(90.0)) and rate == 0.0
-    slew.reset()
-    yaw, rate = slew.update(math.radians(-170.0), math.radians(170.0), dt, limit)
+    smoothing, dt = HeadingSmoothing(), 0.004
+    max_rate, max_accel = math.radians(45.0), math.radians(60.0)
+    target = math.radians(90.0)
+    yaws, rates = [], []
+    for _ in range(int(4.0 / dt)):  # 90 deg: 0.75 s up to 45 deg/s, 1.25 s at it, 0.75 s down
+        yaw, rate = smoothing.update(target, 0.0, dt, max_rate, max_accel)
+        yaws.append(yaw)
+        rates.append(rate)
+    yaws, rates = np.array(yaws), np.array(rates)
+    arrival = np.flatnonzero(yaws == target)[0]
+    assert arrival * dt == pytest.approx(2 * 0.75 + 1.25, abs=0.05)  # the time-optimal turn
+    assert rates.max() == pytest.approx(max_rate)
+    accel_steps = np.abs(np.diff(rates)) / (max_accel * dt)
+    # Every step within the acceleration limit but the one that lands on the target, where
+    # the rate left over by the discrete braking (under two braking steps) goes to zero.
+    assert np.delete(accel_steps, arrival - 1).max() <= 1 + 1e-9
+    assert accel_steps[arrival - 1] <= 2
+    assert yaws.max() <= target and np.all(np.diff(yaws) >= 0)
+    assert rates[-1] == 0.0
+    smoothing.reset()
+    _, rate = smoothing.update(math.radians(-170.0), math.radians(170.0), dt, max_rate, max_accel)
     assert rate > 0  # across +-180 deg: 20 deg the short way, not 340 the long way
+
+
+# What the yaw targets of a PX4 vehicle are measured against. The turn reaches MPC_YAWRAUTO_MAX
+# (PEAK_RATE_TOL: the rate loop's own overshoot on top, 0.4 % here), the heading overshoots
+# by no more than YAW_OVERSHOOT_MAX of the step; an offboard rate setpoint is held within
+# RATE_TRACKING_TOL from 1 s after the step on (the integrator's slow tail, about 1 %).
+PEAK_RATE_TOL = 0.05
+YAW_OVERSHOOT_MAX = 0.05
+RATE_TRACKING_TOL = 0.02
+
+
+def _hovering(airframe="generic-quad-x"):
+    f = Flight(airframe)
+    f.ap.arm(f.t, True)
+    f.ap.takeoff(f.t)
+    f.fly(6.0)
+    return f
+
+
+def _record(f, seconds, setpoint):
+    """(yaw rad, yaw rate rad/s) after each step of ``seconds`` of flight."""
+    samples = []
+    for _ in range(int(round(seconds / DT))):
+        f.fly(DT, setpoint)
+        samples.append((f.yaw, f.plant.omega_frd_rad_s[2]))
+    return np.array(samples)
+
+
+def test_a_yaw_step_turns_at_the_auto_yaw_rate_limit_without_overshoot():
+    """An offboard position setpoint 90 deg off the heading, at the default limits."""
+    f = _hovering()
+    hold, yaw0 = f.plant.p_ned_m.copy(), f.yaw
+    step = math.radians(90.0)
+
+    def turn(t):
+        return Setpoint("local", t, position=hold, yaw=yaw0 + step)
+
+    f.fly(0.1, turn)
+    assert f.ap.set_mode(f.t, 6, 0) == ACCEPTED
+    samples = _record(f, 6.0, turn)
+    turned = np.unwrap(samples[:, 0]) - yaw0
+    limit = math.radians(f.ap.params["MPC_YAWRAUTO_MAX"])
+    assert samples[:, 1].max() == pytest.approx(limit, rel=PEAK_RATE_TOL)
+    assert turned.max() <= step * (1 + YAW_OVERSHOOT_MAX)
+    assert turned[-1] == pytest.approx(step, abs=math.radians(0.5))
+
+
+YAW_RATE_STEP_RAD_S = math.radians(45.0)
+
+
+def _spinning(airframe):
+    """A hovering vehicle switched to an offboard yaw-rate setpoint of 45 deg/s; the flight
+    and the setpoint."""
+    f = _hovering(airframe)
+
+    def spin(t):
+        return Setpoint("rates", t, rates=np.array([0.0, 0.0, YAW_RATE_STEP_RAD_S]),
+                        thrust=f.ap.params["MPC_THR_HOVER"])
+
+    f.fly(0.1, spin)
+    assert f.ap.set_mode(f.t, 6, 0) == ACCEPTED
+    return f, spin
+
+
+@pytest.mark.parametrize("airframe", ["generic-quad-x", "seed000-quad"])
+def test_a_constant_offboard_yaw_rate_is_tracked_without_steady_state_error(airframe):
+    f, spin = _spinning(airframe)
+    samples = _record(f, 5.0, spin)
+    after_1s = samples[int(round(1.0 / DT)) - 1:, 1]
+    assert np.abs(after_1s - YAW_RATE_STEP_RAD_S).max() <= RATE_TRACKING_TOL * YAW_RATE_STEP_RAD_S
+
+
+def test_the_rate_integrator_removes_a_steady_torque_the_loop_does_not_model():
+    """The Crazyflie's rotor drag opposes a yaw rotation (about 5 % of the demanded rate with
+    the proportional term alone): PX4's rate integrator takes the error out."""
+    f, spin = _spinning("crazyflie")
+    early = _record(f, 1.0, spin)[-1, 1]
+    late = _record(f, 39.0, spin)[-1, 1]
+    assert early < YAW_RATE_STEP_RAD_S * (1 - RATE_TRACKING_TOL)  # the drag is there
+    assert late == pytest.approx(YAW_RATE_STEP_RAD_S, rel=0.005)  # 4 integrator time constants
+
+
+def test_the_rate_integrator_does_not_wind_into_a_saturated_output():
+    from sitl_plant.firmware.control import RateController
+
+    ctl = RateController(Parameters())
+    for _ in range(500):  # 2 s of a 10 rad/s yaw error, far beyond the output's range
+        torque = ctl.update(np.array([0.0, 0.0, 10.0]), np.zeros(3), DT, integrate=True)
+    assert torque[2] >= 1.0 and ctl.integral[2] == 0.0
+    ctl.update(np.array([0.0, 0.0, 0.5]), np.zeros(3), DT, integrate=True)
+    assert ctl.integral[2] > 0.0  # below saturation it integrates again

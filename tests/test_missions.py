@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pymap3d
+import pytest
 
 from companion.airframes import load_airframe
 from companion.mavlink import mavlink
@@ -119,3 +120,59 @@ def test_mission_mode_without_a_mission_is_denied():
     v = SimulatedVehicle(load_airframe("seed000-quad"))
     v.autopilot.arm(0.0, True)
     assert v.autopilot.set_mode(0.0, 4, 4) == mavlink.MAV_RESULT_DENIED
+
+
+def test_the_route_heading_faces_the_waypoint_and_locks_inside_its_radius():
+    """PX4's MPC_YAW_MODE 0 (and ArduCopter's WP_YAW_BEHAVIOR 1, 2): toward the waypoint while
+    farther than the lock distance, then the heading is kept (None); 1 and 2 toward and away
+    from home; an item's own yaw wins over the route's."""
+    from sitl_plant.firmware.mission import MissionRunner, RouteHeading
+    from sitl_plant.firmware.params import Parameters
+
+    here, home = np.array([0.0, 0.0, -5.0]), np.array([0.0, -10.0, 0.0])
+    east = np.array([0.0, 20.0, -5.0])
+    face = RouteHeading("waypoint", on_return=False)
+    assert face.yaw(here, east, home, 1.0) == math.pi / 2
+    assert face.yaw(np.array([0.0, 19.5, -5.0]), east, home, 1.0) is None  # locked
+    assert face.yaw(here, east, home, 1.0, returning=True) is None  # not on the return
+    assert RouteHeading("home").yaw(here, east, home, 1.0) == -math.pi / 2
+    assert RouteHeading("away").yaw(here, east, home, 1.0) == math.pi / 2
+    assert RouteHeading().yaw(here, east, home, 1.0) is None
+
+    o = (47.397742, 8.545594, 488.0)
+    home_ned = np.zeros(3)
+    runner = MissionRunner([item(0, mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 20.0, origin=o)],
+                           Parameters(), o, home_ned, heading=face)
+    assert runner.step(0.0, here, False).yaw == pytest.approx(math.pi / 2)  # geodesy: 1e-11
+    own = MissionItem(0, RELATIVE, mavlink.MAV_CMD_NAV_WAYPOINT, 1, (0.0, 1.0, 0.0, 180.0),
+                      *pymap3d.ned2geodetic(0.0, 20.0, 0.0, *o)[:2], 5.0)
+    runner = MissionRunner([own], Parameters(), o, home_ned, heading=face)
+    assert runner.step(0.0, here, False).yaw == pytest.approx(math.pi)
+
+
+def test_a_mission_points_the_vehicle_along_its_legs():
+    """Flown by the PX4 personality at the default MPC_YAW_MODE: east, then north, the turns
+    within MPC_YAWRAUTO_MAX."""
+    from companion.geometry import euler_from_quat
+
+    v = SimulatedVehicle(load_airframe("seed000-quad"))
+    ap = v.autopilot
+    o = v.home_geodetic
+    ap.set_mission([item(0, mavlink.MAV_CMD_NAV_TAKEOFF),
+                    item(1, mavlink.MAV_CMD_NAV_WAYPOINT, 0.0, 15.0, origin=o),
+                    item(2, mavlink.MAV_CMD_NAV_WAYPOINT, 15.0, 15.0, origin=o)])
+    ap.arm(0.0, True)
+    assert ap.set_mode(0.0, 4, 4) == mavlink.MAV_RESULT_ACCEPTED
+    headings, legs = [], []
+    for _ in range(int(30.0 / v.dt_s)):
+        v.tick()
+        headings.append(math.degrees(euler_from_quat(v.plant.q_ned_frd)[2]))
+        legs.append(ap.mission_current)
+        if ap.mission_finished:
+            break
+    headings, legs = np.array(headings), np.array(legs)
+    rates = np.abs(np.diff(headings)) / v.dt_s
+    assert rates.max() <= ap.params["MPC_YAWRAUTO_MAX"] * 1.05  # PEAK_RATE_TOL of test_firmware
+    # Settled along each leg before its waypoint: east (90 deg), then north (0 deg).
+    assert abs(headings[legs == 1][-1] - 90.0) < 2.0
+    assert abs(headings[legs == 2][-1]) < 2.0

@@ -29,10 +29,11 @@ import math
 
 import numpy as np
 
+from companion.mavlink import mavlink
 from sitl_plant.firmware.autopilot import (ACCEPTED, DENIED, FAILED, LANDED_ON_GROUND, Autopilot,
                                            Setpoint)
 from sitl_plant.firmware.control import attitude_from_thrust, attitude_rate_setpoint
-from sitl_plant.firmware.mission import cruise_toward
+from sitl_plant.firmware.mission import MissionItem, RouteHeading, cruise_toward
 from sitl_plant.firmware.params import SPECS, ParamSpec, Parameters
 
 MODE_NUMBERS = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
@@ -48,6 +49,7 @@ LAND_DISARM_S = 1.0
 # CONDITION_YAW without a rate: this emulation turns at 60 deg/s (ArduCopter then turns as
 # fast as its attitude controller's yaw slew allows).
 DEFAULT_YAW_RATE_DEG_S = 60.0
+YAW_LOCK_M = 2.0  # AC_WPNav: no turning toward a destination closer than this
 
 ARDUPILOT_SPECS: dict[str, ParamSpec] = {
     **SPECS,
@@ -60,6 +62,9 @@ ARDUPILOT_SPECS: dict[str, ParamSpec] = {
     "DISARM_DELAY": ParamSpec(10, 0, 127, integer=True, description="auto-disarm delay, s"),
     "WPNAV_RADIUS": ParamSpec(200.0, 5.0, 1000.0, description="waypoint radius, cm"),
     "RTL_ALT": ParamSpec(1500.0, 200.0, 300000.0, description="return altitude, cm"),
+    "WP_YAW_BEHAVIOR": ParamSpec(2, 0, 2, integer=True,
+                                 description="auto heading: 0 kept, 1 face next waypoint, "
+                                             "2 the same except in RTL"),
 }
 
 
@@ -125,6 +130,13 @@ class ArduCopter(Autopilot):
         runner.params = _MissionParams(self.params)
         runner.cruise_m_s = self.params["WPNAV_SPEED"] / 100.0
         return runner
+
+    def route_heading(self) -> RouteHeading:
+        """WP_YAW_BEHAVIOR (3, along the ground course, is not emulated: refused); the heading
+        is locked within WPNAV_YAW_DIST_MIN (2 m) of the destination, as AC_WPNav does."""
+        behaviour = int(self.params["WP_YAW_BEHAVIOR"])
+        return RouteHeading("waypoint" if behaviour else None, on_return=behaviour == 1,
+                            lock_m=YAW_LOCK_M)
 
     def set_mode(self, t_s: float, number: int, _sub: int = 0) -> int:
         name = MODE_BY_NUMBER.get(number)
@@ -244,9 +256,7 @@ class ArduCopter(Autopilot):
     def _controls(self, t_s, dt, p, v, q, omega) -> np.ndarray:
         pr = self.params
         if self.mode != "GUIDED":
-            self.yaw_goal = None
-        elif self.setpoint is None or self.setpoint.kind != "local":
-            self._slew_yaw(dt)  # holding in GUIDED: the heading CONDITION_YAW asked for
+            self.turn_rate_rad_s = None
         if self.mode == "LAND":
             hold = self.hold_position
             q_sp, thrust = self.pos_ctl.update(p, v, dt, np.array([hold[0], hold[1], p[2]]),
@@ -290,21 +300,61 @@ class ArduCopter(Autopilot):
             target = self._yaw + sign * math.radians(abs(angle))
         else:
             target = math.radians(angle)
-        self.yaw_goal = (math.remainder(target, 2 * math.pi), math.radians(rate))
-        self.yaw_slew.reset()
+        self.hold_yaw = math.remainder(target, 2 * math.pi)
+        self.turn_rate_rad_s = math.radians(rate)
         return ACCEPTED
 
-    yaw_goal: tuple[float, float] | None = None  # CONDITION_YAW: heading, rate (rad, rad/s)
+    def reposition(self, t_s: float, item: MissionItem, speed_m_s: float | None = None,
+                   change_mode: bool = True) -> int:
+        """MAV_CMD_DO_REPOSITION (GCS_MAVLINK_Copter's handler; MAVProxy's ``guided LAT LON
+        ALT``): a GUIDED destination, flown to at WPNAV_SPEED (the command's speed is not
+        used) and held; from another mode only with MAV_DO_REPOSITION_FLAGS_CHANGE_MODE, which
+        switches to GUIDED."""
+        if self.mode != "GUIDED" and not change_mode:
+            return DENIED
+        if not self._flying("Reposition"):
+            return DENIED
+        self._set_mode("GUIDED", t_s)
+        self._go_to(t_s, item)
+        return ACCEPTED
 
-    def _slew_yaw(self, dt: float) -> None:
-        if self.yaw_goal is not None:
-            self.hold_yaw, _ = self.yaw_slew.update(self.yaw_goal[0], self._yaw, dt,
-                                                    self.yaw_goal[1])
+    def guided_request(self, t_s: float, item: MissionItem) -> bool:
+        """MISSION_ITEM(_INT) with current = 2 (ArduCopter's handle_guided_request, then
+        ModeAuto::do_guided): in GUIDED a waypoint is a destination as above, CONDITION_YAW a
+        turn; anything else, or another mode, fails (MAV_MISSION_ERROR)."""
+        if self.mode != "GUIDED":
+            return False
+        if item.command == mavlink.MAV_CMD_CONDITION_YAW:
+            return self.condition_yaw(t_s, list(item.params)) == ACCEPTED
+        if item.command != mavlink.MAV_CMD_NAV_WAYPOINT or item.refusal() is not None \
+                or not self._flying("Guided waypoint"):
+            return False
+        self._go_to(t_s, item)
+        return True
+
+    def _go_to(self, t_s: float, item: MissionItem) -> None:
+        self.submit(Setpoint("local", t_s,
+                             position=item.position_ned(self.geodetic_origin, self.home_ned_m)))
+
+    def submit(self, setpoint: Setpoint) -> None:
+        super().submit(setpoint)
+        if setpoint.kind == "local":
+            # A new target without a heading of its own puts the yaw back to
+            # WP_YAW_BEHAVIOR's (ModeGuided::set_destination: auto_yaw's default mode),
+            # replacing a CONDITION_YAW.
+            self.turn_rate_rad_s = None
+            self._face_destination = (setpoint.position is not None and setpoint.yaw is None
+                                      and setpoint.yaw_rate is None
+                                      and setpoint.velocity is None
+                                      and setpoint.acceleration is None)
+
+    _face_destination = False  # a position target: turn toward it (WP_YAW_BEHAVIOR 1, 2)
 
     def _guided_local(self, sp: Setpoint, t_s, dt, p, v, q, omega) -> np.ndarray:
         """A SET_POSITION_TARGET in GUIDED (mode_guided.cpp): a position is flown to at
-        WPNAV_SPEED and held until the next target; velocity and acceleration targets stop
-        the vehicle when not renewed within GUID_TIMEOUT; yaw or yaw rate if given."""
+        WPNAV_SPEED, facing it by WP_YAW_BEHAVIOR, and held until the next target; velocity
+        and acceleration targets stop the vehicle when not renewed within GUID_TIMEOUT; yaw
+        or yaw rate if given."""
         pr = self.params
         if sp.position is None and not self.offboard_available(t_s):
             if self.hold_position is None or not self._stopped:
@@ -317,14 +367,22 @@ class ArduCopter(Autopilot):
                 position, velocity = cruise_toward(p, position, pr["WPNAV_SPEED"] / 100.0,
                                                    pr["MPC_XY_P"])
         if sp.yaw is not None:
-            self.hold_yaw, self.yaw_goal = sp.yaw, None
-        elif sp.yaw_rate is not None and dt > 0:
-            self.hold_yaw, self.yaw_goal = self.hold_yaw + sp.yaw_rate * dt, None
-        else:
-            self._slew_yaw(dt)
-        q_sp, thrust = self.pos_ctl.update(p, v, dt, position, velocity, acceleration,
-                                           self.hold_yaw)
-        return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr), omega, dt, thrust)
+            self.hold_yaw, self.turn_rate_rad_s = sp.yaw, None
+        if sp.yaw is None and sp.yaw_rate is not None:  # turned at the rate asked for
+            self.heading.reset()
+            self.hold_yaw, self.turn_rate_rad_s = self._yaw, None
+            yaw, yaw_rate = self._yaw, sp.yaw_rate
+        else:  # the target's heading, the one CONDITION_YAW asked for, or the destination's
+            if self._face_destination and self.turn_rate_rad_s is None:
+                facing = self.route_heading().yaw(p, sp.position, self.home_ned_m, 0.0)
+                if facing is not None:
+                    self.hold_yaw = facing
+            yaw, yaw_rate = self._smooth_heading(self.hold_yaw, dt)
+        q_sp, thrust = self.pos_ctl.update(p, v, dt, position, velocity, acceleration, yaw)
+        if sp.yaw is None and sp.yaw_rate is not None:
+            return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr, yaw_rate), omega, dt,
+                                   thrust)
+        return self._toward_heading(q, q_sp, yaw_rate, omega, dt, thrust)
 
     _stopped = False  # a velocity target timed out: holding where it stopped
 

@@ -32,9 +32,9 @@ from companion.allocation import Mixer, torque_authority
 from companion.geometry import euler_from_quat
 from companion.mavlink import mavlink
 from companion.types import GRAVITY_M_S2, Airframe
-from sitl_plant.firmware.control import (PositionController, RateController, YawSlew,
+from sitl_plant.firmware.control import (HeadingSmoothing, PositionController, RateController,
                                          attitude_rate_setpoint)
-from sitl_plant.firmware.mission import NAV_RTL, MissionItem, MissionRunner
+from sitl_plant.firmware.mission import NAV_RTL, MissionItem, MissionRunner, RouteHeading
 from sitl_plant.firmware.params import SPECS, Parameters
 
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
@@ -52,6 +52,15 @@ FLYABLE = ("POSCTL", "AUTO.TAKEOFF", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD", "AU
 TAKEOFF_REACHED_M = 0.1  # AUTO.TAKEOFF ends this close to its altitude
 MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
 IDLE = 0.0
+# The reference quad's rate gains where they differ from PX4's defaults (an airframe file's
+# ``param set-default``). Yaw: its authority / inertia is 12 s^-2 per unit torque, a
+# thirteenth of roll's, and PX4's MC_YAWRATE_P 0.2 / I 0.1 make a 2.4 rad/s loop whose
+# integrator zero (I/P = 0.5 rad/s) sits below both closed-loop poles: a 45 deg/s step
+# overshoots to 50.6 deg/s and takes 4 s to come back within 2 %. P 0.8 puts the loop at
+# 9.6 rad/s (a quarter of the 25 ms motors' bandwidth, so the motor lag costs 14 deg of
+# phase); I 0.08 keeps PX4's integrator for trims but at 0.1 rad/s, where its slow tail
+# after a step is (I/P) / bandwidth, about 1 %.
+REFERENCE_RATE_GAINS = {"MC_YAWRATE_P": 0.8, "MC_YAWRATE_I": 0.08}
 
 
 @functools.lru_cache(maxsize=1)
@@ -108,7 +117,7 @@ class Autopilot:
         self.authority_nm = torque_authority(airframe)
         self.rate_ctl = RateController(self.params)
         self.pos_ctl = PositionController(self.params)
-        self.yaw_slew = YawSlew()
+        self.heading = HeadingSmoothing()
         self.armed = False
         self.mode = "AUTO.LOITER"
         self.landed_state = LANDED_ON_GROUND
@@ -142,15 +151,24 @@ class Autopilot:
     @classmethod
     def default_params(cls, airframe: Airframe) -> Parameters:
         """The vehicle's tuned parameters: hover thrust, and rate-loop gains that give this
-        airframe the rate response PX4's defaults give the 1 kg X quad they are tuned for
-        (``generic-quad-x``), as a SITL model ships its own tuning. The rate loop's output is a
-        normalised torque, so its bandwidth scales with authority / inertia per axis."""
+        airframe the rate response the 1 kg X quad (``generic-quad-x``) has with
+        :data:`REFERENCE_RATE_GAINS`, as a SITL model ships its own tuning. The rate loop's
+        output is a normalised torque, so its bandwidth scales with authority / inertia per
+        axis."""
         ratio = _generic_rate_bandwidth() * airframe.inertia_diagonal / torque_authority(airframe)
         values = {"MPC_THR_HOVER": cls._hover_fraction(airframe)}
         for axis, scale in zip(("ROLL", "PITCH", "YAW"), ratio):
-            for term in ("P", "I", "D"):
-                name = f"MC_{axis}RATE_{term}"
-                values[name] = min(SPECS[name].default * scale, SPECS[name].maximum)
+            gains = {term: REFERENCE_RATE_GAINS.get(f"MC_{axis}RATE_{term}",
+                                                    SPECS[f"MC_{axis}RATE_{term}"].default)
+                     for term in ("P", "I", "D")}
+            # Where a gain would leave its range the whole loop is scaled down with it: a
+            # slower loop of the same shape (integrator zero, derivative corner) instead of
+            # one with its P capped and its I not.
+            for term, gain in gains.items():
+                if gain > 0:
+                    scale = min(scale, SPECS[f"MC_{axis}RATE_{term}"].maximum / gain)
+            for term, gain in gains.items():
+                values[f"MC_{axis}RATE_{term}"] = gain * scale
         return Parameters(values, cls.param_specs)
 
     @property
@@ -174,6 +192,7 @@ class Autopilot:
     def _set_mode(self, name: str, t_s: float) -> None:
         if name != self.mode:
             self.mode = name
+            self.heading.reset()
             self.say(6, f"Mode: {name}")
         if name != self.runner_mode:
             self.runner = self.runner_mode = None
@@ -247,7 +266,15 @@ class Autopilot:
         return True
 
     def _runner(self, items: list[MissionItem], start: int = 0) -> MissionRunner:
-        return MissionRunner(items, self.params, self.geodetic_origin, self.home_ned_m, start)
+        return MissionRunner(items, self.params, self.geodetic_origin, self.home_ned_m, start,
+                             self.route_heading())
+
+    def route_heading(self) -> RouteHeading:
+        """MPC_YAW_MODE: 0 toward the waypoint, 1 toward home, 2 away from home (3 along the
+        trajectory and 4 yaw-first are not emulated: refused); the heading is locked within
+        the target's acceptance radius, as PX4's auto flight task does."""
+        face = ("waypoint", "home", "away")[int(self.params["MPC_YAW_MODE"])]
+        return RouteHeading(face, on_return=True)
 
     def start_mission(self, t_s: float) -> int:
         if not self.mission:
@@ -269,19 +296,19 @@ class Autopilot:
 
     def return_to_launch(self, t_s: float) -> int:
         """Climb to RTL_RETURN_ALT above home (if lower), fly home, land, disarm."""
-        if not self.armed or self.landed_state == LANDED_ON_GROUND:
-            self.say(4, "RTL denied: not flying")
+        if not self._flying("RTL"):
             return DENIED
         self._fly(self._runner([MissionItem(0, mavlink.MAV_FRAME_MISSION, NAV_RTL, 1,
                                             (0.0, 0.0, 0.0, math.nan), 0.0, 0.0, 0.0)]),
                   self.rtl_mode, t_s)
         return ACCEPTED
 
-    def reposition(self, t_s: float, item: MissionItem, speed_m_s: float | None = None) -> int:
+    def reposition(self, t_s: float, item: MissionItem, speed_m_s: float | None = None,
+                   change_mode: bool = True) -> int:
         """MAV_CMD_DO_REPOSITION (MAVSDK's goto_location): fly there in the hold mode and stay
-        (``item`` a waypoint held for ever), at ``speed_m_s`` or MPC_XY_CRUISE."""
-        if not self.armed or self.landed_state == LANDED_ON_GROUND:
-            self.say(4, "Reposition denied: not flying")
+        (``item`` a waypoint held for ever), at ``speed_m_s`` or MPC_XY_CRUISE. PX4 goes to
+        Hold whatever ``change_mode`` (param 2's MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) says."""
+        if not self._flying("Reposition"):
             return DENIED
         runner = self._runner([item])
         if speed_m_s is not None:
@@ -290,6 +317,17 @@ class Autopilot:
         return ACCEPTED
 
     hold_mode = "AUTO.LOITER"
+
+    def _flying(self, what: str) -> bool:
+        if not self.armed or self.landed_state == LANDED_ON_GROUND:
+            self.say(4, f"{what} denied: not flying")
+            return False
+        return True
+
+    def guided_request(self, t_s: float, item: MissionItem) -> bool | None:
+        """A MISSION_ITEM with current = 2 outside an upload: whether it was flown, or None if
+        this firmware does not take them (PX4: ignored, as a stray item)."""
+        return None
 
     @property
     def land_speed_m_s(self) -> float:
@@ -438,17 +476,21 @@ class Autopilot:
                 rate_sp = attitude_rate_setpoint(q, sp.q, self.params, sp.yaw_rate or 0.0)
                 return self._rate_loop(rate_sp, omega, dt, sp.thrust)
             if sp.yaw is None:  # heading held, or turned at the yaw rate asked for
-                self.yaw_slew.reset()
-                yaw, yaw_rate = self._yaw, sp.yaw_rate or 0.0
-            else:
-                yaw, yaw_rate = self.yaw_slew.update(
-                    sp.yaw, self._yaw, dt, math.radians(self.params["MPC_YAWRAUTO_MAX"]))
+                self.heading.reset()
+                q_sp, thrust = self.pos_ctl.update(p, v, dt, sp.position, sp.velocity,
+                                                   sp.acceleration, self._yaw)
+                return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params,
+                                                              sp.yaw_rate or 0.0),
+                                       omega, dt, thrust)
+            yaw, yaw_rate = self._smooth_heading(sp.yaw, dt)
             q_sp, thrust = self.pos_ctl.update(p, v, dt, sp.position, sp.velocity,
                                                sp.acceleration, yaw)
-            return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params, yaw_rate),
-                                   omega, dt, thrust)
+            return self._toward_heading(q, q_sp, yaw_rate, omega, dt, thrust)
         if self.runner is not None and self.mode == self.runner_mode:
             return self._fly_runner(t_s, dt, p, v, q, omega)
+        if self.hold_position is None:
+            self.hold_position, self.hold_yaw = p.copy(), self._yaw
+        yaw, yaw_rate = self._smooth_heading(self.hold_yaw, dt)
         if self.mode == "AUTO.TAKEOFF":
             target = self.takeoff_target
             climb = self.params["MPC_TKO_SPEED"]
@@ -457,18 +499,15 @@ class Autopilot:
                 self.hold_position = target.copy()
             q_sp, thrust = self.pos_ctl.update(p, v, dt, np.array([target[0], target[1], p[2]]),
                                                np.array([0.0, 0.0, -climb if p[2] > target[2]
-                                                         else 0.0]), None, self.hold_yaw)
+                                                         else 0.0]), None, yaw)
         elif self.mode == "AUTO.LAND":
             hold = self.hold_position
             q_sp, thrust = self.pos_ctl.update(
                 p, v, dt, np.array([hold[0], hold[1], p[2]]),
-                np.array([0.0, 0.0, self.params["MPC_LAND_SPEED"]]), None, self.hold_yaw)
+                np.array([0.0, 0.0, self.params["MPC_LAND_SPEED"]]), None, yaw)
         else:  # AUTO.LOITER, POSCTL, OFFBOARD without a setpoint
-            if self.hold_position is None:
-                self.hold_position, self.hold_yaw = p.copy(), self._yaw
-            q_sp, thrust = self.pos_ctl.update(p, v, dt, self.hold_position, None, None,
-                                               self.hold_yaw)
-        return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params), omega, dt, thrust)
+            q_sp, thrust = self.pos_ctl.update(p, v, dt, self.hold_position, None, None, yaw)
+        return self._toward_heading(q, q_sp, yaw_rate, omega, dt, thrust)
 
     def _fly_runner(self, t_s, dt, p, v, q, omega) -> np.ndarray:
         runner = self.runner
@@ -486,12 +525,35 @@ class Autopilot:
             return self._controls(t_s, dt, p, v, q, omega)
         if target.yaw is not None:
             self.hold_yaw = target.yaw
+        yaw, yaw_rate = self._smooth_heading(self.hold_yaw, dt)
         velocity = target.velocity
         if target.land:
             velocity = np.array([0.0, 0.0, self.land_speed_m_s])
-        q_sp, thrust = self.pos_ctl.update(p, v, dt, target.position, velocity, None,
-                                           self.hold_yaw)
-        return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params), omega, dt, thrust)
+        q_sp, thrust = self.pos_ctl.update(p, v, dt, target.position, velocity, None, yaw)
+        return self._toward_heading(q, q_sp, yaw_rate, omega, dt, thrust)
+
+    turn_rate_rad_s: float | None = None  # a commanded turn rate (CONDITION_YAW) in its place
+
+    def _heading_rate_max(self) -> float:
+        """How fast a heading target is turned to (rad/s): MPC_YAWRAUTO_MAX, or the commanded
+        turn rate."""
+        if self.turn_rate_rad_s is not None:
+            return self.turn_rate_rad_s
+        return math.radians(self.params["MPC_YAWRAUTO_MAX"])
+
+    def _smooth_heading(self, yaw: float, dt: float) -> tuple[float, float]:
+        """The heading setpoint on its way to ``yaw`` and its rate, within the turn rate and
+        MPC_YAWRAUTO_ACC."""
+        return self.heading.update(yaw, self._yaw, dt, self._heading_rate_max(),
+                                   math.radians(self.params["MPC_YAWRAUTO_ACC"]))
+
+    def _toward_heading(self, q, q_sp, yaw_rate, omega, dt, thrust) -> np.ndarray:
+        """The rate loop toward ``q_sp``, whose heading is a smoothed heading target: its rate
+        fed forward, and the yaw rate kept within the turn rate, as PX4 limits the yaw rate of
+        its auto modes to MPC_YAWRAUTO_MAX (mc_att_control's auto rate limit)."""
+        rate_sp = attitude_rate_setpoint(q, q_sp, self.params, yaw_rate,
+                                         self._heading_rate_max())
+        return self._rate_loop(rate_sp, omega, dt, thrust)
 
     def _rate_loop(self, rate_sp, omega, dt, thrust) -> np.ndarray:
         torque = self.rate_ctl.update(np.asarray(rate_sp, dtype=float), omega, dt,

@@ -218,6 +218,32 @@ class Target:
     land: bool = False  # descend as AUTO.LAND does
 
 
+@dataclass(frozen=True)
+class RouteHeading:
+    """Where an auto mode points the vehicle while it flies to an item without a yaw of its
+    own: ``face`` "waypoint" (toward it: PX4's MPC_YAW_MODE 0, ArduCopter's
+    WP_YAW_BEHAVIOR 1 and 2), "home" or "away" (toward or away from home), or None (the
+    heading is kept); on the return leg of RTL too if ``on_return``. Within ``lock_m`` of the
+    target (None: its acceptance radius, as PX4 does) the heading is locked, against the spin
+    a bearing makes close to it."""
+
+    face: str | None = None
+    on_return: bool = False
+    lock_m: float | None = None
+
+    def yaw(self, p: np.ndarray, target: np.ndarray, home: np.ndarray, radius_m: float,
+            returning: bool = False) -> float | None:
+        if self.face is None or (returning and not self.on_return):
+            return None
+        lock_m = radius_m if self.lock_m is None else self.lock_m
+        if float(np.hypot(*(target[:2] - p[:2]))) <= lock_m:
+            return None
+        toward = target if self.face == "waypoint" else home
+        d = toward[:2] - p[:2]
+        bearing = math.atan2(d[1], d[0])
+        return math.remainder(bearing + math.pi, 2 * math.pi) if self.face == "away" else bearing
+
+
 class MissionRunner:
     """Flies a mission item by item. :meth:`step` takes the vehicle's position and returns the
     target for the position controller; items reached are queued in ``reached``. ``params`` are
@@ -225,9 +251,10 @@ class MissionRunner:
     RTL_RETURN_ALT)."""
 
     def __init__(self, items: list[MissionItem], params, origin_geodetic, home_ned: np.ndarray,
-                 start: int = 0) -> None:
+                 start: int = 0, heading: RouteHeading = RouteHeading()) -> None:
         self.items = items
         self.params = params
+        self.heading = heading
         self.home_ned = np.array(home_ned, dtype=float)
         self.current = start
         self.reached: list[int] = []
@@ -246,10 +273,18 @@ class MissionRunner:
         if self.current >= len(self.items):
             self.finished = True
 
-    def _toward(self, p: np.ndarray, target: np.ndarray, yaw: float | None) -> Target:
+    def _cruise(self, p: np.ndarray, target: np.ndarray, yaw: float | None) -> Target:
         position, velocity = cruise_toward(p, target, self.cruise_m_s,
                                            float(self.params["MPC_XY_P"]))
         return Target(position, velocity, yaw)
+
+    def _toward(self, p: np.ndarray, target: np.ndarray, yaw: float | None, radius_m: float,
+                returning: bool = False) -> Target:
+        """Cruise toward ``target`` (acceptance radius ``radius_m``), the heading the item's
+        ``yaw`` or else the route's."""
+        if yaw is None:
+            yaw = self.heading.yaw(p, target, self.home_ned, radius_m, returning)
+        return self._cruise(p, target, yaw)
 
     def _there(self, p: np.ndarray, target: np.ndarray, radius: float) -> bool:
         return (float(np.hypot(*(target[:2] - p[:2]))) <= radius
@@ -285,7 +320,8 @@ class MissionRunner:
                 self._advance()
                 return None
             if float(np.hypot(*(target[:2] - p[:2]))) > float(self.params["NAV_ACC_RAD"]):
-                return self._toward(p, np.array([target[0], target[1], p[2]]), yaw)
+                # Neither firmware turns toward a landing point.
+                return self._cruise(p, np.array([target[0], target[1], p[2]]), yaw)
             return Target(np.array([target[0], target[1], p[2]]), None, yaw, land=True)
         radius = item.params[1] if item.command == NAV_WAYPOINT and item.params[1] > 0 else \
             float(self.params["NAV_ACC_RAD"])
@@ -297,7 +333,7 @@ class MissionRunner:
             return self.step(t_s, p, landed)
         if self._arrived_t is not None:
             return Target(target, None, yaw)
-        return self._toward(p, target, yaw)
+        return self._toward(p, target, yaw, radius)
 
     def _return(self, p: np.ndarray, landed: bool) -> Target | None:
         """RTL: climb to RTL_RETURN_ALT above home (if lower), fly home, land there."""
@@ -313,7 +349,8 @@ class MissionRunner:
             if float(np.hypot(*(goal[:2] - p[:2]))) <= OVER_HOME_M:
                 self._rtl_leg = 2
             else:
-                return self._toward(p, goal, None)
+                return self._toward(p, goal, None, float(self.params["NAV_ACC_RAD"]),
+                                    returning=True)
         if landed:
             self._advance()
             return None

@@ -35,7 +35,15 @@ SPECS: dict[str, ParamSpec] = {
     "MC_YAWRATE_P": ParamSpec(0.2, 0.0, 1.5, description="yaw rate P"),
     "MC_YAWRATE_I": ParamSpec(0.1, 0.0, 1.5, description="yaw rate I"),
     "MC_YAWRATE_D": ParamSpec(0.0, 0.0, 0.03, description="yaw rate D"),
+    "MC_ROLLRATE_FF": ParamSpec(0.0, 0.0, 0.5, description="roll rate feed-forward"),
+    "MC_PITCHRATE_FF": ParamSpec(0.0, 0.0, 0.5, description="pitch rate feed-forward"),
+    "MC_YAWRATE_FF": ParamSpec(0.0, 0.0, 0.5, description="yaw rate feed-forward"),
+    "MC_ROLLRATE_K": ParamSpec(1.0, 0.01, 5.0, description="roll rate P, I and D scale"),
+    "MC_PITCHRATE_K": ParamSpec(1.0, 0.01, 5.0, description="pitch rate P, I and D scale"),
+    "MC_YAWRATE_K": ParamSpec(1.0, 0.01, 5.0, description="yaw rate P, I and D scale"),
     "MC_RR_INT_LIM": ParamSpec(0.3, 0.0, 1.0, description="roll rate integrator limit"),
+    "MC_PR_INT_LIM": ParamSpec(0.3, 0.0, 1.0, description="pitch rate integrator limit"),
+    "MC_YR_INT_LIM": ParamSpec(0.3, 0.0, 1.0, description="yaw rate integrator limit"),
     "MC_ROLL_P": ParamSpec(6.5, 0.0, 12.0, description="roll P (rad/s per rad)"),
     "MC_PITCH_P": ParamSpec(6.5, 0.0, 12.0, description="pitch P"),
     "MC_YAW_P": ParamSpec(2.8, 0.0, 5.0, description="yaw P"),
@@ -61,6 +69,11 @@ SPECS: dict[str, ParamSpec] = {
     "MPC_LAND_SPEED": ParamSpec(0.7, 0.6, 3.0, description="landing descent m/s"),
     "MIS_TAKEOFF_ALT": ParamSpec(2.5, 0.0, 100.0, description="m above home"),
     "MPC_YAWRAUTO_MAX": ParamSpec(45.0, 0.0, 360.0, description="auto yaw rate limit, deg/s"),
+    "MPC_YAWRAUTO_ACC": ParamSpec(60.0, 5.0, 360.0,
+                                  description="auto yaw acceleration limit, deg/s^2"),
+    "MPC_YAW_MODE": ParamSpec(0, 0, 2, integer=True,
+                              description="auto heading: 0 toward waypoint, 1 toward home, "
+                                          "2 away from home"),
     "MPC_XY_CRUISE": ParamSpec(5.0, 3.0, 20.0, description="mission cruise speed, m/s"),
     "NAV_ACC_RAD": ParamSpec(10.0, 0.05, 200.0,
                              description="waypoint acceptance radius, m (an item's own wins)"),
@@ -85,6 +98,7 @@ class Parameters:
     def __init__(self, overrides: dict | None = None, specs: dict | None = None) -> None:
         self.specs = SPECS if specs is None else specs
         self.values = {name: spec.default for name, spec in self.specs.items()}
+        self.revision = 0  # counts changes, for those who keep values derived from them
         for name, value in (overrides or {}).items():
             self.set(name, value)
 
@@ -104,6 +118,7 @@ class Parameters:
         if not math.isfinite(value) or not spec.minimum <= value <= spec.maximum:
             raise ParamError(f"{name}: {value} outside [{spec.minimum}, {spec.maximum}]")
         self.values[name] = float(round(value)) if spec.integer else value
+        self.revision += 1
         return self.values[name]
 
     def mav_type(self, name: str) -> int:
