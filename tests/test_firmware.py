@@ -253,3 +253,32 @@ def test_the_rate_integrator_does_not_wind_into_a_saturated_output():
     assert torque[2] >= 1.0 and ctl.integral[2] == 0.0
     ctl.update(np.array([0.0, 0.0, 0.5]), np.zeros(3), DT, integrate=True)
     assert ctl.integral[2] > 0.0  # below saturation it integrates again
+
+
+# A noisy velocity estimate (0.3 m/s white at 250 Hz, a poor EKF) in position hold: within
+# these of the take-off point once settled. With the raw difference of the velocity as the
+# derivative (MPC_VELD_LP 0) the same flights sag 4 to 28 cm and wander 5 to 14 cm.
+NOISY_HOLD_ALT_TOL_M = 0.05
+NOISY_HOLD_WANDER_M = 0.03
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_position_hold_on_a_noisy_velocity_low_passes_its_derivative(seed):
+    """PX4's BlockDerivative at MPC_VELD_LP (5 Hz) in the velocity loop's D term."""
+    from sitl_plant.physics.sensors import SensorConfig
+    from sitl_plant.vehicle import SimulatedVehicle
+
+    v = SimulatedVehicle(load_airframe("generic-quad-x"),
+                         sensors=SensorConfig(velocity_noise_std=0.3), seed=seed)
+    v.autopilot.arm(0.0, True)
+    v.autopilot.takeoff(0.0)
+    settled = []
+    for i in range(int(8.0 / v.dt_s)):
+        v.tick()
+        if i * v.dt_s >= 6.0:
+            settled.append(v.plant.p_ned_m.copy())
+    settled = np.array(settled)
+    assert v.autopilot.mode == "AUTO.LOITER"
+    assert abs(-settled[:, 2].mean() - v.autopilot.params["MIS_TAKEOFF_ALT"]) \
+        < NOISY_HOLD_ALT_TOL_M
+    assert settled[:, :2].std(axis=0).max() < NOISY_HOLD_WANDER_M

@@ -150,10 +150,27 @@ class PositionController:
         self.params = params
         self.vel_integral = np.zeros(3)
         self.prev_vel = None
+        self.vel_derivative = np.zeros(3)
 
     def reset(self) -> None:
         self.vel_integral[:] = 0.0
         self.prev_vel = None
+        self.vel_derivative[:] = 0.0
+
+    def _differentiate(self, v: np.ndarray, dt: float) -> np.ndarray:
+        """The velocity's derivative, low-passed at MPC_VELD_LP as PX4's BlockDerivative does:
+        a raw difference of a noisy velocity at the control rate would put the noise, over
+        dt, into the thrust (0.3 m/s of noise at 250 Hz: 100 m/s^2)."""
+        if self.prev_vel is not None and dt > 0:
+            raw = (v - self.prev_vel) / dt
+            cutoff_hz = self.params["MPC_VELD_LP"]
+            if cutoff_hz > 0:
+                self.vel_derivative += (raw - self.vel_derivative) * (
+                    dt / (dt + 1.0 / (2.0 * math.pi * cutoff_hz)))
+            else:
+                self.vel_derivative = raw
+        self.prev_vel = v.copy()
+        return self.vel_derivative
 
     def update(self, p: np.ndarray, v: np.ndarray, dt: float, pos_sp=None, vel_sp=None,
                acc_sp=None, yaw_sp: float = 0.0, integrate: bool = True
@@ -174,11 +191,12 @@ class PositionController:
             ki = np.array([pr["MPC_XY_VEL_I_ACC"]] * 2 + [pr["MPC_Z_VEL_I_ACC"]])
             kd = np.array([pr["MPC_XY_VEL_D_ACC"]] * 2 + [pr["MPC_Z_VEL_D_ACC"]])
             err = vel_cmd - v
-            d_vel = np.zeros(3) if self.prev_vel is None or dt <= 0 else (v - self.prev_vel) / dt
+            d_vel = self._differentiate(v, dt)
             if integrate and dt > 0:
                 self.vel_integral = np.clip(self.vel_integral + ki * err * dt, -5.0, 5.0)
             acc = acc + kp * err + self.vel_integral - kd * d_vel
-        self.prev_vel = v.copy()
+        else:
+            self._differentiate(v, dt)
         # Thrust per unit acceleration: hover thrust balances g (PX4's MPC_THR_HOVER scaling).
         thrust_ned = (acc - GRAVITY_M_S2 * E3) * (pr["MPC_THR_HOVER"] / GRAVITY_M_S2)
         # Tilt limit: keep the horizontal part within MPC_TILTMAX_AIR of the vertical one.

@@ -58,6 +58,8 @@ SPECS: dict[str, ParamSpec] = {
     "MPC_Z_VEL_P_ACC": ParamSpec(4.0, 2.0, 15.0, description="vertical velocity P"),
     "MPC_Z_VEL_I_ACC": ParamSpec(2.0, 0.2, 3.0, description="vertical velocity I"),
     "MPC_Z_VEL_D_ACC": ParamSpec(0.0, 0.0, 2.0, description="vertical velocity D"),
+    "MPC_VELD_LP": ParamSpec(5.0, 0.0, 10.0,
+                             description="velocity derivative low-pass cut-off, Hz"),
     "MPC_XY_VEL_MAX": ParamSpec(12.0, 0.0, 20.0, description="m/s"),
     "MPC_Z_VEL_MAX_UP": ParamSpec(3.0, 0.5, 8.0, description="m/s"),
     "MPC_Z_VEL_MAX_DN": ParamSpec(1.5, 0.5, 4.0, description="m/s"),
