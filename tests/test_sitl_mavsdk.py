@@ -5,17 +5,21 @@ from __future__ import annotations
 import math
 import time
 
+import pytest
+
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import AttitudeRate, Offboard, PositionNedYaw
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
 from tests.sitl_server import sitl
+from tests.test_firmware import RATE_TRACKING_TOL, YAW_OVERSHOOT_MAX
 
 INSTANCE = 3
 SPEED = 2.0  # simulated seconds per wall second; MAVSDK's 20 Hz setpoints stay above 2 Hz
 TAKEOFF_TOL_M = 0.15  # PX4's own take-off accepts 10-20 cm
 POSITION_TOL_M = 0.1
+YAW_RATE_DEG_S = 45.0
 
 
 def wait_for(predicate, timeout_s, period_s=0.05):
@@ -55,16 +59,23 @@ def test_mavsdk_arms_takes_off_flies_offboard_and_lands():
                             < TAKEOFF_TOL_M, 3.0)
             assert wait_for(lambda: tel.landed_state() == LandedState.IN_AIR, 2.0)
 
-            # Body rates: +30 deg/s yaw turns clockwise seen from above; thrust above hover climbs.
-            off.set_attitude_rate(AttitudeRate(0.0, 0.0, 30.0, 0.6))
+            # Body rates: +45 deg/s yaw turns clockwise seen from above, held within
+            # RATE_TRACKING_TOL from 1 s on (PX4's rate loop); thrust above hover climbs.
+            off.set_attitude_rate(AttitudeRate(0.0, 0.0, YAW_RATE_DEG_S, 0.6))
             off.start()
             assert wait_for(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 3.0)
             yaw0 = tel.attitude_euler().yaw_deg
             down0 = tel.position_velocity_ned().position.down_m
             time.sleep(1.0 / SPEED)  # one simulated second
             turned = (tel.attitude_euler().yaw_deg - yaw0 + 540.0) % 360.0 - 180.0
-            assert 15.0 < turned < 40.0
+            assert 0.5 * YAW_RATE_DEG_S < turned < 1.5 * YAW_RATE_DEG_S  # about a second of it
             assert tel.position_velocity_ned().position.down_m < down0 - 0.1
+            rates = []
+            for _ in range(10):  # over the next simulated second
+                rates.append(math.degrees(tel.attitude_angular_velocity_body().yaw_rad_s))
+                time.sleep(0.1 / SPEED)
+            print(f"yaw rate from 1 s on: {min(rates):.2f} to {max(rates):.2f} deg/s")
+            assert max(abs(r - YAW_RATE_DEG_S) for r in rates) <= RATE_TRACKING_TOL * YAW_RATE_DEG_S
 
             target = PositionNedYaw(2.0, 1.0, -3.0, 0.0)
             off.set_position_ned(target)
@@ -74,6 +85,18 @@ def test_mavsdk_arms_takes_off_flies_offboard_and_lands():
                 return math.dist((p.north_m, p.east_m, p.down_m), (2.0, 1.0, -3.0)) < POSITION_TOL_M
 
             assert wait_for(at_target, 12.0 / SPEED)
+            # A 90 deg heading change at the position: turned at MPC_YAWRAUTO_MAX (45 deg/s)
+            # and stopped at 90 without overshooting more than YAW_OVERSHOOT_MAX.
+            assert abs(tel.attitude_euler().yaw_deg) < 1.0
+            off.set_position_ned(PositionNedYaw(2.0, 1.0, -3.0, 90.0))
+            headings = []
+            deadline = time.monotonic() + 5.0 / SPEED  # 2.75 s of turn, then settling
+            while time.monotonic() < deadline:
+                headings.append(tel.attitude_euler().yaw_deg)
+                time.sleep(0.02)
+            print(f"heading step: peak {max(headings):.2f} deg, final {headings[-1]:.2f}")
+            assert max(headings) <= 90.0 * (1 + YAW_OVERSHOOT_MAX)
+            assert headings[-1] == pytest.approx(90.0, abs=1.0)
             off.stop()
             assert wait_for(lambda: tel.flight_mode() == FlightMode.HOLD, 3.0)
             act.land()
