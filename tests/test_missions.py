@@ -176,3 +176,29 @@ def test_a_mission_points_the_vehicle_along_its_legs():
     # Settled along each leg before its waypoint: east (90 deg), then north (0 deg).
     assert abs(headings[legs == 1][-1] - 90.0) < 2.0
     assert abs(headings[legs == 2][-1]) < 2.0
+
+
+def test_a_reposition_without_the_change_mode_flag_leaves_the_mode_alone():
+    """PX4's commander: MAV_DO_REPOSITION_FLAGS_CHANGE_MODE switches to Hold; without it the
+    go-to is flown only in Hold already, answered ACCEPTED up to v1.14, UNSUPPORTED from
+    v1.15."""
+    from sitl_plant.firmware.autopilot import ACCEPTED, UNSUPPORTED
+
+    v = SimulatedVehicle(load_airframe("seed000-quad"))
+    ap = v.autopilot
+    ap.arm(0.0, True)
+    ap.takeoff(0.0)
+    fly(v, 1.0)
+    assert ap.mode == "AUTO.TAKEOFF"
+    lat, lon, _ = pymap3d.ned2geodetic(6.0, 0.0, 0.0, *v.home_geodetic)
+    goal = MissionItem(0, RELATIVE, mavlink.MAV_CMD_NAV_WAYPOINT, 1, (math.inf, 0.0, 0.0, NAN),
+                       lat, lon, 5.0)  # as the bridge makes it: held there for ever
+    assert ap.reposition(v.t_s, goal, change_mode=False) == ACCEPTED
+    assert ap.mode == "AUTO.TAKEOFF" and ap.runner is None  # no effect outside Hold
+    fly(v, 6.0)
+    assert ap.mode == "AUTO.LOITER"
+    assert ap.reposition(v.t_s, goal, change_mode=False) == ACCEPTED  # in Hold: flown
+    fly(v, 8.0)
+    assert abs(v.plant.p_ned_m[0] - 6.0) < 0.1  # position hold, settled
+    ap.version = (1, 15, 4)
+    assert ap.reposition(v.t_s, goal, change_mode=False) == UNSUPPORTED

@@ -105,6 +105,7 @@ class Autopilot:
     # request 20837): the default, so that both offboard modes can be flown.
     version = (1, 13, 3)
     TORQUE_SETPOINTS_REMOVED = (1, 14, 0)
+    REPOSITION_NEEDS_MODE_FLAG = (1, 15, 0)  # DO_REPOSITION without it: UNSUPPORTED
     outputs_stream = "ACTUATOR_OUTPUT_STATUS"
     param_specs = SPECS
     external_mode = "OFFBOARD"  # where the firmware flies a companion's setpoints
@@ -305,16 +306,23 @@ class Autopilot:
 
     def reposition(self, t_s: float, item: MissionItem, speed_m_s: float | None = None,
                    change_mode: bool = True) -> int:
-        """MAV_CMD_DO_REPOSITION (MAVSDK's goto_location): fly there in the hold mode and stay
-        (``item`` a waypoint held for ever), at ``speed_m_s`` or MPC_XY_CRUISE. PX4 goes to
-        Hold whatever ``change_mode`` (param 2's MAV_DO_REPOSITION_FLAGS_CHANGE_MODE) says."""
+        """MAV_CMD_DO_REPOSITION (MAVSDK's goto_location, which sets param 2's
+        MAV_DO_REPOSITION_FLAGS_CHANGE_MODE): switch to Hold, fly there and stay (``item`` a
+        waypoint held for ever), at ``speed_m_s`` or MPC_XY_CRUISE. Without the flag
+        (``change_mode`` False) the mode is left alone: the navigator flies the go-to only
+        if the vehicle is already in Hold, and the commander answers ACCEPTED (to v1.14) or
+        UNSUPPORTED (v1.15's commander, which wants the flag)."""
         if not self._flying("Reposition"):
             return DENIED
+        answer = ACCEPTED if change_mode or self.version < self.REPOSITION_NEEDS_MODE_FLAG \
+            else UNSUPPORTED
+        if not change_mode and self.mode != self.hold_mode:
+            return answer
         runner = self._runner([item])
         if speed_m_s is not None:
             runner.cruise_m_s = min(speed_m_s, self.params["MPC_XY_VEL_MAX"])
         self._fly(runner, self.hold_mode, t_s)
-        return ACCEPTED
+        return answer
 
     hold_mode = "AUTO.LOITER"
 
