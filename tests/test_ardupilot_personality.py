@@ -289,6 +289,22 @@ def test_a_guided_destination_is_faced_by_wp_yaw_behavior(behaviour, expected_de
     assert _heading_deg(c) == pytest.approx(expected_deg, abs=HEADING_TOL_DEG)
 
 
+@pytest.mark.parametrize("east_m_s, expected_deg", [(1.0, 90.0), (0.2, 0.0)])
+def test_a_guided_velocity_target_is_faced_once_faster_than_5_percent_of_wpnav_speed(
+        east_m_s, expected_deg):
+    """AC_PosControl turns the vehicle along a velocity target without a yaw, once it asks
+    for more than 5 % of WPNAV_SPEED (10 m/s: 0.5 m/s); slower, the heading is kept."""
+    from sitl_plant.firmware.autopilot import Setpoint
+
+    c = Copter()
+    c.airborne()
+
+    def east(c):
+        c.ap.submit(Setpoint("local", c.t, velocity=np.array([0.0, east_m_s, 0.0])))
+    c.fly(4.0, east)
+    assert _heading_deg(c) == pytest.approx(expected_deg, abs=HEADING_TOL_DEG)
+
+
 def _waypoint(north_m, east_m, up_m, command=16, params=(0.0, 0.0, 0.0, 0.0)):
     import pymap3d
 

@@ -10,20 +10,27 @@ from __future__ import annotations
 import shutil
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
 from sitl_plant.firmware.params import SPECS
-from tests.sitl_server import sitl
+from tests.sitl_server import OFFBOARD_PEER, pymavlink_link, sitl
 
 INSTANCE = 5
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
 
 
-def mavproxy_session(tmp_path, instance: int, speed: float, script, *plant_args) -> str:
+def mavproxy_session(tmp_path, instance: int, speed: float, script, *plant_args,
+                     watch=None) -> str:
     """MAVProxy on a served vehicle's ground-station link, typed ``script`` ((pause s, line)
-    pairs); returns everything it printed."""
+    pairs); returns everything it printed. ``watch(stop)``, if given, runs in a thread while
+    MAVProxy does (to watch the vehicle on its other link) until ``stop`` is set."""
     with sitl(instance, speed, *plant_args):
+        stop = threading.Event()
+        watcher = threading.Thread(target=watch, args=(stop,)) if watch else None
+        if watcher is not None:
+            watcher.start()
         proc = subprocess.Popen([MAVPROXY, f"--master=udpin:127.0.0.1:{14550 + instance}",
                                  f"--state-basedir={tmp_path}"], stdin=subprocess.PIPE,
                                 stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
@@ -39,6 +46,9 @@ def mavproxy_session(tmp_path, instance: int, speed: float, script, *plant_args)
         finally:
             if proc.poll() is None:
                 proc.kill()
+            stop.set()
+            if watcher is not None:
+                watcher.join(timeout=10)
     return out
 
 
@@ -90,3 +100,43 @@ def test_mavproxy_loads_a_qgc_mission_and_flies_it_in_auto_on_ardupilot(tmp_path
     print("waypoints announced:", flown)
     assert flown == list(range(1, count)), flown  # each item in turn, home (0) not flown
     assert "DISARMED" in out  # landed at the end and disarmed
+
+
+GUIDED_INSTANCE = 47  # (37 and 57 unused: tests/sitl_server.py's port rule)
+GUIDED_EAST_M = 10.0
+GUIDED_TOL_M = 0.3  # position hold of the PX4-like loops, 4 simulated s after arriving
+FACING_TOL_DEG = 3.0  # the heading loop settled, the bearing frozen 2 m before the target
+
+
+def test_mavproxy_guided_flies_the_ardupilot_personality_to_a_point_it_faces(tmp_path):
+    """MAVProxy's ``guided LAT LON ALT`` (MAV_CMD_DO_REPOSITION with its CHANGE_MODE flag):
+    flown to in GUIDED, turning to face it (WP_YAW_BEHAVIOR 2); watched with pymavlink on the
+    vehicle's other link."""
+    import math
+
+    import pymap3d
+
+    from sitl_plant.vehicle import PX4_SITL_HOME
+
+    lat, lon, _ = pymap3d.ned2geodetic(0.0, GUIDED_EAST_M, 0.0, *PX4_SITL_HOME)
+    last = {}
+
+    def watch(stop):
+        conn = pymavlink_link(OFFBOARD_PEER + GUIDED_INSTANCE)
+        try:
+            while not stop.is_set():
+                msg = conn.recv_match(type=["LOCAL_POSITION_NED", "ATTITUDE"], blocking=True,
+                                      timeout=0.2)
+                if msg is not None:
+                    last[msg.get_type()] = msg
+        finally:
+            conn.close()
+
+    script = [(5.0, "mode guided"), (1.0, "arm throttle"), (1.0, "takeoff 5"),
+              (4.0, f"guided {lat:.8f} {lon:.8f} 5"), (8.0, "")]
+    out = mavproxy_session(tmp_path, GUIDED_INSTANCE, 2.0, script, "--personality",
+                           "ardupilot", watch=watch)
+    assert "DO_REPOSITION: ACCEPTED" in out, out
+    p = last["LOCAL_POSITION_NED"]
+    assert math.dist((p.x, p.y, p.z), (0.0, GUIDED_EAST_M, -5.0)) < GUIDED_TOL_M
+    assert abs(math.degrees(last["ATTITUDE"].yaw) - 90.0) < FACING_TOL_DEG

@@ -50,6 +50,7 @@ LAND_DISARM_S = 1.0
 # fast as its attitude controller's yaw slew allows).
 DEFAULT_YAW_RATE_DEG_S = 60.0
 YAW_LOCK_M = 2.0  # AC_WPNav: no turning toward a destination closer than this
+VELOCITY_YAW_MIN = 0.05  # of WPNAV_SPEED: slower velocity targets keep the heading
 
 ARDUPILOT_SPECS: dict[str, ParamSpec] = {
     **SPECS,
@@ -343,12 +344,22 @@ class ArduCopter(Autopilot):
             # WP_YAW_BEHAVIOR's (ModeGuided::set_destination: auto_yaw's default mode),
             # replacing a CONDITION_YAW.
             self.turn_rate_rad_s = None
-            self._face_destination = (setpoint.position is not None and setpoint.yaw is None
-                                      and setpoint.yaw_rate is None
-                                      and setpoint.velocity is None
-                                      and setpoint.acceleration is None)
+            self._face_route = setpoint.yaw is None and setpoint.yaw_rate is None
 
-    _face_destination = False  # a position target: turn toward it (WP_YAW_BEHAVIOR 1, 2)
+    _face_route = False  # a target without a heading: WP_YAW_BEHAVIOR's (1, 2: face the way)
+
+    def _route_yaw(self, sp: Setpoint, p: np.ndarray) -> float | None:
+        """Toward a position target's destination, or along a velocity target's horizontal
+        direction once faster than 5 % of WPNAV_SPEED (AC_PosControl's yaw from the desired
+        velocity); None: keep the heading."""
+        if sp.position is not None and sp.velocity is None and sp.acceleration is None:
+            return self.route_heading().yaw(p, sp.position, self.home_ned_m, 0.0)
+        if sp.velocity is None or self.route_heading().face is None:
+            return None
+        if math.hypot(sp.velocity[0], sp.velocity[1]) * 100.0 <= \
+                VELOCITY_YAW_MIN * self.params["WPNAV_SPEED"]:
+            return None
+        return math.atan2(sp.velocity[1], sp.velocity[0])
 
     def _guided_local(self, sp: Setpoint, t_s, dt, p, v, q, omega) -> np.ndarray:
         """A SET_POSITION_TARGET in GUIDED (mode_guided.cpp): a position is flown to at
@@ -366,22 +377,22 @@ class ArduCopter(Autopilot):
             if position is not None and velocity is None and acceleration is None:
                 position, velocity = cruise_toward(p, position, pr["WPNAV_SPEED"] / 100.0,
                                                    pr["MPC_XY_P"])
-        if sp.yaw is not None:
-            self.hold_yaw, self.turn_rate_rad_s = sp.yaw, None
         if sp.yaw is None and sp.yaw_rate is not None:  # turned at the rate asked for
             self.heading.reset()
             self.hold_yaw, self.turn_rate_rad_s = self._yaw, None
-            yaw, yaw_rate = self._yaw, sp.yaw_rate
-        else:  # the target's heading, the one CONDITION_YAW asked for, or the destination's
-            if self._face_destination and self.turn_rate_rad_s is None:
-                facing = self.route_heading().yaw(p, sp.position, self.home_ned_m, 0.0)
-                if facing is not None:
-                    self.hold_yaw = facing
-            yaw, yaw_rate = self._smooth_heading(self.hold_yaw, dt)
-        q_sp, thrust = self.pos_ctl.update(p, v, dt, position, velocity, acceleration, yaw)
-        if sp.yaw is None and sp.yaw_rate is not None:
-            return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr, yaw_rate), omega, dt,
+            q_sp, thrust = self.pos_ctl.update(p, v, dt, position, velocity, acceleration,
+                                               self._yaw)
+            return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr, sp.yaw_rate), omega, dt,
                                    thrust)
+        # The target's heading, the one CONDITION_YAW asked for, or the destination's.
+        if sp.yaw is not None:
+            self.hold_yaw, self.turn_rate_rad_s = sp.yaw, None
+        elif self._face_route and self.turn_rate_rad_s is None:
+            facing = self._route_yaw(sp, p)
+            if facing is not None:
+                self.hold_yaw = facing
+        yaw, yaw_rate = self._smooth_heading(self.hold_yaw, dt)
+        q_sp, thrust = self.pos_ctl.update(p, v, dt, position, velocity, acceleration, yaw)
         return self._toward_heading(q, q_sp, yaw_rate, omega, dt, thrust)
 
     _stopped = False  # a velocity target timed out: holding where it stopped

@@ -224,8 +224,8 @@ class RouteHeading:
     own: ``face`` "waypoint" (toward it: PX4's MPC_YAW_MODE 0, ArduCopter's
     WP_YAW_BEHAVIOR 1 and 2), "home" or "away" (toward or away from home), or None (the
     heading is kept); on the return leg of RTL too if ``on_return``. Within ``lock_m`` of the
-    target (None: its acceptance radius, as PX4 does) the heading is locked, against the spin
-    a bearing makes close to it."""
+    point it faces (None: the target's acceptance radius, as PX4 does) the heading is locked,
+    against the spin a bearing makes close to it."""
 
     face: str | None = None
     on_return: bool = False
@@ -235,11 +235,10 @@ class RouteHeading:
             returning: bool = False) -> float | None:
         if self.face is None or (returning and not self.on_return):
             return None
-        lock_m = radius_m if self.lock_m is None else self.lock_m
-        if float(np.hypot(*(target[:2] - p[:2]))) <= lock_m:
-            return None
         toward = target if self.face == "waypoint" else home
         d = toward[:2] - p[:2]
+        if float(np.hypot(d[0], d[1])) <= (radius_m if self.lock_m is None else self.lock_m):
+            return None
         bearing = math.atan2(d[1], d[0])
         return math.remainder(bearing + math.pi, 2 * math.pi) if self.face == "away" else bearing
 
