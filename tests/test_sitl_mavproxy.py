@@ -104,7 +104,7 @@ def test_mavproxy_loads_a_qgc_mission_and_flies_it_in_auto_on_ardupilot(tmp_path
 
 GUIDED_INSTANCE = 47  # (37 and 57 unused: tests/sitl_server.py's port rule)
 GUIDED_EAST_M = 10.0
-GUIDED_TOL_M = 0.3  # position hold of the PX4-like loops, 4 simulated s after arriving
+GUIDED_TOL_M = 0.3  # position hold of the PX4-like loops, seconds after arriving
 FACING_TOL_DEG = 3.0  # the heading loop settled, the bearing frozen 2 m before the target
 
 
@@ -132,9 +132,10 @@ def test_mavproxy_guided_flies_the_ardupilot_personality_to_a_point_it_faces(tmp
         finally:
             conn.close()
 
-    script = [(5.0, "mode guided"), (1.0, "arm throttle"), (1.0, "takeoff 5"),
-              (4.0, f"guided {lat:.8f} {lon:.8f} 5"), (8.0, "")]
-    out = mavproxy_session(tmp_path, GUIDED_INSTANCE, 2.0, script, "--personality",
+    # At 4x: the climb is 2 simulated s, the flight about 3, then 8 s of hold before the end.
+    script = [(4.0, "mode guided"), (1.0, "arm throttle"), (1.0, "takeoff 5"),
+              (2.0, f"guided {lat:.8f} {lon:.8f} 5"), (3.0, "")]
+    out = mavproxy_session(tmp_path, GUIDED_INSTANCE, 4.0, script, "--personality",
                            "ardupilot", watch=watch)
     assert "DO_REPOSITION: ACCEPTED" in out, out
     p = last["LOCAL_POSITION_NED"]
