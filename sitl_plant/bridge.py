@@ -24,7 +24,8 @@ import numpy as np
 from companion.mavlink import codec, drop_partial_frame, encode, mavlink
 from sitl_plant import telemetry
 from sitl_plant.firmware.autopilot import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
-from sitl_plant.firmware.mission import MissionItem, MissionTransfer
+from sitl_plant.firmware.mission import (GLOBAL_FRAMES, RELATIVE_FRAMES, MissionItem,
+                                         MissionTransfer)
 from sitl_plant.firmware.params import ParamError
 from sitl_plant.impairment import ImpairedPath, LinkImpairment
 from sitl_plant.signing import SigningPolicy
@@ -175,7 +176,7 @@ class Bridge:
             self.offboard.intervals[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = rate
             self.offboard.defaults[mavlink.MAVLINK_MSG_ID_HIL_STATE_QUATERNION] = rate
         self.rejected_setpoints = 0
-        self.missions = MissionTransfer(self.system_id, lambda link, msg: link.send(msg),
+        self.missions = MissionTransfer(lambda link, msg: link.send(msg),
                                         vehicle.autopilot.set_mission)
         self._mission_current_sent = -1
         self._next_heartbeat = 0.0
@@ -457,9 +458,7 @@ class Bridge:
         ap, v = self.vehicle.autopilot, self.vehicle
         is_int = msg.get_type() == "COMMAND_INT"
         frame = msg.frame if is_int else mavlink.MAV_FRAME_GLOBAL
-        if frame not in (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT,
-                         mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                         mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT):
+        if frame not in GLOBAL_FRAMES + RELATIVE_FRAMES:
             return UNSUPPORTED
         lat, lon, alt = telemetry.geodetic(v, v.state.p_ned_m)
         lat_deg, lon_deg = lat * 1e-7, lon * 1e-7
@@ -468,8 +467,7 @@ class Bridge:
             lat_deg = p[4] * scale
         if math.isfinite(p[5]) and p[5] != 0:
             lon_deg = p[5] * scale
-        relative = frame in (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT,
-                             mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+        relative = frame in RELATIVE_FRAMES
         if math.isfinite(p[6]):
             alt = p[6]
         else:  # the current altitude (AMSL)

@@ -42,7 +42,7 @@ def stamped(msg, system=255, component=190):
 
 def transfer():
     committed = []
-    t = MissionTransfer(1, lambda link, m: link.sent.append(m), committed.append)
+    t = MissionTransfer(lambda link, m: link.sent.append(m), committed.append)
     return t, committed
 
 

@@ -352,9 +352,10 @@ class ArduCopter(Autopilot):
         """Toward a position target's destination, or along a velocity target's horizontal
         direction once faster than 5 % of WPNAV_SPEED (AC_PosControl's yaw from the desired
         velocity); None: keep the heading."""
+        heading = self.route_heading()
         if sp.position is not None and sp.velocity is None and sp.acceleration is None:
-            return self.route_heading().yaw(p, sp.position, self.home_ned_m, 0.0)
-        if sp.velocity is None or self.route_heading().face is None:
+            return heading.yaw(p, sp.position, self.home_ned_m, 0.0)
+        if sp.velocity is None or heading.face is None:
             return None
         if math.hypot(sp.velocity[0], sp.velocity[1]) * 100.0 <= \
                 VELOCITY_YAW_MIN * self.params["WPNAV_SPEED"]:

@@ -37,7 +37,6 @@ SUPPORTED = (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF, DO_C
 NAV_COMMANDS = (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RTL, NAV_LAND, NAV_TAKEOFF)
 GLOBAL_FRAMES = (mavlink.MAV_FRAME_GLOBAL, mavlink.MAV_FRAME_GLOBAL_INT)
 RELATIVE_FRAMES = (mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-INT_FRAMES = (mavlink.MAV_FRAME_GLOBAL_INT, mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
 FRAMES = GLOBAL_FRAMES + RELATIVE_FRAMES + (mavlink.MAV_FRAME_MISSION,)
 MISSION_TYPE_MISSION = mavlink.MAV_MISSION_TYPE_MISSION
 RETRY_S = 0.5  # simulation time before an unanswered request is sent again
@@ -108,8 +107,7 @@ class MissionTransfer:
     """The vehicle's side of the mission protocol. ``send(link, message)`` sends on a link;
     ``commit(items)`` replaces the vehicle's mission with a completed upload."""
 
-    def __init__(self, system_id: int, send, commit) -> None:
-        self.system_id = system_id
+    def __init__(self, send, commit) -> None:
         self.send, self.commit = send, commit
         self._upload: dict | None = None  # link, peer ids, count, items, last request time, tries
 
