@@ -57,6 +57,7 @@ def _adaptation(belief: Airframe, section: Section) -> AdaptationGains:
         k_cl_j=a.vector("k_cl_j", 3, d.k_cl_j, scalar_ok=True, min=0.0),
         model=a.str("model", d.model, choices=MODELS),
         rate_j=a.float("rate_j", d.rate_j, min=0.0, max=50.0),
+        rate_m=a.float("rate_m", d.rate_m, min=0.0, max=50.0),
         disturbance=a.bool("disturbance", d.disturbance))
     a.done()
     return out
@@ -143,7 +144,7 @@ def _mrac(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
     bounds = _bounds(belief, section)
     controller = MracController(belief, gains, k, (a.gamma_m, a.c1, a.k_cl_m), _history(section),
                                 bounds.mass_kg, (bounds.inertia_min_kg_m2, bounds.inertia_max_kg_m2),
-                                _limits(section)["max_tilt_rad"])
+                                _limits(section)["max_tilt_rad"], a.rate_m)
     section.done()
     return controller
 

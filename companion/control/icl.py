@@ -128,6 +128,8 @@ __all__ = ["AdaptationGains", "Bounds", "Diagnostics", "ICLController", "ICLStat
            "offset_moment", "rate_quadratics", "rotational_increments", "rotational_regressor"]
 
 MODELS = ("extended", "seed")
+DRAG_MAX_FRACTION_OF_KV = 0.5  # the drag estimate's bound, of the velocity gain k_v
+DAMPING_MAX_FRACTION_OF_KOMEGA = 0.5  # the rate damping estimate's, of the rate gain k_Ω
 
 
 @dataclass(frozen=True)
@@ -136,12 +138,13 @@ class AdaptationGains:
     gamma_j: np.ndarray = dataclasses.field(default_factory=lambda: np.full(3, 0.02))
     c1: float = 0.1  # seed 000 firmware
     c2: float = 0.1
-    k_cl_m: float = 0.05
+    k_cl_m: float = 0.05  # seed model: the mass's ICL gain is k_cl_m Γ_m
     k_cl_j: np.ndarray = dataclasses.field(default_factory=lambda: np.full(3, 1000.0))
     # extended: full inertia and centre-of-mass offset, inertia ICL at rate_j; seed: the
     # published law (diagonal inertia, no offset, ICL gain k_cl_j Γ_J).
     model: str = "extended"
     rate_j: float = 2.0  # 1/s: approach to the stack's least-squares inertia (extended)
+    rate_m: float = 2.0  # 1/s: approach to the stack's least-squares mass (extended)
     disturbance: bool = True  # extended: estimate and compensate drag and steady wind force
 
     def __post_init__(self) -> None:
@@ -299,13 +302,21 @@ class ICLController(Controller):
         prm[k.P_G] = GRAVITY_M_S2
         prm[k.P_FILTER_S], prm[k.P_WINDOW_S] = (self.history.regressor_filter_s,
                                                 self.history.window_s)
-        k_cl_m = a.k_cl_m if learn else 0.0
-        prm[k.P_GAMMA_M], prm[k.P_C1], prm[k.P_K_CL_GAMMA_M] = a.gamma_m, a.c1, k_cl_m * a.gamma_m
-        prm[k.P_D_MAX] = DRAG_MAX_PER_KG * bnd.mass_kg[1]
+        # The mass's ICL gain: k_cl_m Γ_m (seed), or rate_m (S̄ + δ)⁻¹ per stack (extended,
+        # companion.estimation.mass: the same rate on every vehicle).
+        self._rate_m = a.rate_m if learn and self._extended else 0.0
+        self._k_cl_gamma_m = a.k_cl_m * a.gamma_m if learn and not self._extended else 0.0
+        prm[k.P_GAMMA_M], prm[k.P_C1] = a.gamma_m, a.c1
+        # The drag estimate is compensated as velocity feedback of the opposite sign to the
+        # loop's k_v: bounded below half of it, so that a drag fitted from a transient (the
+        # stack's first windows of a ringing flight; 0.2 N s/m on a 30 g quad whose k_v is
+        # 0.09, and a fly-away) can never take more than half the loop's damping.
+        prm[k.P_D_MAX] = min(DRAG_MAX_PER_KG * bnd.mass_kg[1],
+                             DRAG_MAX_FRACTION_OF_KV * float(np.min(self.gains.kv)))
         prm[k.P_B_MAX] = WIND_FORCE_MAX_G * bnd.mass_kg[1] * GRAVITY_M_S2
         prm[k.P_MASS_LO], prm[k.P_MASS_HI] = bnd.mass_kg
         prm[k.P_C2], prm[k.P_RATE_J], prm[k.P_C_MAX] = a.c2, self._rate_j, bnd.com_offset_max_m
-        prm[k.P_RECORD_MASS] = 1.0 if k_cl_m > 0.0 else 0.0
+        prm[k.P_RECORD_MASS] = 1.0 if self._rate_m + self._k_cl_gamma_m > 0.0 else 0.0
         prm[k.P_RECORD_INERTIA] = 1.0 if learn else 0.0
         prm[k.P_EXTENDED] = 1.0 if self._extended else 0.0
         prm[k.P_DISTURBANCE] = 1.0 if self._disturbance else 0.0
@@ -315,12 +326,22 @@ class ICLController(Controller):
         self._b_alloc = np.ascontiguousarray(belief.allocation_matrix())
         self._constants = (self._b_alloc, self._gains, self._limits, self._gamma_j,
                            self._k_cl_j, bnd.inertia_min_kg_m2, bnd.inertia_max_kg_m2,
-                           np.ascontiguousarray(bnd.damping_max_nm_s, dtype=float))
+                           self._damping_max(bnd))
         self._fits: tuple = (None, None, ())  # the stacks the cached law inputs are for
         self.wrench_source: str | None = None
         self._out: np.ndarray | None = None  # the outputs of the last update
         self._out_state: ICLState | None = None  # the state that update left
         self.state = self.initial_state(belief.mass_kg, belief.inertia_diagonal)
+
+    def _damping_max(self, bounds: Bounds) -> np.ndarray:
+        """The rate damping estimate's bound: the configured one, and below half the
+        attitude loop's k_Ω. The estimate is compensated as rate feedback of the opposite
+        sign to k_Ω; fitted while θ̂_J is still wrong (the stack's first windows, a belief
+        50 % light), it absorbed the inertia's error up to 20 J/s, more than the 8 J/s of
+        damping a 30 g quad's loop has with 88 ms motors, and the vehicle flew away."""
+        return np.ascontiguousarray(np.minimum(
+            np.asarray(bounds.damping_max_nm_s, dtype=float),
+            DAMPING_MAX_FRACTION_OF_KOMEGA * np.asarray(self.gains.komega, dtype=float)))
 
     @property
     def moment_applied(self) -> bool:  # type: ignore[override]
@@ -398,7 +419,9 @@ class ICLController(Controller):
             i_nu0, i_n_nu, s_bar_inv = inertia_stack.partial_fit(N_J, self._inertia_prior_std)
         else:
             i_nu0, i_n_nu, s_bar_inv = np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J))
-        laws = (mass_stack.s_yy, mass_stack.s_yb, nu0, n_nu, fit, inertia_stack.s_yy,
+        m_gain = (self._rate_m * mass_stack.information_inverse() if self._extended
+                  else self._k_cl_gamma_m)
+        laws = (mass_stack.s_yy, mass_stack.s_yb, nu0, n_nu, fit, m_gain, inertia_stack.s_yy,
                 inertia_stack.s_yb, i_nu0, i_n_nu, s_bar_inv)
         # icl_step's arguments after the constants, whole: one tuple per pair of stacks.
         inputs = (laws, (*self._constants, *laws, self._nm, self._ni))

@@ -101,13 +101,13 @@ P_K_F, P_W_MIN, P_W_MAX, P_TAU = 0, 1, 2, 3
 P_OBSERVER_GAIN = 4  # 0: no observer
 P_G = 5
 P_FILTER_S, P_WINDOW_S = 6, 7
-P_GAMMA_M, P_C1, P_K_CL_GAMMA_M = 8, 9, 10
-P_D_MAX, P_B_MAX, P_MASS_LO, P_MASS_HI = 11, 12, 13, 14
-P_C2, P_RATE_J, P_C_MAX = 15, 16, 17
-P_RECORD_MASS, P_RECORD_INERTIA = 18, 19  # 1: offer closed windows to the stack
-P_MOMENT_APPLIED, P_EXTENDED, P_DISTURBANCE = 20, 21, 22
-P_BELIEF_COM = 23  # 2: the belief's centre of mass (x, y) from the rotor-plane centre
-P_SIZE = 25
+P_GAMMA_M, P_C1 = 8, 9  # (the mass's ICL gain depends on the stack: icl_laws' m_gain)
+P_D_MAX, P_B_MAX, P_MASS_LO, P_MASS_HI = 10, 11, 12, 13
+P_C2, P_RATE_J, P_C_MAX = 14, 15, 16
+P_RECORD_MASS, P_RECORD_INERTIA = 17, 18  # 1: offer closed windows to the stack
+P_MOMENT_APPLIED, P_EXTENDED, P_DISTURBANCE = 19, 20, 21
+P_BELIEF_COM = 22  # 2: the belief's centre of mass (x, y) from the rotor-plane centre
+P_SIZE = 24
 
 SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 
@@ -115,8 +115,8 @@ SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 @njit(cache=True)
 def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, omega_meas,
              flat_d, yaw, yaw_rate, yaw_acc, prm, b_alloc, gains, limits, gamma_j, k_cl_j,
-             j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit, i_s_yy, i_s_yb, i_nu0,
-             i_n_nu, i_s_bar_inv, nm, ni):
+             j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb,
+             i_nu0, i_n_nu, i_s_bar_inv, nm, ni):
     """The new state vector and the outputs of one update (see the module's notes; the
     steps are those of :meth:`companion.control.icl.ICLController.update`)."""
     rotors = b_alloc.shape[1]
@@ -251,7 +251,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         out[OUT_OFFER_INERTIA] = 1.0 if offer_inertia else 0.0
         return new, out
     icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0,
-             m_n_nu, m_fit, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
+             m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
     return new, out
 
 
@@ -272,15 +272,16 @@ def _estimate_vector(new, out, prm):
 
 @njit(cache=True)
 def icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0,
-             m_n_nu, m_fit, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv):
+             m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv):
     """The update laws of mass (with the disturbance fit) and inertia, in place in ``new``,
-    on the stacks as they are after this step's offers."""
+    on the stacks as they are after this step's offers; ``m_gain`` is the mass's ICL gain
+    ``k_cl Γ_m`` for that stack (:class:`~companion.control.icl.ICLController`)."""
     gradient_on = out[OUT_GRADIENT] != 0.0
     y_m = out[OUT_Y_M:OUT_Y_M + 3]
     e_x = out[OUT_E_X:OUT_E_X + 3]
     e_v = out[OUT_E_V:OUT_E_V + 3]
     mass, psi_fit = mass_law(new[X_MASS], dt, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit,
-                             prm[P_D_MAX], prm[P_B_MAX], prm[P_K_CL_GAMMA_M], prm[P_GAMMA_M],
+                             prm[P_D_MAX], prm[P_B_MAX], m_gain, prm[P_GAMMA_M],
                              gradient_on, y_m, e_v, e_x, prm[P_C1], prm[P_MASS_LO],
                              prm[P_MASS_HI])
     new[X_MASS] = mass

@@ -56,7 +56,8 @@ Departures, and the seed's future work done here:
   belief's thrust curve, lag and mixer, not the unsaturated command (the seed's code).
 - Adaptive mass (the seed's future work): seed 000's ICL translational law
   (:func:`~companion.estimation.mass.mass_law`, without the disturbance model) supplies m̂ for
-  the position loop.
+  the position loop, its ICL gain normalised by the stack's information (``adaptation.rate_m``,
+  1/s, as the ICL controller's: a fixed gain made its rate proportional to the mass).
 - Adaptation (the attitude laws and the mass law) starts at ``adapt_from_s`` (the seed
   switches it on mid-flight); before that the reference model is reset to the plant (e = 0)
   and τ_c = τ_b.
@@ -219,7 +220,8 @@ class MracController(Controller):
                  mass_law: tuple[float, float, float] = (0.1, 0.1, 0.05),
                  history: HistoryConfig | None = None, mass_bounds: tuple | None = None,
                  inertia_bounds: tuple | None = None,
-                 max_tilt_rad: float = math.radians(60.0)) -> None:
+                 max_tilt_rad: float = math.radians(60.0),
+                 mass_rate_per_s: float | None = 2.0) -> None:
         super().__init__(belief)
         self.gains = gains or MracGains()
         self.k_p, self.k_d = position_gains or lqr_position_gains()
@@ -237,8 +239,13 @@ class MracController(Controller):
         prm[k.P_ADAPT_FROM] = self.gains.adapt_from_s
         prm[k.P_FILTER_S], prm[k.P_WINDOW_S] = (self.history.regressor_filter_s,
                                                 self.history.window_s)
-        prm[k.P_RECORD] = 1.0 if k_cl_m > 0.0 else 0.0
-        prm[k.P_GAMMA_M], prm[k.P_C1], prm[k.P_K_CL_GAMMA_M] = gamma_m, c1, k_cl_m * gamma_m
+        # The mass's ICL gain: normalised, mass_rate_per_s S_mm⁻¹ per stack (the same rate on
+        # every vehicle, companion.estimation.mass), or seed 000's fixed k_cl_m Γ_m (None).
+        self._mass_rate = mass_rate_per_s
+        self._k_cl_gamma_m = k_cl_m * gamma_m
+        learns = (k_cl_m if mass_rate_per_s is None else mass_rate_per_s) > 0.0
+        prm[k.P_RECORD] = 1.0 if learns else 0.0
+        prm[k.P_GAMMA_M], prm[k.P_C1] = gamma_m, c1
         prm[k.P_MASS_LO], prm[k.P_MASS_HI] = lo, hi
         self._prm = prm
         a = self.attitude
@@ -254,6 +261,11 @@ class MracController(Controller):
         self.state = MracState(x, HistoryStack.empty(self.history, 3, 1))
         self._out: np.ndarray | None = None
         self._out_state: MracState | None = None
+
+    def _mass_gain(self, stack: HistoryStack) -> float:
+        if self._mass_rate is None:
+            return self._k_cl_gamma_m
+        return self._mass_rate * stack.information_inverse()
 
     def estimates(self) -> Estimates:
         s = self.state
@@ -272,12 +284,14 @@ class MracController(Controller):
         x, out = k.mrac_step(s.x, t_s, state.p_ned_m, state.v_ned_m_s, state.q_ned_frd,
                              state.omega_frd_rad_s, reference.flat_ned, reference.yaw_rad,
                              _NO_OUTPUTS if outputs is None else outputs, outputs is not None,
-                             state.landed, self._prm, *self._constants, stack.s_yy, stack.s_yb)
+                             state.landed, self._prm, *self._constants, stack.s_yy, stack.s_yb,
+                             self._mass_gain(stack))
         if out[k.OUT_STAGE]:  # a window closed: the stack first, then the mass law
             window = out[k.OUT_CLOSED:k.OUT_CLOSED + k.N_MASS + 1]
             stack, _ = stack.offer(window[:3].reshape(3, 1), window[3:-1].copy(), t_s,
                                    self.history, True)
-            k.mrac_mass_law(x, out, t_s - s.t_prev_s, self._prm, stack.s_yy, stack.s_yb)
+            k.mrac_mass_law(x, out, t_s - s.t_prev_s, self._prm, stack.s_yy, stack.s_yb,
+                            self._mass_gain(stack))
         self.state = MracState(x, stack)
         out.setflags(write=False)  # the command and the estimates are views of it
         self._out, self._out_state = out, self.state

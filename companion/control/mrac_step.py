@@ -61,8 +61,8 @@ P_K_P, P_K_D, P_G, P_TAN_TILT = 0, 1, 2, 3
 P_K_F, P_W_MIN, P_W_MAX, P_TAU = 4, 5, 6, 7
 P_ADAPT_FROM = 8
 P_FILTER_S, P_WINDOW_S, P_RECORD = 9, 10, 11
-P_GAMMA_M, P_C1, P_K_CL_GAMMA_M, P_MASS_LO, P_MASS_HI = 12, 13, 14, 15, 16
-P_SIZE = 17
+P_GAMMA_M, P_C1, P_MASS_LO, P_MASS_HI = 12, 13, 14, 15  # (the ICL gain: mrac_step's m_gain)
+P_SIZE = 16
 
 _NO_FIT = np.zeros(0)
 _NO_FIT_2D = np.zeros((0, 1))
@@ -70,7 +70,7 @@ _NO_FIT_2D = np.zeros((0, 1))
 
 @njit(cache=True)
 def mrac_step(x, t, p, v, q, omega, flat, yaw, outputs, have_outputs, landed, prm, b_alloc,
-              att_prm, j_d, j_d_inv, theta_d, s_yy, s_yb):
+              att_prm, j_d, j_d_inv, theta_d, s_yy, s_yb, m_gain):
     """The new state vector and the outputs of one update (the steps of
     :meth:`companion.control.mrac.MracController.update`)."""
     rotors = b_alloc.shape[1]
@@ -146,16 +146,17 @@ def mrac_step(x, t, p, v, q, omega, flat, yaw, outputs, have_outputs, landed, pr
     if offer:
         out[OUT_STAGE] = 1.0
         return new, out
-    mrac_mass_law(new, out, dt, prm, s_yy, s_yb)
+    mrac_mass_law(new, out, dt, prm, s_yy, s_yb, m_gain)
     return new, out
 
 
 @njit(cache=True)
-def mrac_mass_law(new, out, dt, prm, s_yy, s_yb):
+def mrac_mass_law(new, out, dt, prm, s_yy, s_yb, m_gain):
     """Seed 000's mass law (no disturbance model) on the stack as it is after this step's
-    offer, in place in ``new``."""
+    offer, in place in ``new``; ``m_gain`` its ICL gain for that stack
+    (:class:`~companion.control.mrac.MracController`)."""
     mass, _ = mass_law(new[X_MASS], dt, s_yy, s_yb, _NO_FIT, _NO_FIT_2D, False, 0.0, 0.0,
-                       prm[P_K_CL_GAMMA_M], prm[P_GAMMA_M], out[OUT_GRADIENT] != 0.0,
+                       m_gain, prm[P_GAMMA_M], out[OUT_GRADIENT] != 0.0,
                        out[OUT_Y_M:OUT_Y_M + 3], out[OUT_E_V:OUT_E_V + 3],
                        out[OUT_E_X:OUT_E_X + 3], prm[P_C1], prm[P_MASS_LO], prm[P_MASS_HI])
     new[X_MASS] = mass

@@ -276,6 +276,14 @@ class HistoryStack:
             self.__dict__[key] = (nu0, np.ascontiguousarray(n), s_bar_inv)
         return self.__dict__[key]
 
+    def information_inverse(self) -> float:
+        """``(S₀₀ (1 + 10⁻³))⁻¹``, the inverse of the first parameter's (the mass's) own
+        information ``Σ y₀ᵀy₀``, 0 while the stack is empty. Its own, not its Schur
+        complement given the other parameters: until the stack determines those (two
+        windows do not determine six parameters) the complement is near zero, and its
+        inverse gave a normalised gain 1e5 times the full stack's and a crash."""
+        return 1.0 / (self.s_yy[0, 0] * (1.0 + 1e-3)) if self.count else 0.0
+
     def restarted(self, config: HistoryConfig) -> "HistoryStack":
         """The stack holding only its most recent windows (after a detected change), less the
         oldest of them: the first window to disagree began before the change (unless it fell

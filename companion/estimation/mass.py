@@ -22,6 +22,21 @@ least-squares values given ``m̂`` (``ψ̂ = (S_ψψ + δI)⁻¹(s_ψ − S_ψm 
 mass in :func:`companion.control.icl.adapt_rotational`), and the mass law's ICL term uses the
 residual with ``ψ̂`` in (the Schur complement): velocity-correlated drag no longer leaks into
 the mass (1.3 % on a Crazyflie with rotor drag at 1.6 m/s before).
+
+The ICL term's gain ``k_cl Γ_m`` is, by default, normalised: ``rate_m S_mm⁻¹``
+(:meth:`~companion.estimation.history.HistoryStack.information_inverse`), ``S_mm`` the
+stack's information on m alone (with ψ determined, its Schur complement is within 1 % of
+it). With ``Γ_m`` in proportion to the mass, as the gradient term needs to
+move the estimate at the same relative rate on every vehicle, a fixed ``k_cl`` made the ICL
+term's rate ``k_cl Γ_m S`` (1/s; ``S`` about 475 (m/s)² for a full stack whatever the
+vehicle) proportional to the mass: 1.7/s on seed 000's quad, 0.043/s (a 23 s time
+constant) on a 30 g Crazyflie, 35/s on a 25 kg quad. Worse, the balance of the two terms
+under a sustained position error ``e`` (a limit cycle, a sag the model does not explain)
+leaves ``m̃ = c₁ g e / (k_cl S)``, an *absolute* 0.04 kg per metre: 3.5 % on the seed's
+quad, 136 % on the Crazyflie, whose mass estimate then ran away with its thrust when slow
+(88 ms) motors made its position loop ring, though told its right mass. Normalised, the ICL
+term approaches the stack's least-squares mass at ``rate_m`` on every vehicle, and that
+error is ``Γ_m c₁ g e / (m rate_m)``: 3.5 % per metre on every vehicle.
 """
 
 from __future__ import annotations
