@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from companion.types import GRAVITY_M_S2
-from sitl_plant.harness.runner import run
+from sitl_plant.harness.runner import FAR_ARM_LENGTHS, FAR_SUSTAINED_S, run
 from sitl_plant.harness.scenario import scenario_from_mapping
 from sitl_plant.physics.sensors import SensorConfig, Sensors
 
@@ -84,6 +84,25 @@ def test_losing_all_thrust_is_a_crash():
     assert result.status == "crashed"
     # Free fall from 2 m reaches the ground in sqrt(2 h / g) = 0.64 s.
     assert result.sim_time_s == pytest.approx(1.0 + np.sqrt(2 * 2.0 / GRAVITY_M_S2), abs=0.02)
+
+
+def test_a_fly_away_is_diverged_on_the_vehicles_own_scale():
+    """A 30 g quad whose fixed law believes it twice as heavy climbs away: its saturated
+    position error (1 m) asks for less than the extra weight it thinks it carries. Far from
+    the 50 m bound, it is farther than ten arm lengths from a hover point for more than
+    FAR_SUSTAINED_S: diverged, not ok."""
+    hover = {"airframe": "crazyflie", "trajectory": {"type": "hover", "position": [0, 0, -1]},
+             "duration_s": 20}
+    right = fly(**hover, controller={"type": "geometric"})
+    heavy = fly(**hover, controller={"type": "geometric", "belief": {"mass": 0.06}})
+    assert right.status == "ok" and right.sim_time_s == pytest.approx(20.0)
+    assert heavy.status == "diverged"
+    error = np.linalg.norm(heavy.timeseries[:, 1:4] - heavy.timeseries[:, 4:7], axis=1)
+    far = error > FAR_ARM_LENGTHS * 0.046
+    assert far[-1] and error.max() < 50.0  # ended for being lost, not by the absolute bound
+    # ...and only after it had been lost for the sustained time (rows are 4 ms apart).
+    since = np.argmin(far[::-1])  # the trailing run of rows beyond the bound
+    assert since * 0.004 == pytest.approx(FAR_SUSTAINED_S, abs=0.01)
 
 
 def test_one_weak_motor_is_flown_through_with_an_offset():

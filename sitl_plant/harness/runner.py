@@ -9,8 +9,11 @@ A ``control_delay_s`` delays the commands by whole physics steps. Events take ef
 first control step at or after their time.
 
 The run stops early as ``crashed`` (the vehicle hit the ground faster than
-``CRASH_IMPACT_M_S``) or ``diverged`` (a non-finite state, more than
-``DIVERGED_ERROR_M`` from the reference, or body rates above ``DIVERGED_RATE_RAD_S``).
+``CRASH_IMPACT_M_S``) or ``diverged``: a non-finite state, more than ``DIVERGED_ERROR_M``
+from the reference, body rates above ``DIVERGED_RATE_RAD_S``, or farther from the
+reference than :func:`far_bound_m` (the larger of ``FAR_ARM_LENGTHS`` arm lengths and the
+reference path's extent) for ``FAR_SUSTAINED_S``. The last is a fly-away on the vehicle's
+own scale: a 30 g quad 23 m above a 1.2 m loop never came near 50 m, and was called ``ok``.
 """
 
 from __future__ import annotations
@@ -38,6 +41,11 @@ from sitl_plant.physics.wind import DrydenGusts
 CRASH_IMPACT_M_S = 2.0  # touchdown faster than a firm landing (PX4 lands at 0.7 m/s)
 DIVERGED_ERROR_M = 50.0  # far outside any scenario's volume
 DIVERGED_RATE_RAD_S = 100.0  # beyond any gyro's range (about 2000 deg/s is 35 rad/s)
+# Lost, on the vehicle's and the mission's scale: farther from the reference than the whole
+# path is long and wide, and than ten arm lengths (a hover's bound), for two seconds (a
+# payload pickup's sag or a gust's excursion lasts a fraction of that at this size).
+FAR_ARM_LENGTHS = 10.0
+FAR_SUSTAINED_S = 2.0
 
 COLUMNS = (["t_s"] + [f"p_{a}_m" for a in "ned"] + [f"p_ref_{a}_m" for a in "ned"]
            + [f"v_{a}_m_s" for a in "ned"] + [f"v_ref_{a}_m_s" for a in "ned"]
@@ -110,19 +118,20 @@ def _record_estimates(row, est):
 
 @njit(cache=True)
 def _diverged(x, flat_ref):
-    """Non-finite state, too far from the reference, or spinning faster than any gyro reads."""
-    for v in x:
-        if not math.isfinite(v):
-            return True
+    """Whether the state is non-finite, too far from the reference or spinning faster than
+    any gyro reads, and its squared distance from the reference (m²)."""
     err2 = 0.0
     for i in range(3):
         err2 += (x[i] - flat_ref[0, i]) ** 2
+    for v in x:
+        if not math.isfinite(v):
+            return True, err2
     if err2 > DIVERGED_ERROR_M**2:
-        return True
+        return True, err2
     for i in range(10, 13):
         if abs(x[i]) > DIVERGED_RATE_RAD_S:
-            return True
-    return False
+            return True, err2
+    return False, err2
 
 
 @njit(cache=True)
@@ -133,7 +142,7 @@ def _mix_record_step(row, t, flat_ref, thrust_n, moment_nm, est, b_pinv, t_min, 
     allocation and thrust curve, as :class:`~companion.allocation.Mixer`), the row (truth
     before the step, reference, command, estimates), ``n_steps`` physics steps with the
     commands held (none: the caller delays them), and whether the vehicle diverged.
-    Returns ``(commands, landed, impact_m_s, diverged)``."""
+    Returns ``(commands, landed, impact_m_s, diverged, squared error from the reference)``."""
     u = thrust_to_command(allocate(b_pinv, thrust_n, moment_nm, t_min, t_max), k_f, speed_min,
                           speed_max)
     _record(row, t, x, flat_ref, thrust_n, moment_nm, mass_kg, inertia)
@@ -145,7 +154,19 @@ def _mix_record_step(row, t, flat_ref, thrust_n, moment_nm, est, b_pinv, t_min, 
     if n_steps > 0:
         landed, impact = dynamics_step(x, u, n_steps, dt, prm, motor_model, j, j_inv, r_rotor,
                                        spin, eff, drag, wind_v, f_ext)
-    return u, landed, impact, _diverged(x, flat_ref)
+    diverged, err2 = _diverged(x, flat_ref)
+    return u, landed, impact, diverged, err2
+
+
+def far_bound_m(arm_length_m: float, reference_positions_ned_m: np.ndarray) -> float:
+    """The distance from the reference beyond which a sustained stay is ``diverged``: the
+    larger of ``FAR_ARM_LENGTHS`` arm lengths and the extent (bounding-box diagonal) of the
+    reference positions."""
+    extent = 0.0
+    if len(reference_positions_ned_m):
+        extent = float(np.linalg.norm(reference_positions_ned_m.max(axis=0)
+                                      - reference_positions_ned_m.min(axis=0)))
+    return max(FAR_ARM_LENGTHS * arm_length_m, extent)
 
 
 def tracking_metrics(t_s: np.ndarray, error_ned_m: np.ndarray, metrics_from_s: float) -> dict:
@@ -211,6 +232,8 @@ def _fly(scenario: Scenario, controller: Controller | None,
     # Every step's reference in one compiled pass (the trajectory does not depend on the flight).
     flat_refs, yaw_refs = reference_table(*traj.sample(np.arange(n_ctrl) * dt_c))
     rows = np.full((n_ctrl, len(COLUMNS)), np.nan)
+    far2 = far_bound_m(scenario.airframe.arm_length_m, flat_refs[:, 0, :]) ** 2
+    far_limit, far_steps = int(round(FAR_SUSTAINED_S * scenario.control_rate_hz)), 0
     status = "ok"
     k_done = 0
     next_progress = 1.0
@@ -241,7 +264,7 @@ def _fly(scenario: Scenario, controller: Controller | None,
         cmd = update(t, state, Reference.checked(flat, *yaw_refs[k]))
         est = estimate_vector()
         # The mixer, the row, the physics steps and the divergence test in one compiled call.
-        u, landed, impact, diverged = _mix_record_step(
+        u, landed, impact, diverged, err2 = _mix_record_step(
             rows[k], t, flat, cmd.thrust_n, cmd.moment_frd_nm,
             _NO_ESTIMATES if est is None else est, *mixing, *dynamics)
         k_done = k + 1
@@ -260,12 +283,13 @@ def _fly(scenario: Scenario, controller: Controller | None,
                 stop = min(end, pending[0][0]) if pending else end
                 plant.step(u_applied, stop - start)
                 start = stop
-            diverged = _diverged(x, flat)
+            diverged, err2 = _diverged(x, flat)
+        far_steps = far_steps + 1 if err2 > far2 else 0
 
         if plant.last_impact_m_s > CRASH_IMPACT_M_S:
             status = "crashed"
             break
-        if diverged:
+        if diverged or far_steps > far_limit:
             status = "diverged"
             break
         if progress is not None and t >= next_progress:
