@@ -355,8 +355,18 @@ class MotorModel:
 
     The normalised command ``u`` in [0, 1] (what an autopilot writes to its outputs) sets the
     steady-state speed ``ω_min + u (ω_max − ω_min)``; ``time_constant_s`` is the first-order
-    lag toward it. With ``dc`` set and ``model == "dc"``, the ESC applies the voltage that gives
-    that steady speed and the drive's own electrical and mechanical dynamics replace the lag.
+    lag toward it (``time_constant_down_s``, if given, while the rotor slows down). With ``dc``
+    set and ``model == "dc"``, the ESC applies the voltage that gives that steady speed and
+    the drive's own electrical and mechanical dynamics replace the lag.
+
+    ``thrust_linear`` (λ, in [0, 0.9]) gives the thrust a linear term at the same full-speed
+    thrust, ``k_f ω_max² ((1 − λ)(ω/ω_max)² + λ ω/ω_max)`` (the drag torque in proportion), as
+    the thrust curves identified on small rotors have: the Crazyflie's is
+    ``0.0915 u² + 0.0677 u`` N per rotor against the command ``u`` (crazyflie-firmware's
+    ``PWM_TO_THRUST_a``, ``_b``, from Förster's identification, ETH Zurich 2015), λ = 0.43.
+    The plant flies it and this class's curve includes it; the controllers' rotor model
+    (mixer, applied-wrench reconstruction) is ``k_f ω²``, so a vehicle with a linear term is
+    one whose thrust curve's shape the controller does not know.
     """
 
     k_f_n_s2: float
@@ -366,14 +376,31 @@ class MotorModel:
     time_constant_s: float
     model: str = "first_order"
     dc: DcMotor | None = None
+    thrust_linear: float = 0.0  # of the thrust, the share linear in the speed (see below)
+    time_constant_down_s: float | None = None  # slowing down (None: time_constant_s)
+
+    @property
+    def time_constant_down(self) -> float:
+        """The lag while a rotor slows down."""
+        return self.time_constant_s if self.time_constant_down_s is None else self.time_constant_down_s
+
+    @property
+    def thrust_coefficients(self) -> tuple[float, float]:
+        """``(a, b)`` with the rotor thrust ``a ω² + b ω`` (N)."""
+        lam = self.thrust_linear
+        return (1.0 - lam) * self.k_f_n_s2, lam * self.k_f_n_s2 * self.speed_max_rad_s
+
+    def thrust_for_speed(self, w):
+        a, b = self.thrust_coefficients
+        return (a * w + b) * w
 
     @property
     def thrust_max_n(self) -> float:
-        return self.k_f_n_s2 * self.speed_max_rad_s**2
+        return self.thrust_for_speed(self.speed_max_rad_s)
 
     @property
     def thrust_min_n(self) -> float:
-        return self.k_f_n_s2 * self.speed_min_rad_s**2
+        return self.thrust_for_speed(self.speed_min_rad_s)
 
     def speed_for_command(self, u):
         u = np.clip(u, 0.0, 1.0)
@@ -381,13 +408,19 @@ class MotorModel:
 
     def thrust_for_command(self, u):
         """Steady-state rotor thrust (N) for normalised command(s) ``u``: the thrust curve."""
-        return self.k_f_n_s2 * self.speed_for_command(u) ** 2
+        return self.thrust_for_speed(self.speed_for_command(u))
 
     def command_for_thrust(self, thrust_n):
         """Inverse of :meth:`thrust_for_command`, clipped to the achievable range."""
         arr = np.asarray(thrust_n, dtype=float)
-        u = thrust_to_command(arr.reshape(-1), self.k_f_n_s2, self.speed_min_rad_s,
-                              self.speed_max_rad_s)
+        if self.thrust_linear == 0.0:
+            u = thrust_to_command(arr.reshape(-1), self.k_f_n_s2, self.speed_min_rad_s,
+                                  self.speed_max_rad_s)
+        else:  # the positive root of a ω² + b ω = T
+            a, b = self.thrust_coefficients
+            w = (np.sqrt(b * b + 4.0 * a * np.maximum(arr.reshape(-1), 0.0)) - b) / (2.0 * a)
+            u = np.clip((w - self.speed_min_rad_s)
+                        / (self.speed_max_rad_s - self.speed_min_rad_s), 0.0, 1.0)
         return u.reshape(arr.shape) if arr.ndim else float(u[0])
 
     def dc_voltage_for_speed(self, speed_rad_s):

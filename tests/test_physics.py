@@ -145,6 +145,39 @@ def test_first_order_motor_lag_time_constant():
     assert fraction == pytest.approx(1.0 - math.exp(-1.0), abs=1e-6)
 
 
+def test_asymmetric_motor_lag_spins_up_and_down_at_its_own_time_constants():
+    base = airframe()
+    af = dataclasses.replace(base, motor=dataclasses.replace(
+        base.motor, time_constant_s=0.02, time_constant_down_s=0.05))
+    plant = Plant(af)
+    for start, end, tau in ((0.0, 1.0, 0.02), (1.0, 0.0, 0.05)):
+        plant.reset([0, 0, -100], np.zeros(3), LEVEL, np.zeros(3), rotor_command=start)
+        w0, w_target = af.motor.speed_for_command(start), af.motor.speed_for_command(end)
+        plant.step(np.full(4, end), int(round(tau / plant.dt_s)))
+        fraction = (plant.rotor_speeds_rad_s[0] - w0) / (w_target - w0)
+        assert fraction == pytest.approx(1.0 - math.exp(-1.0), abs=1e-6)
+
+
+def test_a_thrust_curve_with_a_linear_term_hovers_at_its_own_command():
+    """Crazyflie-like λ = 0.43: the same full thrust, more thrust at part command; the
+    airframe's hover command (the curve's inverse) holds the vehicle."""
+    base = airframe("crazyflie")
+    af = dataclasses.replace(base, motor=dataclasses.replace(base.motor, thrust_linear=0.43))
+    u = np.array([0.25, 0.5, 0.75, 1.0])
+    quadratic = base.motor.thrust_for_command(u)
+    assert af.motor.thrust_for_command(1.0) == pytest.approx(base.motor.thrust_max_n, rel=1e-12)
+    np.testing.assert_allclose(af.motor.thrust_for_command(u),
+                               (0.57 * u * u + 0.43 * u) * base.motor.thrust_max_n, rtol=1e-12)
+    assert np.all(af.motor.thrust_for_command(u[:3]) > quadratic[:3])
+    np.testing.assert_allclose(af.motor.command_for_thrust(af.motor.thrust_for_command(u)), u,
+                               rtol=1e-12)
+    plant = Plant(af)
+    plant.reset([0, 0, -10], np.zeros(3), LEVEL, np.zeros(3))
+    hold(plant, 1.0, np.full(4, af.hover_command))
+    assert abs(plant.p_ned_m[2] + 10.0) < HOVER_DRIFT_M
+    assert af.hover_command < base.hover_command
+
+
 def test_dc_drive_reaches_commanded_steady_speed():
     base = airframe()
     af = dataclasses.replace(base, motor=dataclasses.replace(base.motor, model="dc"))

@@ -19,6 +19,8 @@ motor.k_m       rotor drag torque k_m w^2                             N m/(rad/s
 motor.speed_min idle speed                                            rad/s
 motor.speed_max full-command speed                                    rad/s
 motor.time_constant  first-order spin-up lag                          s
+motor.time_constant_down  the lag slowing down (default: time_constant)  s
+motor.thrust_linear  the share of the thrust linear in the speed (0-0.9; same full thrust)  -
 motor.dc.*      resistance (ohm), inductance (H), torque_constant (N m/A),
                 back_emf_constant (V s/rad), viscous_friction (N m s/rad),
                 rotor_inertia (kg m^2), supply_voltage (V)
@@ -193,11 +195,17 @@ def _motor(section: Section) -> MotorModel:
         time_constant_s=section.float("time_constant", min=0.0, min_exclusive=True),
         model=model,
         dc=dc,
+        thrust_linear=section.float("thrust_linear", 0.0, min=0.0, max=0.9),
+        time_constant_down_s=section.float("time_constant_down", None, min=0.0,
+                                           min_exclusive=True),
     )
     section.done()
     if motor.speed_min_rad_s >= motor.speed_max_rad_s:
         raise section.error("speed_min", "must be below speed_max")
     if model == "dc":
+        if motor.thrust_linear != 0.0:
+            raise section.error("thrust_linear", "is for the first_order model (the DC drive's "
+                                                 "load is k_m w^2)")
         if dc is None:
             raise section.error("model", "'dc' needs a motor.dc mapping of drive constants")
         needed = float(motor.dc_voltage_for_speed(motor.speed_max_rad_s))

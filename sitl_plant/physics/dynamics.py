@@ -22,8 +22,12 @@ parasitic drag, ground effect) are the airframe's :class:`companion.types.Aerody
 each rotor's force acting at the rotor (``r_i × f_i``); all zero by default.
 
 with ε_i the rotor efficiency (1 healthy; a failed motor 0), s_i its spin sign and r_i its
-position from the centre of mass. Rotors follow either a first-order lag toward the commanded
-speed, ``ω̇ = (ω_cmd − ω)/τ``, or seed 004's armature-controlled DC drive
+position from the centre of mass. A rotor's thrust may have a linear term, ``k_f ω² +
+k_lin ω`` (its drag torque keeps the ratio ``k_m/k_f`` to it: ``prm`` holds the quadratic
+coefficients of both), as identified thrust curves of small rotors have
+(:class:`companion.types.MotorModel`'s ``thrust_linear``). Rotors follow either a first-order lag toward the commanded speed,
+``ω̇ = (ω_cmd − ω)/τ`` with ``τ = τ_up`` speeding up and ``τ_down`` slowing down (an ESC
+drives a rotor up but, without active braking, lets drag slow it), or seed 004's armature-controlled DC drive
 (eqs. 3.10-3.12: ``L i̇ + R i + k_e ω = V``, ``J_r ω̇ = k_t i − b ω − k_m ω²``) fed by the
 voltage an ESC applies to reach the commanded speed.
 
@@ -69,7 +73,9 @@ P_KH = 17  # translational lift
 P_KFLAP = 18  # blade flapping moment
 P_CD = 19  # parasitic drag, three values (body x, y, z)
 P_GE_R = 22  # rotor radius for ground effect (0: off)
-N_PRM = 23
+P_KF_LINEAR = 23  # the thrust's linear term: T = P_KF ω² + P_KF_LINEAR ω
+P_TAU_DOWN = 24  # the first-order lag while a rotor slows down (P_TAU while it speeds up)
+N_PRM = 25
 
 STATE_BASE = 13
 
@@ -86,6 +92,7 @@ def _derivative(x, rotor_target, prm, motor_model, j, j_inv, r_rotor, spin, eff,
     m = prm[P_MASS]
     kf = prm[P_KF]
     km = prm[P_KM]
+    k_lin = prm[P_KF_LINEAR]
     qw, qx, qy, qz = x[6], x[7], x[8], x[9]
     wx, wy, wz = x[10], x[11], x[12]
     r00 = 1.0 - 2.0 * (qy * qy + qz * qz)
@@ -117,7 +124,7 @@ def _derivative(x, rotor_target, prm, motor_model, j, j_inv, r_rotor, spin, eff,
     for i in range(n):
         w = x[STATE_BASE + i]
         rx, ry, rz = r_rotor[i, 0], r_rotor[i, 1], r_rotor[i, 2]
-        t_i = eff[i] * kf * w * w * ground_gain
+        t_i = eff[i] * (kf * w + k_lin) * w * ground_gain
         f_x = 0.0
         f_y = 0.0
         f_z = 0.0
@@ -139,7 +146,7 @@ def _derivative(x, rotor_target, prm, motor_model, j, j_inv, r_rotor, spin, eff,
         # r_i × f_i
         mx += ry * f_z - rz * f_y
         my += rz * f_x - rx * f_z
-        mz += rx * f_y - ry * f_x + spin[i] * eff[i] * km * w * w
+        mz += rx * f_y - ry * f_x + spin[i] * eff[i] * km * (w + k_lin / kf) * w
     if aero:
         speed = math.sqrt(vbx * vbx + vby * vby + vbz * vbz)
         fbx -= prm[P_CD] * vbx * speed
@@ -169,9 +176,9 @@ def _derivative(x, rotor_target, prm, motor_model, j, j_inv, r_rotor, spin, eff,
     out[12] = j_inv[2, 0] * tx + j_inv[2, 1] * ty + j_inv[2, 2] * tz
 
     if motor_model == MOTOR_FIRST_ORDER:
-        tau = prm[P_TAU]
         for i in range(n):
-            out[STATE_BASE + i] = (rotor_target[i] - x[STATE_BASE + i]) / tau
+            change = rotor_target[i] - x[STATE_BASE + i]
+            out[STATE_BASE + i] = change / (prm[P_TAU] if change >= 0.0 else prm[P_TAU_DOWN])
     else:
         for i in range(n):
             w = x[STATE_BASE + i]
@@ -202,7 +209,7 @@ def _net_down_force(x, prm, eff, drag, wind_v, f_ext):
     gain = _ground_effect(x, prm) if prm[P_AERO] > 0.0 else 1.0
     for i in range(n):
         w = x[STATE_BASE + i]
-        thrust += eff[i] * prm[P_KF] * w * w * gain
+        thrust += eff[i] * (prm[P_KF] * w + prm[P_KF_LINEAR]) * w * gain
     v_air_b = r.T @ (x[3:6] - wind_v)
     f_body = np.empty(3)
     f_body[0] = -drag[0] * v_air_b[0]

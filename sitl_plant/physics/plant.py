@@ -39,11 +39,15 @@ class Plant:
                     f"to at least {1.0 / (2.0 * tau_e):.0f}")
         self.prm = np.zeros(dyn.N_PRM)
         self.prm[dyn.P_GRAVITY] = GRAVITY_M_S2
-        self.prm[dyn.P_KF] = motor.k_f_n_s2
-        self.prm[dyn.P_KM] = motor.k_m_nm_s2
+        # The thrust a ω² + b ω, the drag torque (k_m / k_f) times it.
+        a, b = motor.thrust_coefficients
+        self.prm[dyn.P_KF] = a
+        self.prm[dyn.P_KM] = motor.k_m_nm_s2 * a / motor.k_f_n_s2
+        self.prm[dyn.P_KF_LINEAR] = b
         self.prm[dyn.P_W_MIN] = motor.speed_min_rad_s
         self.prm[dyn.P_W_MAX] = motor.speed_max_rad_s
         self.prm[dyn.P_TAU] = motor.time_constant_s
+        self.prm[dyn.P_TAU_DOWN] = motor.time_constant_down
         if motor.dc is not None:
             d = motor.dc
             self.prm[dyn.P_DC_R] = d.resistance_ohm
@@ -176,7 +180,7 @@ class Plant:
 
     def rotor_thrusts_n(self) -> np.ndarray:
         w = self.rotor_speeds_rad_s
-        return self.efficiency * self.airframe.motor.k_f_n_s2 * w * w
+        return self.efficiency * self.airframe.motor.thrust_for_speed(w)
 
     def set_gust(self, gust_ned_m_s: np.ndarray) -> None:
         self.gust_ned_m_s = gust_ned_m_s
