@@ -355,9 +355,9 @@ class MotorModel:
 
     The normalised command ``u`` in [0, 1] (what an autopilot writes to its outputs) sets the
     steady-state speed ``ω_min + u (ω_max − ω_min)``; ``time_constant_s`` is the first-order
-    lag toward it (``time_constant_down_s``, if given, while the rotor slows down). With ``dc``
-    set and ``model == "dc"``, the ESC applies the voltage that gives that steady speed and
-    the drive's own electrical and mechanical dynamics replace the lag.
+    lag toward it (``time_constant_down_ratio`` times that while the rotor slows down). With
+    ``dc`` set and ``model == "dc"``, the ESC applies the voltage that gives that steady speed
+    and the drive's own electrical and mechanical dynamics replace the lag.
 
     ``thrust_linear`` (λ, in [0, 0.9]) gives the thrust a linear term at the same full-speed
     thrust, ``k_f ω_max² ((1 − λ)(ω/ω_max)² + λ ω/ω_max)`` (the drag torque in proportion), as
@@ -377,12 +377,12 @@ class MotorModel:
     model: str = "first_order"
     dc: DcMotor | None = None
     thrust_linear: float = 0.0  # of the thrust, the share linear in the speed (see below)
-    time_constant_down_s: float | None = None  # slowing down (None: time_constant_s)
+    time_constant_down_ratio: float = 1.0  # the lag slowing down, of time_constant_s
 
     @property
-    def time_constant_down(self) -> float:
+    def time_constant_down_s(self) -> float:
         """The lag while a rotor slows down."""
-        return self.time_constant_s if self.time_constant_down_s is None else self.time_constant_down_s
+        return self.time_constant_s * self.time_constant_down_ratio
 
     @property
     def thrust_coefficients(self) -> tuple[float, float]:

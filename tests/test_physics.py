@@ -148,7 +148,7 @@ def test_first_order_motor_lag_time_constant():
 def test_asymmetric_motor_lag_spins_up_and_down_at_its_own_time_constants():
     base = airframe()
     af = dataclasses.replace(base, motor=dataclasses.replace(
-        base.motor, time_constant_s=0.02, time_constant_down_s=0.05))
+        base.motor, time_constant_s=0.02, time_constant_down_ratio=2.5))
     plant = Plant(af)
     for start, end, tau in ((0.0, 1.0, 0.02), (1.0, 0.0, 0.05)):
         plant.reset([0, 0, -100], np.zeros(3), LEVEL, np.zeros(3), rotor_command=start)

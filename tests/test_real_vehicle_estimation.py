@@ -109,14 +109,20 @@ def test_one_configuration_learns_a_30_g_and_a_25_kg_vehicle(airframe, lag_s, no
 AERO_MASS_REL, AERO_INERTIA_REL, AERO_RMSE_M = 0.01, 0.10, 0.015
 
 
+# The aerodynamics targets were set on the Crazyflie with 15 ms motors; the shipped file's
+# 72 ms (RotorPy's) slows the loops for the lag, and on this 1.6 m/s figure-eight tracks at
+# 4.3 cm with the disturbance term. These tests are about the aerodynamics: they keep 15 ms.
+FAST_CRAZYFLIE = {"base": "crazyflie", "motor": {"time_constant": 0.015}}
+
+
 def _aero_run(adaptation: dict):
     from companion.airframes import load_airframe
 
-    truth = load_airframe("crazyflie")  # published rotor drag and inflow on
+    truth = load_airframe(FAST_CRAZYFLIE)  # published rotor drag and inflow on
     j = truth.inertia_diagonal
     belief = {"mass": 0.7 * truth.mass_kg, "inertia": [1.5 * j[0], 0.7 * j[1], 0.5 * j[2]],
               "aerodynamics": {"rotor_drag": 0.0, "inflow": 0.0}}  # the controller's ideal rotor
-    doc = {"airframe": "crazyflie",
+    doc = {"airframe": FAST_CRAZYFLIE,
            "controller": {"type": "icl", "belief": belief, "adaptation": adaptation},
            "trajectory": {"type": "figure8", "center": [0, 0, -2], "size": [2.0, 1.0],
                           "period_s": 5.5, "yaw_amplitude_deg": 30, "yaw_period_s": 4},

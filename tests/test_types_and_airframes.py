@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from companion.airframes import load_airframe, shipped_names
+from companion.airframes import load_airframe, shipped_names, with_fields
 from companion.config import ConfigError
 from companion.types import GRAVITY_M_S2, Command, NonFiniteError, Reference, VehicleState
 from sitl_plant.physics.plant import Plant
@@ -67,11 +67,28 @@ def test_shipped_airframes_have_thrust_to_weight_near_two(name):
     ({"motor": {"model": "dc", "dc": {"supply_voltage": 5.0}}}, "cannot reach speed_max"),
     ({"motor": {"k_f": 0}}, "airframe.motor.k_f: expected a number > 0"),
     ({"rotors": 4}, "airframe.rotors: unknown key"),
+    ({"scale": {"mass": "heavy"}}, "airframe.scale.mass: expected a factor >= 0"),
+    ({"scale": {"inertia": [1.0, 2.0]}}, "airframe.scale.inertia: expected 3 factors, got 2"),
+    ({"scale": {"motor": {"spin": 2}}}, "airframe.scale.motor.spin: the airframe has no numeric"),
+    ({"motor": {"thrust_linear": 0.95}}, "airframe.motor.thrust_linear: expected a number <= 0.9"),
 ])
 def test_bad_airframes_get_one_line_errors(override, message):
     with pytest.raises(ConfigError, match=message) as info:
         load_airframe({"base": "seed000-quad", **override}, "s.yaml")
     assert "\n" not in str(info.value)
+
+
+def test_scale_multiplies_fields_of_the_airframe_and_a_belief_scales_the_truth():
+    base = load_airframe("seed000-quad")
+    af = load_airframe({"base": "seed000-quad", "scale": {
+        "mass": 1.2, "inertia": [1.5, 1.0, 0.5], "motor": {"time_constant": 2.0}}})
+    assert af.mass_kg == pytest.approx(1.2 * base.mass_kg, rel=1e-12)
+    np.testing.assert_allclose(af.inertia_diagonal, base.inertia_diagonal * [1.5, 1.0, 0.5])
+    assert af.motor.time_constant_s == pytest.approx(2.0 * base.motor.time_constant_s)
+    assert af.motor.k_f_n_s2 == base.motor.k_f_n_s2
+    belief = with_fields({"base": "seed000-quad", "scale": {"mass": 1.2}},
+                         {"scale": {"mass": 0.5}}, "s.yaml", "controller.belief")
+    assert belief.mass_kg == pytest.approx(0.6 * base.mass_kg, rel=1e-12)
 
 
 def test_full_inertia_tensor_is_accepted():

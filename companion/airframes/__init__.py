@@ -2,7 +2,11 @@
 
 An airframe is given as a shipped name (``seed000-quad``), a path to a YAML file of the same
 form as the shipped ones, or a mapping ``{base: NAME, mass: .., inertia: [..], ...}`` whose
-fields replace the base's (``motor`` is merged key by key). Keys and units:
+fields replace the base's (``motor`` is merged key by key). Such a mapping (and a
+controller's belief) may also hold ``scale``: factors for numeric fields of the result,
+``{scale: {mass: 1.2, inertia: 1.5, motor: {time_constant: 2.0}}}`` (a vector field takes one
+factor or one per element), so that one campaign or belief can say "20 % heavier, motors
+twice as slow" of any airframe. Keys and units:
 
 =============== ===================================================== ==============
 key             meaning                                               unit
@@ -19,7 +23,7 @@ motor.k_m       rotor drag torque k_m w^2                             N m/(rad/s
 motor.speed_min idle speed                                            rad/s
 motor.speed_max full-command speed                                    rad/s
 motor.time_constant  first-order spin-up lag                          s
-motor.time_constant_down  the lag slowing down (default: time_constant)  s
+motor.time_constant_down_ratio  the lag slowing down, of time_constant (default 1)  -
 motor.thrust_linear  the share of the thrust linear in the speed (0-0.9; same full thrust)  -
 motor.dc.*      resistance (ohm), inductance (H), torque_constant (N m/A),
                 back_emf_constant (V s/rad), viscous_friction (N m s/rad),
@@ -124,7 +128,53 @@ def _with_base(doc: dict, source: str, key: str, base_dir: Path | None,
         raise ConfigError(f"{source}: {base_key}: expected a shipped airframe name or a .yaml "
                           f"path, got {_describe(doc['base'])}")
     base, _ = _resolve(doc["base"], source, base_key, base_dir, depth + 1)
-    return merge_fields(base, {k: v for k, v in doc.items() if k != "base"}), source
+    return _merged(base, {k: v for k, v in doc.items() if k != "base"}, source, key), source
+
+
+def _merged(base: dict, fields: dict, source: str, key: str) -> dict:
+    """``base`` with ``fields`` merged in, then their ``scale`` applied."""
+    scale = fields.get("scale")
+    out = merge_fields(base, {k: v for k, v in fields.items() if k != "scale"})
+    if scale is not None:
+        out = scaled_fields(out, scale, source, ".".join(p for p in (key, "scale") if p))
+    return out
+
+
+def scaled_fields(doc: dict, scale: Any, source: str, key: str) -> dict:
+    """``doc`` with each numeric field named in ``scale`` multiplied by its factor (nested
+    mappings by their own ``scale`` mapping; a list field by one factor or one per element)."""
+    if not isinstance(scale, dict):
+        raise ConfigError(f"{source}: {key}: expected a mapping of factors, got "
+                          f"{_describe(scale)}")
+    out = dict(doc)
+    for name, factor in scale.items():
+        where = f"{key}.{name}"
+        value = out.get(name)
+        if isinstance(factor, dict):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{source}: {where}: the airframe has no mapping {name!r}")
+            out[name] = scaled_fields(value, factor, source, where)
+            continue
+        factors = factor if isinstance(factor, list) else None
+        for f in (factors if factors is not None else [factor]):
+            if isinstance(f, bool) or not isinstance(f, (int, float)) or not math.isfinite(f) \
+                    or f < 0.0:
+                raise ConfigError(f"{source}: {where}: expected a factor >= 0, got {f!r}")
+        if isinstance(value, list):
+            if factors is not None and len(factors) != len(value):
+                raise ConfigError(f"{source}: {where}: expected {len(value)} factors, got "
+                                  f"{len(factors)}")
+            if not all(isinstance(v, (int, float)) for v in value):
+                raise ConfigError(f"{source}: {where}: only a vector of numbers can be scaled")
+            out[name] = [float(v) * float(factors[i] if factors is not None else factor)
+                         for i, v in enumerate(value)]
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            if factors is not None:
+                raise ConfigError(f"{source}: {where}: {name} is a number: expected one factor")
+            out[name] = float(value) * float(factor)
+        else:
+            raise ConfigError(f"{source}: {where}: the airframe has no numeric field {name!r}")
+    return out
 
 
 def merge_fields(base: dict, override: dict) -> dict:
@@ -196,8 +246,8 @@ def _motor(section: Section) -> MotorModel:
         model=model,
         dc=dc,
         thrust_linear=section.float("thrust_linear", 0.0, min=0.0, max=0.9),
-        time_constant_down_s=section.float("time_constant_down", None, min=0.0,
-                                           min_exclusive=True),
+        time_constant_down_ratio=section.float("time_constant_down_ratio", 1.0, min=0.1,
+                                               max=10.0),
     )
     section.done()
     if motor.speed_min_rad_s >= motor.speed_max_rad_s:
@@ -256,4 +306,4 @@ def with_fields(airframe_spec: Any, fields: dict, source: str, key: str,
         raise ConfigError(f"{source}: {key}: expected a mapping of airframe fields, got "
                           f"{_describe(fields)}")
     doc, _ = _resolve(airframe_spec, source, "airframe", base_dir)
-    return airframe_from_section(Section(merge_fields(doc, fields), source, key))
+    return airframe_from_section(Section(_merged(doc, fields, source, key), source, key))

@@ -58,7 +58,8 @@ def _adaptation(belief: Airframe, section: Section) -> AdaptationGains:
         model=a.str("model", d.model, choices=MODELS),
         rate_j=a.float("rate_j", d.rate_j, min=0.0, max=50.0),
         rate_m=a.float("rate_m", d.rate_m, min=0.0, max=50.0),
-        disturbance=a.bool("disturbance", d.disturbance))
+        disturbance=a.bool("disturbance", d.disturbance),
+        follow_gains=a.bool("follow_gains", d.follow_gains))
     a.done()
     return out
 

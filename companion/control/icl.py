@@ -130,6 +130,7 @@ __all__ = ["AdaptationGains", "Bounds", "Diagnostics", "ICLController", "ICLStat
 MODELS = ("extended", "seed")
 DRAG_MAX_FRACTION_OF_KV = 0.5  # the drag estimate's bound, of the velocity gain k_v
 DAMPING_MAX_FRACTION_OF_KOMEGA = 0.5  # the rate damping estimate's, of the rate gain k_Ω
+GAIN_TRUST_FRACTION = 0.1  # a parameter's standard error at which the gains follow it halfway
 
 
 @dataclass(frozen=True)
@@ -146,6 +147,7 @@ class AdaptationGains:
     rate_j: float = 2.0  # 1/s: approach to the stack's least-squares inertia (extended)
     rate_m: float = 2.0  # 1/s: approach to the stack's least-squares mass (extended)
     disturbance: bool = True  # extended: estimate and compensate drag and steady wind force
+    follow_gains: bool = True  # extended: the gains follow the estimates as far as trusted
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -290,6 +292,7 @@ class ICLController(Controller):
         self._inertia_prior_std = INERTIA_PRIOR_FRACTION * float(
             np.linalg.norm(belief.inertia_diagonal))
         self._disturbance = self._extended and a.disturbance
+        self.follow_gains = self._extended and a.follow_gains
         self._p_mass = 1 + (N_DISTURBANCE if self._disturbance else 0)
         self._p_rot = N_ROT if self._extended else 3
         self._nm, self._ni = 3 * self._p_mass + 3, 3 * self._p_rot + 3
@@ -322,6 +325,8 @@ class ICLController(Controller):
         prm[k.P_DISTURBANCE] = 1.0 if self._disturbance else 0.0
         prm[k.P_MOMENT_APPLIED] = 1.0  # torque mode until told otherwise (rate mode)
         prm[k.P_BELIEF_COM:k.P_BELIEF_COM + 2] = belief.com_offset_frd_m[:2]
+        prm[k.P_BELIEF_MASS] = belief.mass_kg
+        prm[k.P_BELIEF_J:k.P_BELIEF_J + 3] = belief.inertia_diagonal
         self._prm = prm
         self._b_alloc = np.ascontiguousarray(belief.allocation_matrix())
         self._constants = (self._b_alloc, self._gains, self._limits, self._gamma_j,
@@ -423,10 +428,31 @@ class ICLController(Controller):
                   else self._k_cl_gamma_m)
         laws = (mass_stack.s_yy, mass_stack.s_yb, nu0, n_nu, fit, m_gain, inertia_stack.s_yy,
                 inertia_stack.s_yb, i_nu0, i_n_nu, s_bar_inv)
+        trust = self._gain_trust(mass_stack, inertia_stack)
         # icl_step's arguments after the constants, whole: one tuple per pair of stacks.
-        inputs = (laws, (*self._constants, *laws, self._nm, self._ni))
+        inputs = (laws, (*self._constants, *laws, trust, self._nm, self._ni))
         self._fits = (mass_stack, inertia_stack, inputs)
         return inputs
+
+    def _gain_trust(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> np.ndarray:
+        """``[w_m, w_Jxx, w_Jyy, w_Jzz]``: how far the gains follow each estimate
+        (:func:`~companion.control.icl_step.followed_gains`), ``1 / (1 + (σ / (f θ_b))²)``
+        with ``σ`` the stack's standard error of the parameter (its residual spread through
+        the information it has, :meth:`HistoryStack.standard_errors`), ``θ_b`` the belief's
+        value and ``f`` = GAIN_TRUST_FRACTION: a parameter known to a tenth of its value
+        moves the gains halfway, one known to 3 % by 92 %, one the stack does not determine
+        (none after a restart) not at all."""
+        trust = np.zeros(4)
+        if not self.follow_gains:
+            return trust
+        scale = GAIN_TRUST_FRACTION * np.concatenate([[self.belief.mass_kg],
+                                                      self.belief.inertia_diagonal])
+        sigma = np.concatenate([mass_stack.standard_errors(1),
+                                inertia_stack.standard_errors(N_J, self._inertia_prior_std)[:3]
+                                if self._extended else np.full(3, np.inf)])
+        finite = np.isfinite(sigma)
+        trust[finite] = 1.0 / (1.0 + (sigma[finite] / scale[finite]) ** 2)
+        return trust
 
     def update(self, t_s: float, state: VehicleState, reference: Reference) -> Command:
         s = self.state

@@ -107,7 +107,9 @@ P_C2, P_RATE_J, P_C_MAX = 14, 15, 16
 P_RECORD_MASS, P_RECORD_INERTIA = 17, 18  # 1: offer closed windows to the stack
 P_MOMENT_APPLIED, P_EXTENDED, P_DISTURBANCE = 19, 20, 21
 P_BELIEF_COM = 22  # 2: the belief's centre of mass (x, y) from the rotor-plane centre
-P_SIZE = 24
+P_BELIEF_MASS = 24  # the belief's mass and inertia diagonal (3), which the gains were set for
+P_BELIEF_J = 25
+P_SIZE = 28
 
 SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 
@@ -116,9 +118,10 @@ SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, omega_meas,
              flat_d, yaw, yaw_rate, yaw_acc, prm, b_alloc, gains, limits, gamma_j, k_cl_j,
              j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb,
-             i_nu0, i_n_nu, i_s_bar_inv, nm, ni):
+             i_nu0, i_n_nu, i_s_bar_inv, trust, nm, ni):
     """The new state vector and the outputs of one update (see the module's notes; the
-    steps are those of :meth:`companion.control.icl.ICLController.update`)."""
+    steps are those of :meth:`companion.control.icl.ICLController.update`). ``trust`` is
+    how far the gains follow the estimates (:func:`followed_gains`)."""
     rotors = b_alloc.shape[1]
     o_speeds, o_mf, o_mw, o_if, o_iw = _offsets(rotors, nm, ni)
     new = x.copy()
@@ -160,7 +163,8 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     psi_d = x[X_PSI:X_PSI + 5] if disturbance else x[X_PSI:X_PSI]
     (f, moment, q_sp, rate_ff, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r_now,
      f_dist) = icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, x[X_MASS], theta_j,
-                       theta_nu, psi_d, gains, limits, prm[P_G])
+                       theta_nu, psi_d, followed_gains(gains, trust, x[X_MASS], theta_j, prm),
+                       limits, prm[P_G])
     b3 = r_now[:, 2].copy()
     quad = rate_quadratics(omega_meas)
     adapting = interval_ok and not landed
@@ -253,6 +257,30 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0,
              m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
     return new, out
+
+
+@njit(cache=True)
+def followed_gains(gains, trust, mass, theta_j, prm):
+    """The gains scaled to the estimates as far as they are trusted: k_x, k_v by
+    ``m_g / m_b`` and k_R, k_Ω per axis by ``J_g / J_b``, with ``m_g = m_b + w_m (m̂ − m_b)``
+    (likewise J_g; ``m_b``, ``J_b`` the belief's, for which the gains were set, and ``trust``
+    = ``[w_m, w_Jxx, w_Jyy, w_Jzz]`` in [0, 1]). The gains were chosen for closed-loop
+    frequencies and damping relative to the mass and inertia; flown with the belief's after
+    the vehicle is known to differ, an inertia belief 30 % light left a 30 % softer attitude
+    loop, which with slow motors rang as a 1 m limit cycle the geometric law shares."""
+    if trust[0] == 0.0 and trust[1] == 0.0 and trust[2] == 0.0 and trust[3] == 0.0:
+        return gains
+    out = gains.copy()
+    m_b = prm[P_BELIEF_MASS]
+    ratio = (m_b + trust[0] * (mass - m_b)) / m_b
+    for i in range(3):
+        out[0, i] *= ratio
+        out[1, i] *= ratio
+        j_b = prm[P_BELIEF_J + i]
+        ratio_j = (j_b + trust[1 + i] * (theta_j[i] - j_b)) / j_b
+        out[2, i] *= ratio_j
+        out[3, i] *= ratio_j
+    return out
 
 
 @njit(cache=True)

@@ -276,6 +276,17 @@ class HistoryStack:
             self.__dict__[key] = (nu0, np.ascontiguousarray(n), s_bar_inv)
         return self.__dict__[key]
 
+    def standard_errors(self, k: int, prior_std: float | None = None) -> np.ndarray:
+        """The standard errors of the stack's least-squares values of its first ``k``
+        parameters given the others: ``σ √diag((S̄ + δI)⁻¹)``, ``σ²`` the residual variance
+        per equation, ``S̄`` and ``δ`` as in :meth:`partial_fit`; ``inf`` while the stack has
+        no more equations than parameters."""
+        variance = self.residual_variance()
+        if not math.isfinite(variance):
+            return np.full(k, np.inf)
+        s_bar_inv = self.partial_fit(k, prior_std)[2]
+        return np.sqrt(variance * np.maximum(np.diag(s_bar_inv), 0.0))
+
     def information_inverse(self) -> float:
         """``(S₀₀ (1 + 10⁻³))⁻¹``, the inverse of the first parameter's (the mass's) own
         information ``Σ y₀ᵀy₀``, 0 while the stack is empty. Its own, not its Schur

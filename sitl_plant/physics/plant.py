@@ -47,7 +47,7 @@ class Plant:
         self.prm[dyn.P_W_MIN] = motor.speed_min_rad_s
         self.prm[dyn.P_W_MAX] = motor.speed_max_rad_s
         self.prm[dyn.P_TAU] = motor.time_constant_s
-        self.prm[dyn.P_TAU_DOWN] = motor.time_constant_down
+        self.prm[dyn.P_TAU_DOWN] = motor.time_constant_down_s
         if motor.dc is not None:
             d = motor.dc
             self.prm[dyn.P_DC_R] = d.resistance_ohm

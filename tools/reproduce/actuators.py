@@ -1,0 +1,187 @@
+"""The actuator-model campaign (examples/campaign-actuators.yaml) for every controller, paired
+run by run: which fail, and how close the adaptive estimates end.
+
+Writes docs/results/actuators.md (or prints ``--json``).
+
+    python tools/reproduce/actuators.py [--campaign examples/campaign-actuators.yaml]
+        [--runs N] [--workers N] [--controllers icl,geometric,mrac,backstepping] [--json]
+
+Every controller flies the same runs: a run's draws depend on the campaign's seed and the
+run's index only (:mod:`sitl_plant.campaign.spec`), so run ``i`` is the same vehicle, belief
+and noise for each. A run fails when the harness ends it ``crashed`` or ``diverged``.
+
+What the estimates converge to. The controller's rotor model is ``k_f ω²`` with the belief's
+``k_f``; the vehicle's thrust is ``a ω² + b ω`` (its ``thrust_linear``). No measurement on the
+vehicle separates the mass from the thrust's scale (``F = m a`` holds for ``s F`` and ``s m``
+alike), so an estimator that reads thrust through the belief's curve learns the mass in
+that curve's units, the *effective* mass the controller must fly with:
+
+    m_eff = m · T_b(ω_h) / T(ω_h),        T_b = k_f,b ω²,  ω_h the true hover speed,
+
+and the roll and pitch inertia in the units of the belief's thrust slope (moments are
+differential thrust about hover), the yaw inertia in those of its torque slope:
+
+    J_xx,yy,eff = J · T_b'(ω_h) / T'(ω_h),     J_zz,eff = J_zz · Q_b'(ω_h) / Q'(ω_h).
+
+The errors are against these (and, beside them, against the plant's mass). With the belief's
+thrust curve exact they are the truth.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import logging
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from companion.types import GRAVITY_M_S2, Airframe
+from sitl_plant.campaign.runner import run_campaign
+from sitl_plant.campaign.spec import load_campaign, sample
+from sitl_plant.harness.scenario import scenario_from_mapping
+
+ROOT = Path(__file__).resolve().parents[2]
+CONTROLLERS = ("icl", "geometric", "mrac", "backstepping")
+ADAPTIVE = ("icl", "mrac")  # those that estimate mass (and inertia)
+MASS_TOL, INERTIA_TOL = 0.02, 0.10  # the targets: at the end of the flight
+FAILED = ("crashed", "diverged", "error")
+
+
+def effective_truth(truth: Airframe, belief: Airframe) -> tuple[float, np.ndarray]:
+    """The mass and inertia diagonal in the belief's thrust-curve units (module notes)."""
+    m = truth.motor
+    a, b = m.thrust_coefficients
+    hover_n = truth.mass_kg * GRAVITY_M_S2 / truth.rotor_count
+    w = (math.sqrt(b * b + 4.0 * a * hover_n) - b) / (2.0 * a)
+    k_fb, k_mb = belief.motor.k_f_n_s2, belief.motor.k_m_nm_s2
+    kappa = m.k_m_nm_s2 / m.k_f_n_s2  # the vehicle's torque per thrust
+    slope = 2.0 * a * w + b
+    mass = truth.mass_kg * k_fb * w * w / hover_n
+    j = truth.inertia_diagonal.copy()
+    j[:2] *= 2.0 * k_fb * w / slope
+    j[2] *= 2.0 * k_mb * w / (kappa * slope)
+    return mass, j
+
+
+def fly(spec, controller: str, runs: int | None, workers: int | None) -> list[dict]:
+    scenario = {**spec.scenario, "controller": {**spec.scenario["controller"], "type": controller}}
+    spec = dataclasses.replace(spec, scenario=scenario, runs=runs or spec.runs)
+    rows = run_campaign(spec, workers=workers)
+    for run, row in zip(sample(spec), rows):
+        sc = scenario_from_mapping(run.scenario, f"run {run.index}", spec.base_dir)
+        row["airframe"] = sc.airframe.name
+        if row.get("est_mass_kg") is None or row["status"] in FAILED:
+            continue
+        mass, j = effective_truth(sc.airframe, sc.belief)
+        row["mass_error_eff"] = row["est_mass_kg"] / mass - 1.0
+        est_j = [row.get(f"est_j{a}_kg_m2") for a in ("xx", "yy", "zz")]
+        row["inertia_error_eff"] = (max((e / t - 1.0 for e, t in zip(est_j, j)), key=abs)
+                                    if None not in est_j else None)
+    return rows
+
+
+def summary(rows_by: dict[str, list[dict]]) -> dict:
+    out: dict = {}
+    baseline = rows_by.get("geometric")
+    for ctl, rows in rows_by.items():
+        failed = [r for r in rows if r["status"] in FAILED]
+        s = {"runs": len(rows), "ok": len(rows) - len(failed),
+             "crashed": sum(r["status"] == "crashed" for r in failed),
+             "diverged": sum(r["status"] == "diverged" for r in failed),
+             "error": sum(r["status"] == "error" for r in failed),
+             "failures": [{"run": r["run"], "airframe": r["airframe"], "status": r["status"],
+                           **{k: v for k, v in r.items() if k.startswith("vary.")
+                              and k != "vary.airframe"}} for r in failed]}
+        if baseline is not None and ctl != "geometric":
+            s["failed_where_geometric_flies"] = [
+                r["run"] for r, g in zip(rows, baseline)
+                if r["status"] in FAILED and g["status"] not in FAILED]
+        ok = [r for r in rows if r["status"] not in FAILED]
+        tracking = np.array([r["rmse_m"] for r in ok])
+        s["rmse_m"] = _spread(tracking)
+        if ctl in ADAPTIVE:
+            mass = np.array([abs(r["mass_error_eff"]) for r in ok if "mass_error_eff" in r])
+            inertia = np.array([abs(r["inertia_error_eff"]) for r in ok
+                                if r.get("inertia_error_eff") is not None])
+            s["mass_error_eff"] = _spread(mass)
+            s["inertia_error_eff"] = _spread(inertia)
+            s["mass_within_2pct"] = int(np.sum(mass <= MASS_TOL))
+            s["inertia_within_10pct"] = int(np.sum(inertia <= INERTIA_TOL))
+            s["mass_error_raw"] = _spread(np.array([abs(r["mass_error_rel"]) for r in ok
+                                                    if r.get("mass_error_rel") is not None]))
+        out[ctl] = s
+    return out
+
+
+def _spread(values: np.ndarray) -> dict | None:
+    if len(values) == 0:
+        return None
+    return {"n": int(len(values)), "median": float(np.median(values)),
+            "p99": float(np.percentile(values, 99)), "max": float(values.max())}
+
+
+def markdown(s: dict, campaign: str) -> str:
+    lines = [f"# Actuator-model robustness (`{campaign}`)", "",
+             "Regenerated by `python tools/reproduce/actuators.py`: every controller flies the "
+             "same runs (same vehicle, belief and noise for run i). Estimate errors at the end "
+             "of the 40 s flight, against the mass and inertia in the belief's thrust-curve "
+             "units (the tool's notes derive them; no measurement separates mass from the "
+             "thrust's scale); `raw` is against the plant's mass.", "",
+             "| controller | runs | ok | crashed | diverged | failed where geometric flies "
+             "| RMSE 20-40 s median / p99 (cm) | mass err median / p99 / max | inertia err "
+             "median / p99 / max | mass within 2 % | inertia within 10 % |",
+             "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for ctl, v in s.items():
+        where = v.get("failed_where_geometric_flies")
+        rm = v["rmse_m"]
+        row = [ctl, v["runs"], v["ok"], v["crashed"], v["diverged"],
+               "-" if where is None else len(where),
+               "-" if rm is None else f"{rm['median'] * 100:.1f} / {rm['p99'] * 100:.1f}"]
+        if "mass_error_eff" in v and v["mass_error_eff"] is not None:
+            me, ie = v["mass_error_eff"], v["inertia_error_eff"]
+            row += [f"{me['median'] * 100:.2f} / {me['p99'] * 100:.2f} / {me['max'] * 100:.2f} %",
+                    "-" if ie is None else
+                    f"{ie['median'] * 100:.1f} / {ie['p99'] * 100:.1f} / {ie['max'] * 100:.1f} %",
+                    f"{v['mass_within_2pct']} of {me['n']}",
+                    "-" if ie is None else f"{v['inertia_within_10pct']} of {ie['n']}"]
+        else:
+            row += ["-"] * 4
+        lines.append("| " + " | ".join(str(c) for c in row) + " |")
+    lines += ["", "## Failures", ""]
+    for ctl, v in s.items():
+        lines.append(f"- **{ctl}**: {len(v['failures'])}" + ("" if not v["failures"] else ":"))
+        for f in v["failures"]:
+            detail = ", ".join(f"{k[5:]} {val:.3g}" if isinstance(val, float) else
+                               f"{k[5:]} {val}" for k, val in f.items() if k.startswith("vary."))
+            lines.append(f"  - run {f['run']} ({f['airframe']}, {f['status']}): {detail}")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--campaign", default=str(ROOT / "examples/campaign-actuators.yaml"))
+    parser.add_argument("--runs", type=int, default=None, help="the first N runs only")
+    parser.add_argument("--workers", type=int, default=None)
+    parser.add_argument("--controllers", default=",".join(CONTROLLERS))
+    parser.add_argument("--json", action="store_true")
+    parser.add_argument("--out", default=str(ROOT / "docs/results/actuators.md"))
+    args = parser.parse_args()
+    logging.basicConfig(level=logging.ERROR)
+    spec = load_campaign(args.campaign)
+    rows_by = {c: fly(spec, c, args.runs, args.workers) for c in args.controllers.split(",")}
+    s = summary(rows_by)
+    if args.json:
+        json.dump(s, sys.stdout, indent=1)
+        print()
+    else:
+        Path(args.out).write_text(markdown(s, Path(args.campaign).name))
+        print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
