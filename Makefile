@@ -35,6 +35,7 @@ bench: $(TEST_STAMP)
 	$(BIN)/python tools/bench/companion_latency.py
 	$(BIN)/python tools/bench/cold_start.py
 	$(BIN)/python tools/bench/plan_speed.py
+	$(BIN)/python tools/bench/margins.py
 
 clean:
 	rm -rf $(VENV) .pytest_cache

@@ -6,7 +6,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from companion.control.icl_step import P_BELIEF_J, P_BELIEF_MASS, P_SIZE, followed_gains
+from companion.control.icl_step import (P_BELIEF_J, P_BELIEF_MASS, P_FOLLOW_GAINS, P_SIZE,
+                                        followed_gains, observer_gain)
 from companion.estimation.history import HistoryConfig, HistoryStack
 from sitl_plant.harness.runner import run
 from sitl_plant.harness.scenario import scenario_from_mapping
@@ -52,6 +53,7 @@ def test_a_slow_motor_crazyflie_told_its_right_mass_tracks_and_keeps_it(inertia_
 def test_the_gains_follow_the_estimates_as_far_as_they_are_trusted():
     prm = np.zeros(P_SIZE)
     prm[P_BELIEF_MASS] = 2.0
+    prm[P_FOLLOW_GAINS] = 1.0
     prm[P_BELIEF_J:P_BELIEF_J + 3] = [0.01, 0.02, 0.04]
     gains = np.arange(1.0, 13.0).reshape(4, 3)
     theta_j = np.array([0.02, 0.02, 0.02, 0.0, 0.0, 0.0])  # 2x, 1x, 0.5x the belief
@@ -63,6 +65,15 @@ def test_the_gains_follow_the_estimates_as_far_as_they_are_trusted():
     half = followed_gains(gains, np.full(4, 0.5), 3.0, theta_j, prm)
     np.testing.assert_allclose(half[:2], 1.25 * gains[:2], rtol=1e-15)
     np.testing.assert_allclose(half[2:], gains[2:] * [1.5, 1.0, 0.75], rtol=1e-15)
+    prm[P_FOLLOW_GAINS] = 0.0
+    np.testing.assert_array_equal(followed_gains(gains, np.ones(4), 3.0, theta_j, prm), gains)
+
+
+def test_the_rate_observer_engages_as_far_as_the_inertia_is_trusted():
+    assert observer_gain(0.2, np.zeros(4)) == 1.0  # the gyro alone
+    assert observer_gain(0.2, np.ones(4)) == pytest.approx(0.2)
+    assert observer_gain(0.2, np.array([1.0, 1.0, 0.5, 1.0])) == pytest.approx(0.6)  # weakest
+    assert observer_gain(0.0, np.ones(4)) == 1.0  # no observer configured
 
 
 def test_a_stack_knows_how_well_it_determines_each_parameter():

@@ -325,6 +325,7 @@ class ICLController(Controller):
         prm[k.P_DISTURBANCE] = 1.0 if self._disturbance else 0.0
         prm[k.P_MOMENT_APPLIED] = 1.0  # torque mode until told otherwise (rate mode)
         prm[k.P_BELIEF_COM:k.P_BELIEF_COM + 2] = belief.com_offset_frd_m[:2]
+        prm[k.P_FOLLOW_GAINS] = 1.0 if self.follow_gains else 0.0
         prm[k.P_BELIEF_MASS] = belief.mass_kg
         prm[k.P_BELIEF_J:k.P_BELIEF_J + 3] = belief.inertia_diagonal
         self._prm = prm
@@ -435,21 +436,22 @@ class ICLController(Controller):
         return inputs
 
     def _gain_trust(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> np.ndarray:
-        """``[w_m, w_Jxx, w_Jyy, w_Jzz]``: how far the gains follow each estimate
-        (:func:`~companion.control.icl_step.followed_gains`), ``1 / (1 + (σ / (f θ_b))²)``
-        with ``σ`` the stack's standard error of the parameter (its residual spread through
-        the information it has, :meth:`HistoryStack.standard_errors`), ``θ_b`` the belief's
-        value and ``f`` = GAIN_TRUST_FRACTION: a parameter known to a tenth of its value
-        moves the gains halfway, one known to 3 % by 92 %, one the stack does not determine
-        (none after a restart) not at all."""
-        trust = np.zeros(4)
-        if not self.follow_gains:
-            return trust
+        """``[w_m, w_Jxx, w_Jyy, w_Jzz]``: how far each estimate is trusted, ``1 / (1 + (σ /
+        (f θ_b))²)`` with ``σ`` the stack's standard error of the parameter (its residual
+        spread through the information it has, :meth:`HistoryStack.standard_errors`),
+        ``θ_b`` the belief's value and ``f`` = GAIN_TRUST_FRACTION: a parameter known to a
+        tenth of its value is trusted halfway, one known to 3 % at 92 %, one the stack does
+        not determine (none after a restart) not at all. The gains follow the estimates that
+        far (:func:`~companion.control.icl_step.followed_gains`, with ``follow_gains``), and
+        the rate observer engages as far as the inertia is trusted
+        (:func:`~companion.control.icl_step.observer_gain`)."""
         scale = GAIN_TRUST_FRACTION * np.concatenate([[self.belief.mass_kg],
                                                       self.belief.inertia_diagonal])
         sigma = np.concatenate([mass_stack.standard_errors(1),
-                                inertia_stack.standard_errors(N_J, self._inertia_prior_std)[:3]
-                                if self._extended else np.full(3, np.inf)])
+                                inertia_stack.standard_errors(N_J if self._extended else 3,
+                                                              self._inertia_prior_std
+                                                              if self._extended else None)[:3]])
+        trust = np.zeros(4)
         finite = np.isfinite(sigma)
         trust[finite] = 1.0 / (1.0 + (sigma[finite] / scale[finite]) ** 2)
         return trust

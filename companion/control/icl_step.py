@@ -109,7 +109,8 @@ P_MOMENT_APPLIED, P_EXTENDED, P_DISTURBANCE = 19, 20, 21
 P_BELIEF_COM = 22  # 2: the belief's centre of mass (x, y) from the rotor-plane centre
 P_BELIEF_MASS = 24  # the belief's mass and inertia diagonal (3), which the gains were set for
 P_BELIEF_J = 25
-P_SIZE = 28
+P_FOLLOW_GAINS = 28  # 1: the gains follow the trusted estimates (followed_gains)
+P_SIZE = 29
 
 SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 
@@ -152,8 +153,8 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     # The rates flown on: the observer's (its model's moment about the estimated centre of
     # mass) or the gyro's.
     omega_hat_prev = x[X_OMEGA_HAT:X_OMEGA_HAT + 3]
-    gain = prm[P_OBSERVER_GAIN]
-    if gain > 0.0 and interval_ok:
+    gain = observer_gain(prm[P_OBSERVER_GAIN], trust)
+    if gain < 1.0 and interval_ok:
         omega = observe_rates(omega_hat_prev,
                               m_applied + offset_moment(f_applied, theta_nu[:2])
                               - theta_nu[2:] * omega_hat_prev,
@@ -260,15 +261,29 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
 
 
 @njit(cache=True)
+def observer_gain(gain, trust):
+    """The rate observer's gain on the gyro: the configured one (0: no observer) once the
+    inertia is trusted, 1 (the gyro alone) while it is not, in proportion between
+    (``trust[1:]``, :func:`followed_gains`). The observer predicts the rates through Ĵ:
+    with Ĵ four times the vehicle's (a loop-gain error) it lagged the gyro enough to
+    destabilise the loop it fed before the stack had learnt the inertia."""
+    if gain <= 0.0:
+        return 1.0
+    w = min(trust[1], min(trust[2], trust[3]))
+    return 1.0 - w * (1.0 - gain)
+
+
+@njit(cache=True)
 def followed_gains(gains, trust, mass, theta_j, prm):
     """The gains scaled to the estimates as far as they are trusted: k_x, k_v by
     ``m_g / m_b`` and k_R, k_Ω per axis by ``J_g / J_b``, with ``m_g = m_b + w_m (m̂ − m_b)``
     (likewise J_g; ``m_b``, ``J_b`` the belief's, for which the gains were set, and ``trust``
-    = ``[w_m, w_Jxx, w_Jyy, w_Jzz]`` in [0, 1]). The gains were chosen for closed-loop
+    = ``[w_m, w_Jxx, w_Jyy, w_Jzz]`` in [0, 1]; none without ``P_FOLLOW_GAINS``). The gains were chosen for closed-loop
     frequencies and damping relative to the mass and inertia; flown with the belief's after
     the vehicle is known to differ, an inertia belief 30 % light left a 30 % softer attitude
     loop, which with slow motors rang as a 1 m limit cycle the geometric law shares."""
-    if trust[0] == 0.0 and trust[1] == 0.0 and trust[2] == 0.0 and trust[3] == 0.0:
+    if prm[P_FOLLOW_GAINS] == 0.0 or (trust[0] == 0.0 and trust[1] == 0.0 and trust[2] == 0.0
+                                      and trust[3] == 0.0):
         return gains
     out = gains.copy()
     m_b = prm[P_BELIEF_MASS]
