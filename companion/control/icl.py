@@ -89,6 +89,19 @@ Discrete-time choices, and where this departs from the seed:
   of the offset (:func:`adapt_rotational`): the same convergence rate on a 30 g and a 25 kg
   vehicle, and after a restart from two windows. ``model: seed`` is the law as published
   (diagonal inertia, no offset, ``Γ_J k_cl``): the Lyapunov test runs it.
+- The mass's ICL term is normalised like the inertia's, ``rate_m S_mm⁻¹ r``
+  (:mod:`companion.estimation.mass` has why: a fixed ``k_cl_m`` with ``Γ_m ∝ m`` made its rate
+  proportional to the mass and its balance with the gradient term an absolute 0.04 kg per
+  metre of sustained error, 136 % on a 30 g vehicle).
+- The drag and rate-damping fits are bounded below half ``k_v`` and ``k_Ω``: they are
+  compensated as feedback of the opposite sign to those gains, and fitted from a ringing
+  flight's first windows they once removed all of the loop's damping.
+- The gains follow the estimates as far as the stacks determine them (``follow_gains``,
+  :func:`~companion.control.icl_step.followed_gains`): the defaults are set for closed-loop
+  frequencies relative to the belief's mass and inertia, and kept at the belief's after
+  learning that the vehicle differs they left, say, a 30 % softer attitude loop. The rate
+  observer likewise engages only as far as the inertia is trusted
+  (:func:`~companion.control.icl_step.observer_gain`): it predicts through Ĵ.
 - In rate mode (``moment_applied`` False: the autopilot's rate loop makes the moment, not
   ``M`` above) the inertia law's gradient term ``Γ_J Y_Jᵀ(e_Ω + c₂ e_R)`` is off, since its
   derivation assumes ``M`` is applied; the ICL term alone learns θ_J from the moments rebuilt
