@@ -144,6 +144,9 @@ MODELS = ("extended", "seed")
 DRAG_MAX_FRACTION_OF_KV = 0.5  # the drag estimate's bound, of the velocity gain k_v
 DAMPING_MAX_FRACTION_OF_KOMEGA = 0.5  # the rate damping estimate's, of the rate gain k_Ω
 GAIN_TRUST_FRACTION = 0.1  # a parameter's standard error at which the gains follow it halfway
+NUISANCE_COM_PRIOR_ARMS = 0.1  # the centre-of-mass offset's prior spread, of the arm length
+NUISANCE_BOUND_PRIOR = 0.5  # damping's and drag's, of their bounds
+NUISANCE_WIND_PRIOR_G = 0.1  # a steady wind force's, of the weight
 
 
 @dataclass(frozen=True)
@@ -342,6 +345,16 @@ class ICLController(Controller):
         prm[k.P_BELIEF_MASS] = belief.mass_kg
         prm[k.P_BELIEF_J:k.P_BELIEF_J + 3] = belief.inertia_diagonal
         self._prm = prm
+        # The nuisance parameters' priors, about zero (HistoryStack.partial_fit): a centre of
+        # mass within a tenth of an arm, damping and drag within half their bounds, a wind
+        # force within a tenth of the weight.
+        q_max = self._damping_max(bnd)
+        self._nu_prior_std = np.concatenate([np.full(2, NUISANCE_COM_PRIOR_ARMS
+                                                     * belief.arm_length_m),
+                                             NUISANCE_BOUND_PRIOR * q_max])
+        self._psi_prior_std = np.concatenate([np.full(3, NUISANCE_BOUND_PRIOR * prm[k.P_D_MAX]),
+                                              np.full(2, NUISANCE_WIND_PRIOR_G * belief.mass_kg
+                                                      * GRAVITY_M_S2)])
         self._b_alloc = np.ascontiguousarray(belief.allocation_matrix())
         self._constants = (self._b_alloc, self._gains, self._limits, self._gamma_j,
                            self._k_cl_j, bnd.inertia_min_kg_m2, bnd.inertia_max_kg_m2,
@@ -433,9 +446,10 @@ class ICLController(Controller):
         if cached_mass is mass_stack and cached_inertia is inertia_stack:
             return inputs
         fit = self._disturbance and mass_stack.count > 0
-        nu0, n_nu = mass_stack.partial_fit(1)[:2] if fit else _NO_FIT
+        nu0, n_nu = mass_stack.partial_fit(1, None, self._psi_prior_std)[:2] if fit else _NO_FIT
         if self._extended:
-            i_nu0, i_n_nu, s_bar_inv = inertia_stack.partial_fit(N_J, self._inertia_prior_std)
+            i_nu0, i_n_nu, s_bar_inv = inertia_stack.partial_fit(N_J, self._inertia_prior_std,
+                                                                 self._nu_prior_std)
         else:
             i_nu0, i_n_nu, s_bar_inv = np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J))
         m_gain = (self._rate_m * mass_stack.information_inverse() if self._extended
@@ -460,10 +474,11 @@ class ICLController(Controller):
         (:func:`~companion.control.icl_step.observer_gain`)."""
         scale = GAIN_TRUST_FRACTION * np.concatenate([[self.belief.mass_kg],
                                                       self.belief.inertia_diagonal])
-        sigma = np.concatenate([mass_stack.standard_errors(1),
-                                inertia_stack.standard_errors(N_J if self._extended else 3,
-                                                              self._inertia_prior_std
-                                                              if self._extended else None)[:3]])
+        sigma = np.concatenate([
+            mass_stack.standard_errors(1, None, self._psi_prior_std if self._disturbance
+                                       else None),
+            inertia_stack.standard_errors(N_J, self._inertia_prior_std, self._nu_prior_std)[:3]
+            if self._extended else inertia_stack.standard_errors(3)])
         trust = np.zeros(4)
         finite = np.isfinite(sigma)
         trust[finite] = 1.0 / (1.0 + (sigma[finite] / scale[finite]) ** 2)

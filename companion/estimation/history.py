@@ -247,7 +247,8 @@ class HistoryStack:
         theta = np.linalg.lstsq(self.s_yy, self.s_yb, rcond=1e-12)[0]
         return max(self.s_bb - float(theta @ self.s_yb), 0.0) / dof
 
-    def partial_fit(self, k: int, prior_std: float | None = None
+    def partial_fit(self, k: int, prior_std: float | None = None,
+                    nuisance_std: np.ndarray | None = None
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For ``θ = [α (k values), ν (the rest)]``: ``ν̂(α) = ν₀ − N α``, the stack's least-squares
         nuisance values given α (a 1e-6 relative ridge on S_νν's diagonal, for a stack that
@@ -258,13 +259,24 @@ class HistoryStack:
         Directions the stack determines no better than the noise then barely move, instead
         of being driven by it (the inverse of a nearly singular S̄ amplified noise from the
         first hover windows into bound-to-bound jumps of the inertia); a stack with no more
-        equations than parameters gives zero. Computed once per stack (the stack is
-        immutable; the controllers ask every step)."""
-        key = f"_partial_{k}_{prior_std}"
+        equations than parameters gives zero. ``nuisance_std`` (one spread per ν, about zero)
+        puts the same prior on ν: ``σ²/nuisance_std²`` on S_νν's diagonal, so that ν̂ stays
+        near zero until the stack determines it (none at all, ν̂ = 0, while σ² is unknown):
+        fitted from the first two windows with a motor lag model 1.9x too slow, a 30 g
+        quad's centre-of-mass estimate jumped 3 mm and its compensation crashed the vehicle.
+        Computed once per stack (the stack is immutable; the controllers ask every step)."""
+        key = f"_partial_{k}_{prior_std}_{None if nuisance_std is None else nuisance_std.tobytes()}"
         if key not in self.__dict__:
             s_nn = self.s_yy[k:, k:].copy()
             s_nn[np.diag_indices_from(s_nn)] *= 1.0 + 1e-6
             s_nn[np.diag_indices_from(s_nn)] += 1e-300
+            if nuisance_std is not None:
+                variance = self.residual_variance()
+                if not math.isfinite(variance):
+                    p = self.s_yy.shape[0]
+                    self.__dict__[key] = (np.zeros(p - k), np.zeros((p - k, k)), np.zeros((k, k)))
+                    return self.__dict__[key]
+                s_nn[np.diag_indices_from(s_nn)] += variance / nuisance_std ** 2
             nu0 = np.linalg.solve(s_nn, self.s_yb[k:])
             n = np.linalg.solve(s_nn, self.s_yy[k:, :k])
             s_bar = self.s_yy[:k, :k] - self.s_yy[:k, k:] @ n
@@ -276,7 +288,8 @@ class HistoryStack:
             self.__dict__[key] = (nu0, np.ascontiguousarray(n), s_bar_inv)
         return self.__dict__[key]
 
-    def standard_errors(self, k: int, prior_std: float | None = None) -> np.ndarray:
+    def standard_errors(self, k: int, prior_std: float | None = None,
+                        nuisance_std: np.ndarray | None = None) -> np.ndarray:
         """The standard errors of the stack's least-squares values of its first ``k``
         parameters given the others: ``σ √diag((S̄ + δI)⁻¹)``, ``σ²`` the residual variance
         per equation, ``S̄`` and ``δ`` as in :meth:`partial_fit`; ``inf`` while the stack has
@@ -284,7 +297,7 @@ class HistoryStack:
         variance = self.residual_variance()
         if not math.isfinite(variance):
             return np.full(k, np.inf)
-        s_bar_inv = self.partial_fit(k, prior_std)[2]
+        s_bar_inv = self.partial_fit(k, prior_std, nuisance_std)[2]
         return np.sqrt(variance * np.maximum(np.diag(s_bar_inv), 0.0))
 
     def information_inverse(self) -> float:
