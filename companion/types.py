@@ -289,6 +289,13 @@ class Estimates:
     wrench_source: str | None = None
     drag_frd_n_s_m: np.ndarray | None = None  # estimated linear drag per body axis
     rate_damping_frd_nm_s: np.ndarray | None = None  # estimated aerodynamic rate damping
+    # 1-sigma spreads of mass_kg and inertia_kg_m2 (same units), None where the controller
+    # has none or its data do not yet determine the parameter: the history stack's standard
+    # error, widened by how far the adaptive estimate is from the stack's own fit
+    # (companion.estimation.history.reported_spread). A ground station can tell "learnt"
+    # (a spread of a few per cent) from "guessing" (None, or a spread like the value).
+    mass_sd_kg: float | None = None
+    inertia_sd_kg_m2: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -50,23 +50,27 @@ def test_a_slow_motor_crazyflie_told_its_right_mass_tracks_and_keeps_it(inertia_
     assert np.sqrt(np.mean(error ** 2)) <= TRACKING_RMSE_M
 
 
-def test_the_gains_follow_the_estimates_as_far_as_they_are_trusted():
+def test_the_gains_follow_the_stacks_fits_as_far_as_they_are_trusted():
     prm = np.zeros(P_SIZE)
     prm[P_BELIEF_MASS] = 2.0
     prm[P_FOLLOW_GAINS] = 1.0
     prm[P_BELIEF_J:P_BELIEF_J + 3] = [0.01, 0.02, 0.04]
     gains = np.arange(1.0, 13.0).reshape(4, 3)
-    theta_j = np.array([0.02, 0.02, 0.02, 0.0, 0.0, 0.0])  # 2x, 1x, 0.5x the belief
-    untrusted = followed_gains(gains, np.zeros(4), 3.0, theta_j, prm)
+    fits = np.array([3.0, 0.02, 0.02, 0.02])  # mass 1.5x, inertia 2x, 1x, 0.5x the belief
+
+    def trusted(w):
+        return np.concatenate([np.full(4, w), fits])
+
+    untrusted = followed_gains(gains, trusted(0.0), prm)
     np.testing.assert_array_equal(untrusted, gains)
-    full = followed_gains(gains, np.ones(4), 3.0, theta_j, prm)
-    np.testing.assert_allclose(full[:2], 1.5 * gains[:2], rtol=1e-15)  # m̂ / m_b
+    full = followed_gains(gains, trusted(1.0), prm)
+    np.testing.assert_allclose(full[:2], 1.5 * gains[:2], rtol=1e-15)  # m_fit / m_b
     np.testing.assert_allclose(full[2:], gains[2:] * [2.0, 1.0, 0.5], rtol=1e-15)
-    half = followed_gains(gains, np.full(4, 0.5), 3.0, theta_j, prm)
+    half = followed_gains(gains, trusted(0.5), prm)
     np.testing.assert_allclose(half[:2], 1.25 * gains[:2], rtol=1e-15)
     np.testing.assert_allclose(half[2:], gains[2:] * [1.5, 1.0, 0.75], rtol=1e-15)
     prm[P_FOLLOW_GAINS] = 0.0
-    np.testing.assert_array_equal(followed_gains(gains, np.ones(4), 3.0, theta_j, prm), gains)
+    np.testing.assert_array_equal(followed_gains(gains, trusted(1.0), prm), gains)
 
 
 def test_the_rate_observer_engages_as_far_as_the_inertia_is_trusted():

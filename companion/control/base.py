@@ -73,6 +73,21 @@ class Controller(abc.ABC):
         return out
 
 
+    def uncertainty_vector(self) -> np.ndarray | None:
+        """``[mass_sd_kg, jxx_sd, jyy_sd, jzz_sd]`` (NaN where none), or ``None`` for a
+        controller that does not estimate: :attr:`Estimates.mass_sd_kg` and
+        :attr:`Estimates.inertia_sd_kg_m2` as one vector."""
+        est = self.estimates()
+        if est is None:
+            return None
+        out = np.full(4, np.nan)
+        if est.mass_sd_kg is not None:
+            out[0] = est.mass_sd_kg
+        if est.inertia_sd_kg_m2 is not None:
+            out[1:] = est.inertia_sd_kg_m2
+        return out
+
+
 # The layout of Controller.estimate_vector: mass (kg), inertia diagonal (kg m², FRD), the
 # disturbance force (N, NED), the centre of mass (x, y) from the rotor-plane centre (m, FRD).
 ESTIMATE_VECTOR = ("mass_kg", "jxx_kg_m2", "jyy_kg_m2", "jzz_kg_m2", "disturbance_n_n",

@@ -130,7 +130,7 @@ from companion.control.icl_kernels import (  # the kernels, importable from here
     DAMPING_MAX_PER_S, INERTIA_PRIOR_FRACTION, N_J, N_NU, N_ROT, PRODUCT_FRACTION_MAX,
     adapt_rotational, icl_law, inertia_from_parameters, offset_moment, rate_quadratics,
     rotational_increments, rotational_regressor)
-from companion.estimation.history import HistoryConfig, HistoryStack
+from companion.estimation.history import HistoryConfig, HistoryStack, reported_spread
 from companion.estimation.mass import (DRAG_MAX_PER_KG, N_DISTURBANCE, WIND_FORCE_MAX_G)
 from companion.estimation.projection import project_inertia
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
@@ -360,6 +360,7 @@ class ICLController(Controller):
                            self._k_cl_j, bnd.inertia_min_kg_m2, bnd.inertia_max_kg_m2,
                            self._damping_max(bnd))
         self._fits: tuple = (None, None, ())  # the stacks the cached law inputs are for
+        self._errors = np.full(4, np.inf)  # σ of those stacks (_standard_errors)
         self.wrench_source: str | None = None
         self._out: np.ndarray | None = None  # the outputs of the last update
         self._out_state: ICLState | None = None  # the state that update left
@@ -421,7 +422,11 @@ class ICLController(Controller):
         f_dist = None
         if self._disturbance and self._out is not None:
             f_dist = self._out[k.OUT_F_DIST:k.OUT_F_DIST + 3].copy()
+        sd = self.uncertainty_vector()
+        determined = np.isfinite(sd)
         return Estimates(mass_kg=s.theta_m, inertia_kg_m2=s.theta_j[:3].copy(),
+                         mass_sd_kg=float(sd[0]) if determined[0] else None,
+                         inertia_sd_kg_m2=sd[1:].copy() if determined[1:].all() else None,
                          excitation_mass=s.mass_stack.excitation,
                          excitation_inertia=s.inertia_stack.excitation,
                          com_offset_xy_frd_m=(self.belief.com_offset_frd_m[:2] + s.theta_nu[:2]
@@ -436,6 +441,15 @@ class ICLController(Controller):
         if self._out is None or self._out_state is not self.state:  # none since this state
             return super().estimate_vector()
         return self._out[k.OUT_ESTIMATES:k.OUT_ESTIMATES + 9]  # the update wrote it
+
+    def uncertainty_vector(self) -> np.ndarray:
+        """The reported spreads of ``[m, Jxx, Jyy, Jzz]``
+        (:func:`~companion.estimation.history.reported_spread`; inf where undetermined)."""
+        s = self.state
+        self._law_inputs(s.mass_stack, s.inertia_stack)  # the errors of these stacks
+        theta = np.array([s.theta_m, s.theta_j[0], s.theta_j[1], s.theta_j[2]])
+        return reported_spread(theta, self._errors,
+                               self._fits_about(s.mass_stack, s.inertia_stack, theta))
 
     # -- the update -----------------------------------------------------------------------
     def _law_inputs(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> tuple:
@@ -456,29 +470,87 @@ class ICLController(Controller):
                   else self._k_cl_gamma_m)
         laws = (mass_stack.s_yy, mass_stack.s_yb, nu0, n_nu, fit, m_gain, inertia_stack.s_yy,
                 inertia_stack.s_yb, i_nu0, i_n_nu, s_bar_inv)
-        trust = self._gain_trust(mass_stack, inertia_stack)
-        # icl_step's arguments after the constants, whole: one tuple per pair of stacks.
-        inputs = (laws, (*self._constants, *laws, trust, self._nm, self._ni))
+        sigma = self._standard_errors(mass_stack, inertia_stack)
+        belief = np.concatenate([[self.belief.mass_kg], self.belief.inertia_diagonal])
+        # The gains follow the stacks' fits, not the adaptive estimates: those also move with
+        # the tracking error (the gradient terms), and gains that followed them on a
+        # slow-motor Crazyflie's figure-eight (the inertia estimate swinging 80 % while the
+        # stack's fit stayed within 10 %) fed the swing back and flew the vehicle away.
+        fitted = self._fits_about(mass_stack, inertia_stack, belief)
+        weights = self._gain_trust(sigma)
+        trust = np.concatenate([weights, fitted])
+        gamma_m, gamma_j = self._gradient_gains(weights)
+        # icl_laws' arguments after prm and icl_step's after the constants, whole: one pair
+        # of tuples per pair of stacks.
+        law_args = (gamma_j, *self._constants[4:], gamma_m, *laws)
+        inputs = (law_args, (*self._constants[:3], *law_args, trust, self._nm, self._ni))
         self._fits = (mass_stack, inertia_stack, inputs)
+        self._errors = sigma
         return inputs
 
-    def _gain_trust(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> np.ndarray:
+    def _fit_args(self) -> tuple[tuple, tuple]:
+        """The (k, prior, nuisance prior) of the mass's and the inertia's partial fits."""
+        psi = self._psi_prior_std if self._disturbance else None
+        if self._extended:
+            return (1, None, psi), (N_J, self._inertia_prior_std, self._nu_prior_std)
+        return (1, None, psi), (3, None, None)
+
+    def _standard_errors(self, mass_stack: HistoryStack,
+                         inertia_stack: HistoryStack) -> np.ndarray:
+        """``σ`` of ``[m, Jxx, Jyy, Jzz]``: the stacks' standard errors
+        (:meth:`HistoryStack.standard_errors`: the residual spread through the information
+        they have), the other parameters eliminated under the same priors as the laws'."""
+        m_args, j_args = self._fit_args()
+        return np.concatenate([mass_stack.standard_errors(*m_args),
+                               inertia_stack.standard_errors(*j_args)[:3]])
+
+    def _fits_about(self, mass_stack: HistoryStack, inertia_stack: HistoryStack,
+                    around: np.ndarray) -> np.ndarray:
+        """The stacks' least-squares ``[m, Jxx, Jyy, Jzz]``, undetermined directions kept
+        near ``around`` (:meth:`HistoryStack.least_squares`; the inertia's products of
+        inertia about the current estimate's)."""
+        m_args, j_args = self._fit_args()
+        j_around = around[1:4]
+        if j_args[0] > 3:
+            j_around = np.concatenate([j_around, self.state.theta_j[3:j_args[0]]])
+        return np.concatenate([mass_stack.least_squares(*m_args, around=around[:1]),
+                               inertia_stack.least_squares(*j_args, around=j_around)[:3]])
+
+    def _gradient_gains(self, trust: np.ndarray) -> tuple[float, np.ndarray]:
+        """``Γ_m`` and ``Γ_J`` of the gradient terms (seed 000's ``Γ y (e_v + c₁ e_x)`` and
+        ``Γ Yᵀ (e_Ω + c₂ e_R)``), extended model: scaled by ``1 − w`` for a parameter trusted
+        ``w`` (:meth:`_gain_trust`; the products of inertia by the least trusted axis's).
+        The gradient terms move an estimate with the tracking error, whatever the vehicle
+        did; once the stack determines a parameter its ICL term alone holds it at the fit,
+        and an unmodelled effect that leaves a tracking error (rotor drag, a motor lag the
+        model has wrong) no longer drags it: on a Crazyflie with 72 ms motors flying a
+        figure-eight, told its own airframe, the inertia estimate swung up to 70 % after a
+        minute with the stacks' fits steady. After a detected change the restarted stack
+        determines nothing and the terms are back at full gain for the transient. With
+        ``θ̃`` then driven to zero by the ICL term alone, at ``rate_j`` whatever the
+        tracking, the attitude loop is the geometric law's with a decaying perturbation
+        (seed 000's proof keeps the gradient term for the coupling before that)."""
+        gamma_m, gamma_j = self._prm[k.P_GAMMA_M], self._constants[3]
+        if not self._extended:
+            return gamma_m, gamma_j
+        off = 1.0 - trust
+        gamma_j = gamma_j.copy()
+        gamma_j[:3] *= off[1:]
+        gamma_j[3:] *= off[1:].max()
+        return gamma_m * off[0], gamma_j
+
+    def _gain_trust(self, sigma: np.ndarray) -> np.ndarray:
         """``[w_m, w_Jxx, w_Jyy, w_Jzz]``: how far each estimate is trusted, ``1 / (1 + (σ /
-        (f θ_b))²)`` with ``σ`` the stack's standard error of the parameter (its residual
-        spread through the information it has, :meth:`HistoryStack.standard_errors`),
-        ``θ_b`` the belief's value and ``f`` = GAIN_TRUST_FRACTION: a parameter known to a
-        tenth of its value is trusted halfway, one known to 3 % at 92 %, one the stack does
-        not determine (none after a restart) not at all. The gains follow the estimates that
-        far (:func:`~companion.control.icl_step.followed_gains`, with ``follow_gains``), and
-        the rate observer engages as far as the inertia is trusted
+        (f θ_b))²)`` with ``σ`` the stack's standard error of the parameter
+        (:meth:`_standard_errors`), ``θ_b`` the belief's value and ``f`` =
+        GAIN_TRUST_FRACTION: a parameter known to a tenth of its value is trusted halfway,
+        one known to 3 % at 92 %, one the stack does not determine (none after a restart)
+        not at all. The gains follow the estimates that far
+        (:func:`~companion.control.icl_step.followed_gains`, with ``follow_gains``), and the
+        rate observer engages as far as the inertia is trusted
         (:func:`~companion.control.icl_step.observer_gain`)."""
         scale = GAIN_TRUST_FRACTION * np.concatenate([[self.belief.mass_kg],
                                                       self.belief.inertia_diagonal])
-        sigma = np.concatenate([
-            mass_stack.standard_errors(1, None, self._psi_prior_std if self._disturbance
-                                       else None),
-            inertia_stack.standard_errors(N_J, self._inertia_prior_std, self._nu_prior_std)[:3]
-            if self._extended else inertia_stack.standard_errors(3)])
         trust = np.zeros(4)
         finite = np.isfinite(sigma)
         trust[finite] = 1.0 / (1.0 + (sigma[finite] / scale[finite]) ** 2)
@@ -503,7 +575,7 @@ class ICLController(Controller):
                             *self._law_inputs(mass_stack, inertia_stack)[1])
         if out[k.OUT_STAGE]:  # a window closed: the stacks first, then the laws
             mass_stack, inertia_stack = self._offer(out, t_s, mass_stack, inertia_stack)
-            k.icl_laws(x, out, t_s - s.t_prev_s, self._prm, *self._constants[3:],
+            k.icl_laws(x, out, t_s - s.t_prev_s, self._prm,
                        *self._law_inputs(mass_stack, inertia_stack)[0])
         self.state = ICLState(x, mass_stack, inertia_stack)
         self.wrench_source = _SOURCES[source]

@@ -118,8 +118,8 @@ SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 @njit(cache=True)
 def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, omega_meas,
              flat_d, yaw, yaw_rate, yaw_acc, prm, b_alloc, gains, limits, gamma_j, k_cl_j,
-             j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb,
-             i_nu0, i_n_nu, i_s_bar_inv, trust, nm, ni):
+             j_lo, j_hi, q_max, gamma_m, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit, m_gain, i_s_yy,
+             i_s_yb, i_nu0, i_n_nu, i_s_bar_inv, trust, nm, ni):
     """The new state vector and the outputs of one update (see the module's notes; the
     steps are those of :meth:`companion.control.icl.ICLController.update`). ``trust`` is
     how far the gains follow the estimates (:func:`followed_gains`)."""
@@ -164,7 +164,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     psi_d = x[X_PSI:X_PSI + 5] if disturbance else x[X_PSI:X_PSI]
     (f, moment, q_sp, rate_ff, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r_now,
      f_dist) = icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, x[X_MASS], theta_j,
-                       theta_nu, psi_d, followed_gains(gains, trust, x[X_MASS], theta_j, prm),
+                       theta_nu, psi_d, followed_gains(gains, trust, prm),
                        limits, prm[P_G])
     b3 = r_now[:, 2].copy()
     quad = rate_quadratics(omega_meas)
@@ -255,8 +255,8 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         out[OUT_OFFER_MASS] = 1.0 if offer_mass else 0.0
         out[OUT_OFFER_INERTIA] = 1.0 if offer_inertia else 0.0
         return new, out
-    icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0,
-             m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
+    icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, gamma_m, m_s_yy, m_s_yb,
+             m_nu0, m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
     return new, out
 
 
@@ -274,11 +274,12 @@ def observer_gain(gain, trust):
 
 
 @njit(cache=True)
-def followed_gains(gains, trust, mass, theta_j, prm):
-    """The gains scaled to the estimates as far as they are trusted: k_x, k_v by
-    ``m_g / m_b`` and k_R, k_Ω per axis by ``J_g / J_b``, with ``m_g = m_b + w_m (m̂ − m_b)``
-    (likewise J_g; ``m_b``, ``J_b`` the belief's, for which the gains were set, and ``trust``
-    = ``[w_m, w_Jxx, w_Jyy, w_Jzz]`` in [0, 1]; none without ``P_FOLLOW_GAINS``). The gains were chosen for closed-loop
+def followed_gains(gains, trust, prm):
+    """The gains scaled to the stacks' fits as far as they are trusted: k_x, k_v by
+    ``m_g / m_b`` and k_R, k_Ω per axis by ``J_g / J_b``, with ``m_g = m_b + w_m (m_fit − m_b)``
+    (likewise J_g; ``m_b``, ``J_b`` the belief's, for which the gains were set; ``trust`` =
+    ``[w_m, w_Jxx, w_Jyy, w_Jzz, m_fit, Jxx_fit, Jyy_fit, Jzz_fit]``, weights in [0, 1] and
+    the stacks' least-squares values; none without ``P_FOLLOW_GAINS``). The gains were chosen for closed-loop
     frequencies and damping relative to the mass and inertia; flown with the belief's after
     the vehicle is known to differ, an inertia belief 30 % light left a 30 % softer attitude
     loop, which with slow motors rang as a 1 m limit cycle the geometric law shares."""
@@ -287,12 +288,12 @@ def followed_gains(gains, trust, mass, theta_j, prm):
         return gains
     out = gains.copy()
     m_b = prm[P_BELIEF_MASS]
-    ratio = (m_b + trust[0] * (mass - m_b)) / m_b
+    ratio = (m_b + trust[0] * (trust[4] - m_b)) / m_b
     for i in range(3):
         out[0, i] *= ratio
         out[1, i] *= ratio
         j_b = prm[P_BELIEF_J + i]
-        ratio_j = (j_b + trust[1 + i] * (theta_j[i] - j_b)) / j_b
+        ratio_j = (j_b + trust[1 + i] * (trust[5 + i] - j_b)) / j_b
         out[2, i] *= ratio_j
         out[3, i] *= ratio_j
     return out
@@ -314,17 +315,18 @@ def _estimate_vector(new, out, prm):
 
 
 @njit(cache=True)
-def icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, m_s_yy, m_s_yb, m_nu0,
-             m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv):
+def icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, gamma_m, m_s_yy, m_s_yb,
+             m_nu0, m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv):
     """The update laws of mass (with the disturbance fit) and inertia, in place in ``new``,
     on the stacks as they are after this step's offers; ``m_gain`` is the mass's ICL gain
-    ``k_cl Γ_m`` for that stack (:class:`~companion.control.icl.ICLController`)."""
+    ``k_cl Γ_m`` for that stack, ``gamma_m`` and ``gamma_j`` the gradient terms' gains for it
+    (:class:`~companion.control.icl.ICLController`)."""
     gradient_on = out[OUT_GRADIENT] != 0.0
     y_m = out[OUT_Y_M:OUT_Y_M + 3]
     e_x = out[OUT_E_X:OUT_E_X + 3]
     e_v = out[OUT_E_V:OUT_E_V + 3]
     mass, psi_fit = mass_law(new[X_MASS], dt, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit,
-                             prm[P_D_MAX], prm[P_B_MAX], m_gain, prm[P_GAMMA_M],
+                             prm[P_D_MAX], prm[P_B_MAX], m_gain, gamma_m,
                              gradient_on, y_m, e_v, e_x, prm[P_C1], prm[P_MASS_LO],
                              prm[P_MASS_HI])
     new[X_MASS] = mass

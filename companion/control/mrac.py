@@ -80,7 +80,7 @@ from companion.control.mrac_kernels import (  # the kernels, importable from her
     attitude_step, command_filter, inertia_from_lambda, mrac_adapt, mrac_front, mrac_torque,
     position_loop, reference_model_step)
 from companion.estimation.actuators import MotorOutputModel
-from companion.estimation.history import HistoryConfig, HistoryStack
+from companion.estimation.history import HistoryConfig, HistoryStack, reported_spread
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
 __all__ = ["AttitudeMRAC", "AttitudeState", "MracController", "MracGains", "MracState",
@@ -269,8 +269,14 @@ class MracController(Controller):
 
     def estimates(self) -> Estimates:
         s = self.state
+        stack = s.mass_stack
+        sd = float(reported_spread(np.array([s.mass_kg]), stack.standard_errors(1),
+                                   stack.least_squares(1))[0])
+        # The inertia is the attitude law's adaptive parameter, with no regression behind
+        # it: no spread is reported for it.
         return Estimates(mass_kg=s.mass_kg, inertia_kg_m2=s.inertia_kg_m2.copy(),
-                         excitation_mass=s.mass_stack.excitation)
+                         excitation_mass=stack.excitation,
+                         mass_sd_kg=sd if math.isfinite(sd) else None)
 
     def estimate_vector(self) -> np.ndarray:
         if self._out is None or self._out_state is not self.state:  # none since this state

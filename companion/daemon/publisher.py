@@ -3,7 +3,10 @@ events to the local API's subscribers, at ``estimate_rate_hz`` of vehicle time.
 
 Names: EST_MASS (kg), EST_JXX/JYY/JZZ (kg m²), EST_EXCIT (λ_min of the inertia's history
 stack), EST_COMX/EST_COMY (centre of mass, m, FRD, from the rotor-plane centre),
-EST_FDN/FDE/FDD (backstepping's disturbance force, N, NED). Which data the estimates learn
+EST_FDN/FDE/FDD (backstepping's disturbance force, N, NED), and the 1-sigma spreads of the
+mass and inertia where the controller determines them (EST_M_SD, EST_JXX_SD/JYY_SD/JZZ_SD:
+:attr:`~companion.types.Estimates.mass_sd_kg`; not sent while undetermined, so a ground
+station that sees an estimate without its spread knows it is still a guess). Which data the estimates learn
 from (reported motor outputs, the commanded wrench, or the thrust only) is logged when it
 changes.
 """
@@ -39,7 +42,8 @@ def estimates_dict(est: Estimates | None) -> dict | None:
             "disturbance_force_ned_n": listed(est.disturbance_force_ned_n),
             "com_offset_xy_frd_m": listed(est.com_offset_xy_frd_m),
             "inertia_products_kg_m2": listed(est.inertia_products_kg_m2),
-            "wrench_source": est.wrench_source}
+            "wrench_source": est.wrench_source,
+            "mass_sd_kg": est.mass_sd_kg, "inertia_sd_kg_m2": listed(est.inertia_sd_kg_m2)}
 
 
 class EstimatePublisher:
@@ -68,6 +72,10 @@ class EstimatePublisher:
         if est.inertia_kg_m2 is not None:
             values += [("EST_JXX", est.inertia_kg_m2[0]), ("EST_JYY", est.inertia_kg_m2[1]),
                        ("EST_JZZ", est.inertia_kg_m2[2])]
+        if est.mass_sd_kg is not None:
+            values.append(("EST_M_SD", est.mass_sd_kg))
+        if est.inertia_sd_kg_m2 is not None:
+            values += list(zip(("EST_JXX_SD", "EST_JYY_SD", "EST_JZZ_SD"), est.inertia_sd_kg_m2))
         if est.excitation_inertia is not None:
             values.append(("EST_EXCIT", est.excitation_inertia))
         if est.com_offset_xy_frd_m is not None:

@@ -7,7 +7,9 @@
   reference (NED), position error, the setpoint sent (normalised thrust and body rates in rate
   mode, or normalised roll/pitch/yaw moments in torque mode), the estimates and the health
   of both history stacks (λ_min of the mass and inertia regressions), and the estimated
-  centre of mass (x, y from the rotor-plane centre, FRD) where the controller estimates it.
+  centre of mass (x, y from the rotor-plane centre, FRD) where the controller estimates it,
+  the source of the regressions' wrench, and the 1-sigma spreads of the mass and inertia
+  (:attr:`companion.types.Estimates.mass_sd_kg`; empty while undetermined).
 
 Both are flushed at least once a second of wall time and closed on every exit path, so a crash
 loses at most the last second.
@@ -29,7 +31,8 @@ from pathlib import Path
 CSV_COLUMNS = ("t_s", "phase", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", "ref_d_m",
                "error_m", "thrust_sp", "sp_x", "sp_y", "sp_z", "est_mass_kg", "est_jxx",
                "est_jyy", "est_jzz", "excitation_mass", "excitation_inertia", "est_com_x_m",
-               "est_com_y_m", "wrench_source")
+               "est_com_y_m", "wrench_source", "est_mass_sd_kg", "est_jxx_sd", "est_jyy_sd",
+               "est_jzz_sd")
 
 
 TLOG, CSV = "flight.tlog", "controller.csv"
@@ -86,6 +89,8 @@ class RunLog:
         inertia = [None] * 3 if est is None or est.inertia_kg_m2 is None else est.inertia_kg_m2
         com = ([None] * 2 if est is None or est.com_offset_xy_frd_m is None
                else est.com_offset_xy_frd_m)
+        sd = ([None] * 3 if est is None or est.inertia_sd_kg_m2 is None
+              else est.inertia_sd_kg_m2)
         err = float(((p - ref) ** 2).sum() ** 0.5)
         values = ([num(t_s), phase] + [num(x) for x in p] + [num(x) for x in ref] + [num(err)]
                   + [num(x) for x in setpoint]
@@ -93,7 +98,8 @@ class RunLog:
                   + [num(None if est is None else est.excitation_mass),
                      num(None if est is None else est.excitation_inertia)]
                   + [num(x) for x in com]
-                  + ["" if est is None or est.wrench_source is None else est.wrench_source])
+                  + ["" if est is None or est.wrench_source is None else est.wrench_source]
+                  + [num(None if est is None else est.mass_sd_kg)] + [num(x) for x in sd])
         line = ",".join(values) + "\n"
         self.csv.write(line)
         self._grew(CSV, len(line))

@@ -205,6 +205,24 @@ def worst_window(ys, bs, count, ratio, floor):
     return worst, worst_score
 
 
+# No estimate is reported as known better than this fraction of its value: a noise-free
+# simulated mass regression gives standard errors of 1e-12 and errors of 1e-11 (round-off),
+# and no real vehicle's data resolve a mass finer than its ESCs' command steps (DShot: 2000,
+# 5e-4 of full throttle).
+SPREAD_FLOOR_RELATIVE = 1e-4
+
+
+def reported_spread(theta: np.ndarray, sigma: np.ndarray, theta_ls: np.ndarray) -> np.ndarray:
+    """The 1-sigma spread reported with an adaptive estimate ``θ``: ``√(σ² + (θ − θ̂)² +
+    (f θ)²)``, the stack's standard error ``σ`` of its least-squares value ``θ̂``, widened by
+    how far the adaptive law's estimate still is from that value (after a change the law
+    takes seconds to reach what the restarted stack already says; its estimate is not better
+    known than that distance), and at least ``f`` = SPREAD_FLOOR_RELATIVE of the value.
+    ``inf`` where the stack does not determine the parameter."""
+    return np.sqrt(sigma * sigma + (theta - theta_ls) ** 2
+                   + (SPREAD_FLOOR_RELATIVE * theta) ** 2)
+
+
 @dataclass(frozen=True)
 class HistoryStack:
     """Recorded windows for one regression ``b = y θ`` (``y``: k×p). Immutable: :meth:`offer`
@@ -237,15 +255,19 @@ class HistoryStack:
         """``λ_min(Σ yᵀy)``: zero until the stack determines every parameter."""
         return float(lambda_min(self.s_yy)) if self.count else 0.0
 
-    def residual_variance(self) -> float:
-        """The stack's residual variance per equation at its least-squares θ (``inf`` until
-        it has more equations than parameters)."""
+    @cached_property  # read by every estimate's spread
+    def _residual_variance(self) -> float:
         k, p = self.ys.shape[1], self.ys.shape[2]
         dof = self.count * k - p
         if dof <= 0:
             return math.inf
         theta = np.linalg.lstsq(self.s_yy, self.s_yb, rcond=1e-12)[0]
         return max(self.s_bb - float(theta @ self.s_yb), 0.0) / dof
+
+    def residual_variance(self) -> float:
+        """The stack's residual variance per equation at its least-squares θ (``inf`` until
+        it has more equations than parameters)."""
+        return self._residual_variance
 
     def partial_fit(self, k: int, prior_std: float | None = None,
                     nuisance_std: np.ndarray | None = None
@@ -294,11 +316,30 @@ class HistoryStack:
         parameters given the others: ``σ √diag((S̄ + δI)⁻¹)``, ``σ²`` the residual variance
         per equation, ``S̄`` and ``δ`` as in :meth:`partial_fit`; ``inf`` while the stack has
         no more equations than parameters."""
-        variance = self.residual_variance()
-        if not math.isfinite(variance):
-            return np.full(k, np.inf)
-        s_bar_inv = self.partial_fit(k, prior_std, nuisance_std)[2]
-        return np.sqrt(variance * np.maximum(np.diag(s_bar_inv), 0.0))
+        key = f"_errors_{k}_{prior_std}_{None if nuisance_std is None else nuisance_std.tobytes()}"
+        if key not in self.__dict__:
+            variance = self.residual_variance()
+            if not math.isfinite(variance):
+                self.__dict__[key] = np.full(k, np.inf)
+            else:
+                s_bar_inv = self.partial_fit(k, prior_std, nuisance_std)[2]
+                self.__dict__[key] = np.sqrt(variance * np.maximum(np.diag(s_bar_inv), 0.0))
+        return self.__dict__[key]
+
+    def least_squares(self, k: int, prior_std: float | None = None,
+                      nuisance_std: np.ndarray | None = None,
+                      around: np.ndarray | None = None) -> np.ndarray:
+        """The stack's least-squares values of its first ``k`` parameters, the nuisance ones
+        eliminated as in :meth:`partial_fit` (``S_αα α + S_αν ν = S_αb`` with ``ν = ν₀ − N α``
+        gives ``S̄ α = r``, ``r = S_αb − S_αν ν₀``), under the ridge ``δ`` about ``around``
+        (zeros if not given): ``α̂ = a + (S̄ + δI)⁻¹ (r − S̄ a)``. Directions the stack
+        determines come out at its fit whatever ``a``; the others stay near ``a``. ``a``
+        where the stack determines nothing (no more equations than parameters)."""
+        a = np.zeros(k) if around is None else np.asarray(around, dtype=float)
+        nu0, n, s_bar_inv = self.partial_fit(k, prior_std, nuisance_std)
+        s_bar = self.s_yy[:k, :k] - self.s_yy[:k, k:] @ n
+        r = self.s_yb[:k] - self.s_yy[:k, k:] @ nu0
+        return a + s_bar_inv @ (r - s_bar @ a)
 
     def information_inverse(self) -> float:
         """``(S₀₀ (1 + 10⁻³))⁻¹``, the inverse of the first parameter's (the mass's) own

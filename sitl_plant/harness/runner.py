@@ -54,8 +54,14 @@ COLUMNS = (["t_s"] + [f"p_{a}_m" for a in "ned"] + [f"p_ref_{a}_m" for a in "ned
            + ["est_mass_kg"] + [f"est_j{a}_kg_m2" for a in ("xx", "yy", "zz")]
            + ["truth_mass_kg"] + [f"truth_j{a}_kg_m2" for a in ("xx", "yy", "zz")]
            + [f"est_b_{a}_n" for a in "ned"]
-           + [f"est_com_{a}_m" for a in "xy"] + [f"truth_com_{a}_m" for a in "xy"])
+           + [f"est_com_{a}_m" for a in "xy"] + [f"truth_com_{a}_m" for a in "xy"]
+           + ["est_mass_sd_kg"] + [f"est_j{a}_sd_kg_m2" for a in ("xx", "yy", "zz")])
 _COL = {name: i for i, name in enumerate(COLUMNS)}
+# The estimates' reported spreads (Controller.uncertainty_vector) are recorded at 10 Hz of
+# simulated time, NaN between: they change when a window is recorded (a few per second) and
+# with the estimate's distance from its stack's fit, and are a Python call, not a kernel's.
+SPREAD_PERIOD_S = 0.1
+_SD = _COL["est_mass_sd_kg"]
 
 
 @dataclass
@@ -240,6 +246,7 @@ def _fly(scenario: Scenario, controller: Controller | None,
     # The loop runs 250 times per simulated second: what it calls is looked up once.
     measure, update, estimate_vector = (sensors.measure, controller.update,
                                         controller.estimate_vector)
+    spread_every = max(int(round(SPREAD_PERIOD_S * scenario.control_rate_hz)), 1)
     velocity = scenario.velocity_source.build()  # None: the sensors' velocity is flown
     accelerometer, x, fused_steps = (scenario.sensors.accelerometer, plant.x,
                                      steps_per if delay_steps == 0 else 0)
@@ -268,6 +275,8 @@ def _fly(scenario: Scenario, controller: Controller | None,
             rows[k], t, flat, cmd.thrust_n, cmd.moment_frd_nm,
             _NO_ESTIMATES if est is None else est, *mixing, *dynamics)
         k_done = k + 1
+        if est is not None and k % spread_every == 0:
+            rows[k, _SD:_SD + 4] = controller.uncertainty_vector()
 
         if delay_steps == 0:
             u_applied = u
@@ -309,6 +318,10 @@ def _fly(scenario: Scenario, controller: Controller | None,
             estimates["disturbance_force_n"] = list(map(float, est.disturbance_force_ned_n))
         if est.com_offset_xy_frd_m is not None:
             estimates["com_offset_xy_m"] = list(map(float, est.com_offset_xy_frd_m))
+        if est.mass_sd_kg is not None:
+            estimates["mass_sd"] = est.mass_sd_kg
+        if est.inertia_sd_kg_m2 is not None:
+            estimates["inertia_sd"] = list(map(float, est.inertia_sd_kg_m2))
         for key in ("excitation_mass", "excitation_inertia"):
             if getattr(est, key) is not None:
                 estimates[key] = getattr(est, key)
