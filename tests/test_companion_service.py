@@ -212,8 +212,9 @@ def test_ardupilot_without_the_thrust_bit_is_refused_with_the_reason():
             for name, value in (("GUID_OPTIONS", 0.0), ("GUID_TIMEOUT", 3.0)):
                 feed(svc, mavlink.MAVLink_param_value_message(name.encode(), value, 9, 2, 0))
         t += DT
-    assert [m.param_id for m in link.of("PARAM_REQUEST_READ")][:2] == ["GUID_OPTIONS",
-                                                                      "GUID_TIMEOUT"]
+    checked = [m.param_id for m in link.of("PARAM_REQUEST_READ")
+               if m.param_id in ("GUID_OPTIONS", "GUID_TIMEOUT")]  # (and the battery's)
+    assert checked[:2] == ["GUID_OPTIONS", "GUID_TIMEOUT"]
     assert svc.phase == "done" and "GUID_OPTIONS = 0" in svc.refusal
     assert "bit 3" in svc.refusal and "set GUID_OPTIONS to 8" in svc.refusal
     assert not link.setpoints()

@@ -35,11 +35,13 @@ def wait_for(process: Process, text: str, deadline: float) -> None:
 
 @contextlib.contextmanager
 def lockstep_flight(work: Path, instance: int, duration_s: float, daemon_args=(),
-                    vehicle_args=()):
+                    vehicle_args=(), flight: str | None = None):
     """Yields (daemon, vehicle) once the daemon is ready and the vehicle started; the
     daemon's summary goes to ``work/daemon.out``, its run directory is ``work/run``. Both
-    processes are stopped on every way out."""
-    (work / "flight.yaml").write_text(FLIGHT.format(duration=duration_s))
+    processes are stopped on every way out. ``flight``: the daemon's configuration (default:
+    FLIGHT for ``duration_s``)."""
+    (work / "flight.yaml").write_text(FLIGHT.format(duration=duration_s) if flight is None
+                                      else flight)
     with contextlib.ExitStack() as stack:
         out = open(work / "daemon.out", "w")
         stack.callback(out.close)

@@ -31,7 +31,7 @@ from tools.lockstep_flight import lockstep_flight, summary  # noqa: E402
 
 ATTITUDE_QUATERNION = 31
 SAMPLE_S = 10.0
-BATTERY_MAH_PER_HOUR = 20_000.0  # the seed000-quad hovers on about 5 A
+BATTERY_MAH_PER_HOUR = 20_000.0  # the seed000-quad draws about 9 A from its 4S pack
 STRETCH_S = 600.0  # the first and the last ten minutes are compared
 
 
@@ -74,8 +74,9 @@ def run(hours: float, instance: int, work: Path, log_max_mb: float | None) -> di
     duration = 3600.0 * hours
     args = [] if log_max_mb is None else ["--log-max-mb", str(log_max_mb)]
     samples = []
-    # A pack for the whole soak: the plant's 5000 mAh lands the vehicle after 52 min (the
-    # low-battery failsafe), and its sagging voltage reads as a heavier vehicle meanwhile.
+    # A pack for the whole soak: the vehicle's own (4S, 3.9 Ah, sitl_plant.physics.battery)
+    # is empty after about 20 minutes, and a flat pack sags below what the daemon's voltage
+    # compensation may make up (companion.daemon.battery).
     battery = [f"--param=BAT1_CAPACITY={BATTERY_MAH_PER_HOUR * hours:g}"]
     with lockstep_flight(work, instance, duration, args, battery) as (daemon, plant):
         started = time.monotonic()

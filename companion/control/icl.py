@@ -96,12 +96,25 @@ Discrete-time choices, and where this departs from the seed:
 - The drag and rate-damping fits are bounded below half ``k_v`` and ``k_Ω``: they are
   compensated as feedback of the opposite sign to those gains, and fitted from a ringing
   flight's first windows they once removed all of the loop's damping.
-- The gains follow the estimates as far as the stacks determine them (``follow_gains``,
-  :func:`~companion.control.icl_step.followed_gains`): the defaults are set for closed-loop
-  frequencies relative to the belief's mass and inertia, and kept at the belief's after
-  learning that the vehicle differs they left, say, a 30 % softer attitude loop. The rate
-  observer likewise engages only as far as the inertia is trusted
+- The gains follow the stacks' least-squares fits as far as the stacks determine them
+  (``follow_gains``, :func:`~companion.control.icl_step.followed_gains`): the defaults are
+  set for closed-loop frequencies relative to the belief's mass and inertia, and kept at the
+  belief's after learning that the vehicle differs they left, say, a 30 % softer attitude
+  loop. The fits, not the adaptive estimates: those also move with the tracking error, and
+  gains that followed them flew a slow-motor Crazyflie away. The rate observer likewise
+  engages only as far as the inertia is trusted
   (:func:`~companion.control.icl_step.observer_gain`): it predicts through Ĵ.
+- The gradient terms (seed 000's ``Γ_m y_m (e_v + c₁ e_x)``, ``Γ_J Y_Jᵀ(e_Ω + c₂ e_R)``) are
+  scaled by ``1 − w`` for a parameter trusted ``w`` (:meth:`ICLController._gradient_gains`):
+  an estimate the stack determines is moved by its ICL term alone, toward the data, not by a
+  tracking error an unmodelled effect leaves. Measured on the long flights
+  (tools/reproduce/long_flight.py): the Crazyflie with 72 ms motors on a figure-eight, told
+  its own airframe, went from an inertia estimate swinging 70 % (and a fly-away) to within
+  0.8 % after the first minute. After a detected change the restarted stack determines
+  nothing, and the terms are back at full gain for the transient.
+- Each estimate comes with its 1-sigma spread (``Estimates.mass_sd_kg``,
+  ``inertia_sd_kg_m2``; :func:`~companion.estimation.history.reported_spread`): the stack's
+  standard error, widened by the estimate's distance from the stack's fit.
 - In rate mode (``moment_applied`` False: the autopilot's rate loop makes the moment, not
   ``M`` above) the inertia law's gradient term ``Γ_J Y_Jᵀ(e_Ω + c₂ e_R)`` is off, since its
   derivation assumes ``M`` is applied; the ICL term alone learns θ_J from the moments rebuilt
@@ -360,7 +373,7 @@ class ICLController(Controller):
                            self._k_cl_j, bnd.inertia_min_kg_m2, bnd.inertia_max_kg_m2,
                            self._damping_max(bnd))
         self._fits: tuple = (None, None, ())  # the stacks the cached law inputs are for
-        self._errors = np.full(4, np.inf)  # σ of those stacks (_standard_errors)
+        self._errors: tuple = ()  # σ and the reduced systems of those stacks
         self.wrench_source: str | None = None
         self._out: np.ndarray | None = None  # the outputs of the last update
         self._out_state: ICLState | None = None  # the state that update left
@@ -447,9 +460,16 @@ class ICLController(Controller):
         (:func:`~companion.estimation.history.reported_spread`; inf where undetermined)."""
         s = self.state
         self._law_inputs(s.mass_stack, s.inertia_stack)  # the errors of these stacks
+        sigma, (m_bar, m_r, m_inv), (j_bar, j_r, j_inv) = self._errors
+        # The stacks' fits about the current estimate (HistoryStack.least_squares, inline:
+        # the daemon reads the estimates every control step).
+        k_j = j_bar.shape[0]
+        theta_j = s.theta_j[:k_j]
+        fit_j = theta_j + j_inv @ (j_r - j_bar @ theta_j)
+        fit_m = s.theta_m + float(m_inv[0, 0] * (m_r[0] - m_bar[0, 0] * s.theta_m))
         theta = np.array([s.theta_m, s.theta_j[0], s.theta_j[1], s.theta_j[2]])
-        return reported_spread(theta, self._errors,
-                               self._fits_about(s.mass_stack, s.inertia_stack, theta))
+        fit = np.array([fit_m, fit_j[0], fit_j[1], fit_j[2]])
+        return reported_spread(theta, sigma, fit)
 
     # -- the update -----------------------------------------------------------------------
     def _law_inputs(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> tuple:
@@ -485,7 +505,9 @@ class ICLController(Controller):
         law_args = (gamma_j, *self._constants[4:], gamma_m, *laws)
         inputs = (law_args, (*self._constants[:3], *law_args, trust, self._nm, self._ni))
         self._fits = (mass_stack, inertia_stack, inputs)
-        self._errors = sigma
+        m_args, j_args = self._fit_args()
+        self._errors = (sigma, mass_stack.reduced_system(*m_args),
+                        inertia_stack.reduced_system(*j_args))
         return inputs
 
     def _fit_args(self) -> tuple[tuple, tuple]:

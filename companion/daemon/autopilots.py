@@ -102,7 +102,8 @@ class Px4(AutopilotProfile):
     stream_ids = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 250.0,
                   mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 250.0,
                   mavlink.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS: 250.0,
-                  mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0}
+                  mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+                  mavlink.MAVLINK_MSG_ID_SYS_STATUS: 10.0}  # the pack's voltage
     _MODES = {(6, 0): "external", (4, 3): "hold", (4, 2): "takeoff", (4, 6): "land"}
     _SET = {"external": (6, 0), "hold": (4, 3), "land": (4, 6)}
 
@@ -155,7 +156,8 @@ class ArduPilot(AutopilotProfile):
     stream_ids = {mavlink.MAVLINK_MSG_ID_ATTITUDE_QUATERNION: 250.0,
                   mavlink.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 250.0,
                   mavlink.MAVLINK_MSG_ID_SERVO_OUTPUT_RAW: 250.0,
-                  mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0}
+                  mavlink.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 5.0,
+                  mavlink.MAVLINK_MSG_ID_SYS_STATUS: 10.0}  # the pack's voltage
     GUIDED, LOITER, LAND, GUIDED_NOGPS = 4, 5, 9, 20
     THRUST_AS_THRUST = 8  # GUID_OPTIONS bit 3
     output_range = (1000.0, 2000.0)  # PWM µs

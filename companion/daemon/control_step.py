@@ -114,7 +114,7 @@ class ControlStep:
     def _authority_limited(self, state: VehicleState, ref: Reference, cmd: Command) -> bool:
         """The thrust is at its limit on the side that would close the height error."""
         lim = self.config.limits
-        u = self.config.thrust_curve.normalised(cmd.thrust_n)
+        u = self.config.thrust_curve.normalised(cmd.thrust_n * self.tm.voltage.thrust_factor)
         below = state.p_ned_m[2] > ref.p_ned_m[2]  # NED: down is positive
         return (u >= lim.thrust_max and below) or (u <= lim.thrust_min and not below)
 
@@ -122,7 +122,10 @@ class ControlStep:
         """The setpoint message for ``cmd``; returns what it carries (thrust, x, y, z)."""
         cfg, lim = self.config, self.config.limits
         ms = int(round(t * 1000))
-        thrust = lim.thrust(cfg.thrust_curve.normalised(cmd.thrust_n))
+        # The thrust (and the moments) the pack can give now at this setpoint
+        # (companion.daemon.battery): (V_ref / V)² of what the curve says.
+        factor = self.tm.voltage.thrust_factor
+        thrust = lim.thrust(cfg.thrust_curve.normalised(cmd.thrust_n * factor))
         profile, target = self.tm.profile, self.tm.target
         if cfg.mode == "rate":
             rates = self.body_rates(state, cmd)
@@ -135,7 +138,7 @@ class ControlStep:
                 target, ms, q_sp, np.clip(ff, -lim.max_rate_frd_rad_s, lim.max_rate_frd_rad_s),
                 thrust))
             return (thrust, *euler_from_quat(q_sp))
-        moments = np.clip(cmd.moment_frd_nm / self.authority, -1.0, 1.0)
+        moments = np.clip(cmd.moment_frd_nm * factor / self.authority, -1.0, 1.0)
         self.link.send(profile.torque_message(target, ms, [*moments, thrust]))
         return (thrust, *moments)
 

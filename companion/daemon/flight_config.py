@@ -7,7 +7,10 @@ Keys (all but ``airframe`` optional; every error names the key and the expected 
     controller        type (icl default; geometric, adaptive, mrac, backstepping), belief
                       overrides (mass, inertia, ...), gains, adaptation, history, bounds
     attitude_gains    rate mode: rad/s per rad, [roll, pitch, yaw] (PX4's 6.5, 6.5, 2.8)
-    thrust_curve      max_thrust_n (default: the belief's rotors at full speed), expo (0)
+    thrust_curve      max_thrust_n (default: the belief's rotors at full speed), expo (0),
+                      voltage_compensation (true: scale with the pack's voltage,
+                      companion.daemon.battery), reference_voltage_v (the pack voltage the
+                      curve holds at; default from the autopilot's BAT1_* parameters)
     limits            thrust_min, thrust_max (normalised), max_tilt_deg, max_rate_deg_s [3]
     geofence          type box (low, high: NED m) | cylinder (center, radius_m, max_altitude_m)
     failsafe          stale_s (0.1), grace_s (0.5), link_timeout_s (3), on_stop hold|land,
@@ -67,6 +70,8 @@ class FlightConfig:
     mode: str = "rate"
     attitude_gains: np.ndarray = field(default_factory=lambda: np.array(DEFAULT_ATTITUDE_GAINS))
     thrust_curve: ThrustCurve | None = None
+    voltage_compensation: bool = True
+    reference_voltage_v: float | None = None
     limits: SetpointLimits = field(default_factory=SetpointLimits)
     geofence: Geofence | None = None
     failsafe: Failsafe = field(default_factory=Failsafe)
@@ -157,6 +162,8 @@ def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
                                        tc.float("expo", 0.0, min=0.0, max=1.0))
     except ValueError as exc:
         raise tc.error(None, str(exc)) from None
+    cfg.voltage_compensation = tc.bool("voltage_compensation", True)
+    cfg.reference_voltage_v = tc.float("reference_voltage_v", None, min=0.0, min_exclusive=True)
     tc.done()
     lim = root.section("limits")
     d = SetpointLimits()

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import logging
 
+from companion.daemon.battery import PARAMS as BATTERY_PARAMS
 from companion.daemon.telemetry import AUTOPILOT_COMPONENT, Telemetry
 from companion.mavlink import mavlink
 
@@ -36,6 +37,10 @@ class Outbox:
         self.request_version()
         for name in self.tm.profile.checked_params:
             self.tm.params.pop(name, None)
+        # What the voltage compensation needs to know (companion.daemon.battery); asked
+        # once, not waited for: an autopilot without them is flown with the fall-backs.
+        for name in BATTERY_PARAMS:
+            self.read_param(name)
 
     def request_version(self) -> None:
         self.command(mavlink.MAV_CMD_REQUEST_MESSAGE, mavlink.MAVLINK_MSG_ID_AUTOPILOT_VERSION)

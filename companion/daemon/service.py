@@ -282,6 +282,7 @@ class CompanionService:
                 else [float(x) for x in est.inertia_kg_m2],
                 "com_offset_xy_m": None if est is None or est.com_offset_xy_frd_m is None
                 else [float(x) for x in est.com_offset_xy_frd_m],
+                "battery": self.telemetry.voltage.summary(),
                 "mass_sd": None if est is None else est.mass_sd_kg,
                 "inertia_sd": None if est is None or est.inertia_sd_kg_m2 is None
                 else [float(x) for x in est.inertia_sd_kg_m2]}

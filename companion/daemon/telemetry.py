@@ -36,6 +36,7 @@ from collections import deque
 import numpy as np
 
 from companion.daemon.autopilots import AutopilotProfile
+from companion.daemon.battery import VoltageCompensation, speed_scaled_outputs
 from companion.daemon.flight_config import FlightConfig
 from companion.daemon.latency import LinkLatency
 from companion.daemon.learning import LearningTimeline
@@ -83,6 +84,8 @@ class Telemetry:
         self.landed_state = 0
         self.seen: set[str] = set()
         self.params: dict[str, float] = {}
+        self.voltage = VoltageCompensation(config.voltage_compensation,
+                                           config.reference_voltage_v)
         self.version: tuple[int, int, int] | None = None  # the firmware's, AUTOPILOT_VERSION
         self.acks: dict[int, int] = {}  # command → last result, cleared on each phase change
         self.t_now = 0.0  # vehicle time of the last state
@@ -125,8 +128,11 @@ class Telemetry:
         elif kind == "PARAM_VALUE":
             if math.isfinite(msg.param_value):
                 self.params[msg.param_id] = msg.param_value
+                self.voltage.take_params(self.params, self.armed)
             else:
                 self.counters["rejected_messages"] += 1
+        elif kind == "SYS_STATUS":
+            self.voltage.take_voltage(self.t_now, msg.voltage_battery)
         elif kind == "COMMAND_ACK":
             if msg.result >= mavlink.MAV_RESULT_ENUM_END:
                 self.counters["rejected_messages"] += 1
@@ -187,7 +193,10 @@ class Telemetry:
         if not np.all(np.isfinite(raw)):  # as if lost: the estimators leave its time out
             self.counters["rejected_outputs"] += 1
             return
-        outputs = (raw - lo) / (hi - lo)
+        # At the speed they give on the pack as it is now (companion.daemon.battery).
+        motor = self.config.belief.motor
+        outputs = speed_scaled_outputs((raw - lo) / (hi - lo), self.voltage.supply_ratio,
+                                       motor.speed_min_rad_s, motor.speed_max_rad_s)
         t_us = msg.time_usec  # SERVO_OUTPUT_RAW's wraps (32 bits): a jump back, accepted
         t = t_us * 1e-6
         late = _reordered(t, self.outputs_t_us * 1e-6)
@@ -214,7 +223,10 @@ class Telemetry:
     def heartbeat(self, msg) -> None:
         """Mode and arming from the autopilot's HEARTBEAT (its profile known)."""
         self.mode = self.profile.mode(msg)
-        self.armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        armed = bool(msg.base_mode & mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+        if armed and not self.armed:
+            self.voltage.take_params(self.params, True)
+        self.armed = armed
 
     def ready(self) -> bool:
         """An attitude can become a state: the autopilot is known and a position came."""

@@ -336,10 +336,19 @@ class HistoryStack:
         determines come out at its fit whatever ``a``; the others stay near ``a``. ``a``
         where the stack determines nothing (no more equations than parameters)."""
         a = np.zeros(k) if around is None else np.asarray(around, dtype=float)
-        nu0, n, s_bar_inv = self.partial_fit(k, prior_std, nuisance_std)
-        s_bar = self.s_yy[:k, :k] - self.s_yy[:k, k:] @ n
-        r = self.s_yb[:k] - self.s_yy[:k, k:] @ nu0
+        s_bar, r, s_bar_inv = self.reduced_system(k, prior_std, nuisance_std)
         return a + s_bar_inv @ (r - s_bar @ a)
+
+    def reduced_system(self, k: int, prior_std: float | None = None,
+                       nuisance_std: np.ndarray | None = None
+                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(S̄, r, (S̄ + δI)⁻¹)`` of :meth:`least_squares`, computed once per stack."""
+        key = f"_reduced_{k}_{prior_std}_{None if nuisance_std is None else nuisance_std.tobytes()}"
+        if key not in self.__dict__:
+            nu0, n, s_bar_inv = self.partial_fit(k, prior_std, nuisance_std)
+            self.__dict__[key] = (self.s_yy[:k, :k] - self.s_yy[:k, k:] @ n,
+                                  self.s_yb[:k] - self.s_yy[:k, k:] @ nu0, s_bar_inv)
+        return self.__dict__[key]
 
     def information_inverse(self) -> float:
         """``(S₀₀ (1 + 10⁻³))⁻¹``, the inverse of the first parameter's (the mass's) own

@@ -36,6 +36,7 @@ from sitl_plant.firmware.control import (HeadingSmoothing, PositionController, R
                                          attitude_rate_setpoint)
 from sitl_plant.firmware.mission import NAV_RTL, MissionItem, MissionRunner, RouteHeading
 from sitl_plant.firmware.params import SPECS, Parameters
+from sitl_plant.physics.battery import default_pack
 
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
@@ -144,6 +145,10 @@ class Autopilot:
         self.geodetic_origin = PX4_SITL_HOME  # the vehicle sets its own
         self.reached: deque[int] = deque(maxlen=64)  # MISSION_ITEM_REACHED to send
         self.mission_finished = False  # flown to its end since it was loaded or started
+        # The pack as the vehicle measures it (set before each step; None: no battery).
+        self.battery_cell_v: float | None = None
+        self.battery_remaining: float | None = None
+        self._battery_warned = 0  # 1 low announced, 2 critical acted on
 
     @staticmethod
     def _hover_fraction(airframe: Airframe) -> float:
@@ -157,7 +162,9 @@ class Autopilot:
         output is a normalised torque, so its bandwidth scales with authority / inertia per
         axis."""
         ratio = _generic_rate_bandwidth() * airframe.inertia_diagonal / torque_authority(airframe)
-        values = {"MPC_THR_HOVER": cls._hover_fraction(airframe)}
+        cells, capacity_mah = default_pack(airframe)
+        values = {"MPC_THR_HOVER": cls._hover_fraction(airframe), "BAT1_N_CELLS": cells,
+                  "BAT1_CAPACITY": capacity_mah}
         for axis, scale in zip(("ROLL", "PITCH", "YAW"), ratio):
             gains = {term: REFERENCE_RATE_GAINS.get(f"MC_{axis}RATE_{term}",
                                                     SPECS[f"MC_{axis}RATE_{term}"].default)
@@ -400,6 +407,12 @@ class Autopilot:
             self.outputs = np.full(self.airframe.rotor_count, IDLE)
             return self.outputs
         controls = self._controls(t_s, dt, p, v, q, omega)
+        if self.params["MC_BAT_SCALE_EN"] and self.battery_cell_v:
+            # PX4's MC_BAT_SCALE_EN (mc_rate_control, Battery::computeScale): torque and
+            # thrust times BAT1_V_CHARGED over the cell voltage, within 1..1.3 (PX4 low-pass
+            # filters the voltage first; the plant's pack has no noise to filter).
+            scale = min(max(self.params["BAT1_V_CHARGED"] / self.battery_cell_v, 1.0), 1.3)
+            controls = np.clip(controls * scale, [-1, -1, -1, 0], 1.0)
         thrust_n = controls[3] * self.airframe.thrust_max_n
         moment = controls[:3] * self.authority_nm
         self.outputs = self.mixer.motor_commands(thrust_n, moment)
@@ -408,11 +421,34 @@ class Autopilot:
     # -- hooks a personality overrides ----------------------------------------------------
     def _supervise(self, t_s: float) -> None:
         """Per-step failsafes. PX4: OFFBOARD without a setpoint for COM_OF_LOSS_T →
-        COM_OBL_RC_ACT."""
+        COM_OBL_RC_ACT; the battery's (:meth:`_battery_failsafe`)."""
         if self.mode == "OFFBOARD" and not self.offboard_available(t_s):
             action = int(self.params["COM_OBL_RC_ACT"])
             self.say(4, "Offboard lost: " + ("landing" if action == 4 else "holding"))
             self.land(t_s) if action == 4 else self._set_mode("AUTO.LOITER", t_s)
+        self._battery_failsafe(t_s)
+
+    def _battery_failsafe(self, t_s: float) -> None:
+        """PX4's battery failsafe (commander): below BAT_LOW_THR of the charge a warning;
+        below BAT_CRIT_THR, COM_LOW_BAT_ACT 2 lands and 3 returns (PX4 returns at critical
+        and lands at emergency; the emulation returns), 0 warns. Once each per flight."""
+        remaining = self.battery_remaining
+        if remaining is None or not self.armed or self.landed_state == LANDED_ON_GROUND:
+            return
+        if self._battery_warned < 1 and remaining < self.params["BAT_LOW_THR"]:
+            self._battery_warned = 1
+            self.say(4, "Low battery level! Return advised")
+        if self._battery_warned < 2 and remaining < self.params["BAT_CRIT_THR"]:
+            self._battery_warned = 2
+            action = int(self.params["COM_LOW_BAT_ACT"])
+            if action == 2:
+                self.say(2, "Critical battery level! Landing")
+                self.land(t_s)
+            elif action == 3:
+                self.say(2, "Critical battery level! Returning")
+                self.return_to_launch(t_s)
+            else:
+                self.say(2, "Critical battery level! Land now")
 
     def _leaving_ground(self, t_s: float) -> bool:
         """Whether, armed on the ground, the rotors spin up (else they idle)."""

@@ -85,8 +85,20 @@ SPECS: dict[str, ParamSpec] = {
     "COM_OBL_RC_ACT": ParamSpec(5, 0, 7, integer=True,
                                 description="offboard loss action: 0 position, 4 land, 5 hold"),
     "COM_DISARM_LAND": ParamSpec(2.0, -1.0, 20.0, description="s on ground before disarm"),
+    # The pack: the vehicle's defaults (Autopilot.default_params) fit its airframe.
     "BAT1_N_CELLS": ParamSpec(3, 1, 14, integer=True, description="cells in series"),
-    "BAT1_CAPACITY": ParamSpec(5000.0, 0.0, 100000.0, description="mAh"),
+    "BAT1_CAPACITY": ParamSpec(5000.0, 1.0, 100000.0, description="mAh"),
+    "BAT1_R_INTERNAL": ParamSpec(-1.0, -1.0, 0.2,
+                                 description="pack internal resistance, ohm (-1: from capacity)"),
+    "BAT1_V_CHARGED": ParamSpec(4.05, 3.6, 4.4, description="full cell voltage under load, V"),
+    "BAT1_V_EMPTY": ParamSpec(3.5, 2.5, 4.0, description="empty cell voltage under load, V"),
+    "BAT_LOW_THR": ParamSpec(0.15, 0.12, 0.5, description="low battery, fraction remaining"),
+    "BAT_CRIT_THR": ParamSpec(0.07, 0.05, 0.25, description="critical battery, fraction"),
+    "COM_LOW_BAT_ACT": ParamSpec(0, 0, 3, integer=True,
+                                 description="battery failsafe: 0 warn, 2 land at critical, "
+                                             "3 return at critical"),
+    "MC_BAT_SCALE_EN": ParamSpec(0, 0, 1, integer=True,
+                                 description="scale thrust and torque by battery voltage"),
 }
 
 

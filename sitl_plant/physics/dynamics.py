@@ -75,7 +75,8 @@ P_CD = 19  # parasitic drag, three values (body x, y, z)
 P_GE_R = 22  # rotor radius for ground effect (0: off)
 P_KF_LINEAR = 23  # the thrust's linear term: T = P_KF ω² + P_KF_LINEAR ω
 P_TAU_DOWN = 24  # the first-order lag while a rotor slows down (P_TAU while it speeds up)
-N_PRM = 25
+P_SUPPLY = 25  # the pack's voltage over the one the rotor figures hold at (1: nominal)
+N_PRM = 26
 
 STATE_BASE = 13
 
@@ -234,17 +235,20 @@ def _rest_on_ground(x):
 
 @njit(cache=True)
 def rotor_targets(u, prm, motor_model, n):
-    """ω_cmd (first order) or the ESC voltage (DC) for normalised commands ``u``."""
+    """ω_cmd (first order) or the ESC voltage (DC) for normalised commands ``u``. An ESC
+    drives its motor with a duty cycle of the pack's voltage, so both scale with the supply
+    ratio ``P_SUPPLY`` (a sagging pack: less speed, ω² less thrust, for the same command)."""
     out = np.empty(n)
+    supply = prm[P_SUPPLY]
     for i in range(n):
         ui = min(max(u[i], 0.0), 1.0)
         w = prm[P_W_MIN] + ui * (prm[P_W_MAX] - prm[P_W_MIN])
         if motor_model == MOTOR_FIRST_ORDER:
-            out[i] = w
+            out[i] = w * supply
         else:
             torque = prm[P_DC_B] * w + prm[P_KM] * w * w
             v = prm[P_DC_R] * torque / prm[P_DC_KT] + prm[P_DC_KE] * w
-            out[i] = min(max(v, 0.0), prm[P_DC_VMAX])
+            out[i] = min(max(v, 0.0), prm[P_DC_VMAX]) * supply
     return out
 
 

@@ -48,6 +48,7 @@ class Plant:
         self.prm[dyn.P_W_MAX] = motor.speed_max_rad_s
         self.prm[dyn.P_TAU] = motor.time_constant_s
         self.prm[dyn.P_TAU_DOWN] = motor.time_constant_down_s
+        self.prm[dyn.P_SUPPLY] = 1.0
         if motor.dc is not None:
             d = motor.dc
             self.prm[dyn.P_DC_R] = d.resistance_ohm
@@ -129,6 +130,11 @@ class Plant:
         if not 0 <= index < self.n_rotors:
             raise ValueError(f"motor index {index} out of range 0..{self.n_rotors - 1}")
         self.efficiency[index] = efficiency
+
+    def set_supply_ratio(self, ratio: float) -> None:
+        """The pack's voltage over the one the rotor figures hold at: the motors' speed for a
+        command scales with it (:func:`~sitl_plant.physics.dynamics.rotor_targets`)."""
+        self.prm[dyn.P_SUPPLY] = ratio
 
     def set_wind(self, velocity_ned_m_s=None, force_ned_n=None) -> None:
         if velocity_ned_m_s is not None:
