@@ -11,8 +11,13 @@ changed.
   room a window is added; when full, a new window replaces the entry whose replacement
   raises ``λ_min(S)`` the most, and only if it raises it at all. ``fifo`` keeps the last
   ``size`` windows, as seed 000's firmware does (ten one-sample windows).
-- **Ageing**: an entry older than ``max_age_s`` is replaced first, whatever its value, so the
-  stack keeps describing the vehicle as it flies now.
+- **Ageing**: an entry older than ``max_age_s`` is replaced first, so the stack keeps
+  describing the vehicle as it flies now, but only by a window that keeps
+  ``AGED_KEEP_FRACTION`` of the stack's ``λ_min(S)``; otherwise the max-min rule decides as
+  for any window. Unconditional ageing traded the stack of a manoeuvre for the windows of the
+  hovers after it: on 30-minute flights of a waypoint loop with 3 s hovers the inertia
+  estimates of seed 000's quad wandered to 210 % off, noise-free, the mass exact. A vehicle
+  that changes is found by the disagreement test below, not by ageing.
 - **Outliers and change** (one test, two outcomes): each new window is checked against the
   stack's own least-squares fit ``θ_fit`` (not the controller's moving estimate: after a
   change that moves toward the new data and would soon disagree with old and new windows
@@ -104,6 +109,12 @@ def _sums(ys, bs, count):
     return s_yy, s_yb, s_bb
 
 
+# An entry older than max_age_s gives way to a new window only if the stack keeps this much
+# of its information (λ_min) without it: ageing must not trade an informative stack for a
+# hover's on an unchanged vehicle (a change is the disagreement test's to find).
+AGED_KEEP_FRACTION = 0.9
+
+
 @njit(cache=True)
 def _choose_slot(ys, times, count, y_new, t_new, s_yy, max_age, fifo):
     """Index to write ``y_new`` into, or -1 to discard it."""
@@ -114,10 +125,14 @@ def _choose_slot(ys, times, count, y_new, t_new, s_yy, max_age, fifo):
     for j in range(n):
         if times[j] < times[oldest]:
             oldest = j
-    if fifo or t_new - times[oldest] > max_age:
+    if fifo:
         return oldest
     new_term = y_new.T @ y_new
-    best, best_lam = -1, lambda_min(s_yy)
+    lam_now = lambda_min(s_yy)
+    if t_new - times[oldest] > max_age and lambda_min(
+            s_yy - ys[oldest].T @ ys[oldest] + new_term) >= AGED_KEEP_FRACTION * lam_now:
+        return oldest
+    best, best_lam = -1, lam_now
     for j in range(n):
         lam = lambda_min(s_yy - ys[j].T @ ys[j] + new_term)
         if lam > best_lam * (1.0 + 1e-12):
