@@ -17,6 +17,7 @@ PORT = 14597
 PERIOD_MS = 4
 STALE_MS = 100  # the default failsafe.stale_s
 GRACE_MS = 500  # the default failsafe.grace_s
+ANSWER_WAIT_S = 0.05  # how long a state waits for its setpoint before the next is sent
 FLIGHT = """
 airframe: seed000-quad
 controller: {type: icl}
@@ -39,24 +40,31 @@ def test_position_telemetry_stops_and_setpoints_stop_within_100_ms(tmp_path):
     try:
         ms = 0
         deadline = time.monotonic() + 90
-        # Vehicle time runs only as this loop sends: 4 ms of it per step, as fast as the
-        # companion answers (no wall-clock pacing, so the test has no timing in it).
+        # Vehicle time runs only as this loop sends: 4 ms of it per step, each step once the
+        # companion has answered it (its setpoint for this state), or after ANSWER_WAIT_S
+        # without one (before it is ready, and once it must not answer). Waiting on any
+        # message instead let the next state go out before the answer to this one, whenever
+        # the companion sent something else first (its estimates), and the companion then
+        # rightly answered only the newer of the two.
         while time.monotonic() < deadline:
             position = stop_at_ms is None or ms < stop_at_ms
             if ms % 1000 == 0:
                 vehicle.heartbeat()
             vehicle.telemetry(ms, position=position)
-            select.select([sock], [], [], 0.05)
-            time.sleep(0.0005)
-            for msg in vehicle.poll():
-                if msg.get_type() == "SET_ATTITUDE_TARGET" and vehicle.offboard:
-                    answered.append(msg.time_boot_ms)
-                elif (msg.get_type() == "COMMAND_LONG"
-                      and msg.command == mavlink.MAV_CMD_DO_SET_MODE):
-                    if vehicle.offboard and offboard_at_ms is None:
-                        offboard_at_ms, stop_at_ms = ms, ms + 2000
-                    elif (msg.param2, msg.param3) == (4, 3) and stop_at_ms is not None:
-                        hold_at_ms = ms
+            wait_until, answer = time.monotonic() + ANSWER_WAIT_S, False
+            while not answer and time.monotonic() < wait_until:
+                select.select([sock], [], [], max(wait_until - time.monotonic(), 0.0))
+                for msg in vehicle.poll():
+                    if msg.get_type() == "SET_ATTITUDE_TARGET":
+                        answer = answer or msg.time_boot_ms >= ms
+                        if vehicle.offboard:
+                            answered.append(msg.time_boot_ms)
+                    elif (msg.get_type() == "COMMAND_LONG"
+                          and msg.command == mavlink.MAV_CMD_DO_SET_MODE):
+                        if vehicle.offboard and offboard_at_ms is None:
+                            offboard_at_ms, stop_at_ms = ms, ms + 2000
+                        elif (msg.param2, msg.param3) == (4, 3) and stop_at_ms is not None:
+                            hold_at_ms = ms
             if hold_at_ms is not None:
                 break
             ms += PERIOD_MS
