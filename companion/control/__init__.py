@@ -59,7 +59,8 @@ def _adaptation(belief: Airframe, section: Section) -> AdaptationGains:
         rate_j=a.float("rate_j", d.rate_j, min=0.0, max=50.0),
         rate_m=a.float("rate_m", d.rate_m, min=0.0, max=50.0),
         disturbance=a.bool("disturbance", d.disturbance),
-        follow_gains=a.bool("follow_gains", d.follow_gains))
+        follow_gains=a.bool("follow_gains", d.follow_gains),
+        force_observer=a.bool("force_observer", d.force_observer))
     a.done()
     return out
 
@@ -145,7 +146,7 @@ def _mrac(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
     bounds = _bounds(belief, section)
     controller = MracController(belief, gains, k, (a.gamma_m, a.c1, a.k_cl_m), _history(section),
                                 bounds.mass_kg, (bounds.inertia_min_kg_m2, bounds.inertia_max_kg_m2),
-                                _limits(section)["max_tilt_rad"], a.rate_m)
+                                _limits(section)["max_tilt_rad"], a.rate_m, a.force_observer)
     section.done()
     return controller
 

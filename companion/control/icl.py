@@ -112,6 +112,13 @@ Discrete-time choices, and where this departs from the seed:
   its own airframe, went from an inertia estimate swinging 70 % (and a fly-away) to within
   0.8 % after the first minute. After a detected change the restarted stack determines
   nothing, and the terms are back at full gain for the transient.
+- A sudden change is held while the estimates catch up (``adaptation.force_observer``,
+  :mod:`companion.estimation.force_observer`): the force and the roll/pitch moment the model
+  leaves out are observed from each interval's residual and compensated beyond a dead zone
+  (3 % of the weight; the moment ``k_R`` holds at 1 degree). The stacks need about 1.5 s to
+  see a pickup; meanwhile a 1.30 kg quad taking +0.62 kg sank 1.26 m (0.21 m with the
+  observers), and a Crazyflie taking +13 % five percent of an arm off-centre tilted 7 degrees
+  and left its mission. In steady flight the estimates explain the wrench and nothing is added.
 - Each estimate comes with its 1-sigma spread (``Estimates.mass_sd_kg``,
   ``inertia_sd_kg_m2``; :func:`~companion.estimation.history.reported_spread`): the stack's
   standard error, widened by the estimate's distance from the stack's fit.
@@ -143,6 +150,9 @@ from companion.control.icl_kernels import (  # the kernels, importable from here
     DAMPING_MAX_PER_S, INERTIA_PRIOR_FRACTION, N_J, N_NU, N_ROT, PRODUCT_FRACTION_MAX,
     adapt_rotational, icl_law, inertia_from_parameters, offset_moment, rate_quadratics,
     rotational_increments, rotational_regressor)
+from companion.estimation.force_observer import (FORCE_DEADZONE_OF_WEIGHT, FORCE_MAX_OF_WEIGHT,
+                                                 FORCE_OBSERVER_LOOP_RATIO, MOMENT_DEADZONE_RAD, MOMENT_MAX_RAD,
+                                                 MOMENT_OBSERVER_LOOP_RATIO, observer_rate_per_s)
 from companion.estimation.history import HistoryConfig, HistoryStack, reported_spread
 from companion.estimation.mass import (DRAG_MAX_PER_KG, N_DISTURBANCE, WIND_FORCE_MAX_G)
 from companion.estimation.projection import project_inertia
@@ -177,6 +187,7 @@ class AdaptationGains:
     rate_m: float = 2.0  # 1/s: approach to the stack's least-squares mass (extended)
     disturbance: bool = True  # extended: estimate and compensate drag and steady wind force
     follow_gains: bool = True  # extended: the gains follow the estimates as far as trusted
+    force_observer: bool = True  # extended: hold the unexplained force (force_observer)
 
     def __post_init__(self) -> None:
         if self.model not in MODELS:
@@ -357,6 +368,19 @@ class ICLController(Controller):
         prm[k.P_FOLLOW_GAINS] = 1.0 if self.follow_gains else 0.0
         prm[k.P_BELIEF_MASS] = belief.mass_kg
         prm[k.P_BELIEF_J:k.P_BELIEF_J + 3] = belief.inertia_diagonal
+        if self._extended and a.force_observer:
+            prm[k.P_FORCE_RATE] = observer_rate_per_s(
+                math.sqrt(float(self.gains.kx[2]) / belief.mass_kg), FORCE_OBSERVER_LOOP_RATIO,
+                m.time_constant_s)
+            prm[k.P_FORCE_BOUNDS:k.P_FORCE_BOUNDS + 2] = (FORCE_DEADZONE_OF_WEIGHT,
+                                                          FORCE_MAX_OF_WEIGHT)
+            k_r = float(np.min(self.gains.kr[:2]))
+            j_xy = float(np.max(belief.inertia_diagonal[:2]))
+            prm[k.P_MOMENT_RATE] = observer_rate_per_s(math.sqrt(k_r / j_xy),
+                                                       MOMENT_OBSERVER_LOOP_RATIO,
+                                                       m.time_constant_s)
+            prm[k.P_MOMENT_BOUNDS:k.P_MOMENT_BOUNDS + 2] = (k_r * MOMENT_DEADZONE_RAD,
+                                                            k_r * MOMENT_MAX_RAD)
         self._prm = prm
         # The nuisance parameters' priors, about zero (HistoryStack.partial_fit): a centre of
         # mass within a tenth of an arm, damping and drag within half their bounds, a wind

@@ -11,6 +11,7 @@ from numba import njit
 
 from companion.control.se3 import (attitude_errors, desired_attitude, force_vector_derivatives,
                                    omega_bar)
+from companion.estimation.force_observer import transient_force
 from companion.estimation.mass import disturbance_force
 from companion.estimation.projection import project_inertia
 from companion.geometry import matvec, matvec_t, quat_to_rotmat, rotmat_to_quat
@@ -98,9 +99,12 @@ def offset_moment(f, c):
     return out
 
 
+_NO_MOMENT = np.zeros(3)
+
+
 @njit(cache=True)
 def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, theta_nu, psi_d,
-            gains, limits, g):
+            gains, limits, g, d_hat, transient_bounds, tau_hat, moment_bounds):
     """Thrust, moment, attitude setpoint and the regressors of the ICL controller at one
     sample, in one compiled call (it runs every control step).
 
@@ -109,27 +113,36 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, th
     derivatives are left out of Ȧ, Ä: it changes slowly next to the reference). The law's
     moment is about the centre of mass; the rotors are allocated about the belief's, so the
     thrust's lever arm through the estimated offset ``ν[:2]`` is taken off and the
-    aerodynamic damping ``ν[2:] Ω`` the rotors meet is added.
+    aerodynamic damping ``ν[2:] Ω`` the rotors meet is added. ``d_hat`` is the observed
+    force the model leaves out (:mod:`companion.estimation.force_observer`); what of it
+    ``F̂_d`` does not already cover is compensated beyond a dead zone
+    (``transient_bounds``: dead zone and bound, N; a zero bound turns it off) and returned
+    as ``f_transient``; likewise the observed moment ``tau_hat`` (roll and pitch) beyond
+    ``moment_bounds``, taken off the moment and returned as ``m_transient``.
     """
     kx, kv, kr, komega = gains[0], gains[1], gains[2], gains[3]
     r = quat_to_rotmat(q)
     f_dist = disturbance_force(r, v, psi_d) if psi_d.shape[0] > 0 else np.zeros(3)
+    f_transient = (transient_force(d_hat, f_dist, transient_bounds[0], transient_bounds[1])
+                   if transient_bounds[1] > 0.0 else np.zeros(3))
     e_x = p - flat_d[0]
     e_v = v - flat_d[1]
     y_m = -flat_d[2].copy()
     y_m[2] += g
     a_vec, a_dot, a_ddot, f, limited = force_vector_derivatives(
-        e_x, e_v, r, flat_d[3], flat_d[4], y_m * theta_m + f_dist, kx, kv, theta_m, g, limits[0],
-        limits[1])
+        e_x, e_v, r, flat_d[3], flat_d[4], y_m * theta_m + f_dist + f_transient, kx, kv, theta_m,
+        g, limits[0], limits[1])
     r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
     e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
     y_j = rotational_regressor(omega, omega_bar(r, omega, r_d, omega_d, omega_d_dot))
+    m_transient = (transient_force(tau_hat, _NO_MOMENT, moment_bounds[0], moment_bounds[1])
+                   if moment_bounds[1] > 0.0 else _NO_MOMENT)
     moment = (-kr * e_r - komega * e_omega - matvec(y_j, theta_j) - offset_moment(f, theta_nu[:2])
-              + theta_nu[2:] * omega)
+              + theta_nu[2:] * omega - m_transient)
     m = r_d.T @ r
     psi = 0.5 * (3.0 - m[0, 0] - m[1, 1] - m[2, 2])
     return (f, moment, rotmat_to_quat(r_d), omega - e_omega, e_x, e_v, e_r, e_omega, psi, y_m,
-            y_j, limited, r, f_dist)
+            y_j, limited, r, f_dist, f_transient, m_transient)
 
 
 @njit(cache=True)

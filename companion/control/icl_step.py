@@ -29,6 +29,7 @@ from companion.control.icl_kernels import (N_ROT, adapt_rotational, icl_law,
                                            rate_quadratics, rotational_increments)
 from companion.estimation.actuators import applied_wrench
 from companion.estimation.angular_velocity import observe_rates
+from companion.estimation.force_observer import force_after, observe_moment
 from companion.estimation.icl import advance_window
 from companion.estimation.mass import (disturbance_increments, drag_regressor, mass_law,
                                        translational_increments)
@@ -50,7 +51,9 @@ X_DRAG_PREV = 40  # 9: R diag(Rᵀv) at the previous sample (row-major)
 X_DRAG_KNOWN = 49  # 1 once X_DRAG_PREV holds a value
 X_MASS_KNOWN_S = 50  # of the mass window's elapsed time, how much had known data
 X_INERTIA_KNOWN_S = 51
-X_FIXED = 52  # then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1),
+X_FORCE_OBSERVED = 52  # 3: the force the model leaves out (force_observer), NED, N
+X_MOMENT_OBSERVED = 55  # 3: the moment it leaves out (roll, pitch; yaw 0), FRD, N m
+X_FIXED = 58  # then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1),
 #               the inertia regression's filter (ni) and window (ni + 1)
 
 
@@ -94,7 +97,9 @@ OUT_Y_M = 33  # 3
 OUT_Y_J = 36  # 18: Y_J (3×6, row-major)
 OUT_ESTIMATES = 54  # 9: Controller.estimate_vector after this update
 OUT_FINITE = 63  # 1 when the command (thrust, moment, setpoint, feed-forward) is finite
-OUT_FIXED = 64  # then: the closed mass window (nm + 1), the closed inertia window (ni + 1)
+OUT_F_TRANSIENT = 64  # 3: the observed force compensated in the thrust vector (NED, N)
+OUT_M_TRANSIENT = 67  # 3: the observed moment taken off the moment (FRD, N m)
+OUT_FIXED = 70  # then: the closed mass window (nm + 1), the closed inertia window (ni + 1)
 
 # -- the constants (ICLController._prm) -------------------------------------------------------
 P_K_F, P_W_MIN, P_W_MAX, P_TAU = 0, 1, 2, 3
@@ -110,7 +115,11 @@ P_BELIEF_COM = 22  # 2: the belief's centre of mass (x, y) from the rotor-plane 
 P_BELIEF_MASS = 24  # the belief's mass and inertia diagonal (3), which the gains were set for
 P_BELIEF_J = 25
 P_FOLLOW_GAINS = 28  # 1: the gains follow the trusted estimates (followed_gains)
-P_SIZE = 29
+P_FORCE_RATE = 29  # the force observer's bandwidth (1/s; 0: no observer)
+P_FORCE_BOUNDS = 30  # 2: its compensation's dead zone and bound, of the estimated weight
+P_MOMENT_RATE = 32  # the moment observer's bandwidth (1/s; 0: no observer)
+P_MOMENT_BOUNDS = 33  # 2: its compensation's dead zone and bound (N m)
+P_SIZE = 35
 
 SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 
@@ -162,11 +171,30 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     else:
         omega = omega_meas
     psi_d = x[X_PSI:X_PSI + 5] if disturbance else x[X_PSI:X_PSI]
-    (f, moment, q_sp, rate_ff, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r_now,
-     f_dist) = icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, x[X_MASS], theta_j,
-                       theta_nu, psi_d, followed_gains(gains, trust, prm),
-                       limits, prm[P_G])
+    d_hat = x[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3]
+    tau_hat = x[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3]
+    (f, moment, q_sp, rate_ff, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r_now, f_dist,
+     f_transient, m_transient) = icl_law(
+        p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, x[X_MASS], theta_j, theta_nu, psi_d,
+        followed_gains(gains, trust, prm), limits, prm[P_G], d_hat,
+        prm[P_FORCE_BOUNDS:P_FORCE_BOUNDS + 2] * (x[X_MASS] * prm[P_G]), tau_hat,
+        prm[P_MOMENT_BOUNDS:P_MOMENT_BOUNDS + 2])
     b3 = r_now[:, 2].copy()
+    # The observed force and moment, from this interval's data (used from the next step on).
+    new[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3] = force_after(
+        d_hat, prm[P_FORCE_RATE], landed, interval_ok, dt, x[X_MASS], prm[P_G],
+        x[X_V_PREV:X_V_PREV + 3], v, x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied)
+    # The moment only where it is this controller's (torque mode) and known.
+    if (landed or prm[P_MOMENT_RATE] == 0.0 or prm[P_MOMENT_APPLIED] == 0.0
+            or source == SOURCE_NONE):
+        new[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3] = 0.0
+    elif interval_ok:
+        omega_prev = x[X_OMEGA_PREV:X_OMEGA_PREV + 3]
+        model = (m_applied + offset_moment(f_applied, theta_nu[:2])
+                 - theta_nu[2:] * (0.5 * (omega_prev + omega_meas)))
+        new[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3] = observe_moment(
+            tau_hat, prm[P_MOMENT_RATE], dt, inertia_from_parameters(theta_j), omega_prev,
+            omega_meas, model)
     quad = rate_quadratics(omega_meas)
     adapting = interval_ok and not landed
     gradient_on = not (saturated or limited)
@@ -183,6 +211,8 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     out[OUT_ADAPTING] = 1.0 if adapting else 0.0
     if disturbance:
         out[OUT_F_DIST:OUT_F_DIST + 3] = f_dist
+    out[OUT_F_TRANSIENT:OUT_F_TRANSIENT + 3] = f_transient
+    out[OUT_M_TRANSIENT:OUT_M_TRANSIENT + 3] = m_transient
     out[OUT_GRADIENT] = 1.0 if gradient_on else 0.0
     out[OUT_Y_M:OUT_Y_M + 3] = y_m
     out[OUT_Y_J:OUT_Y_J + 18] = y_j.ravel()

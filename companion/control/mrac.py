@@ -80,6 +80,8 @@ from companion.control.mrac_kernels import (  # the kernels, importable from her
     attitude_step, command_filter, inertia_from_lambda, mrac_adapt, mrac_front, mrac_torque,
     position_loop, reference_model_step)
 from companion.estimation.actuators import MotorOutputModel
+from companion.estimation.force_observer import (FORCE_DEADZONE_OF_WEIGHT, FORCE_MAX_OF_WEIGHT,
+                                                 FORCE_OBSERVER_LOOP_RATIO, observer_rate_per_s)
 from companion.estimation.history import HistoryConfig, HistoryStack, reported_spread
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
@@ -221,7 +223,7 @@ class MracController(Controller):
                  history: HistoryConfig | None = None, mass_bounds: tuple | None = None,
                  inertia_bounds: tuple | None = None,
                  max_tilt_rad: float = math.radians(60.0),
-                 mass_rate_per_s: float | None = 2.0) -> None:
+                 mass_rate_per_s: float | None = 2.0, force_observer: bool = True) -> None:
         super().__init__(belief)
         self.gains = gains or MracGains()
         self.k_p, self.k_d = position_gains or lqr_position_gains()
@@ -247,6 +249,12 @@ class MracController(Controller):
         prm[k.P_RECORD] = 1.0 if learns else 0.0
         prm[k.P_GAMMA_M], prm[k.P_C1] = gamma_m, c1
         prm[k.P_MASS_LO], prm[k.P_MASS_HI] = lo, hi
+        if force_observer:
+            prm[k.P_FORCE_RATE] = observer_rate_per_s(math.sqrt(self.k_p),
+                                                      FORCE_OBSERVER_LOOP_RATIO,
+                                                      belief.motor.time_constant_s)
+            prm[k.P_FORCE_BOUNDS:k.P_FORCE_BOUNDS + 2] = (FORCE_DEADZONE_OF_WEIGHT,
+                                                          FORCE_MAX_OF_WEIGHT)
         self._prm = prm
         a = self.attitude
         self._constants = (motors.b, a._prm, a.j_d, a.j_d_inv, a.theta_d)

@@ -109,15 +109,17 @@ def inertia_from_lambda(lambda_hat):
 
 
 @njit(cache=True)
-def position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt):
+def position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt, f_transient):
     """The position loop (eqs. 37-39): the thrust, the reference attitude ``q_r``, ``R e3``
-    and what the mass law reads (``Y_m``, e_x, e_v, whether the tilt limit acted)."""
+    and what the mass law reads (``Y_m``, e_x, e_v, whether the tilt limit acted).
+    ``f_transient`` (NED, N) is added to the desired force: the observed force the mass
+    estimate does not yet explain (:mod:`companion.estimation.force_observer`)."""
     e_x = p - flat[0]
     e_v = v - flat[1]
     y_m = -flat[2].copy()
     y_m[2] += g
     # A = −m̂ u_pd = m̂ (K_p e_x + K_d e_v + g e3 − p̈_d): the desired force, e3 down.
-    a_vec = m_hat * (k_p * e_x + k_d * e_v + y_m)
+    a_vec = m_hat * (k_p * e_x + k_d * e_v + y_m) + f_transient
     limited = limit_force_vector(a_vec, m_hat, g, tan_max_tilt)
     thrust = math.sqrt(dot(a_vec, a_vec))
     zero = np.zeros(3)
@@ -126,13 +128,13 @@ def position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt):
 
 
 @njit(cache=True)
-def mrac_front(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt, speeds, outputs, dt,
-               apply_outputs, k_f, w_min, w_max, tau, b_alloc):
+def mrac_front(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt, f_transient, speeds,
+               outputs, dt, apply_outputs, k_f, w_min, w_max, tau, b_alloc):
     """The position loop and, over an interval with motor outputs (``apply_outputs``), the
     wrench they applied (:func:`applied_wrench`), in one compiled call; without, the speeds
     held, the thrust as commanded and no moment."""
     thrust, q_r, b3, y_m, e_x, e_v, limited = position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d,
-                                                            g, tan_max_tilt)
+                                                            g, tan_max_tilt, f_transient)
     if apply_outputs:
         speeds, f_applied, m_applied, saturated = applied_wrench(speeds, outputs, dt, k_f,
                                                                  w_min, w_max, tau, b_alloc)

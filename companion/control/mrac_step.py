@@ -18,6 +18,7 @@ from numba import njit
 
 from companion.control.base import DT_MAX_S, DT_MIN_S
 from companion.control.mrac_kernels import attitude_step, inertia_from_lambda, mrac_front
+from companion.estimation.force_observer import force_after, transient_force
 from companion.estimation.icl import advance_window
 from companion.estimation.mass import mass_law, translational_increments
 
@@ -36,7 +37,8 @@ X_LAST_TAU = 35  # 3: the moment commanded at the previous sample
 X_V_PREV = 38  # 3
 X_B3_PREV = 41  # 3: R e3 at the previous sample
 X_INERTIA = 44  # 3: the inertia diagonal Λ̂ implies (the belief's until the loop starts)
-X_FIXED = 47  # then: rotor speeds (n), the mass window's filter (6) and window (7)
+X_FORCE_OBSERVED = 47  # 3: the force the model leaves out (force_observer), NED, N
+X_FIXED = 50  # then: rotor speeds (n), the mass window's filter (6) and window (7)
 N_MASS = 6  # y_m (3) and F (3)
 
 
@@ -62,9 +64,12 @@ P_K_F, P_W_MIN, P_W_MAX, P_TAU = 4, 5, 6, 7
 P_ADAPT_FROM = 8
 P_FILTER_S, P_WINDOW_S, P_RECORD = 9, 10, 11
 P_GAMMA_M, P_C1, P_MASS_LO, P_MASS_HI = 12, 13, 14, 15  # (the ICL gain: mrac_step's m_gain)
-P_SIZE = 16
+P_FORCE_RATE = 16  # the force observer's bandwidth (1/s; 0: no observer)
+P_FORCE_BOUNDS = 17  # 2: its compensation's dead zone and bound, of the estimated weight
+P_SIZE = 19
 
 _NO_FIT = np.zeros(0)
+_NO_FORCE = np.zeros(3)
 _NO_FIT_2D = np.zeros((0, 1))
 
 
@@ -81,13 +86,21 @@ def mrac_step(x, t, p, v, q, omega, flat, yaw, outputs, have_outputs, landed, pr
     out = np.zeros(OUT_SIZE)
     dt = t - x[X_T_PREV]  # NaN on the first sample
     interval_ok = DT_MIN_S <= dt <= DT_MAX_S
+    d_hat = x[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3]
+    weight = x[X_MASS] * prm[P_G]
+    f_transient = (transient_force(d_hat, _NO_FORCE, prm[P_FORCE_BOUNDS] * weight,
+                                   prm[P_FORCE_BOUNDS + 1] * weight)
+                   if prm[P_FORCE_RATE] > 0.0 else _NO_FORCE)
     (thrust, q_r, b3, y_m, e_x, e_v, limited, speeds, f_applied, m_applied,
      saturated) = mrac_front(p, v, q, flat, yaw, x[X_MASS], prm[P_K_P], prm[P_K_D], prm[P_G],
-                             prm[P_TAN_TILT], x[o_speeds:o_speeds + rotors], outputs, dt,
-                             interval_ok and have_outputs, prm[P_K_F], prm[P_W_MIN],
-                             prm[P_W_MAX], prm[P_TAU], b_alloc)
+                             prm[P_TAN_TILT], f_transient, x[o_speeds:o_speeds + rotors],
+                             outputs, dt, interval_ok and have_outputs, prm[P_K_F],
+                             prm[P_W_MIN], prm[P_W_MAX], prm[P_TAU], b_alloc)
     new[o_speeds:o_speeds + rotors] = speeds
     adapting = interval_ok and not landed
+    new[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3] = force_after(
+        d_hat, prm[P_FORCE_RATE], landed, interval_ok, dt, x[X_MASS], prm[P_G],
+        x[X_V_PREV:X_V_PREV + 3], v, x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied)
 
     # The attitude loop (started on the first sample from the reference attitude).
     if x[X_STARTED] == 0.0:

@@ -93,7 +93,46 @@ class Scenario:
         return int(round(self.physics_rate_hz / self.control_rate_hz))
 
 
-def _events(section: Section, raw: list, rotor_count: int, duration_s: float) -> tuple[Event, ...]:
+# With ``lengths_in_arms: true`` these trajectory keys are in arm lengths of the airframe (and
+# the payloads' offsets too): one mission file then flies the same pattern, relative to its
+# size, on a 30 g and a 25 kg vehicle.
+ARM_LENGTH_KEYS = ("points", "center", "size", "radius", "position", "climb_m_s")
+
+
+def _in_metres(raw: Any, arm_m: float) -> Any:
+    """A trajectory mapping's lengths (:data:`ARM_LENGTH_KEYS`) from arm lengths to metres;
+    anything not numeric is left for the trajectory's own checks to report."""
+    if not isinstance(raw, dict):
+        return raw
+
+    def scaled(value: Any) -> Any:
+        if isinstance(value, bool):
+            return value
+        if isinstance(value, (int, float)):
+            return value * arm_m
+        if isinstance(value, list):
+            return [scaled(v) for v in value]
+        return value
+
+    return {k: scaled(v) if k in ARM_LENGTH_KEYS else v for k, v in raw.items()}
+
+
+def _payload(body: Section, t: float, truth: Airframe, arm_m: float | None) -> Event:
+    """A payload event: ``mass`` (kg) or ``mass_fraction`` (of the airframe's mass);
+    ``offset`` in metres, or in arm lengths under ``lengths_in_arms``."""
+    if body.has("mass") and body.has("mass_fraction"):
+        raise body.error("mass_fraction", "expected mass or mass_fraction, not both")
+    mass = (body.float("mass_fraction", min=0.0) * truth.mass_kg if body.has("mass_fraction")
+            else body.float("mass", 0.0))
+    offset = body.vector("offset", 3, [0.0, 0.0, 0.0])
+    return Event(t, "payload", payload_mass_kg=mass,
+                 payload_inertia_kg_m2=body.vector("inertia", 3, [0.0, 0.0, 0.0]),
+                 payload_offset_frd_m=offset * (arm_m or 1.0))
+
+
+def _events(section: Section, raw: list, truth: Airframe, duration_s: float,
+            arm_m: float | None) -> tuple[Event, ...]:
+    rotor_count = truth.rotor_count
     events = []
     for i, item in enumerate(raw):
         ev = Section(item, section.source, f"events[{i}]")
@@ -104,9 +143,7 @@ def _events(section: Section, raw: list, rotor_count: int, duration_s: float) ->
         kind = kinds[0]
         body = ev.section(kind)
         if kind == "payload":
-            event = Event(t, kind, payload_mass_kg=body.float("mass", 0.0),
-                          payload_inertia_kg_m2=body.vector("inertia", 3, [0.0, 0.0, 0.0]),
-                          payload_offset_frd_m=body.vector("offset", 3, [0.0, 0.0, 0.0]))
+            event = _payload(body, t, truth, arm_m)
         elif kind == "wind":
             velocity = body.vector("velocity_m_s", 3, None)
             force = body.vector("force_n", 3, None)
@@ -190,7 +227,10 @@ def scenario_from_mapping(doc: Any, source: str, base_dir: Path | None = None) -
         raise ctl.error("belief", "expected a mapping of airframe fields")
     belief = with_fields(airframe_spec, belief_fields, source, "controller.belief", base_dir)
 
-    trajectory = trajectory_from_config(root.section("trajectory"))
+    arm_m = truth.arm_length_m if root.bool("lengths_in_arms", False) else None
+    trajectory = trajectory_from_config(
+        Section(_in_metres(root.raw("trajectory"), arm_m), source, "trajectory") if arm_m
+        else root.section("trajectory"))
     duration = root.float("duration_s", min=0.0, min_exclusive=True)
     physics_rate = root.float("physics_rate_hz", 1000.0, min=1.0)
     control_rate = root.float("control_rate_hz", 250.0, min=1.0)
@@ -213,7 +253,7 @@ def scenario_from_mapping(doc: Any, source: str, base_dir: Path | None = None) -
         source=source, airframe=truth, belief=belief, controller_type=ctl_type, controller=ctl,
         trajectory=trajectory, sensors=sensors, velocity_source=velocity_source,
         wind_velocity_ned_m_s=wind_velocity, wind_force_ned_n=wind_force, turbulence=turbulence,
-        events=_events(root, root.list("events", []) or [], truth.rotor_count, duration),
+        events=_events(root, root.list("events", []) or [], truth, duration, arm_m),
         initial=_initial(root.section("initial"), trajectory), duration_s=duration,
         physics_rate_hz=physics_rate, control_rate_hz=control_rate,
         control_delay_s=root.float("control_delay_s", 0.0, min=0.0),

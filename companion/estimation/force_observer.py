@@ -1,0 +1,134 @@
+"""Fast observers of the force and the moment the model leaves out, and the share of them a
+controller compensates while its parameter estimates catch up.
+
+The model is the controller's own, ``m̂ v̇ = m̂ g e3 − f R e3 + d`` (NED, N): ``d`` is
+whatever the estimated mass and disturbance fit do not explain. Its estimate is the
+first-order low-pass (rate ``λ``, 1/s) of the residual of each control interval,
+
+    d̂ ← d̂ + min(1, λ Δt) (m̂ (Δv/Δt − g e3) + f̄ b̄3 − d̂),
+
+with ``f̄`` the mean thrust applied over the interval (the controller's rebuilt wrench) and
+``b̄3`` the mean of ``R e3`` at its ends. It is the momentum observer of the disturbance-
+force estimators (seed 001 estimates such a force ``b`` adaptively, through the tracking
+error): here the residual is measured directly, so its rate is a bandwidth, not a gain.
+Because it works on increments, a step of ``m̂`` moves the residual, not ``d̂``.
+
+Why a controller with a mass estimate needs it: a sudden payload is a step of ``d``
+(``Δm g`` downward) that the mass estimate absorbs only once its history stack has seen
+the change (about a second and a half: three disagreeing windows, then a refill). Until
+then the position loop alone holds the vehicle, and its stiffness is set for tracking, not
+for a step of half the weight: a 1.30 kg quad taking +0.62 kg sank 1.26 m with ICL and
+1.16 m with MRAC. The compensation (:func:`transient_force`) is ``d̂`` less what the
+controller already compensates (its disturbance fit), through a dead zone of a few percent
+of the weight: in steady flight the estimates explain the forces and nothing is added (the
+loop, its margins and its gradient terms are those without the observer); after a pickup it
+holds altitude, and it fades as the mass estimate takes over, since the residual is then
+explained. The regressions learn from the thrust actually applied, which includes the
+compensation, so the estimates stay unbiased.
+
+The moment observer does the same for the rotational model (roll and pitch):
+``τ̂ ← τ̂ + min(1, λ Δt)(Ĵ ΔΩ/Δt + Ω̄ × ĴΩ̄ − M̄ − τ̂)``, ``M̄`` the moment the model says
+acted (the rebuilt rotor moment, the estimated centre of mass's lever arm, the damping). An
+off-centre payload moves the centre of mass at once, and the inertia stack sees it only
+after its restart and refill: a Crazyflie whose attitude loop is slowed for its 72 ms motors
+(``k_R`` about 1 mN m/rad) took a +13 % payload 5 % of an arm off-centre (a 0.25 mm shift of
+the centre of mass), tilted 7 degrees and flew 13 arm lengths away before the estimate
+caught up; the geometric law with the same belief did the same. Its dead zone and bound are
+the moments the loop's ``k_R`` holds at 1 and 30 degrees of attitude error: relative to the
+loop, not to the vehicle's size, so that only what would tilt the vehicle is compensated.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+# The observer's bandwidth, as a multiple of the position loop's vertical natural frequency
+# sqrt(k_x,z / m̂) (faster than the loop it helps, or it adds nothing), and at most this
+# fraction of the rotors' bandwidth 1/τ (its residual holds the rotors' lag-model error).
+FORCE_OBSERVER_LOOP_RATIO = 4.0
+FORCE_OBSERVER_LAG_FRACTION = 0.25
+# The compensation's dead zone and its bound, of the estimated weight m̂ g.
+FORCE_DEADZONE_OF_WEIGHT = 0.03
+FORCE_MAX_OF_WEIGHT = 1.0
+
+
+# The moment observer (roll and pitch): its bandwidth, of the attitude loop's natural frequency
+# sqrt(k_R / J) (capped as the force's), and its compensation's dead zone and bound, as the
+# moment the attitude loop's k_R holds at this error (rad).
+MOMENT_OBSERVER_LOOP_RATIO = 1.0
+MOMENT_DEADZONE_RAD = math.radians(1.0)
+MOMENT_MAX_RAD = math.radians(30.0)
+
+
+def observer_rate_per_s(loop_rad_s: float, ratio: float, motor_time_constant_s: float) -> float:
+    """An observer's default bandwidth λ (1/s): ``ratio`` times the natural frequency of the
+    loop it serves, at most :data:`FORCE_OBSERVER_LAG_FRACTION` of the rotors' bandwidth."""
+    rate = ratio * loop_rad_s
+    if motor_time_constant_s > 0.0:
+        rate = min(rate, FORCE_OBSERVER_LAG_FRACTION / motor_time_constant_s)
+    return rate
+
+
+@njit(cache=True)
+def observe_force(d_hat, rate, dt, mass, g, v_prev, v, b3_prev, b3_now, f_applied):
+    """``d̂`` after one control interval (see the module's notes); unchanged if the
+    interval's data are not finite."""
+    step = min(1.0, rate * dt)
+    out = d_hat.copy()
+    for i in range(3):
+        residual = (mass * ((v[i] - v_prev[i]) / dt - (g if i == 2 else 0.0))
+                    + f_applied * 0.5 * (b3_prev[i] + b3_now[i]))
+        if not math.isfinite(residual):
+            return d_hat.copy()
+        out[i] += step * (residual - d_hat[i])
+    return out
+
+
+@njit(cache=True)
+def force_after(d_hat, rate, landed, interval_ok, dt, mass, g, v_prev, v, b3_prev, b3_now,
+                f_applied):
+    """The observer's state after a control step: cleared on the ground (the ground's
+    reaction is no force to compensate) or with no observer (``rate`` 0), held over a gap
+    (``interval_ok`` false), else :func:`observe_force`."""
+    if landed or rate == 0.0:
+        return np.zeros(3)
+    if not interval_ok:
+        return d_hat.copy()
+    return observe_force(d_hat, rate, dt, mass, g, v_prev, v, b3_prev, b3_now, f_applied)
+
+
+@njit(cache=True)
+def transient_force(d_hat, f_compensated, deadzone_n, max_n):
+    """The force (NED, N) to add to the thrust vector: the observed force less what is
+    already compensated, shrunk by ``deadzone_n`` along its direction and bounded by
+    ``max_n``."""
+    out = d_hat - f_compensated
+    norm = math.sqrt(out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
+    if not norm > deadzone_n:
+        return np.zeros(3)
+    scale = min(norm - deadzone_n, max_n) / norm
+    return out * scale
+
+
+@njit(cache=True)
+def observe_moment(tau_hat, rate, dt, inertia, omega_prev, omega, moment_model):
+    """``τ̂`` (roll and pitch; yaw stays 0) after one control interval: the low-pass of
+    ``Ĵ ΔΩ/Δt + Ω̄ × ĴΩ̄ − M̄``, the rotational model's residual with ``M̄`` the moment the
+    model says acted about the centre of mass (``moment_model``: the applied moment, the
+    estimated offset's lever arm and damping); unchanged if not finite."""
+    step = min(1.0, rate * dt)
+    mean = 0.5 * (omega_prev + omega)
+    jw = inertia @ mean
+    accel = inertia @ ((omega - omega_prev) / dt)
+    out = tau_hat.copy()
+    gyroscopic = (mean[1] * jw[2] - mean[2] * jw[1], mean[2] * jw[0] - mean[0] * jw[2])
+    for i in range(2):
+        residual = accel[i] + gyroscopic[i] - moment_model[i]
+        if not math.isfinite(residual):
+            return tau_hat.copy()
+        out[i] += step * (residual - tau_hat[i])
+    out[2] = 0.0
+    return out

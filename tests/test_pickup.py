@@ -1,0 +1,127 @@
+"""Payload pickups: the force observer that holds the vehicle while the mass estimate catches
+up, the vehicle-relative scenario keys the pickup campaign uses, and the 1.30 kg case of
+issue "Estimates and control you can trust for a whole flight"."""
+
+from __future__ import annotations
+
+import logging
+
+import numpy as np
+import pytest
+
+from companion.config import ConfigError
+from companion.estimation.force_observer import observe_force, transient_force
+from sitl_plant.harness.runner import run
+from sitl_plant.harness.scenario import scenario_from_mapping
+
+G = 9.81
+E3 = np.array([0.0, 0.0, 1.0])
+
+
+def test_observer_residual_is_the_missing_weight():
+    """The model ``m̂ v̇ = m̂ g e3 − f b3 + d``: hovering (v̇ = 0) on thrust f = 1.5 g with
+    m̂ = 1.2 leaves d = f − m̂ g = 0.3 g along e3 (down: a weight the model misses)."""
+    d = np.zeros(3)
+    v = np.zeros(3)
+    for _ in range(2000):
+        d = observe_force(d, 4.0, 0.004, 1.2, G, v, v, E3, E3, 1.5 * G)
+    assert d == pytest.approx([0.0, 0.0, 0.3 * G], abs=1e-6)
+
+
+def test_a_step_of_the_mass_estimate_does_not_move_the_observed_force():
+    """The observer works on increments: m̂ jumping (a detected change) at 0.5 m/s changes
+    the residual of the next interval by what the new m̂ explains, and leaves d̂ where the
+    data put it (a momentum form ``L (m̂ v − p̂)`` would jump by ``L Δm̂ v``)."""
+    d0 = np.array([0.0, 0.0, 3.0])
+    v = np.array([0.5, 0.0, 0.0])
+    d = observe_force(d0, 4.0, 0.004, 1.9, G, v, v, E3, E3, 1.9 * G + 3.0)
+    assert d == pytest.approx(d0, abs=1e-9)
+
+
+def test_observer_ignores_a_non_finite_interval():
+    d0 = np.array([0.0, 0.0, 1.0])
+    nan = np.full(3, np.nan)
+    assert observe_force(d0, 4.0, 0.004, 1.0, G, nan, np.zeros(3), E3, E3, G) == pytest.approx(d0)
+
+
+def test_transient_force_dead_zone_and_bound():
+    zero = np.zeros(3)
+    assert transient_force(np.array([0.0, 0.0, 0.2]), zero, 0.3, 10.0) == pytest.approx(zero)
+    # Beyond the dead zone it is shrunk along its direction by the dead zone's width.
+    out = transient_force(np.array([0.0, 3.0, 4.0]), zero, 1.0, 10.0)
+    assert out == pytest.approx(np.array([0.0, 3.0, 4.0]) * 4.0 / 5.0)
+    # What the disturbance fit already compensates is not added again.
+    assert transient_force(np.array([0.0, 0.0, 2.0]), np.array([0.0, 0.0, 2.0]), 0.1,
+                           10.0) == pytest.approx(zero)
+    # Bounded.
+    assert np.linalg.norm(transient_force(np.array([100.0, 0.0, 0.0]), zero, 1.0, 5.0)) \
+        == pytest.approx(5.0)
+
+
+def _pickup_doc(controller: dict) -> dict:
+    """Issue 25's case: a 1.30 kg quad taking +0.62 kg at (-2.5, 3.5, 2.0) cm at 30 s on
+    the waypoint loop (thrust-to-weight 1.3 after it), the examples' noise."""
+    return {"airframe": {"base": "seed000-quad", "mass": 1.30}, "controller": controller,
+            "trajectory": {"type": "waypoints", "segment_s": 2.5, "repeat": 8,
+                           "yaw_amplitude_deg": 30, "yaw_period_s": 4.0,
+                           "points": [[0, 0, -1.5], [0.6, -0.6, -1.5], [0, 0.6, -1.5],
+                                      [-0.6, -0.6, -1.5], [0, 0, -1.5]]},
+            "sensors": {"gyro_noise_std": 0.005, "accel_noise_std": 0.05},
+            "events": [{"t": 30.0, "payload": {"mass": 0.62, "offset": [-0.025, 0.035, 0.02]}}],
+            "duration_s": 50, "seed": 7}
+
+
+def _fly(controller: dict) -> tuple[float, float]:
+    """The largest sag below the reference in the 10 s after the pickup, and the tracking
+    RMSE 10-20 s after it (m)."""
+    logging.disable(logging.WARNING)
+    try:
+        result = run(scenario_from_mapping(_pickup_doc(controller), "pickup"))
+    finally:
+        logging.disable(logging.NOTSET)
+    assert result.status == "ok"
+    t = result.column("t_s")
+    error = result.timeseries[:, 1:4] - result.timeseries[:, 4:7]
+    sag = float(error[(t >= 30.0) & (t < 40.0), 2].max())
+    late = (t >= 40.0) & (t < 50.0)
+    return sag, float(np.sqrt(np.mean(np.sum(error[late] ** 2, axis=1))))
+
+
+# The target: no sag below 30 cm (at 1.5 m altitude), and afterwards tracking at least as
+# good as MRAC's on the same flight.
+SAG_MAX_M = 0.30
+
+
+def test_icl_holds_a_heavy_pickup_within_30_cm_and_tracks_like_mrac():
+    sag, rmse = _fly({"type": "icl"})
+    sag_off, _ = _fly({"type": "icl", "adaptation": {"force_observer": False}})
+    _, rmse_mrac = _fly({"type": "mrac"})
+    assert sag < SAG_MAX_M
+    assert sag_off > 2.0 * sag  # the observer is what holds it
+    assert rmse <= rmse_mrac
+
+
+def test_relative_payload_and_lengths_in_arms():
+    doc = {"airframe": "crazyflie", "controller": {"type": "icl"}, "lengths_in_arms": True,
+           "trajectory": {"type": "waypoints", "segment_s": 2.0,
+                          "points": [[0, 0, -9], [4, 0, -9]]},
+           "events": [{"t": 1.0, "payload": {"mass_fraction": 0.5, "offset": [0.1, 0, 0]}}],
+           "duration_s": 3}
+    logging.disable(logging.WARNING)
+    try:
+        sc = scenario_from_mapping(doc, "relative")
+    finally:
+        logging.disable(logging.NOTSET)
+    arm = sc.airframe.arm_length_m
+    assert sc.trajectory.start().p_ned_m == pytest.approx([0.0, 0.0, -9.0 * arm])
+    assert sc.events[0].payload_mass_kg == pytest.approx(0.5 * sc.airframe.mass_kg)
+    assert sc.events[0].payload_offset_frd_m == pytest.approx([0.1 * arm, 0.0, 0.0])
+
+
+def test_payload_mass_and_fraction_together_is_a_config_error():
+    doc = {"airframe": "seed000-quad", "controller": {"type": "icl"},
+           "trajectory": {"type": "hover", "position": [0, 0, -1.5]},
+           "events": [{"t": 1.0, "payload": {"mass": 0.2, "mass_fraction": 0.5}}],
+           "duration_s": 3}
+    with pytest.raises(ConfigError, match=r"events\[0\]\.payload.*mass_fraction"):
+        scenario_from_mapping(doc, "both")
