@@ -41,12 +41,13 @@ def test_least_squares_is_the_stacks_fit_and_the_spread_widens_with_the_gap():
     assert stack.least_squares(2) == pytest.approx(expected, rel=1e-3)
     assert stack.least_squares(1)[0] == pytest.approx(expected[0], rel=1e-3)
     sigma = stack.standard_errors(2)
-    floor = SPREAD_FLOOR_RELATIVE * expected
-    at_fit = reported_spread(expected, sigma, expected)
+    floor_relative = SPREAD_FLOOR_RELATIVE[:2]
+    floor = floor_relative * expected
+    at_fit = reported_spread(expected, sigma, expected, floor_relative)
     assert at_fit == pytest.approx(np.hypot(sigma, floor))
-    away = reported_spread(expected + [0.1, 0.0], sigma, expected)
+    away = reported_spread(expected + [0.1, 0.0], sigma, expected, floor_relative)
     assert away[0] == pytest.approx(np.sqrt(sigma[0] ** 2 + 0.1 ** 2
-                                            + (SPREAD_FLOOR_RELATIVE * (expected[0] + 0.1)) ** 2))
+                                            + (floor_relative[0] * (expected[0] + 0.1)) ** 2))
     assert away[1] == pytest.approx(at_fit[1])
 
 

@@ -153,7 +153,8 @@ from companion.control.icl_kernels import (  # the kernels, importable from here
 from companion.estimation.force_observer import (FORCE_DEADZONE_OF_WEIGHT, FORCE_MAX_OF_WEIGHT,
                                                  FORCE_OBSERVER_LOOP_RATIO, MOMENT_DEADZONE_RAD, MOMENT_MAX_RAD,
                                                  MOMENT_OBSERVER_LOOP_RATIO, observer_rate_per_s)
-from companion.estimation.history import HistoryConfig, HistoryStack, reported_spread
+from companion.estimation.history import (SPREAD_FLOOR_RELATIVE, HistoryConfig, HistoryStack,
+                                         reported_spread)
 from companion.estimation.mass import (DRAG_MAX_PER_KG, N_DISTURBANCE, WIND_FORCE_MAX_G)
 from companion.estimation.projection import project_inertia
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
@@ -493,7 +494,7 @@ class ICLController(Controller):
         fit_m = s.theta_m + float(m_inv[0, 0] * (m_r[0] - m_bar[0, 0] * s.theta_m))
         theta = np.array([s.theta_m, s.theta_j[0], s.theta_j[1], s.theta_j[2]])
         fit = np.array([fit_m, fit_j[0], fit_j[1], fit_j[2]])
-        return reported_spread(theta, sigma, fit)
+        return reported_spread(theta, sigma, fit, SPREAD_FLOOR_RELATIVE)
 
     # -- the update -----------------------------------------------------------------------
     def _law_inputs(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> tuple:

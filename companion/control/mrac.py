@@ -82,7 +82,8 @@ from companion.control.mrac_kernels import (  # the kernels, importable from her
 from companion.estimation.actuators import MotorOutputModel
 from companion.estimation.force_observer import (FORCE_DEADZONE_OF_WEIGHT, FORCE_MAX_OF_WEIGHT,
                                                  FORCE_OBSERVER_LOOP_RATIO, observer_rate_per_s)
-from companion.estimation.history import HistoryConfig, HistoryStack, reported_spread
+from companion.estimation.history import (MASS_SPREAD_FLOOR_RELATIVE, HistoryConfig,
+                                         HistoryStack, reported_spread)
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
 __all__ = ["AttitudeMRAC", "AttitudeState", "MracController", "MracGains", "MracState",
@@ -279,7 +280,7 @@ class MracController(Controller):
         s = self.state
         stack = s.mass_stack
         sd = float(reported_spread(np.array([s.mass_kg]), stack.standard_errors(1),
-                                   stack.least_squares(1))[0])
+                                   stack.least_squares(1), MASS_SPREAD_FLOOR_RELATIVE)[0])
         # The inertia is the attitude law's adaptive parameter, with no regression behind
         # it: no spread is reported for it.
         return Estimates(mass_kg=s.mass_kg, inertia_kg_m2=s.inertia_kg_m2.copy(),

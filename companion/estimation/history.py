@@ -224,18 +224,29 @@ def worst_window(ys, bs, count, ratio, floor):
 # simulated mass regression gives standard errors of 1e-12 and errors of 1e-11 (round-off),
 # and no real vehicle's data resolve a mass finer than its ESCs' command steps (DShot: 2000,
 # 5e-4 of full throttle).
-SPREAD_FLOOR_RELATIVE = 1e-4
+# The model's own accuracy, below which no stack's statistics can vouch for an estimate: the
+# regressions' rigid body, first-order rotors and belief's thrust curve are not the vehicle
+# to better than this. Measured on the noise-free 30-minute flights
+# (tools/reproduce/long_flight.py, docs/results/long_flights.md), where the residuals say
+# almost nothing: worst errors after the first minute 0.08 % of the mass and 1.5 % of an
+# inertia axis (a Crazyflie's slow survey, whose stack's standard error was 0.01 %).
+MASS_SPREAD_FLOOR_RELATIVE = 1e-3
+INERTIA_SPREAD_FLOOR_RELATIVE = 1e-2
+# [m, Jxx, Jyy, Jzz], the order of Controller.uncertainty_vector.
+SPREAD_FLOOR_RELATIVE = np.array([MASS_SPREAD_FLOOR_RELATIVE]
+                                 + [INERTIA_SPREAD_FLOOR_RELATIVE] * 3)
 
 
-def reported_spread(theta: np.ndarray, sigma: np.ndarray, theta_ls: np.ndarray) -> np.ndarray:
+def reported_spread(theta: np.ndarray, sigma: np.ndarray, theta_ls: np.ndarray,
+                    floor_relative: np.ndarray | float) -> np.ndarray:
     """The 1-sigma spread reported with an adaptive estimate ``θ``: ``√(σ² + (θ − θ̂)² +
     (f θ)²)``, the stack's standard error ``σ`` of its least-squares value ``θ̂``, widened by
     how far the adaptive law's estimate still is from that value (after a change the law
     takes seconds to reach what the restarted stack already says; its estimate is not better
-    known than that distance), and at least ``f`` = SPREAD_FLOOR_RELATIVE of the value.
-    ``inf`` where the stack does not determine the parameter."""
-    return np.sqrt(sigma * sigma + (theta - theta_ls) ** 2
-                   + (SPREAD_FLOOR_RELATIVE * theta) ** 2)
+    known than that distance), and at least ``f`` (``floor_relative``, per parameter: the
+    model's accuracy, :data:`SPREAD_FLOOR_RELATIVE`) of the value. ``inf`` where the stack
+    does not determine the parameter."""
+    return np.sqrt(sigma * sigma + (theta - theta_ls) ** 2 + (floor_relative * theta) ** 2)
 
 
 @dataclass(frozen=True)

@@ -12,10 +12,11 @@ adaptive law that learns the inertia also learns this error away: its margin is 
 of its adaptation, a fixed law's that of its loop. A flight fails when the harness ends it ``crashed`` or ``diverged``
 (:mod:`sitl_plant.harness.runner`: hit the ground, or lost for a sustained time) or when it
 no longer tracks: an RMSE over the flight's second half above FAIL_RMSE_ARM_LENGTHS arm
-lengths (an oscillation the harness's bounds still contain is not a stable loop). Each
-margin is bisected to DELAY_RESOLUTION_S and GAIN_RESOLUTION, the survival of each tried
-value taken as the flight's (a margin is the edge of one connected region from 0 delay and
-unit gain; the bisection assumes it is one).
+lengths (an oscillation the harness's bounds still contain is not a stable loop). Margins
+are found to DELAY_RESOLUTION_S and GAIN_RESOLUTION, the survival of each tried value taken
+as the flight's. The delay margin is the edge of the connected region from 0
+delay, found by trying the delays upward on the grid (survival is not monotonic near the
+edge: :func:`delay_margin`); the gain margin is bisected, which assumes one region.
 
 The flight: the belief is the truth (the margins of the nominal loop; an adaptive law starts
 at the truth and must stay there), the examples' gyro noise, seed 000's 4-waypoint loop with
@@ -71,14 +72,16 @@ def flies(airframe: str, controller: str, delay_s: float = 0.0, gain: float = 1.
 
 
 def delay_margin(airframe: str, controller: str) -> float:
-    """The largest extra delay (s) that still flies, to DELAY_RESOLUTION_S."""
-    lo, hi = 0.0, DELAY_MAX_S
-    if flies(airframe, controller, delay_s=hi):
-        return hi
-    while hi - lo > DELAY_RESOLUTION_S:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if flies(airframe, controller, delay_s=mid) else (lo, mid)
-    return lo
+    """The largest extra delay (s) below which every delay on the DELAY_RESOLUTION_S grid
+    flies: the delays are tried upward from the first step until one fails. Survival is not
+    monotonic in the delay near the edge (the geometric law on generic-quad-x fails at 28 ms
+    and flies at 30 ms), so a bisection found an edge that depended on the points it tried,
+    and two laws that fly alike there got margins 2 ms apart."""
+    steps = int(round(DELAY_MAX_S / DELAY_RESOLUTION_S))
+    for i in range(1, steps + 1):
+        if not flies(airframe, controller, delay_s=i * DELAY_RESOLUTION_S):
+            return (i - 1) * DELAY_RESOLUTION_S
+    return DELAY_MAX_S
 
 
 def gain_margin(airframe: str, controller: str) -> float:
