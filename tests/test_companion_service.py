@@ -164,14 +164,28 @@ def test_geofence_breach_commands_hold_and_says_why():
 def test_divergence_resets_to_the_belief_then_hands_back():
     cfg = flight(failsafe={"divergence_error_m": 1.0, "divergence_s": 0.5})
     svc, link = flying_service(cfg)
-    t = fly(svc, 0.0, 0.6, p=(0.0, 0.0, -4.0))  # 2 m off for 0.6 s: first divergence
+    # 2 m off to the north for 0.6 s: the first divergence. (Held 2 m above the reference,
+    # the force observer drives the thrust to its minimum, and an error the thrust's limit
+    # cannot close is the rotors' reach, not the estimates': DivergenceMonitor waits.)
+    t = fly(svc, 0.0, 0.6, p=(2.0, 0.0, -2.0))
     assert svc.counters["divergences"] == 1 and svc.phase == "fly"
     assert svc.controller.estimates().mass_kg == pytest.approx(svc.belief.mass_kg, rel=0.01)
-    fly(svc, t, t + 0.6, p=(0.0, 0.0, -4.0))
+    fly(svc, t, t + 0.6, p=(2.0, 0.0, -2.0))
     assert svc.counters["divergences"] == 2 and svc.phase in ("holding", "done")
     assert [m for m in link.mode_commands() if (m.param2, m.param3) == HOLD_PX4]
     texts = [m.text for m in link.of("STATUSTEXT")]
     assert any("reset to belief" in x for x in texts) and any("twice" in x for x in texts)
+
+
+def test_a_vehicle_held_above_its_reference_at_minimum_thrust_is_not_reset():
+    """2 m above the reference and not descending: the force observer takes the thrust to
+    its minimum, and a height error the thrust's limit cannot close is not the estimates'
+    (DivergenceMonitor's authority rule): no reset, however long it lasts."""
+    cfg = flight(failsafe={"divergence_error_m": 1.0, "divergence_s": 0.5})
+    svc, link = flying_service(cfg)
+    fly(svc, 0.0, 1.5, p=(0.0, 0.0, -4.0))
+    assert svc.counters["divergences"] == 0 and svc.phase == "fly"
+    assert link.setpoints()[-1].thrust == pytest.approx(svc.config.limits.thrust_min)
 
 
 def test_never_retakes_control_after_the_autopilot_leaves_offboard():

@@ -120,7 +120,7 @@ def test_a_rebooted_autopilot_clock_is_followed():
 def test_a_flight_whose_estimates_were_reset_is_not_completed():
     cfg = flight(failsafe={"divergence_error_m": 1.0, "divergence_s": 0.5}, duration_s=2.0)
     svc, _ = flying_service(cfg)
-    t = fly(svc, 0.0, 0.6, p=(0.0, 0.0, -4.0))  # 2 m off for 0.6 s: a divergence, reset
+    t = fly(svc, 0.0, 0.6, p=(2.0, 0.0, -2.0))  # 2 m off for 0.6 s: a divergence, reset
     assert svc.counters["divergences"] == 1 and svc.phase == "fly"
     fly(svc, t, 2.2)  # back on the reference until the plan's end
     assert svc.phase != "fly" and svc.completed is False

@@ -31,9 +31,11 @@ The moment observer does the same for the rotational model (roll and pitch):
 acted (the rebuilt rotor moment, the estimated centre of mass's lever arm, the damping). An
 off-centre payload moves the centre of mass at once, and the inertia stack sees it only
 after its restart and refill: a Crazyflie whose attitude loop is slowed for its 72 ms motors
-(``k_R`` about 1 mN m/rad) took a +13 % payload 5 % of an arm off-centre (a 0.25 mm shift of
+(``k_R`` 0.44 mN m/rad) took a +13 % payload 5 % of an arm off-centre (a 0.25 mm shift of
 the centre of mass), tilted 7 degrees and flew 13 arm lengths away before the estimate
-caught up; the geometric law with the same belief did the same. Its dead zone and bound are
+caught up; the geometric law with the same belief did the same. With the moment observer
+it stays within 8 arm lengths and finishes; heavier off-centre payloads on that vehicle
+still tip it within the rotors' lag (docs/results/pickup.md). Its dead zone and bound are
 the moments the loop's ``k_R`` holds at 1 and 30 degrees of attitude error: relative to the
 loop, not to the vehicle's size, so that only what would tilt the vehicle is compensated.
 """
@@ -53,8 +55,6 @@ FORCE_OBSERVER_LAG_FRACTION = 0.25
 # The compensation's dead zone and its bound, of the estimated weight m̂ g.
 FORCE_DEADZONE_OF_WEIGHT = 0.03
 FORCE_MAX_OF_WEIGHT = 1.0
-
-
 # The moment observer (roll and pitch): its bandwidth, of the attitude loop's natural frequency
 # sqrt(k_R / J) (capped as the force's), and its compensation's dead zone and bound, as the
 # moment the attitude loop's k_R holds at this error (rad).
