@@ -29,9 +29,7 @@ thrust curve exact they are the truth.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
-import json
 import logging
 import math
 import sys
@@ -39,9 +37,10 @@ from pathlib import Path
 
 import numpy as np
 
+from campaign_cli import campaign_main  # this folder (run as a script)
 from companion.types import GRAVITY_M_S2, Airframe
 from sitl_plant.campaign.runner import run_campaign
-from sitl_plant.campaign.spec import load_campaign, sample
+from sitl_plant.campaign.spec import sample
 from sitl_plant.harness.scenario import scenario_from_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -162,25 +161,8 @@ def markdown(s: dict, campaign: str) -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--campaign", default=str(ROOT / "examples/campaign-actuators.yaml"))
-    parser.add_argument("--runs", type=int, default=None, help="the first N runs only")
-    parser.add_argument("--workers", type=int, default=None)
-    parser.add_argument("--controllers", default=",".join(CONTROLLERS))
-    parser.add_argument("--json", action="store_true")
-    parser.add_argument("--out", default=str(ROOT / "docs/results/actuators.md"))
-    args = parser.parse_args()
-    logging.basicConfig(level=logging.ERROR)
-    spec = load_campaign(args.campaign)
-    rows_by = {c: fly(spec, c, args.runs, args.workers) for c in args.controllers.split(",")}
-    s = summary(rows_by)
-    if args.json:
-        json.dump(s, sys.stdout, indent=1)
-        print()
-    else:
-        Path(args.out).write_text(markdown(s, Path(args.campaign).name))
-        print(f"wrote {args.out}")
-    return 0
+    return campaign_main(__doc__.split("\n\n")[0], ROOT / "examples/campaign-actuators.yaml",
+                         ROOT / "docs/results/actuators.md", CONTROLLERS, fly, summary, markdown)
 
 
 if __name__ == "__main__":

@@ -27,8 +27,6 @@ pickup.
 
 from __future__ import annotations
 
-import argparse
-import json
 import logging
 import os
 import sys
@@ -37,7 +35,8 @@ from pathlib import Path
 
 import numpy as np
 
-from sitl_plant.campaign.spec import load_campaign, sample
+from campaign_cli import campaign_main  # this folder (run as a script)
+from sitl_plant.campaign.spec import sample
 from sitl_plant.harness.runner import run
 from sitl_plant.harness.scenario import scenario_from_mapping
 
@@ -204,25 +203,8 @@ def markdown(s: dict, campaign: str) -> str:
 
 
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--campaign", default=str(ROOT / "examples/campaign-pickup.yaml"))
-    parser.add_argument("--runs", type=int, default=None, help="the first N runs only")
-    parser.add_argument("--workers", type=int, default=None)
-    parser.add_argument("--controllers", default=",".join(CONTROLLERS))
-    parser.add_argument("--json", action="store_true")
-    parser.add_argument("--out", default=str(ROOT / "docs/results/pickup.md"))
-    args = parser.parse_args()
-    logging.basicConfig(level=logging.ERROR)
-    spec = load_campaign(args.campaign)
-    rows_by = {c: fly(spec, c, args.runs, args.workers) for c in args.controllers.split(",")}
-    s = summary(rows_by)
-    if args.json:
-        json.dump(s, sys.stdout, indent=1)
-        print()
-    else:
-        Path(args.out).write_text(markdown(s, Path(args.campaign).name))
-        print(f"wrote {args.out}")
-    return 0
+    return campaign_main(__doc__.split("\n\n")[0], ROOT / "examples/campaign-pickup.yaml",
+                         ROOT / "docs/results/pickup.md", CONTROLLERS, fly, summary, markdown)
 
 
 if __name__ == "__main__":
