@@ -94,7 +94,7 @@ def rms(run_, a, b):
 
 @pytest.fixture(scope="module")
 def attitude_runs():
-    gains = MracGains(adapt_from_s=20.0)
+    gains = MracGains(adapt_from_s=20.0, gamma_lambda=50.0)
     known_payload = Plant(TRUTH)
     known_payload.reset([0, 0, -10], np.zeros(3), [1, 0, 0, 0], np.zeros(3))
     known_payload.attach_payload(1.0, np.array(PAYLOAD["inertia"]), np.array(PAYLOAD["offset"]))
@@ -161,8 +161,41 @@ def test_position_helix_with_payload_adaptive_on_at_20_s():
 
 
 def test_e_modification_keeps_estimates_bounded_and_still_helps():
-    gains = MracGains(adapt_from_s=20.0, e_modification=0.1)
+    gains = MracGains(adapt_from_s=20.0, gamma_lambda=50.0, e_modification=0.1)
     baseline = fly_attitude(TRUTH, BELIEF, gains, 40.0, payload=PAYLOAD, adaptive=False)
     leaky = fly_attitude(TRUTH, BELIEF, gains, 40.0, payload=PAYLOAD)
     assert rms(leaky, 23, 40) < 0.5 * rms(baseline, 23, 40)
     assert np.all(np.isfinite(leaky.inertia_estimate)) and np.all(leaky.inertia_estimate > 0)
+
+
+def _heavy_pickup(mrac: dict):
+    """The pickup campaign's flight on the 25 kg quad: a waypoint loop in arm lengths, +30 %
+    of its mass picked up at 8 s, its centre 5 % of an arm off, the examples' gyro noise."""
+    doc = {"airframe": "heavy-quad-25kg", "controller": {"type": "mrac", "mrac": mrac},
+           "lengths_in_arms": True,
+           "trajectory": {"type": "waypoints", "segment_s": 4.0, "repeat": 2,
+                          "yaw_amplitude_deg": 15, "yaw_period_s": 6.0,
+                          "points": [[0, 0, -9], [4, -4, -9], [0, 4, -9], [-4, -4, -9],
+                                     [0, 0, -9]]},
+           "sensors": {"gyro_noise_std": 0.005},
+           "events": [{"t": 8.0, "payload": {"mass_fraction": 0.3,
+                                             "offset": [0.05, -0.03, 0.02]}}],
+           "duration_s": 28, "seed": 11}
+    return run(scenario_from_mapping(doc, "heavy pickup"))
+
+
+def test_the_inertia_law_gain_is_relative_to_the_vehicle():
+    """Γ_Λ = lambda_rate / J̄² (lambda_gain): a fixed Γ_Λ = 50, the seed vehicle's, makes Λ̂
+    10⁴ times faster relative to itself on the 25 kg quad (J̄ 1.9 kg m²) and loses it; the
+    relative default flies the same pickup and tracks within the campaign's bounds."""
+    relative = _heavy_pickup({})
+    fixed = _heavy_pickup({"gamma_lambda": 50.0})
+    assert relative.status == "ok"
+    assert fixed.status in ("crashed", "diverged")
+    arm = load_airframe("heavy-quad-25kg").arm_length_m
+    t = relative.column("t_s")
+    error = np.linalg.norm(relative.timeseries[:, 1:4] - relative.timeseries[:, 4:7], axis=1)
+    late = t >= 23.0  # 15 s after the pickup, as the campaign measures
+    # 10 % of an arm: the seed's LQR position loop's own lag on this mission is 6 % (the
+    # campaign's median on every airframe, docs/results/campaigns.md)
+    assert np.sqrt(np.mean(error[late] ** 2)) < 0.10 * arm

@@ -129,6 +129,7 @@ def _mrac(belief: Airframe, section: Section, gyro_noisy: bool) -> Controller:
         k_e=g.float("k_e", d.k_e, min=0.0),
         gamma_theta=g.float("gamma_theta", d.gamma_theta, min=0.0),
         gamma_lambda=g.float("gamma_lambda", d.gamma_lambda, min=0.0),
+        lambda_rate=g.float("lambda_rate", d.lambda_rate, min=0.0),
         gamma_tau=g.float("gamma_tau", d.gamma_tau, min=0.0),
         filter_omega0=g.float("filter_omega0", d.filter_omega0, min=0.0, min_exclusive=True),
         filter_damping=g.float("filter_damping", d.filter_damping, min=0.0, min_exclusive=True),

@@ -48,10 +48,18 @@ Departures, and the seed's future work done here:
   could not give (pseudo-control hedging): with a 3.5× inertia belief the baseline asks for
   up to 40 times the 2.75 N m the rotors have, and unhedged the estimates wound up to their
   bounds within 10 s of the payload test (43° RMS attitude error).
-- Γ_Θ = Γ_Λ = 50 by default instead of the seed's 2: with saturation this frequent, Λ̂
-  learns only during the manoeuvres, and at Γ = 2 it had moved 10 % of the way to J⁻¹ after
-  20 s (payload attitude test: 3.2° RMS with Γ = 2, 2.2° with 50, against 2.3° for the
-  baseline that knows the payload).
+- Γ_Θ = 50 by default instead of the seed's 2, and the seed's attitude tests fly Γ_Λ = 50:
+  with saturation this frequent, Λ̂ learns only during the manoeuvres, and at Γ = 2 it had
+  moved 10 % of the way to J⁻¹ after 20 s (payload attitude test: 3.2° RMS with Γ = 2, 2.2°
+  with 50, against 2.3° for the baseline that knows the payload).
+- Γ_Λ's default is relative to the vehicle, ``lambda_rate / J̄_D²`` (:func:`lambda_gain`):
+  a fixed Γ_Λ = 50 crashed every flight of the 25 kg quad (J̄ 1.9 kg m², its Λ̂ 10⁴ times
+  faster than on the seed's vehicle), none without the Λ̂ law. ``lambda_rate`` 0.05 s² is
+  what a Crazyflie carrying an off-centre payload survives: there the payload's moment is a
+  constant τ, which Λ̂ and τ̂_d explain equally well, and at 0.5 s² 2 of 12 pickups traded
+  one for the other until the vehicle was lost; at 0.1 s² 1 of the 200 of the pickup
+  campaign, which 0.05 flies. It gives Γ_Λ = 6.2 on the seed's vehicle with the right
+  belief, 0.5 with the seed test's 3.5× belief, where Γ_Λ = 50 is set explicitly.
 - The Λ̂ law uses the moment actually applied, rebuilt from the motor outputs through the
   belief's thrust curve, lag and mixer, not the unsaturated command (the seed's code).
 - Adaptive mass (the seed's future work): seed 000's ICL translational law
@@ -87,7 +95,7 @@ from companion.estimation.history import (MASS_SPREAD_FLOOR_RELATIVE, HistoryCon
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
 __all__ = ["AttitudeMRAC", "AttitudeState", "MracController", "MracGains", "MracState",
-           "attitude_step", "command_filter", "gyroscopic_coefficients", "inertia_from_lambda",
+           "attitude_step", "command_filter", "gyroscopic_coefficients", "inertia_from_lambda", "lambda_gain",
            "lqr_position_gains", "mrac_adapt", "mrac_front", "mrac_torque", "position_loop",
            "reference_model_step"]
 
@@ -108,7 +116,8 @@ class MracGains:
     k_w: float = 10.0
     k_e: float = 25.0
     gamma_theta: float = 50.0  # the seed: 2 (see departures)
-    gamma_lambda: float = 50.0
+    gamma_lambda: float | None = None  # Γ_Λ; None: lambda_rate / J̄_D² (see departures)
+    lambda_rate: float = 0.05  # Γ_Λ J̄_D² (s²): Γ_Λ's form that is the same on every vehicle
     gamma_tau: float = 350.0
     filter_omega0: float = 11.0
     filter_damping: float = 1.0
@@ -131,6 +140,19 @@ class AttitudeState:
     last_tau_c: np.ndarray  # the moment commanded at the previous sample
 
 
+def lambda_gain(gains: MracGains, inertia_diag: np.ndarray) -> float:
+    """Γ_Λ: ``gains.gamma_lambda`` if set, else ``lambda_rate / J̄_D²`` with J̄_D the mean of the
+    belief's inertia diagonal.
+
+    Λ̂ = J⁻¹ moves at ``Γ_Λ e τᵀ``, and τ ≈ J ω̇, so its rate relative to itself is
+    ``Γ_Λ J² e ω̇``: a fixed Γ_Λ is 10⁴ times faster on a 25 kg quad than on a 3 kg one and
+    10⁻⁶ times slower on a Crazyflie. Dividing by J̄_D² gives every vehicle the same relative
+    rate for the same angular motion."""
+    if gains.gamma_lambda is not None:
+        return float(gains.gamma_lambda)
+    return gains.lambda_rate / float(np.mean(inertia_diag)) ** 2
+
+
 def gyroscopic_coefficients(inertia_diag: np.ndarray) -> np.ndarray:
     """Θ = diag((J_z − J_y)/J_x, (J_x − J_z)/J_y, (J_y − J_x)/J_z)."""
     jx, jy, jz = inertia_diag
@@ -149,8 +171,9 @@ class AttitudeMRAC:
         j_lo, j_hi = inertia_bounds
         self.lam_lo, self.lam_hi = 1.0 / float(np.max(j_hi)), 1.0 / float(np.min(j_lo))
         g = gains
+        self.gamma_lambda = lambda_gain(gains, belief.inertia_diagonal)
         self._prm = np.array([g.k_q, g.k_w, g.k_e, g.filter_omega0, g.filter_damping,
-                              g.gamma_theta, g.gamma_lambda, g.gamma_tau, g.e_modification,
+                              g.gamma_theta, self.gamma_lambda, g.gamma_tau, g.e_modification,
                               1.0 if g.projection else 0.0, self.lam_lo, self.lam_hi,
                               g.tau_d_max])
 

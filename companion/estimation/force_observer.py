@@ -34,9 +34,12 @@ after its restart and refill: a Crazyflie whose attitude loop is slowed for its 
 (``k_R`` 0.44 mN m/rad) took a +13 % payload 5 % of an arm off-centre (a 0.25 mm shift of
 the centre of mass), tilted 7 degrees and flew 13 arm lengths away before the estimate
 caught up; the geometric law with the same belief did the same. With the moment observer
-it stays within 8 arm lengths and finishes; heavier off-centre payloads on that vehicle
-still tip it within the rotors' lag (docs/results/pickup.md). Its dead zone and bound are
-the moments the loop's ``k_R`` holds at 1 and 30 degrees of attitude error: relative to the
+it stays within 8 arm lengths and finishes. A +50 % payload 7 % of an arm off moves the
+Crazyflie's centre of mass 1.1 mm, 0.5 mN m about it: more than its ``k_R`` holds at a
+radian, so the bound is 120 degrees' worth (at 30 degrees, with the observer at the attitude
+loop's frequency and a quarter of 1/τ, such payloads pitched it 20 degrees within 0.25 s and
+it struck the ground from 0.41 m). Its bandwidth is 3 times the attitude loop's natural
+frequency, at most 1/τ; its dead zone the moment ``k_R`` holds at 1 degree: relative to the
 loop, not to the vehicle's size, so that only what would tilt the vehicle is compensated.
 """
 
@@ -49,18 +52,24 @@ from numba import njit
 
 # The observer's bandwidth, as a multiple of the position loop's vertical natural frequency
 # sqrt(k_x,z / m̂) (faster than the loop it helps, or it adds nothing), and at most this
-# fraction of the rotors' bandwidth 1/τ (its residual holds the rotors' lag-model error).
-FORCE_OBSERVER_LOOP_RATIO = 4.0
-FORCE_OBSERVER_LAG_FRACTION = 0.25
+# fraction of the rotors' bandwidth 1/τ: its residual is built from the applied thrust (the
+# lag model's), so it sees a pickup at once and need not wait for the rotors, but it holds
+# the lag model's error, which beyond 1/τ it would feed back. Measured on the pickup
+# campaign's 200 Crazyflie runs (72 ms rotors, the loop at 1.8 rad/s): 4x the loop and a
+# quarter of 1/τ (3.5 rad/s) lost 96 of them (44 more touched the ground), 8x and 1/τ
+# (13.9 rad/s) with the moment observer below 31 (23); 4x and 1/τ 42 (37). The delay
+# margins (docs/results/margins.md) did not move.
+FORCE_OBSERVER_LOOP_RATIO = 8.0
+FORCE_OBSERVER_LAG_FRACTION = 1.0
 # The compensation's dead zone and its bound, of the estimated weight m̂ g.
 FORCE_DEADZONE_OF_WEIGHT = 0.03
 FORCE_MAX_OF_WEIGHT = 1.0
 # The moment observer (roll and pitch): its bandwidth, of the attitude loop's natural frequency
 # sqrt(k_R / J) (capped as the force's), and its compensation's dead zone and bound, as the
 # moment the attitude loop's k_R holds at this error (rad).
-MOMENT_OBSERVER_LOOP_RATIO = 1.0
+MOMENT_OBSERVER_LOOP_RATIO = 3.0
 MOMENT_DEADZONE_RAD = math.radians(1.0)
-MOMENT_MAX_RAD = math.radians(30.0)
+MOMENT_MAX_RAD = math.radians(120.0)
 
 
 def observer_rate_per_s(loop_rad_s: float, ratio: float, motor_time_constant_s: float) -> float:

@@ -16,6 +16,10 @@ length:
 - ``mass_error``: the largest |m̂/m − 1| from ``t_p + 15 s`` to the end (m the vehicle with
   its payload);
 - ``rmse_arms``: the tracking RMSE over ``[t_p + 15, t_p + 20] s``, in arm lengths;
+- ``touched_ground``: after the pickup the vehicle came within ``GROUND_CONTACT_ARMS`` of the
+  ground (NED down 0): the harness ends a run ``crashed`` only at an impact over 2 m/s, and
+  a vehicle that sinks onto the ground slower than that and climbs back is ``ok``, which an
+  operator would not call it;
 - ``within_3sigma`` of ``sigma_samples``: from ``t_p + 15 s`` on, the samples (mass and
   each inertia axis, where a spread is reported) whose true error is within 3 reported
   sigma.
@@ -46,6 +50,7 @@ ADAPTIVE = ("icl", "mrac")
 FAILED = ("crashed", "diverged", "error")
 MASS_TOL, RMSE_TOL_ARMS = 0.02, 0.03  # the targets, 15 s after the pickup
 SETTLE_S, MEASURE_S, SAG_S = 15.0, 5.0, 5.0
+GROUND_CONTACT_ARMS = 0.05
 
 
 def fly_one(args: tuple) -> dict:
@@ -69,6 +74,8 @@ def fly_one(args: tuple) -> dict:
     error = np.linalg.norm(result.timeseries[:, 1:4] - result.timeseries[:, 4:7], axis=1)
     after = (t >= pickup.t_s) & (t < pickup.t_s + SAG_S)
     row["sag_arms"] = float(error[after].max() / arm) if after.any() else None
+    down = result.column("p_d_m")[t >= pickup.t_s]
+    row["touched_ground"] = bool(down.size and down.max() >= -GROUND_CONTACT_ARMS * arm)
     settled = t >= pickup.t_s + SETTLE_S
     window = settled & (t < pickup.t_s + SETTLE_S + MEASURE_S)
     row["rmse_arms"] = (float(np.sqrt(np.mean(error[window] ** 2)) / arm)
@@ -127,7 +134,8 @@ def summary(rows_by: dict[str, list[dict]]) -> dict:
              "sag_arms": _spread([r["sag_arms"] for r in ok]),
              "rmse_arms": _spread([r["rmse_arms"] for r in ok]),
              "rmse_within_3pct_arm": sum(r["rmse_arms"] is not None
-                                         and r["rmse_arms"] <= RMSE_TOL_ARMS for r in ok)}
+                                         and r["rmse_arms"] <= RMSE_TOL_ARMS for r in ok),
+             "touched_ground": sum(r["touched_ground"] for r in ok)}
         if ctl in ADAPTIVE:
             inside = sum(r.get("within_3sigma", 0) for r in ok)
             total = sum(r.get("sigma_samples", 0) for r in ok)
@@ -142,6 +150,7 @@ def summary(rows_by: dict[str, list[dict]]) -> dict:
             good = [r for r in mine if r["status"] not in FAILED]
             s["by_airframe"][name] = {
                 "runs": len(mine), "failed": len(mine) - len(good),
+                "touched_ground": sum(r["touched_ground"] for r in good),
                 "rmse_arms": _spread([r["rmse_arms"] for r in good]),
                 "sag_arms": _spread([r["sag_arms"] for r in good]),
                 "mass_error": (_spread([r["mass_error"] for r in good]) if ctl in ADAPTIVE
@@ -169,26 +178,31 @@ def markdown(s: dict, campaign: str) -> str:
              "runs (same vehicle, payload, pickup time and noise for run i), each measured from "
              "its own pickup: the sag is the largest distance from the reference in the 5 s "
              "after it, the mass error the largest from 15 s after it to the end, the RMSE over "
-             "15-20 s after it; lengths in arm lengths (median / worst). Within 3 sigma: of "
+             "15-20 s after it; lengths in arm lengths (median / worst). Touched the ground: "
+             "runs the harness calls ok (no impact over 2 m/s) whose vehicle came within "
+             f"{GROUND_CONTACT_ARMS:g} arm of the ground after the pickup. Within 3 sigma: of "
              "the samples from 15 s after the pickup where a spread is reported (mass and "
              "each inertia axis, 10 Hz), those whose true error is within 3 reported sigma.", "",
-             "| controller | runs | ok | crashed | diverged | sag (% arm) | RMSE (% arm) "
+             "| controller | runs | ok | crashed | diverged | ok, touched the ground "
+             "| sag (% arm) | RMSE (% arm) "
              "| RMSE within 3 % arm | mass error | mass within 2 % | within 3 sigma |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for ctl, v in s.items():
         lines.append("| " + " | ".join(str(c) for c in (
-            ctl, v["runs"], v["ok"], v["crashed"], v["diverged"],
+            ctl, v["runs"], v["ok"], v["crashed"], v["diverged"], v["touched_ground"],
             _cell(v["sag_arms"], 100.0, ""), _cell(v["rmse_arms"], 100.0, "", 2),
             f"{v['rmse_within_3pct_arm']} of {v['ok']}",
             _cell(v.get("mass_error"), 100.0, " %", 2),
             f"{v['mass_within_2pct']} of {v['ok']}" if "mass_within_2pct" in v else "-",
             _honest_cell(v.get("within_3sigma")))) + " |")
     lines += ["", "## By airframe", "",
-              "| controller | airframe | runs | failed | sag (% arm) | RMSE (% arm) | mass error |",
-              "|---|---|---|---|---|---|---|"]
+              "| controller | airframe | runs | failed | ok, touched the ground | sag (% arm) "
+              "| RMSE (% arm) | mass error |",
+              "|---|---|---|---|---|---|---|---|"]
     for ctl, v in s.items():
         for name, a in v["by_airframe"].items():
             lines.append(f"| {ctl} | {name} | {a['runs']} | {a['failed']} | "
+                         f"{a['touched_ground']} | "
                          f"{_cell(a['sag_arms'], 100.0, '')} | "
                          f"{_cell(a['rmse_arms'], 100.0, '', 2)} | "
                          f"{_cell(a['mass_error'], 100.0, ' %', 2)} |")

@@ -124,7 +124,7 @@ def main() -> None:
     figures = args.out / "seed003"
     figures.mkdir(parents=True, exist_ok=True)
     wall = time.perf_counter()
-    gains = MracGains(adapt_from_s=20.0)
+    gains = MracGains(adapt_from_s=20.0, gamma_lambda=50.0)
     seed_gains = MracGains(adapt_from_s=20.0, gamma_theta=2.0, gamma_lambda=2.0)
     a = {
         "nominal": fly_attitude(TRUTH, TRUTH, gains, 40.0, adaptive=False),
