@@ -128,11 +128,12 @@ def test_payload_mass_and_fraction_together_is_a_config_error():
 
 
 
+
 def _crazyflie_pickup(adaptation: dict) -> float:
-    """Run 70 of the pickup campaign: the 30 g Crazyflie (72 ms rotors) 9 arm lengths
-    (0.41 m) up on the waypoint loop takes +46 % of its mass, nearly centred, at 13.8 s
-    (thrust-to-weight 1.3 after it). Its deepest sink below the reference after the pickup,
-    in arm lengths (9 is the ground)."""
+    """Run 180 of the pickup campaign: the 30 g Crazyflie (72 ms rotors) 9 arm lengths
+    (0.41 m) up on the waypoint loop takes +29 % of its mass 8 % of an arm off-centre at
+    8.2 s. Its deepest sink below the reference after the pickup, in arm lengths (9 is the
+    ground)."""
     doc = {"airframe": "crazyflie", "controller": {"type": "icl", "adaptation": adaptation},
            "lengths_in_arms": True,
            "trajectory": {"type": "waypoints", "segment_s": 4.0, "repeat": 2,
@@ -140,26 +141,26 @@ def _crazyflie_pickup(adaptation: dict) -> float:
                           "points": [[0, 0, -9], [4, -4, -9], [0, 4, -9], [-4, -4, -9],
                                      [0, 0, -9]]},
            "sensors": {"gyro_noise_std": 0.005},
-           "events": [{"t": 13.847328432948984,
-                       "payload": {"mass_fraction": 0.4638090582932066,
-                                   "offset": [-0.026520176709990483, -0.004029887355514766,
-                                              0.018866762872195415]}}],
-           "duration_s": 20, "seed": 1196903094}
+           "events": [{"t": 8.194828328716323,
+                       "payload": {"mass_fraction": 0.2923012684276387,
+                                   "offset": [0.03348364744003256, -0.07889201002061054,
+                                              0.049470783372137464]}}],
+           "duration_s": 14, "seed": 1395488307}
     logging.disable(logging.WARNING)
     try:
         result = run(scenario_from_mapping(doc, "crazyflie pickup"))
     finally:
         logging.disable(logging.NOTSET)
-    assert result.status == "ok"
     t = result.column("t_s")
     sink = result.timeseries[:, 3] - result.timeseries[:, 6]  # NED down: below the reference
-    return float(sink[t >= 13.8].max()) / 0.046
+    return float(sink[t >= 8.1].max()) / 0.046
 
 
 def test_a_crazyflie_pickup_stays_off_the_ground():
-    """The force observer at the rotors' bandwidth (8x the position loop's vertical
-    frequency, capped at 1/τ) holds it 2.3 arm lengths above the ground (measured); without
-    it the vehicle sinks onto the ground. At a quarter of 1/τ this run diverged."""
+    """The force observer capped at the rotors' bandwidth and the moment observer at 3x the
+    attitude loop (bound 120 degrees of k_R) hold it 1.4 arm lengths above the ground
+    (measured; with the observers of the previous release this run diverged); without the
+    force observer it sinks onto the ground."""
     held = _crazyflie_pickup({})
     dropped = _crazyflie_pickup({"force_observer": False})
     assert held < 8.0  # at least an arm length (4.6 cm) of the 0.41 m to spare

@@ -55,11 +55,12 @@ from numba import njit
 # fraction of the rotors' bandwidth 1/τ: its residual is built from the applied thrust (the
 # lag model's), so it sees a pickup at once and need not wait for the rotors, but it holds
 # the lag model's error, which beyond 1/τ it would feed back. Measured on the pickup
-# campaign's 200 Crazyflie runs (72 ms rotors, the loop at 1.8 rad/s): 4x the loop and a
-# quarter of 1/τ (3.5 rad/s) lost 96 of them (44 more touched the ground), 8x and 1/τ
-# (13.9 rad/s) with the moment observer below 31 (23); 4x and 1/τ 42 (37). The delay
-# margins (docs/results/margins.md) did not move.
-FORCE_OBSERVER_LOOP_RATIO = 8.0
+# campaign's 200 Crazyflie runs (72 ms rotors, the loop at 1.8 rad/s), with the moment
+# observer below: 4x the loop capped at a quarter of 1/τ (3.5 rad/s) lost 96 of them (44
+# more touched the ground), 4x capped at 1/τ (7.1 rad/s) 42 (37), 8x (13.9 rad/s) 31 (23);
+# but at 8x a generic-quad-x pickup crashed through an inertia restart and a Crazyflie's
+# noise-free 30-minute survey ended with J_xx 33 % off (1.6 % at 4x), so it stays 4x.
+FORCE_OBSERVER_LOOP_RATIO = 4.0
 FORCE_OBSERVER_LAG_FRACTION = 1.0
 # The compensation's dead zone and its bound, of the estimated weight m̂ g.
 FORCE_DEADZONE_OF_WEIGHT = 0.03

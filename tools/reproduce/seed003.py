@@ -55,7 +55,7 @@ def stats(r, a, b):
 def helix(adapt_from_s, payload):
     doc = {"airframe": "seed003-quad",
            "controller": {"type": "mrac", "belief": {"inertia": J_D},
-                          "mrac": {"adapt_from_s": adapt_from_s}},
+                          "mrac": {"adapt_from_s": adapt_from_s, "gamma_lambda": 50.0}},
            "trajectory": {"type": "circle", "center": [0, 0, -2], "radius": 2, "period_s": 20,
                           "ramp_s": 0, "climb_m_s": 0.1},
            "initial": {"position": [0, 0, -2]},
