@@ -12,7 +12,8 @@ adaptive law that learns the inertia also learns this error away: its margin is 
 of its adaptation, a fixed law's that of its loop. A flight fails when the harness ends it ``crashed`` or ``diverged``
 (:mod:`sitl_plant.harness.runner`: hit the ground, or lost for a sustained time) or when it
 no longer tracks: an RMSE over the flight's second half above FAIL_RMSE_ARM_LENGTHS arm
-lengths (an oscillation the harness's bounds still contain is not a stable loop). Margins
+lengths, or an error at any moment above FAIL_PEAK_ARM_LENGTHS (an oscillation the harness's
+bounds still contain is not a stable loop). Margins
 are found to DELAY_RESOLUTION_S and GAIN_RESOLUTION, the survival of each tried value taken
 as the flight's. The delay margin is the edge of the connected region from 0
 delay, found by trying the delays upward on the grid (survival is not monotonic near the
@@ -37,8 +38,10 @@ import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
+import numpy as np
+
 from companion.airframes import load_airframe, shipped_names
-from sitl_plant.harness.runner import run
+from sitl_plant.harness.runner import COLUMNS, run
 from sitl_plant.harness.scenario import scenario_from_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -51,6 +54,13 @@ GAIN_RESOLUTION = 1.02  # 2 %
 # Tracking lost: the nominal loops track within a tenth of an arm length here; a delay that
 # rings the loop puts the RMSE above the arm length within a few periods.
 FAIL_RMSE_ARM_LENGTHS = 1.0
+# Nor one swing of several arm lengths that the loop then recovers from: at the edge of the
+# delay margin a loop rings up, throws the vehicle metres off and settles again, and when
+# that swing fell before the second half the RMSE alone let the flight pass (the geometric
+# law on seed003-quad at 30 ms: 1.57 m off, 7.8 arm lengths, and "flew"). The nominal
+# loops' worst error after the take-off is 0.05-0.65 arm lengths on the shipped airframes.
+FAIL_PEAK_ARM_LENGTHS = 2.0
+PEAK_FROM_S = 2.0  # after the first waypoint leg's start
 LOOP = {"type": "waypoints", "segment_s": 2.5, "repeat": 3, "yaw_amplitude_deg": 30,
         "yaw_period_s": 4.0,
         "points": [[0, 0, -1.5], [0.6, -0.6, -1.5], [0, 0.6, -1.5], [-0.6, -0.6, -1.5],
@@ -68,7 +78,16 @@ def flies(airframe: str, controller: str, delay_s: float = 0.0, gain: float = 1.
            "control_delay_s": delay_s, "seed": 1}
     result = run(scenario_from_mapping(doc, f"margins {airframe} {controller}"))
     return (result.status == "ok"
-            and result.tracking["rmse_m"] <= FAIL_RMSE_ARM_LENGTHS * af.arm_length_m)
+            and result.tracking["rmse_m"] <= FAIL_RMSE_ARM_LENGTHS * af.arm_length_m
+            and peak_error_m(result.timeseries) <= FAIL_PEAK_ARM_LENGTHS * af.arm_length_m)
+
+
+def peak_error_m(timeseries: np.ndarray) -> float:
+    """The largest distance from the reference after PEAK_FROM_S (m)."""
+    t = timeseries[:, COLUMNS.index("t_s")]
+    p = timeseries[:, COLUMNS.index("p_n_m"):COLUMNS.index("p_n_m") + 3]
+    p_ref = timeseries[:, COLUMNS.index("p_ref_n_m"):COLUMNS.index("p_ref_n_m") + 3]
+    return float(np.linalg.norm(p - p_ref, axis=1)[t >= PEAK_FROM_S].max())
 
 
 def delay_margin(airframe: str, controller: str) -> float:
