@@ -163,6 +163,9 @@ def main() -> int:
     run_dir = Path(args.run_dir) if args.run_dir else Path(tempfile.mkdtemp(prefix="companion-demo-"))
     run_dir.mkdir(parents=True, exist_ok=True)
     signal.signal(signal.SIGTERM, _interrupted)  # stopped by a supervisor: clean up as on Ctrl-C
+    # Ctrl-C even when started from a shell that ignores SIGINT for background jobs (Python
+    # then keeps it ignored, and the demo would fly on), as the daemon and the vehicle do.
+    signal.signal(signal.SIGINT, _interrupted)
     try:
         with contextlib.ExitStack() as stack:
             summary = fly(args.instance, run_dir, stack, args.json)
