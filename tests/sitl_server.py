@@ -54,6 +54,17 @@ def drain(conn) -> None:
         pass
 
 
+def wait_message(conn, msg_type: str, reached, what: str, timeout_s: float = 30.0):
+    """The first ``msg_type`` for which ``reached(msg)`` holds; TimeoutError naming ``what``
+    if none within ``timeout_s`` (generous: a loaded machine runs the vehicle late)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        msg = conn.recv_match(type=msg_type, blocking=True, timeout=0.5)
+        if msg is not None and reached(msg):
+            return msg
+    raise TimeoutError(f"{what}: not within {timeout_s:g} s")
+
+
 def ack_for(conn, cmd: int, timeout_s: float = 1.5):
     """The COMMAND_ACK for ``cmd``, or None if none comes within ``timeout_s``."""
     deadline = time.monotonic() + timeout_s

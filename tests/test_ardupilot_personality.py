@@ -13,7 +13,8 @@ from companion.airframes import load_airframe
 from sitl_plant.firmware.ardupilot import ArduCopter
 from sitl_plant.firmware.autopilot import ACCEPTED, FAILED, LANDED_IN_AIR, LANDED_ON_GROUND
 from sitl_plant.physics.plant import Plant
-from tests.sitl_server import GCS_PEER, ack_for, drain, mavutil, pymavlink_link, sitl
+from tests.sitl_server import (GCS_PEER, ack_for, drain, mavutil, pymavlink_link, sitl,
+                               wait_message)
 
 DT = 0.004
 RATES_ONLY = 128  # SET_ATTITUDE_TARGET type_mask: attitude ignored
@@ -21,7 +22,9 @@ ALT_TOL_M = 0.1  # position hold of the PX4-like loops settles within a few cm
 INSTANCE = 10
 CLIMB_TOL_M_S = 0.1  # the PX4-like vertical velocity loop, settled after 4 s
 VELOCITY_TOL_M_S = 0.15  # the horizontal velocity loop after 6 simulated s of a 1 m/s target
-GUID_TIMEOUT_WALL_S = 3.0  # at speed 4: GUID_TIMEOUT (3 s) and 9 s to stop and settle
+# At speed 4: GUID_TIMEOUT (3 s) and 9 s to stop and settle are 3 s of wall time; generous
+# for a loaded machine.
+STOP_TIMEOUT_WALL_S = 20.0
 
 
 class Copter:
@@ -245,10 +248,9 @@ def test_pymavlink_guided_local_and_global_position_targets():
             drain(conn)
             moving = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1.0)
             assert moving.vx == pytest.approx(1.0, abs=VELOCITY_TOL_M_S)
-            time.sleep(GUID_TIMEOUT_WALL_S)
-            drain(conn)
-            stopped = conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=1.0)
-            assert np.hypot(stopped.vx, stopped.vy) < VELOCITY_TOL_M_S
+            wait_message(conn, "LOCAL_POSITION_NED",
+                         lambda m: np.hypot(m.vx, m.vy) < VELOCITY_TOL_M_S,
+                         "stopped after GUID_TIMEOUT", STOP_TIMEOUT_WALL_S)
             # MAVProxy's and older ground stations' "fly to here": a MISSION_ITEM_INT with
             # current = 2, answered with a MISSION_ACK.
             lat, lon, _ = pymap3d.ned2geodetic(2.0, -4.0, 0.0, *PX4_SITL_HOME)

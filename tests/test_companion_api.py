@@ -14,7 +14,8 @@ import sys
 import time
 from contextlib import contextmanager
 
-from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, drain, pymavlink_link, sitl
+from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, drain, pymavlink_link, sitl,
+                               wait_message)
 
 FLIGHT = """
 airframe: seed000-quad
@@ -179,7 +180,10 @@ def test_link_loss_is_survived_and_control_is_not_resumed(tmp_path):
             gcs = pymavlink_link(GCS_PEER + instance)
             try:
                 api.wait_for(lambda s: s["phase"] == "idle", 20, "the link back")
-                time.sleep(3.0)  # several heartbeats: nothing may happen on its own
+                drain(gcs)
+                for _ in range(3):  # three new heartbeats of the vehicle: nothing may happen
+                    wait_message(gcs, "HEARTBEAT", lambda m: m.get_srcComponent() == 1,
+                                 "a vehicle heartbeat", 10.0)
                 assert api.status()["phase"] == "idle"
                 assert px4_mode(gcs)[2] is False  # never re-armed, never took off
             finally:

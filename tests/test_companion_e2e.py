@@ -26,7 +26,7 @@ from companion.daemon.service import CompanionService
 from companion.mavlink import mavlink
 from tests.test_companion_service import FakeLink
 from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, Companion, mavutil, pymavlink_link,
-                                refused_flight, sitl)
+                                refused_flight, sitl, wait_message)
 
 INSTANCE = 12
 PAYLOAD_T_S = 35.0
@@ -313,6 +313,7 @@ def test_identify_fits_the_thrust_curve_and_motor_lag_of_a_sitl_flight(tmp_path)
           f"tau {fit['time_constant_s'] * 1e3:.1f} ms (truth 20), {fit['windows']} windows")
 
 
+WARM_START_MASS_REL = 0.05  # learnt, against a belief 30 % light
 CRASH_LOSS_S = 1.0  # the run log is flushed once a wall second: at most this is lost...
 FLUSH_SLACK_S = 0.3  # ...plus the scheduling of the flush and of the kill itself
 
@@ -321,12 +322,22 @@ def test_a_companion_killed_mid_flight_leaves_readable_logs_and_its_estimates(tm
     """SIGKILL mid-flight: flight.tlog reads to its last whole frame, controller.csv to its
     last whole row, both within a second of the kill; estimates.pkl (saved every
     SAVE_EVERY_S of flight) warm-starts a new service with what was learnt."""
+    run = tmp_path / "run"
     with long_offboard_flight(tmp_path, 77) as (proc, gcs):
-        time.sleep(6.0)  # in OFFBOARD, at lockstep 4x: over 20 s of flight
+        # Killed once the mass is learnt (streamed within the warm start's bound below) and
+        # estimates.pkl has been saved since.
+        wait_message(gcs, "NAMED_VALUE_FLOAT", lambda m: m.name == "EST_MASS"
+                     and abs(m.value / TRUE_MASS - 1) < WARM_START_MASS_REL, "the mass learnt",
+                     timeout_s=120)
+        learnt_at = time.time()
+        saved = run / "estimates.pkl"
+        deadline = time.monotonic() + 120
+        while not (saved.exists() and saved.stat().st_mtime > learnt_at):
+            assert time.monotonic() < deadline and proc.poll() is None, "estimates.pkl not saved"
+            time.sleep(0.05)
         killed_at = time.time()
         proc.kill()
         proc.communicate()
-    run = tmp_path / "run"
     tlog = mavutil.mavlink_connection(str(run / "flight.tlog"))
     attitude_wall = {}  # vehicle time (ms) of each received state → wall time logged
     last_wall, n = 0.0, 0
@@ -349,4 +360,4 @@ def test_a_companion_killed_mid_flight_leaves_readable_logs_and_its_estimates(tm
     service = CompanionService(FakeLink(), flight_config_from_mapping(flight, "flight"), "px4")
     service.load_state(run / "estimates.pkl")  # what --warm-start does
     mass = service.controller.estimates().mass_kg
-    assert abs(mass / TRUE_MASS - 1) < 0.05  # learnt (the belief is 30 % light)
+    assert abs(mass / TRUE_MASS - 1) < WARM_START_MASS_REL  # learnt (the belief: 30 % light)

@@ -14,6 +14,7 @@ from sitl_plant.harness.attitude import fly_attitude
 from sitl_plant.harness.runner import run
 from sitl_plant.harness.scenario import scenario_from_mapping
 from sitl_plant.physics.plant import Plant
+from tests.test_pickup import pickup_loop
 
 EXACT = 1e-12
 TRUTH = load_airframe("seed003-quad")
@@ -173,10 +174,7 @@ def _heavy_pickup(mrac: dict):
     of its mass picked up at 8 s, its centre 5 % of an arm off, the examples' gyro noise."""
     doc = {"airframe": "heavy-quad-25kg", "controller": {"type": "mrac", "mrac": mrac},
            "lengths_in_arms": True,
-           "trajectory": {"type": "waypoints", "segment_s": 4.0, "repeat": 2,
-                          "yaw_amplitude_deg": 15, "yaw_period_s": 6.0,
-                          "points": [[0, 0, -9], [4, -4, -9], [0, 4, -9], [-4, -4, -9],
-                                     [0, 0, -9]]},
+           "trajectory": pickup_loop(),
            "sensors": {"gyro_noise_std": 0.005},
            "events": [{"t": 8.0, "payload": {"mass_fraction": 0.3,
                                              "offset": [0.05, -0.03, 0.02]}}],

@@ -5,14 +5,24 @@ issue "Estimates and control you can trust for a whole flight"."""
 from __future__ import annotations
 
 import logging
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from companion.config import ConfigError
 from companion.estimation.force_observer import observe_force, transient_force
+from sitl_plant.campaign.spec import load_campaign
 from sitl_plant.harness.runner import run
 from sitl_plant.harness.scenario import scenario_from_mapping
+
+PICKUP_CAMPAIGN = Path(__file__).resolve().parent.parent / "examples" / "campaign-pickup.yaml"
+
+
+def pickup_loop(repeat: int = 2) -> dict:
+    """The pickup campaign's waypoint loop (in arm lengths), flown ``repeat`` times."""
+    return {**load_campaign(PICKUP_CAMPAIGN).scenario["trajectory"], "repeat": repeat}
+
 
 G = 9.81
 E3 = np.array([0.0, 0.0, 1.0])
@@ -136,10 +146,7 @@ def _crazyflie_pickup(adaptation: dict) -> float:
     ground)."""
     doc = {"airframe": "crazyflie", "controller": {"type": "icl", "adaptation": adaptation},
            "lengths_in_arms": True,
-           "trajectory": {"type": "waypoints", "segment_s": 4.0, "repeat": 2,
-                          "yaw_amplitude_deg": 15, "yaw_period_s": 6.0,
-                          "points": [[0, 0, -9], [4, -4, -9], [0, 4, -9], [-4, -4, -9],
-                                     [0, 0, -9]]},
+           "trajectory": pickup_loop(),
            "sensors": {"gyro_noise_std": 0.005},
            "events": [{"t": 8.194828328716323,
                        "payload": {"mass_fraction": 0.2923012684276387,

@@ -9,7 +9,9 @@ import time
 
 import pytest
 
-from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, ack_for, drain, pymavlink_link, sitl
+from sitl_plant.firmware.autopilot import LANDED_IN_AIR, LANDED_ON_GROUND
+from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, ack_for, drain, pymavlink_link, sitl,
+                               wait_message)
 
 INSTANCE = 4
 SYSID = 1 + INSTANCE
@@ -111,7 +113,9 @@ def test_offboard_loss_triggers_the_failsafe_on_time(links):
     offboard, _ = links
     assert command(offboard, 400, 1) == 0
     assert command(offboard, 22) == 0
-    time.sleep(3.0)
+    wait_message(offboard, "EXTENDED_SYS_STATE", lambda m: m.landed_state == LANDED_IN_AIR,
+                 "the take-off leaves the ground")
+    wait_message(offboard, "HEARTBEAT", _in_loiter, "the take-off ends in AUTO.LOITER")
     t_end = time.monotonic() + 1.0
     while time.monotonic() < t_end:  # 20 Hz body-rate setpoints at hover thrust
         offboard.mav.set_attitude_target_send(0, SYSID, 1, 128, [1, 0, 0, 0], 0, 0, 0, 0.5)
@@ -132,10 +136,14 @@ def test_offboard_loss_triggers_the_failsafe_on_time(links):
     assert lost_ms is not None
     # COM_OF_LOSS_T = 1 s; the issue allows 0.2 s more (one 50 Hz stream sample of slack here).
     assert 0.9 <= (lost_ms - last_ms) / 1000.0 <= 1.2 + 0.02
-    hb = latest(offboard, "HEARTBEAT")
-    assert (hb.custom_mode >> 16) & 0xFF == 4 and (hb.custom_mode >> 24) == 3  # AUTO.LOITER
+    assert _in_loiter(latest(offboard, "HEARTBEAT"))
     assert command(offboard, 21) == 0  # land, so the next tests start on the ground
-    time.sleep(6.0)
+    wait_message(offboard, "EXTENDED_SYS_STATE",
+                 lambda m: m.landed_state == LANDED_ON_GROUND, "the landing")
+
+
+def _in_loiter(hb) -> bool:
+    return (hb.custom_mode >> 16) & 0xFF == 4 and (hb.custom_mode >> 24) == 3  # AUTO.LOITER
 
 
 def test_estimates_are_forwarded_to_the_ground_station(links):
