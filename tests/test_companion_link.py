@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import asyncio
 import os
+import select
+import time
 
 import pytest
 
@@ -82,8 +84,14 @@ def test_serial_link_over_a_pseudo_terminal():
             msg = await asyncio.wait_for(link.queue.get(), 5)
             assert msg.get_type() == "HEARTBEAT"
             link.send(mavlink.MAVLink_heartbeat_message(18, 8, 0, 0, 4, 3))
-            await asyncio.sleep(0.05)
-            out = codec(255, 0).parse_buffer(os.read(master, 1000))
+            reader, out = codec(255, 0), []
+            deadline = time.monotonic() + 5.0
+            while not out:  # until the frame has come through the pseudo-terminal
+                assert time.monotonic() < deadline, "nothing written to the serial port"
+                if select.select([master], [], [], 0)[0]:
+                    out = reader.parse_buffer(os.read(master, 1000)) or []
+                else:
+                    await asyncio.sleep(0.01)
             assert out[0].get_type() == "HEARTBEAT" and out[0].get_srcComponent() == 191
         finally:
             link.close()

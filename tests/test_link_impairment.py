@@ -14,6 +14,7 @@ from sitl_plant.impairment import LinkImpairment
 from tests.sitl_server import OFFBOARD_PEER, pymavlink_link, sitl
 
 N = 20_000
+ARRIVAL_TIMEOUT_S = 10.0  # far beyond any delay and jitter here (at most 40 ms)
 LOSS_SIGMAS = 5  # binomial: 5 standard deviations, a false failure once in ~3.5 million runs
 
 
@@ -29,7 +30,10 @@ def carried(imp: LinkImpairment, direction: str, n: int, spacing_s: float = 0.0)
             path.carry(lambda i=i: got.append((i, time.perf_counter())))
             if spacing_s:
                 await asyncio.sleep(spacing_s)
-        await asyncio.sleep(imp.delay_s + imp.jitter_s + 0.05)
+        deadline = time.monotonic() + ARRIVAL_TIMEOUT_S
+        while len(got) < n - path.dropped:  # every datagram not dropped has arrived
+            assert time.monotonic() < deadline, f"{n - path.dropped - len(got)} never arrived"
+            await asyncio.sleep(0.005)
         return path, sent
 
     path, sent = asyncio.run(main())

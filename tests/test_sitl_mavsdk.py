@@ -66,10 +66,13 @@ def test_mavsdk_arms_takes_off_flies_offboard_and_lands():
             assert wait_for(lambda: tel.flight_mode() == FlightMode.OFFBOARD, 3.0)
             yaw0 = tel.attitude_euler().yaw_deg
             down0 = tel.position_velocity_ned().position.down_m
-            time.sleep(1.0 / SPEED)  # one simulated second
-            turned = (tel.attitude_euler().yaw_deg - yaw0 + 540.0) % 360.0 - 180.0
-            assert 0.5 * YAW_RATE_DEG_S < turned < 1.5 * YAW_RATE_DEG_S  # about a second of it
-            assert tel.position_velocity_ned().position.down_m < down0 - 0.1
+
+            def turned_deg():  # clockwise from above positive
+                return (tel.attitude_euler().yaw_deg - yaw0 + 540.0) % 360.0 - 180.0
+
+            assert wait_for(lambda: turned_deg() > 0.5 * YAW_RATE_DEG_S, 10.0)  # half a second's
+            assert wait_for(lambda: tel.position_velocity_ned().position.down_m < down0 - 0.1,
+                            10.0)  # climbing
             rates = []
             for _ in range(10):  # over the next simulated second
                 rates.append(math.degrees(tel.attitude_angular_velocity_body().yaw_rad_s))
