@@ -3,12 +3,15 @@ law it replaces, on a vehicle its user measured well."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from companion.control.icl_step import (P_BELIEF_J, P_BELIEF_MASS, P_FOLLOW_GAINS, P_SIZE,
                                         followed_gains, observer_gain)
 from companion.estimation.history import HistoryConfig, HistoryStack
+from sitl_plant.campaign.spec import load_campaign, sample
 from sitl_plant.harness.runner import run
 from sitl_plant.harness.scenario import scenario_from_mapping
 
@@ -38,8 +41,8 @@ def test_a_slow_motor_crazyflie_told_its_right_mass_tracks_and_keeps_it(inertia_
     """RotorPy's 72-88 ms motors, the right mass and an inertia 50 % off, with the published
     rotor drag and inflow: the mass estimate once ran to +82 % and the vehicle away (a fixed
     mass ICL gain too weak on 30 g, drag and damping fits that overpowered the loop's own
-    damping, gains left at the wrong inertia). Measured: 0.08 % and 1.1 cm both ways; the
-    geometric law with the same belief 3.0 cm (inertia +50 %) and 90 cm (-50 %)."""
+    damping, gains left at the wrong inertia). Measured: mass within 0.01 % and 1.1 cm both
+    ways; the geometric law with the same belief 3.0 cm (inertia +50 %) and 72 cm (-50 %)."""
     result = crazyflie_88ms("icl", inertia_factor)
     assert result.status == "ok"
     t = result.column("t_s")
@@ -97,3 +100,23 @@ def test_a_stack_knows_how_well_it_determines_each_parameter():
             errors[stack.count] = stack.standard_errors(2)
     np.testing.assert_allclose(errors[100] / errors[400], 2.0, rtol=STANDARD_ERROR_RTOL)
     np.testing.assert_allclose(errors[400], 0.01 / np.sqrt(1200), rtol=STANDARD_ERROR_RTOL)
+
+
+
+# Run 459 of examples/campaign-actuators.yaml: the 25 kg quad on motors 2x slower than the
+# belief says (99.5 ms against 50.8), a thrust curve with a 17 % linear term, the belief
+# 17 % heavy and 25 % high in inertia. Its yaw loop at the roll loop's scaling asked ten times
+# the rotors' yaw authority, rang up and spun the vehicle into the ground at 8.5 s with ICL
+# (the geometric law, told the same, flew). A lost vehicle ends far beyond this bound; ICL
+# with the yaw loop held to the seed's ω τ tracks within 5 cm here.
+HEAVY_SLOW_MOTORS_RUN = 459
+HEAVY_SLOW_MOTORS_RMSE_M = 0.3  # half the arm length
+ACTUATOR_CAMPAIGN = Path(__file__).resolve().parent.parent / "examples" / "campaign-actuators.yaml"
+
+
+def test_a_heavy_quad_on_motors_twice_as_slow_as_believed_keeps_its_yaw_and_flies():
+    doc = sample(load_campaign(ACTUATOR_CAMPAIGN))[HEAVY_SLOW_MOTORS_RUN].scenario
+    result = run(scenario_from_mapping(doc, f"actuator campaign run {HEAVY_SLOW_MOTORS_RUN}"))
+    assert result.status == "ok"
+    assert result.tracking["rmse_m"] < HEAVY_SLOW_MOTORS_RMSE_M
+    print(f"heavy quad, motors 2x slow: RMSE {result.tracking['rmse_m'] * 100:.1f} cm")

@@ -22,11 +22,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools" / "reproduc
 import position_only  # noqa: E402
 
 NOISE_M = 0.002  # the issue's position noise
-# The observer's tracking on 2 mm noise: 0.25-1.07 cm RMSE over the shipped airframes
-# (docs/results/position_only.md); 2 cm leaves room for other seeds, and is 7x under the
-# one-step difference's best (14 cm).
+# The observer's tracking on 2 mm noise: 0.36-1.36 cm RMSE over the shipped airframes
+# (docs/results/position_only.md); 2 cm leaves room for other seeds, and is 9x under the
+# one-step difference's best (17.7 cm).
 OBSERVER_RMSE_M = 0.02
-OBSERVER_VELOCITY_RMS_M_S = 0.05  # measured 0.021-0.025 m/s; the difference's is 1.2 m/s
+OBSERVER_VELOCITY_RMS_M_S = 0.05  # measured 0.021-0.024 m/s; the difference's is 1.2 m/s
 DIFFERENCE_WORSE = 10.0  # the one-step difference's velocity error is at least 10x the observer's
 
 

@@ -56,6 +56,15 @@ SEED000_KOMEGA = np.array([0.36, 0.36, 1.96])  # N m s/rad
 # phase margin. Seed 000's 20 ms motors give 0.30 (unchanged up to 26 ms); a 72 ms nano
 # quadrotor's 1.1 diverged.
 MAX_ATTITUDE_BANDWIDTH_LAG = 0.4
+# The yaw loop has its own cap: the seed's yaw gains make it 2.3 times as fast as roll (34 rad/s,
+# ζ 1.19), ω τ = 0.69 on its 20 ms motors, and scaled by the roll loop's factor alone it kept
+# that ratio on slow motors: 0.91 on the 25 kg quadrotor's 80 ms. There the yaw moment it asks
+# for is ten times what the rotors' drag torque can give (7.3 N m), and with motors 2x slower
+# than the belief says the saturated loop rang up, spun the vehicle and took roll and pitch with
+# it: 5 of the actuator campaign's 100 heavy-quad-25kg runs crashed with ICL, 1 (one the geometric
+# law crashes too) once yaw is held to the seed's own ω τ (examples/campaign-actuators.yaml,
+# docs/results/actuators.md). On the seed's 20 ms motors, and faster, it changes nothing.
+SEED000_MOTOR_TIME_CONSTANT_S = 0.02
 # Slowed down, the position loop stays at least this many times slower than the attitude loop
 # (the seed's gains: 2.8 and 15 rad/s, 5.3 times), no slower than that needs.
 MIN_LOOP_SEPARATION = 3.0
@@ -76,17 +85,21 @@ class GeometricGains:
     def scaled_for(cls, belief: Airframe) -> "GeometricGains":
         """Seed 000's firmware gains scaled to ``belief``'s mass and inertia (the same closed-
         loop frequencies and damping), and slowed, attitude and position loops alike, where
-        the motors are too slow for them (:data:`MAX_ATTITUDE_BANDWIDTH_LAG`)."""
+        the motors are too slow for them (:data:`MAX_ATTITUDE_BANDWIDTH_LAG`; the yaw loop no
+        faster against its motors than the seed's, :data:`SEED000_MOTOR_TIME_CONSTANT_S`)."""
         mass_ratio = belief.mass_kg / SEED000_MASS_KG
         inertia_ratio = belief.inertia_diagonal / SEED000_INERTIA_KG_M2
         omega_roll = math.sqrt(SEED000_KR[0] / SEED000_INERTIA_KG_M2[0])
         omega_x = math.sqrt(SEED000_KX[0] / SEED000_MASS_KG)
-        s = min(1.0, MAX_ATTITUDE_BANDWIDTH_LAG / (omega_roll * belief.motor.time_constant_s))
+        tau = belief.motor.time_constant_s
+        s = min(1.0, MAX_ATTITUDE_BANDWIDTH_LAG / (omega_roll * tau))
+        s_yaw = min(s, SEED000_MOTOR_TIME_CONSTANT_S / tau)  # yaw's ω τ at most the seed's
         sp = min(1.0, s * omega_roll / (MIN_LOOP_SEPARATION * omega_x))
-        # Frequencies scale by s (attitude) and sp (position): stiffness by the square,
-        # damping by the factor, so the damping ratios stay.
+        # Frequencies scale by s (attitude; s_yaw about z) and sp (position): stiffness by the
+        # square, damping by the factor, so the damping ratios stay.
+        s_att = np.array([s, s, s_yaw])
         return cls(SEED000_KX * mass_ratio * sp * sp, SEED000_KV * mass_ratio * sp,
-                   SEED000_KR * inertia_ratio * s * s, SEED000_KOMEGA * inertia_ratio * s)
+                   SEED000_KR * inertia_ratio * s_att ** 2, SEED000_KOMEGA * inertia_ratio * s_att)
 
     @classmethod
     def from_values(cls, default: "GeometricGains", **values) -> "GeometricGains":
