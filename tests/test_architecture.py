@@ -97,3 +97,14 @@ def test_the_plants_physics_stands_on_geometry_and_types_only():
     for path in (ROOT / "sitl_plant" / "physics").rglob("*.py"):
         ours = {n for n in imports(path) if n.startswith("companion")}
         assert ours <= {"companion.geometry", "companion.types"}, (path.name, ours)
+
+
+def test_the_daemons_module_list_in_docs_architecture_is_the_tree():
+    """docs/architecture.md lists companion/daemon/ file by file: a module added or removed
+    without the list is a reader sent to the wrong place."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    block = text.split("```\ncompanion/daemon/\n", 1)[1].split("```", 1)[0]
+    listed = {line.split()[0] for line in block.splitlines() if line.strip()}
+    tree = {p.name for p in (ROOT / "companion" / "daemon").glob("*.py")}
+    assert listed == tree, (f"only listed: {sorted(listed - tree)}; "
+                            f"only in the tree: {sorted(tree - listed)}")
