@@ -102,7 +102,6 @@ def test_a_stack_knows_how_well_it_determines_each_parameter():
     np.testing.assert_allclose(errors[400], 0.01 / np.sqrt(1200), rtol=STANDARD_ERROR_RTOL)
 
 
-
 # Run 459 of examples/campaign-actuators.yaml: the 25 kg quad on motors 2x slower than the
 # belief says (99.5 ms against 50.8), a thrust curve with a 17 % linear term, the belief
 # 17 % heavy and 25 % high in inertia. Its yaw loop at the roll loop's scaling asked ten times

@@ -137,8 +137,6 @@ def test_payload_mass_and_fraction_together_is_a_config_error():
         scenario_from_mapping(doc, "both")
 
 
-
-
 def _crazyflie_pickup(adaptation: dict) -> float:
     """Run 180 of the pickup campaign: the 30 g Crazyflie (72 ms rotors) 9 arm lengths
     (0.41 m) up on the waypoint loop takes +29 % of its mass 8 % of an arm off-centre at

@@ -9,15 +9,15 @@ the belief keeping the airframe's), so each commanded moment turns it ``k`` time
 ``k`` raised until the flight fails. (Scaling the rotors' thrust instead would also move the
 hover trim, and a fixed law's steady offset, not its stability, would end the flight.) An
 adaptive law that learns the inertia also learns this error away: its margin is the range
-of its adaptation, a fixed law's that of its loop. A flight fails when the harness ends it ``crashed`` or ``diverged``
-(:mod:`sitl_plant.harness.runner`: hit the ground, or lost for a sustained time) or when it
-no longer tracks: an RMSE over the flight's second half above FAIL_RMSE_ARM_LENGTHS arm
-lengths, or an error at any moment above FAIL_PEAK_ARM_LENGTHS (an oscillation the harness's
-bounds still contain is not a stable loop). Margins
-are found to DELAY_RESOLUTION_S and GAIN_RESOLUTION, the survival of each tried value taken
-as the flight's. The delay margin is the edge of the connected region from 0
-delay, found by trying the delays upward on the grid (survival is not monotonic near the
-edge: :func:`delay_margin`); the gain margin is bisected, which assumes one region.
+of its adaptation, a fixed law's that of its loop. A flight fails when the harness ends it
+``crashed`` or ``diverged`` (:mod:`sitl_plant.harness.runner`: hit the ground, or lost for
+a sustained time) or when it no longer tracks: an RMSE over the flight's second half above
+FAIL_RMSE_ARM_LENGTHS arm lengths, or an error at any moment above FAIL_PEAK_ARM_LENGTHS (an
+oscillation the harness's bounds still contain is not a stable loop). Margins are found to
+DELAY_RESOLUTION_S and GAIN_RESOLUTION, the survival of each tried value taken as the
+flight's. The delay margin is the edge of the connected region from 0 delay, found by trying
+the delays upward on the grid (survival is not monotonic near the edge:
+:func:`delay_margin`); the gain margin is bisected, which assumes one region.
 
 The flight: the belief is the truth (the margins of the nominal loop; an adaptive law starts
 at the truth and must stay there), the examples' gyro noise, seed 000's 4-waypoint loop with
@@ -41,7 +41,7 @@ from pathlib import Path
 import numpy as np
 
 from companion.airframes import load_airframe, shipped_names
-from sitl_plant.harness.runner import COLUMNS, run
+from sitl_plant.harness.runner import RunResult, run, tracking_metrics
 from sitl_plant.harness.scenario import scenario_from_mapping
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -79,15 +79,14 @@ def flies(airframe: str, controller: str, delay_s: float = 0.0, gain: float = 1.
     result = run(scenario_from_mapping(doc, f"margins {airframe} {controller}"))
     return (result.status == "ok"
             and result.tracking["rmse_m"] <= FAIL_RMSE_ARM_LENGTHS * af.arm_length_m
-            and peak_error_m(result.timeseries) <= FAIL_PEAK_ARM_LENGTHS * af.arm_length_m)
+            and peak_error_m(result) <= FAIL_PEAK_ARM_LENGTHS * af.arm_length_m)
 
 
-def peak_error_m(timeseries: np.ndarray) -> float:
+def peak_error_m(result: RunResult) -> float:
     """The largest distance from the reference after PEAK_FROM_S (m)."""
-    t = timeseries[:, COLUMNS.index("t_s")]
-    p = timeseries[:, COLUMNS.index("p_n_m"):COLUMNS.index("p_n_m") + 3]
-    p_ref = timeseries[:, COLUMNS.index("p_ref_n_m"):COLUMNS.index("p_ref_n_m") + 3]
-    return float(np.linalg.norm(p - p_ref, axis=1)[t >= PEAK_FROM_S].max())
+    error = np.column_stack([result.column(f"p_{a}_m") - result.column(f"p_ref_{a}_m")
+                             for a in "ned"])
+    return tracking_metrics(result.column("t_s"), error, PEAK_FROM_S)["max_error_m"]
 
 
 def delay_margin(airframe: str, controller: str) -> float:
