@@ -23,8 +23,12 @@ $(TEST_STAMP): $(STAMP)
 demo: $(STAMP)
 	$(BIN)/python tools/demo.py --plot demo.png
 
+# Two workers: one per core of the smallest CI machine; tests/sitl_server.py gives each its
+# own vehicle ports (3 at most).
+TEST_WORKERS ?= 2
+
 test: $(TEST_STAMP)
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
 
 bench: $(TEST_STAMP)
 	$(BIN)/python tools/bench/sim_speed.py

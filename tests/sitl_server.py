@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import subprocess
 import sys
@@ -13,6 +14,25 @@ from companion.mavlink import mavlink  # (selects MAVLink 2 before pymavlink loa
 from pymavlink import mavutil  # noqa: E402
 
 OFFBOARD_PEER, GCS_PEER = 14540, 14550
+# ``make test`` runs the suite on parallel workers (pytest-xdist). Instance N's UDP ports are
+# 14540+N, 14550+N and 14580+N (and 18570+N), so instances less than 41 apart can share a
+# port: each test names a base instance 0..39 and flies worker_instance(base), 80 apart per
+# worker. Workers run their tests one at a time, so bases may repeat across modules.
+INSTANCE_BASES = 40
+INSTANCES_PER_WORKER = 80
+MAX_WORKERS = 3  # the vehicle takes instances up to 200 (sitl_plant/cli.py)
+
+
+def worker_instance(base: int) -> int:
+    """The SITL instance of ``base`` (0..39) on this pytest worker: no port another worker's
+    vehicles use."""
+    if not 0 <= base < INSTANCE_BASES:
+        raise ValueError(f"a test's base instance is 0..{INSTANCE_BASES - 1}, got {base}")
+    worker = int(os.environ.get("PYTEST_XDIST_WORKER", "gw0").removeprefix("gw"))
+    if worker >= MAX_WORKERS:
+        raise RuntimeError(f"the suite's vehicle instances allow {MAX_WORKERS} workers "
+                           f"(pytest -n {MAX_WORKERS} at most)")
+    return base + INSTANCES_PER_WORKER * worker
 COMPILED_IN_FLIGHT = "compiled in flight"  # companion.compiled's warning: a warm-up gap
 
 

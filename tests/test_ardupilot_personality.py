@@ -14,12 +14,12 @@ from sitl_plant.firmware.ardupilot import ArduCopter
 from sitl_plant.firmware.autopilot import ACCEPTED, FAILED, LANDED_IN_AIR, LANDED_ON_GROUND
 from sitl_plant.physics.plant import Plant
 from tests.sitl_server import (GCS_PEER, ack_for, drain, mavutil, pymavlink_link, sitl,
-                               wait_message)
+                               wait_message, worker_instance)
 
 DT = 0.004
 RATES_ONLY = 128  # SET_ATTITUDE_TARGET type_mask: attitude ignored
 ALT_TOL_M = 0.1  # position hold of the PX4-like loops settles within a few cm
-INSTANCE = 10
+INSTANCE = worker_instance(10)
 CLIMB_TOL_M_S = 0.1  # the PX4-like vertical velocity loop, settled after 4 s
 VELOCITY_TOL_M_S = 0.15  # the horizontal velocity loop after 6 simulated s of a 1 m/s target
 # At speed 4: GUID_TIMEOUT (3 s) and 9 s to stop and settle are 3 s of wall time; generous

@@ -13,9 +13,9 @@ import sys
 import pytest
 
 from companion.mavlink import mavlink
-from tests.sitl_server import OFFBOARD_PEER, pymavlink_link, refused_flight, sitl
+from tests.sitl_server import OFFBOARD_PEER, pymavlink_link, refused_flight, sitl, worker_instance
 
-INSTANCE = 75
+INSTANCE = worker_instance(35)  # (and 36)
 FLIGHT = """
 airframe: seed000-quad
 mode: torque

@@ -5,9 +5,10 @@ same C-rate and drains in minutes; the whole pack is in docs/results/battery.md)
 
 from __future__ import annotations
 
+from tests.sitl_server import worker_instance
 from tools.reproduce.battery import fly
 
-INSTANCE = 88
+INSTANCE = worker_instance(8)
 CAPACITY_MAH = 700.0  # about 4 minutes of the loop on seed000-quad
 # The target: the mass within 1 % from 60 s to the failsafe, with the compensation.
 MASS_TOLERANCE = 0.01

@@ -15,7 +15,7 @@ import time
 from contextlib import contextmanager
 
 from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, drain, pymavlink_link, sitl,
-                               wait_message)
+                               wait_message, worker_instance)
 
 FLIGHT = """
 airframe: seed000-quad
@@ -98,7 +98,7 @@ def px4_mode(gcs):
 
 
 def test_api_flies_pauses_resumes_and_lands_over_a_0600_unix_socket(tmp_path):
-    instance = 44
+    instance = worker_instance(4)
     sock_path = str(tmp_path / "api.sock")
     with sitl(instance, 4.0, "--lockstep", "--airframe", "seed000-quad"), \
             daemon(tmp_path, instance, "--api", f"unix:{sock_path}") as proc:
@@ -140,8 +140,8 @@ def test_tcp_api_requires_the_bearer_token(tmp_path):
     token = tmp_path / "token"
     token.write_text("s3cret-token-0123456789\n")
     port = 18999
-    with daemon(tmp_path, 40, "--api", f"tcp://127.0.0.1:{port}", "--api-token-file",
-                str(token)):
+    with daemon(tmp_path, worker_instance(0), "--api", f"tcp://127.0.0.1:{port}",
+                "--api-token-file", str(token)):
         deadline = time.monotonic() + 20
         while True:
             try:
@@ -162,7 +162,7 @@ def test_tcp_api_requires_the_bearer_token(tmp_path):
 
 
 def test_link_loss_is_survived_and_control_is_not_resumed(tmp_path):
-    instance = 45
+    instance = worker_instance(5)
     sock_path = str(tmp_path / "api.sock")
     with daemon(tmp_path, instance, "--api", f"unix:{sock_path}") as proc:
         with sitl(instance, 2.0, "--airframe", "seed000-quad") as plant:

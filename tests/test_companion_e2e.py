@@ -26,9 +26,9 @@ from companion.daemon.service import CompanionService
 from companion.mavlink import mavlink
 from tests.test_companion_service import FakeLink
 from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, Companion, mavutil, pymavlink_link,
-                                refused_flight, sitl, wait_message)
+                                refused_flight, sitl, wait_message, worker_instance)
 
-INSTANCE = 12
+INSTANCE = worker_instance(12)  # (to 28: INSTANCE + offset)
 PAYLOAD_T_S = 35.0
 TRUE_MASS = 1.16
 TRUE_J = np.array([0.013, 0.013, 0.024])

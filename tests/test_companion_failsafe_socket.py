@@ -12,8 +12,9 @@ import time
 
 from companion.mavlink import mavlink
 from sitl_plant.harness.scripted_px4 import ScriptedPx4
+from tests.sitl_server import OFFBOARD_PEER, worker_instance
 
-PORT = 14597
+PORT = OFFBOARD_PEER + worker_instance(37)  # the scripted vehicle's
 PERIOD_MS = 4
 STALE_MS = 100  # the default failsafe.stale_s
 GRACE_MS = 500  # the default failsafe.grace_s

@@ -14,6 +14,7 @@ from companion import cli
 from companion.config import ConfigError
 from companion.daemon.link import MavlinkLink, parse_url
 from companion.mavlink import codec, encode, mavlink
+from tests.sitl_server import OFFBOARD_PEER, worker_instance
 
 
 @pytest.mark.parametrize("url, expected", [
@@ -166,7 +167,7 @@ def test_bad_trajectory_and_warm_start_files_exit_2(tmp_path, capsys):
 
 def test_udp_link_counts_garbage_and_keeps_the_good_frames():
     async def scenario():
-        port = 14596
+        port = OFFBOARD_PEER + worker_instance(38)
         link = MavlinkLink(f"udpin://127.0.0.1:{port}", 1, 191)
         await link.open()
         loop = asyncio.get_running_loop()

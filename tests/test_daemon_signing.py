@@ -15,9 +15,9 @@ import time
 import pytest
 
 from companion.mavlink import codec, enable_signing, mavlink, signing_timestamp
-from tests.sitl_server import OFFBOARD_PEER, Companion, sitl
+from tests.sitl_server import OFFBOARD_PEER, Companion, sitl, worker_instance
 
-INSTANCE = 73
+INSTANCE = worker_instance(33)  # (and 34)
 PASSPHRASE = b"adaptive-companion flight key"
 KEY = hashlib.sha256(PASSPHRASE).digest()
 FLIGHT = """

@@ -21,7 +21,8 @@ from pathlib import Path
 import pytest
 
 from companion.mavlink import mavlink
-from tests.sitl_server import COMPILED_IN_FLIGHT, OFFBOARD_PEER, Companion, mavutil, sitl
+from tests.sitl_server import (COMPILED_IN_FLIGHT, OFFBOARD_PEER, Companion, mavutil, sitl,
+                               worker_instance)
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "tools" / "demo.py"
@@ -55,7 +56,7 @@ def _demo(instance: int, run_dir: Path, *extra: str, env=None) -> subprocess.Pop
 def test_demo_flies_from_a_cold_numba_cache(tmp_path):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "empty-numba-cache"))
     run_dir = tmp_path / "run"
-    demo = _demo(61, run_dir, "--json", env=env)
+    demo = _demo(worker_instance(21), run_dir, "--json", env=env)
     out, err = demo.communicate(timeout=DEMO_TIMEOUT_S)
     assert demo.returncode == 0, err
     summary = json.loads(out.strip().splitlines()[-1])
@@ -79,7 +80,7 @@ def _bound_udp(port: int) -> socket.socket:
 
 
 def test_demo_with_its_ground_station_port_taken_starts_nothing(tmp_path):
-    instance = 62
+    instance = worker_instance(22)
     with _bound_udp(14550 + instance):
         demo = _demo(instance, tmp_path)
         out, err = demo.communicate(timeout=60)
@@ -90,7 +91,7 @@ def test_demo_with_its_ground_station_port_taken_starts_nothing(tmp_path):
 
 
 def test_demo_with_the_vehicle_port_taken_stops_the_daemon(tmp_path):
-    instance = 63
+    instance = worker_instance(23)
     with _bound_udp(14580 + instance):  # the vehicle's offboard port: it cannot serve
         demo = _demo(instance, tmp_path)
         out, err = demo.communicate(timeout=DEMO_TIMEOUT_S)
@@ -103,7 +104,7 @@ def test_demo_with_the_vehicle_port_taken_stops_the_daemon(tmp_path):
 
 
 def test_interrupted_demo_stops_the_vehicle_and_the_daemon(tmp_path):
-    demo = _demo(64, tmp_path)
+    demo = _demo(worker_instance(24), tmp_path)
     deadline = time.monotonic() + DEMO_TIMEOUT_S
     while "EST_MASS" not in demo.stdout.readline():  # the flight's table has begun
         assert demo.poll() is None and time.monotonic() < deadline
@@ -125,7 +126,7 @@ def _wait_for(daemon: Companion, text: str, timeout_s: float = 30.0) -> None:
 def test_daemon_waits_through_a_silent_vehicle_then_flies_it(tmp_path):
     """The first run's failure: the vehicle heartbeats and falls silent (compiling), longer
     than the link timeout. The flight asked for goes on once a vehicle answers."""
-    instance = 65
+    instance = worker_instance(25)
     (tmp_path / "flight.yaml").write_text(
         "airframe: seed000-quad\ncontroller: {type: geometric}\n"
         "trajectory: {type: hover, position: [0, 0, -2.5]}\nduration_s: 5\n")
@@ -154,7 +155,8 @@ def test_daemon_waits_through_a_silent_vehicle_then_flies_it(tmp_path):
 def test_serve_takes_an_airframe_file_in_the_base_form(tmp_path):
     (tmp_path / "heavy.yaml").write_text("base: seed000-quad\nmass: 1.3\n")
     truth = tmp_path / "truth.csv"
-    with sitl(66, 1.0, "--airframe", str(tmp_path / "heavy.yaml"), "--truth-log", str(truth)):
+    with sitl(worker_instance(26), 1.0, "--airframe", str(tmp_path / "heavy.yaml"),
+              "--truth-log", str(truth)):
         deadline = time.monotonic() + 60
         while not truth.exists() or truth.read_text().count("\n") < 3:
             assert time.monotonic() < deadline

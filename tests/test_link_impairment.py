@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from sitl_plant.impairment import LinkImpairment
-from tests.sitl_server import OFFBOARD_PEER, pymavlink_link, sitl
+from tests.sitl_server import OFFBOARD_PEER, pymavlink_link, sitl, worker_instance
 
 N = 20_000
 ARRIVAL_TIMEOUT_S = 10.0  # far beyond any delay and jitter here (at most 40 ms)
@@ -73,7 +73,7 @@ def test_bad_settings_are_refused(kwargs):
         LinkImpairment(**kwargs)
 
 
-IMPAIRED_INSTANCE = 72
+IMPAIRED_INSTANCE = worker_instance(32)
 
 
 def count_attitudes(instance: int, extra: tuple[str, ...], seconds: float) -> int:

@@ -14,13 +14,13 @@ from pathlib import Path
 import pytest
 
 from mission.fly import ApiClient
-from tests.sitl_server import COMPILED_IN_FLIGHT, Companion, OFFBOARD_PEER, sitl
+from tests.sitl_server import COMPILED_IN_FLIGHT, Companion, OFFBOARD_PEER, sitl, worker_instance
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "examples" / "mission-short.yaml"
 WAYPOINT_TOL_M = 0.10  # issue 12: every waypoint within 10 cm
 MASS_TOL = 0.02  # the exact belief stays within the ICL targets' 2 %
-CONNECT_INSTANCE = 71
+CONNECT_INSTANCE = worker_instance(31)
 
 
 def alive(pid: int) -> bool:
@@ -34,8 +34,11 @@ def alive(pid: int) -> bool:
 @pytest.fixture(scope="module")
 def flown(tmp_path_factory):
     run_dir = tmp_path_factory.mktemp("fly")
+    # The instance named: the default draws from 100..200, where another pytest worker's
+    # vehicles are (tests/sitl_server.py); test_launch.py checks the draw.
     proc = subprocess.run([sys.executable, "-m", "mission", "fly", str(MISSION), "--sim",
-                           "--json", "--run-dir", str(run_dir)],
+                           "--instance", str(worker_instance(30)), "--json", "--run-dir",
+                           str(run_dir)],
                           capture_output=True, text=True, timeout=600)
     return proc, run_dir
 

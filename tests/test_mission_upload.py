@@ -11,11 +11,11 @@ from pathlib import Path
 import pytest
 
 from companion.mavlink import mavlink
-from tests.sitl_server import GCS_PEER, pymavlink_link, sitl
+from tests.sitl_server import GCS_PEER, pymavlink_link, sitl, worker_instance
 
 ROOT = Path(__file__).resolve().parents[1]
 MISSION = ROOT / "examples" / "mission-short.yaml"  # 5 waypoints, no landing
-INSTANCE = 52  # (42 and 62: 62 is tests/test_first_run.py's, never at the same time)
+INSTANCE = worker_instance(12)
 
 
 def download(conn, target: int) -> list:

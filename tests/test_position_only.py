@@ -16,6 +16,7 @@ import pytest
 from companion.config import ConfigError
 from companion.estimation.velocity_observer import PositionVelocity
 from companion.mavlink import mavlink
+from tests.sitl_server import worker_instance
 from tests.test_companion_service import DT, attitude, feed, flight, flying_service
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools" / "reproduce"))
@@ -97,7 +98,7 @@ def test_a_bad_velocity_source_is_a_one_line_error():
         flight(velocity_source={"type": "kalman"})
 
 
-POSITION_ONLY_INSTANCE = 41  # (ports: tests/sitl_server.py; 31 and 51 unused)
+POSITION_ONLY_INSTANCE = worker_instance(1)  # (and 2)
 NOISY_VEHICLE = """
 airframe: seed000-quad
 controller: {type: geometric}

@@ -12,10 +12,10 @@ import pytest
 
 from companion.airframes import load_airframe
 from companion.daemon.flight_config import load_flight_config
-from tests.sitl_server import OFFBOARD_PEER, sitl
+from tests.sitl_server import OFFBOARD_PEER, sitl, worker_instance
 
 CONFIGS = sorted((Path(__file__).resolve().parent.parent / "configs").glob("*.toml"))
-FIRST_INSTANCE = 20
+FIRST_INSTANCE = worker_instance(20)  # (one per config)
 TRACKING_RMSE_M = 0.10  # a figure-eight flown from a correct belief: a few cm (demo: 8.7 cm
 # from a 30 % wrong one); 10 cm would mean the thrust curve or geometry is off
 

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 
 from sitl_plant.harness.torque_client import fly
-from tests.sitl_server import OFFBOARD_PEER, pymavlink_link, sitl
+from tests.sitl_server import OFFBOARD_PEER, pymavlink_link, sitl, worker_instance
 
-INSTANCE = 6
+INSTANCE = worker_instance(6)
 SIM_SECONDS = 8.0
 
 

@@ -20,9 +20,9 @@ import time
 from pathlib import Path
 
 from sitl_plant.firmware.params import SPECS
-from tests.sitl_server import OFFBOARD_PEER, PLANT_WARM_UP_S, pymavlink_link, sitl
+from tests.sitl_server import OFFBOARD_PEER, PLANT_WARM_UP_S, pymavlink_link, sitl, worker_instance
 
-INSTANCE = 5
+INSTANCE = worker_instance(5)
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).parent / "mavproxy.py")
 # Generous for a slow machine: MAVProxy's start and parameter download, a mission flown at 2x.
 STEP_TIMEOUT_S = 120.0
@@ -196,7 +196,7 @@ def test_mavproxy_reads_parameters_sets_one_and_commands_the_vehicle(tmp_path):
     assert "ARMED" in out and "DISARMED" in out
 
 
-MISSION_INSTANCE = 48  # (38 and 58 unused: tests/sitl_server.py's port rule)
+MISSION_INSTANCE = worker_instance(8)
 
 
 def qgc_wpl(path: Path) -> int:
@@ -237,7 +237,7 @@ def test_mavproxy_loads_a_qgc_mission_and_flies_it_in_auto_on_ardupilot(tmp_path
     assert "DISARMED" in out  # landed at the end and disarmed
 
 
-GUIDED_INSTANCE = 47  # (37 and 57 unused: tests/sitl_server.py's port rule)
+GUIDED_INSTANCE = worker_instance(7)
 GUIDED_EAST_M = 10.0
 GUIDED_TOL_M = 0.3  # position hold of the PX4-like loops, seconds after arriving
 FACING_TOL_DEG = 3.0  # the heading loop settled, the bearing frozen 2 m before the target

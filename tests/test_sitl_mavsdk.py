@@ -12,10 +12,10 @@ from mavsdk.plugins.action import Action
 from mavsdk.plugins.offboard import AttitudeRate, Offboard, PositionNedYaw
 from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
-from tests.sitl_server import sitl
+from tests.sitl_server import sitl, worker_instance
 from tests.test_firmware import RATE_TRACKING_TOL, YAW_OVERSHOOT_MAX
 
-INSTANCE = 3
+INSTANCE = worker_instance(3)
 SPEED = 2.0  # simulated seconds per wall second; MAVSDK's 20 Hz setpoints stay above 2 Hz
 TAKEOFF_TOL_M = 0.15  # PX4's own take-off accepts 10-20 cm
 POSITION_TOL_M = 0.1

@@ -15,10 +15,10 @@ from mavsdk.plugins.telemetry import FlightMode, LandedState, Telemetry
 
 from companion.mavlink import mavlink
 from sitl_plant.vehicle import PX4_SITL_HOME
-from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, pymavlink_link, sitl
+from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, pymavlink_link, sitl, worker_instance
 from tests.test_sitl_mavsdk import wait_for
 
-INSTANCE = 46  # (36 and 56 unused: tests/sitl_server.py's port rule)
+INSTANCE = worker_instance(6)
 SPEED = 4.0
 ALTITUDE_M = 5.0
 ACCEPTANCE_M = 1.0  # each waypoint's own acceptance radius (param 2)

@@ -11,9 +11,9 @@ import pytest
 
 from sitl_plant.firmware.autopilot import LANDED_IN_AIR, LANDED_ON_GROUND
 from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, ack_for, drain, pymavlink_link, sitl,
-                               wait_message)
+                               wait_message, worker_instance)
 
-INSTANCE = 4
+INSTANCE = worker_instance(4)
 SYSID = 1 + INSTANCE
 
 

@@ -5,9 +5,10 @@ from __future__ import annotations
 
 import hashlib
 
-from tests.sitl_server import GCS_PEER, OFFBOARD_PEER, ack_for, drain, pymavlink_link, sitl
+from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, ack_for, drain, pymavlink_link, sitl,
+                               worker_instance)
 
-INSTANCE = 8
+INSTANCE = worker_instance(8)
 SYSID = 1 + INSTANCE
 PASSPHRASE = b"adaptive-companion test key"
 KEY = hashlib.sha256(PASSPHRASE).digest()
