@@ -28,7 +28,7 @@ demo: $(STAMP)
 TEST_WORKERS ?= 2
 
 test: $(TEST_STAMP)
-	$(BIN)/python -m pytest -q -n $(TEST_WORKERS)
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist worksteal
 
 bench: $(TEST_STAMP)
 	$(BIN)/python tools/bench/sim_speed.py

@@ -24,7 +24,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-import scipy.interpolate as si
 from numba import njit
 
 from companion.config import Section, load_config
@@ -362,6 +361,8 @@ class PiecewisePolynomial(Trajectory):
     def through_points(cls, points_ned_m: np.ndarray, segment_s: float,
                        yaw: YawMotion) -> "PiecewisePolynomial":
         """Quintic interpolating spline, at rest (zero velocity and acceleration) at both ends."""
+        import scipy.interpolate as si  # here: 0.3 s at start for the vehicle, which flies none
+
         pts = np.asarray(points_ned_m, dtype=float)
         times = np.arange(len(pts)) * segment_s
         rest = [(1, 0.0), (2, 0.0)]

@@ -25,6 +25,7 @@ class OutputHistory:
         self._times: list[float] = []
         self._values: list[np.ndarray] = []
         self.period_s = math.inf  # the stream's period, once measured
+        self._added = 0
 
     def clear(self) -> None:
         """A new time base (an autopilot that rebooted): the old reports are void."""
@@ -44,7 +45,10 @@ class OutputHistory:
         values.append(outputs)
         if len(times) > HISTORY:
             del times[0], values[0]
-        if len(times) >= 3 and len(times) % 8 == 0:  # now and then
+        self._added += 1
+        # Every 8th report: a median of 160 spacings on every one was 7 % of the daemon's
+        # time in a lockstep flight.
+        if len(times) >= 3 and self._added % 8 == 0:
             self.period_s = float(np.median(np.diff(times)))
 
     def over(self, t_prev: float, t: float) -> tuple[np.ndarray | None, bool]:

@@ -25,7 +25,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.signal import cont2discrete, tf2ss
 
 FT_PER_M = 1.0 / 0.3048
 W20_KNOTS = {"light": 15.0, "moderate": 30.0, "severe": 45.0}
@@ -59,6 +58,10 @@ class DrydenGusts:
         self.rng = rng
         self.dt_s = dt_s
         self.noise_std = math.sqrt(math.pi / dt_s)
+        # Imported here: scipy.signal costs every served vehicle 0.6 s at start, and most fly
+        # no gusts.
+        from scipy.signal import cont2discrete, tf2ss
+
         self._filters = []
         for axis in range(3):
             sigma, length = self.sigmas[axis], self.lengths[axis]
