@@ -17,7 +17,7 @@ import numpy as np
 
 from companion.types import Airframe, VehicleState
 from sitl_plant.firmware.autopilot import PX4_SITL_HOME, Autopilot
-from sitl_plant.harness.scenario import apply_event
+from sitl_plant.physics.events import apply_event
 from sitl_plant.firmware.params import Parameters
 from sitl_plant.physics.battery import LipoPack, rotor_power_w
 from sitl_plant.physics.plant import Plant

@@ -22,7 +22,7 @@ from companion.mavlink import mavlink
 from companion.types import GRAVITY_M_S2
 from sitl_plant import telemetry
 from sitl_plant.bridge import Bridge
-from sitl_plant.harness.scenario import Event, apply_event
+from sitl_plant.physics.events import Event, apply_event
 from sitl_plant.vehicle import SimulatedVehicle
 
 SETPOINT_S = 0.3  # of each setpoint kind: long enough for the rate loop's every branch

@@ -34,6 +34,8 @@ def worker_instance(base: int) -> int:
                            f"(pytest -n {MAX_WORKERS} at most)")
     return base + INSTANCES_PER_WORKER * worker
 COMPILED_IN_FLIGHT = "compiled in flight"  # companion.compiled's warning: a warm-up gap
+STOP_TIMEOUT_S = 60.0  # SIGINT to exit; only bounds a hung vehicle (one still warming up
+# beside another worker's compiles took more than 10 s)
 
 
 @contextlib.contextmanager
@@ -49,7 +51,7 @@ def sitl(instance: int, speed: float = 1.0, *extra: str):
         if not killed_by_test:
             proc.send_signal(signal.SIGINT)
             try:
-                out, err = proc.communicate(timeout=10)
+                out, err = proc.communicate(timeout=STOP_TIMEOUT_S)
             except subprocess.TimeoutExpired:
                 proc.kill()
                 raise
@@ -57,8 +59,11 @@ def sitl(instance: int, speed: float = 1.0, *extra: str):
             assert COMPILED_IN_FLIGHT not in err, err  # the vehicle's warm-up missed a path
 
 
-def pymavlink_link(port: int, timeout_s: float = 15.0):
-    """A pymavlink connection listening where the vehicle sends, after its first HEARTBEAT."""
+def pymavlink_link(port: int, timeout_s: float | None = None):
+    """A pymavlink connection listening where the vehicle sends, after its first HEARTBEAT
+    (within PLANT_WARM_UP_S by default: a cold vehicle beside another worker's compiles
+    took more than 15 s to its first)."""
+    timeout_s = PLANT_WARM_UP_S if timeout_s is None else timeout_s
     conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=255,
                                       source_component=190)
     deadline = time.monotonic() + timeout_s

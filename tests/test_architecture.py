@@ -1,9 +1,12 @@
 """The import rules of docs/architecture.md, checked on the source (``ast``: every import,
-at the top of a module or inside a function), so that the layering cannot rot silently."""
+at the top of a module or inside a function), so that the layering cannot rot silently; and
+what one program loads at start."""
 
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -108,3 +111,14 @@ def test_the_daemons_module_list_in_docs_architecture_is_the_tree():
     tree = {p.name for p in (ROOT / "companion" / "daemon").glob("*.py")}
     assert listed == tree, (f"only listed: {sorted(listed - tree)}; "
                             f"only in the tree: {sorted(tree - listed)}")
+
+
+def test_the_served_vehicle_loads_no_controller():
+    """``sitl-plant serve`` without a scenario imports neither the controllers it exists to
+    test nor the scenario code (the events it applies live in sitl_plant.physics.events)."""
+    code = ("import sys, sitl_plant.cli, sitl_plant.serve; "
+            "print(sorted(m for m in sys.modules if m.startswith(('companion.control', "
+            "'sitl_plant.harness'))))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=True, cwd=ROOT).stdout
+    assert out.strip() == "[]"

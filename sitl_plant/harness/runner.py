@@ -32,8 +32,9 @@ from companion.allocation import Mixer, allocate
 from companion.control import build_controller
 from companion.control.base import Controller
 from companion.types import Reference, reference_table, thrust_to_command
-from sitl_plant.harness.scenario import Scenario, apply_event
+from sitl_plant.harness.scenario import Scenario
 from sitl_plant.physics.dynamics import step as dynamics_step
+from sitl_plant.physics.events import apply_event
 from sitl_plant.physics.plant import Plant
 from sitl_plant.physics.sensors import Sensors
 from sitl_plant.physics.wind import DrydenGusts

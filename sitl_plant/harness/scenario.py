@@ -8,7 +8,7 @@ and validated once, into a :class:`Scenario`; every problem is a one-line
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -21,35 +21,9 @@ from companion.estimation.velocity_observer import VelocitySourceConfig, velocit
 from companion.geometry import quat_from_euler
 from companion.trajectory import Trajectory, trajectory_from_config
 from companion.types import Airframe
-from sitl_plant.physics.plant import Plant
+from sitl_plant.physics.events import Event
 from sitl_plant.physics.sensors import SensorConfig
 from sitl_plant.physics.wind import W20_KNOTS, w20_from_config
-
-
-@dataclass(frozen=True)
-class Event:
-    """Something that happens to the plant at ``t_s``: ``kind`` is payload, wind or motor."""
-
-    t_s: float
-    kind: str
-    payload_mass_kg: float = 0.0
-    payload_inertia_kg_m2: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    payload_offset_frd_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
-    wind_velocity_ned_m_s: np.ndarray | None = None
-    wind_force_ned_n: np.ndarray | None = None
-    motor_index: int = 0
-    motor_efficiency: float = 1.0
-
-
-def apply_event(plant: Plant, event: Event) -> None:
-    """Make ``event`` happen to the plant now."""
-    if event.kind == "payload":
-        plant.attach_payload(event.payload_mass_kg, event.payload_inertia_kg_m2,
-                             event.payload_offset_frd_m)
-    elif event.kind == "wind":
-        plant.set_wind(event.wind_velocity_ned_m_s, event.wind_force_ned_n)
-    else:
-        plant.set_motor_efficiency(event.motor_index, event.motor_efficiency)
 
 
 @dataclass(frozen=True)
