@@ -5,6 +5,7 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import socket
 import subprocess
 import sys
 import threading
@@ -21,6 +22,9 @@ OFFBOARD_PEER, GCS_PEER = 14540, 14550
 INSTANCE_BASES = 40
 INSTANCES_PER_WORKER = 80
 MAX_WORKERS = 3  # the vehicle takes instances up to 200 (sitl_plant/cli.py)
+COMPILED_IN_FLIGHT = "compiled in flight"  # companion.compiled's warning: a warm-up gap
+STOP_TIMEOUT_S = 60.0  # SIGINT to exit; only bounds a hung vehicle (one still warming up
+# beside another worker's compiles took more than 10 s)
 
 
 def worker_instance(base: int) -> int:
@@ -33,9 +37,13 @@ def worker_instance(base: int) -> int:
         raise RuntimeError(f"the suite's vehicle instances allow {MAX_WORKERS} workers "
                            f"(pytest -n {MAX_WORKERS} at most)")
     return base + INSTANCES_PER_WORKER * worker
-COMPILED_IN_FLIGHT = "compiled in flight"  # companion.compiled's warning: a warm-up gap
-STOP_TIMEOUT_S = 60.0  # SIGINT to exit; only bounds a hung vehicle (one still warming up
-# beside another worker's compiles took more than 10 s)
+
+
+def bound_udp(port: int) -> socket.socket:
+    """A UDP socket holding ``port`` on the loopback (a port some other program has taken)."""
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", port))
+    return sock
 
 
 @contextlib.contextmanager

@@ -12,7 +12,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -21,8 +20,8 @@ from pathlib import Path
 import pytest
 
 from companion.mavlink import mavlink
-from tests.sitl_server import (COMPILED_IN_FLIGHT, OFFBOARD_PEER, Companion, mavutil, sitl,
-                               worker_instance)
+from tests.sitl_server import (COMPILED_IN_FLIGHT, OFFBOARD_PEER, Companion, bound_udp, mavutil,
+                               sitl, worker_instance)
 
 ROOT = Path(__file__).resolve().parent.parent
 DEMO = ROOT / "tools" / "demo.py"
@@ -73,15 +72,9 @@ def test_demo_flies_from_a_cold_numba_cache(tmp_path):
     assert not any(_alive(pid) for pid in _started_pids(run_dir))
 
 
-def _bound_udp(port: int) -> socket.socket:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", port))
-    return sock
-
-
 def test_demo_with_its_ground_station_port_taken_starts_nothing(tmp_path):
     instance = worker_instance(22)
-    with _bound_udp(14550 + instance):
+    with bound_udp(14550 + instance):
         demo = _demo(instance, tmp_path)
         out, err = demo.communicate(timeout=60)
     assert demo.returncode == 2
@@ -92,7 +85,7 @@ def test_demo_with_its_ground_station_port_taken_starts_nothing(tmp_path):
 
 def test_demo_with_the_vehicle_port_taken_stops_the_daemon(tmp_path):
     instance = worker_instance(23)
-    with _bound_udp(14580 + instance):  # the vehicle's offboard port: it cannot serve
+    with bound_udp(14580 + instance):  # the vehicle's offboard port: it cannot serve
         demo = _demo(instance, tmp_path)
         out, err = demo.communicate(timeout=DEMO_TIMEOUT_S)
     assert demo.returncode == 2

@@ -3,25 +3,17 @@ port can be bound, never one a running vehicle or ground station holds."""
 
 from __future__ import annotations
 
-import socket
-
 import pytest
 
 from sitl_plant.launch import PORT_BASES, free_instance, ports_free
-from tests.sitl_server import worker_instance
-
-
-def _hold(port: int) -> socket.socket:
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", port))
-    return sock
+from tests.sitl_server import bound_udp, worker_instance
 
 
 @pytest.mark.parametrize("base", PORT_BASES)
 def test_an_instance_with_any_port_held_is_not_free(base):
     busy = worker_instance(38)  # and 39: both this pytest worker's
     assert ports_free(busy)
-    with _hold(base + busy):
+    with bound_udp(base + busy):
         assert not ports_free(busy)
         for _ in range(20):  # the draw is random: every draw must step over the held one
             assert free_instance(busy, busy + 1) == busy + 1
@@ -30,5 +22,5 @@ def test_an_instance_with_any_port_held_is_not_free(base):
 
 def test_no_free_instance_is_a_clear_error():
     busy = worker_instance(39)
-    with _hold(14540 + busy), pytest.raises(OSError, match=f"{busy}..{busy}"):
+    with bound_udp(PORT_BASES[0] + busy), pytest.raises(OSError, match=f"{busy}..{busy}"):
         free_instance(busy, busy)
