@@ -8,8 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from companion.airframes import load_airframe
 from companion.control.icl_step import (P_BELIEF_J, P_BELIEF_MASS, P_FOLLOW_GAINS, P_SIZE,
-                                        followed_gains, observer_gain)
+                                        followed_gains, moment_weight, observer_gain)
 from companion.estimation.history import HistoryConfig, HistoryStack
 from sitl_plant.campaign.spec import load_campaign, sample
 from sitl_plant.harness.runner import run
@@ -83,15 +84,31 @@ def test_the_rate_observer_engages_as_far_as_the_inertia_is_trusted():
     assert observer_gain(0.0, np.ones(4)) == 1.0  # no observer configured
 
 
+def test_the_moment_observer_waits_for_the_data_to_confirm_the_inertia():
+    theta_j = np.array([0.06, 0.06, 0.1, 0.0, 0.0, 0.0])  # 6x the fits below
+
+    def trust(w, fit_xy):
+        return np.array([w, w, w, w, 1.0, fit_xy, fit_xy, 0.1])
+
+    assert moment_weight(0.0, theta_j, trust(0.0, 0.06)) == 0.0  # the stack determines nothing
+    assert moment_weight(0.0, theta_j, trust(0.9, 0.01)) == 0.0  # determined, Ĵ 6x the fit
+    assert moment_weight(0.0, theta_j, trust(0.1, 0.05)) == 1.0  # within OBSERVER_AGREEMENT
+    assert moment_weight(1.0, theta_j, trust(0.0, 0.01)) == 1.0  # held after a restart
+
+
 def test_a_stack_knows_how_well_it_determines_each_parameter():
     """Standard errors shrink like 1/√(windows) for windows of the same excitation and the
-    same noise; none (inf) before the stack has more equations than parameters."""
+    same noise; none (inf) before the stack has twice as many equations as parameters (with
+    fewer, the fit absorbs the noise and its residual variance says nothing)."""
     rng = np.random.default_rng(4)
     config = HistoryConfig(size=400, max_age_s=1e9, reject_outliers=False)
     theta = np.array([1.5, -0.5])
     stack = HistoryStack.empty(config, 3, 2)
     assert np.all(np.isinf(stack.standard_errors(2)))
     errors = {}
+    y = rng.standard_normal((3, 2))
+    stack, _ = stack.offer(y, y @ theta, 0.0, config, False)  # 3 equations, 2 parameters
+    assert np.all(np.isinf(stack.standard_errors(2)))
     for j in range(400):
         y = rng.standard_normal((3, 2))
         stack, _ = stack.offer(y, y @ theta + 0.01 * rng.standard_normal(3), float(j), config,
@@ -119,3 +136,46 @@ def test_a_heavy_quad_on_motors_twice_as_slow_as_believed_keeps_its_yaw_and_flie
     assert result.status == "ok"
     assert result.tracking["rmse_m"] < HEAVY_SLOW_MOTORS_RMSE_M
     print(f"heavy quad, motors 2x slow: RMSE {result.tracking['rmse_m'] * 100:.1f} cm")
+
+
+# Run 200 of the same campaign: a Crazyflie on 41 ms motors (0.57x the file's 72 ms) with a
+# 31 % linear thrust term, told a mass 27 % heavy, an inertia 49 % high, a lag of 43 ms and a
+# thrust coefficient 18 % low, its motor outputs reported. Its inertia stack's fourth window
+# (12 equations for 11 parameters) fitted itself to a residual variance of 3.5e-17, 1e-5 of
+# the next window's; standard errors of 1 % then trusted a fit with J_xx negative and the
+# vehicle crashed at 2.9 s (the geometric law, told the same, flew). The variance now waits
+# for twice as many equations as parameters: ICL tracks within 2 mm here.
+CRAZYFLIE_EARLY_FIT_RUN = 200
+CRAZYFLIE_EARLY_FIT_RMSE_M = 0.023  # half the arm length (46 mm)
+
+
+def test_a_stack_that_just_determines_the_inertia_does_not_steer_the_loop():
+    doc = sample(load_campaign(ACTUATOR_CAMPAIGN))[CRAZYFLIE_EARLY_FIT_RUN].scenario
+    result = run(scenario_from_mapping(doc, f"actuator campaign run {CRAZYFLIE_EARLY_FIT_RUN}"))
+    assert result.status == "ok"
+    assert result.tracking["rmse_m"] < CRAZYFLIE_EARLY_FIT_RMSE_M
+
+
+# tools/bench/margins.py's gain margin on generic-quad-x: the vehicle's inertia 1/6.2 of the
+# belief's. The moment observer, compensating from the start, took Ĵ's own error for an
+# unexplained moment and rang the loop 1.5 m (8.9 arm lengths) off the mission before the
+# stack learnt the inertia; it now waits for the data to confirm Ĵ (0.16 m; the geometric
+# law told the same 0.17 m). The margins tool fails a flight beyond 2 arm lengths.
+GAIN_MARGIN_CASE = 6.2
+GAIN_MARGIN_PEAK_ARMS = 2.0
+MARGINS_LOOP = {**LOOP, "repeat": 3,
+                "points": [[0, 0, -1.5], [0.6, -0.6, -1.5], [0, 0.6, -1.5], [-0.6, -0.6, -1.5],
+                           [0, 0, -1.5]]}  # the margins tool's
+
+
+def test_told_an_inertia_six_times_the_vehicles_icl_holds_its_mission():
+    af = load_airframe("generic-quad-x")
+    doc = {"airframe": {"base": "generic-quad-x", "scale": {"inertia": 1.0 / GAIN_MARGIN_CASE}},
+           "controller": {"type": "icl", "belief": {"inertia": af.inertia_diagonal.tolist()}},
+           "trajectory": MARGINS_LOOP, "sensors": {"gyro_noise_std": 0.005},
+           "duration_s": 20.0, "seed": 1}
+    result = run(scenario_from_mapping(doc, "generic-quad-x, inertia 1/6.2 of the belief's"))
+    assert result.status == "ok"
+    t = result.column("t_s")
+    error = np.linalg.norm(result.timeseries[:, 1:4] - result.timeseries[:, 4:7], axis=1)
+    assert error[t >= 2.0].max() < GAIN_MARGIN_PEAK_ARMS * af.arm_length_m

@@ -89,6 +89,11 @@ Discrete-time choices, and where this departs from the seed:
   of the offset (:func:`adapt_rotational`): the same convergence rate on a 30 g and a 25 kg
   vehicle, and after a restart from two windows. ``model: seed`` is the law as published
   (diagonal inertia, no offset, ``Γ_J k_cl``): the Lyapunov test runs it.
+- A stack's residual variance, and with it every standard error, trust and prior ridge, waits
+  for twice as many equations as parameters
+  (:meth:`~companion.estimation.history.HistoryStack.residual_variance`): from an inertia
+  stack of 12 equations for 11 parameters a slow-motor Crazyflie trusted a fit with ``J_xx``
+  negative and crashed where the geometric law flew (actuator campaign run 200).
 - The mass's ICL term is normalised like the inertia's, ``rate_m S_mm⁻¹ r``
   (:mod:`companion.estimation.mass` has why: a fixed ``k_cl_m`` with ``Γ_m ∝ m`` made its rate
   proportional to the mass and its balance with the gradient term an absolute 0.04 kg per
@@ -119,6 +124,10 @@ Discrete-time choices, and where this departs from the seed:
   see a pickup; meanwhile a 1.30 kg quad taking +0.62 kg sank 1.26 m (0.21 m with the
   observers), and a Crazyflie taking +13 % five percent of an arm off-centre tilted 7 degrees
   and left its mission. In steady flight the estimates explain the wrench and nothing is added.
+  The moment's compensation waits until the data confirm the inertia it is observed through
+  (:func:`~companion.control.icl_step.moment_weight`): before that its "unexplained moment"
+  is the belief's own error, and told an inertia 6.2x the vehicle's it rang the loop 1.5 m
+  off its mission where the geometric law held 0.17 m.
 - Each estimate comes with its 1-sigma spread (``Estimates.mass_sd_kg``,
   ``inertia_sd_kg_m2``; :func:`~companion.estimation.history.reported_spread`): the stack's
   standard error, widened by the estimate's distance from the stack's fit.

@@ -53,7 +53,8 @@ X_MASS_KNOWN_S = 50  # of the mass window's elapsed time, how much had known dat
 X_INERTIA_KNOWN_S = 51
 X_FORCE_OBSERVED = 52  # 3: the force the model leaves out (force_observer), NED, N
 X_MOMENT_OBSERVED = 55  # 3: the moment it leaves out (roll, pitch; yaw 0), FRD, N m
-X_FIXED = 58  # then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1),
+X_MOMENT_WEIGHT = 58  # 1 once that moment is compensated (moment_weight)
+X_FIXED = 59  # then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1),
 #               the inertia regression's filter (ni) and window (ni + 1)
 
 
@@ -173,11 +174,13 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     psi_d = x[X_PSI:X_PSI + 5] if disturbance else x[X_PSI:X_PSI]
     d_hat = x[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3]
     tau_hat = x[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3]
+    weight = moment_weight(x[X_MOMENT_WEIGHT], theta_j, trust)
+    new[X_MOMENT_WEIGHT] = weight
     (f, moment, q_sp, rate_ff, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r_now, f_dist,
      f_transient, m_transient) = icl_law(
         p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, x[X_MASS], theta_j, theta_nu, psi_d,
         followed_gains(gains, trust, prm), limits, prm[P_G], d_hat,
-        prm[P_FORCE_BOUNDS:P_FORCE_BOUNDS + 2] * (x[X_MASS] * prm[P_G]), tau_hat,
+        prm[P_FORCE_BOUNDS:P_FORCE_BOUNDS + 2] * (x[X_MASS] * prm[P_G]), weight * tau_hat,
         prm[P_MOMENT_BOUNDS:P_MOMENT_BOUNDS + 2])
     b3 = r_now[:, 2].copy()
     # The observed force and moment, from this interval's data (used from the next step on).
@@ -288,6 +291,34 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, gamma_m, m_s_yy, m_s_yb,
              m_nu0, m_n_nu, m_fit, m_gain, i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
     return new, out
+
+
+# The roll and pitch inertia estimates within this fraction of the stack's fit confirm them
+# for the moment observer (moment_weight): the belief's own prior spread
+# (icl_kernels.INERTIA_PRIOR_FRACTION); the observer flew beliefs 50 % off from the start.
+OBSERVER_AGREEMENT = 0.5
+
+
+@njit(cache=True)
+def moment_weight(previous, theta_j, trust):
+    """Whether the observed moment is compensated (1) or not (0): from the first time in this
+    flight the inertia stack determines the roll and pitch inertia (``trust[1:3]`` above 0,
+    :func:`followed_gains`) and the estimates are within OBSERVER_AGREEMENT of its fits
+    (``trust[5:7]``), then held. The moment observer predicts the rates through Ĵ, so
+    before the data confirm Ĵ its "unexplained moment" is Ĵ's own error, ``(Ĵ J⁻¹ − 1) M``:
+    told an inertia 6.2x the vehicle's, generic-quad-x's compensation of it rang the
+    attitude loop 1.5 m off its mission before the stack learnt the inertia (0.16 m without
+    the moment observer, 0.17 m for the geometric law told the same; tools/bench/margins.py's
+    gain margin). Held, not followed: after a detected change restarts the stack (a payload
+    picked up), Ĵ is still the vehicle's last and the observer holds the new payload's
+    moment while the stack learns it."""
+    if previous != 0.0:
+        return previous
+    for i in range(2):
+        fit = trust[5 + i]
+        if trust[1 + i] <= 0.0 or abs(theta_j[i] - fit) > OBSERVER_AGREEMENT * fit:
+            return 0.0
+    return 1.0
 
 
 @njit(cache=True)

@@ -285,14 +285,20 @@ class HistoryStack:
     def _residual_variance(self) -> float:
         k, p = self.ys.shape[1], self.ys.shape[2]
         dof = self.count * k - p
-        if dof <= 0:
+        # Not before twice as many equations as parameters (as outlier_score): with fewer
+        # the fit absorbs what the model leaves out and the variance is a chi-square of one
+        # or two degrees of freedom. A slow-motor Crazyflie's inertia stack of 4 windows
+        # (12 equations, 11 parameters) gave σ² = 3.5e-17, 1e-5 of the next window's: its
+        # standard errors of 1 % trusted a fit with J_xx negative, the ridge σ²/prior² did
+        # not hold it, and the vehicle crashed 0.9 s later.
+        if dof < p:
             return math.inf
         theta = np.linalg.lstsq(self.s_yy, self.s_yb, rcond=1e-12)[0]
         return max(self.s_bb - float(theta @ self.s_yb), 0.0) / dof
 
     def residual_variance(self) -> float:
         """The stack's residual variance per equation at its least-squares θ (``inf`` until
-        it has more equations than parameters)."""
+        it has at least twice as many equations as parameters)."""
         return self._residual_variance
 
     def partial_fit(self, k: int, prior_std: float | None = None,
@@ -306,9 +312,9 @@ class HistoryStack:
         residual variance: the ridge of a Gaussian prior on α around the current estimate.
         Directions the stack determines no better than the noise then barely move, instead
         of being driven by it (the inverse of a nearly singular S̄ amplified noise from the
-        first hover windows into bound-to-bound jumps of the inertia); a stack with no more
-        equations than parameters gives zero. ``nuisance_std`` (one spread per ν, about zero)
-        puts the same prior on ν: ``σ²/nuisance_std²`` on S_νν's diagonal, so that ν̂ stays
+        first hover windows into bound-to-bound jumps of the inertia); a stack with fewer
+        equations than twice the parameters gives zero. ``nuisance_std`` (one spread per ν,
+        about zero) puts the same prior on ν: ``σ²/nuisance_std²`` on S_νν's diagonal, so that ν̂ stays
         near zero until the stack determines it (none at all, ν̂ = 0, while σ² is unknown):
         fitted from the first two windows with a motor lag model 1.9x too slow, a 30 g
         quad's centre-of-mass estimate jumped 3 mm and its compensation crashed the vehicle.
@@ -341,7 +347,7 @@ class HistoryStack:
         """The standard errors of the stack's least-squares values of its first ``k``
         parameters given the others: ``σ √diag((S̄ + δI)⁻¹)``, ``σ²`` the residual variance
         per equation, ``S̄`` and ``δ`` as in :meth:`partial_fit`; ``inf`` while the stack has
-        no more equations than parameters."""
+        fewer equations than twice the parameters."""
         key = f"_errors_{k}_{prior_std}_{None if nuisance_std is None else nuisance_std.tobytes()}"
         if key not in self.__dict__:
             variance = self.residual_variance()
@@ -360,7 +366,7 @@ class HistoryStack:
         gives ``S̄ α = r``, ``r = S_αb − S_αν ν₀``), under the ridge ``δ`` about ``around``
         (zeros if not given): ``α̂ = a + (S̄ + δI)⁻¹ (r − S̄ a)``. Directions the stack
         determines come out at its fit whatever ``a``; the others stay near ``a``. ``a``
-        where the stack determines nothing (no more equations than parameters)."""
+        where the stack determines nothing (fewer equations than twice the parameters)."""
         a = np.zeros(k) if around is None else np.asarray(around, dtype=float)
         s_bar, r, s_bar_inv = self.reduced_system(k, prior_std, nuisance_std)
         return a + s_bar_inv @ (r - s_bar @ a)
