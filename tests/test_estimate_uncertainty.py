@@ -99,15 +99,69 @@ def test_the_reported_spread_covers_the_error(flights, case):
     assert min(row["sigma_samples"]) >= 10 * (SHORT_FLIGHT_S - CONVERGED_S) - 1
 
 
-def test_a_barely_excited_inertia_is_reported_as_a_guess(flights):
+def test_a_barely_excited_inertia_is_learnt_over_the_flight(flights):
     """The 25 kg quad's slow survey rolls and pitches it by hundredths of a radian per second,
-    about the gyro's noise: its roll and pitch inertia are not determined (they come out
-    10-40 % off) and the spread says so (a median above GUESS_SD_RELATIVE), while the mass
-    and the yaw inertia (180 deg turns at the row ends) are learnt."""
+    about the gyro's noise: a stack of 20 windows determines its roll and pitch inertia to
+    20-40 %. The stack's memory (HistoryConfig.memory_s_inertia) keeps what every agreeing
+    window said, and by the fifth minute they are within the noisy target and reported as
+    learnt, as are the mass and the yaw inertia (180 deg turns at the row ends)."""
     row = flights[("heavy-quad-25kg", "survey", 0.005)]
     print(_describe(row))
     assert row["status"] == "ok"
-    sd = row["sd_relative_median"]
-    assert sd[1] >= GUESS_SD_RELATIVE and sd[2] >= GUESS_SD_RELATIVE
-    assert sd[0] <= LEARNT_SD_RELATIVE and sd[3] <= LEARNT_SD_RELATIVE
-    assert row["mass_worst"] <= TARGETS[0.005][0]
+    mass_tol, inertia_tol = TARGETS[0.005]
+    assert all(s <= LEARNT_SD_RELATIVE for s in row["sd_relative_median"])
+    assert max(row["per_minute"][-1]["inertia"]) <= inertia_tol
+    assert row["mass_worst"] <= mass_tol
+
+
+RIDGE_BIAS_RELATIVE = 3e-3  # the ridge's 0.1 % and three standard errors of 20 windows
+
+
+def _agreeing_windows(rng, theta, count):
+    for _ in range(count):
+        y = rng.normal(size=(3, 2))
+        yield y, y @ theta + rng.normal(scale=0.01, size=3)
+
+
+def test_a_stacks_memory_keeps_what_the_windows_it_let_go_said():
+    """A full stack of 20 windows stops learning; with a memory, the windows it does not keep
+    still count in its fit, its standard errors shrinking like 1/√(windows) past the stack's
+    size (module notes of companion.estimation.history, "Memory")."""
+    rng = np.random.default_rng(7)
+    theta = np.array([1.3, -0.4])
+    errors = {}
+    for memory_s in (0.0, 1e6):
+        config = HistoryConfig(size=20, max_age_s=1e9, memory_s=memory_s)
+        stack = HistoryStack.empty(config, 3, 2)
+        for j, (y, b) in enumerate(_agreeing_windows(rng, theta, 500)):
+            stack, _ = stack.offer(y, b, float(j), config, False)
+        errors[memory_s] = stack.standard_errors(2)
+        # least_squares' ridge (0.1 % of the mean eigenvalue, about zero) is 0.1 % of θ.
+        assert stack.least_squares(2) == pytest.approx(theta, rel=RIDGE_BIAS_RELATIVE)
+    # 500 windows against 20: five times smaller (√25), give or take the selection.
+    assert np.all(errors[1e6] < errors[0.0] / 3.0)
+
+
+def test_a_stacks_memory_forgets_a_vehicle_that_changed():
+    """The memory describes the vehicle as it flies now: it fades with memory_s and is gone
+    after a detected change (the stack restarts) and after a streak of windows that disagree
+    with the stack (the inertia's stack, which does not restart on its own)."""
+    rng = np.random.default_rng(8)
+    config = HistoryConfig(size=10, max_age_s=1e9, memory_s=50.0)
+    stack = HistoryStack.empty(config, 3, 2)
+    for j, (y, b) in enumerate(_agreeing_windows(rng, np.array([1.3, -0.4]), 100)):
+        stack, _ = stack.offer(y, b, float(j), config, False)
+    remembered = stack.memory_equations
+    assert remembered > 3 * 10  # the windows it let go, faded over 50 s
+    faded, _ = stack.offer(*next(_agreeing_windows(rng, np.array([1.3, -0.4]), 1)), 199.0,
+                           config, False)
+    assert faded.memory_equations <= remembered * np.exp(-100.0 / 50.0) + 3 + 1e-9
+    changed = [stack, stack]
+    for j, (y, b) in enumerate(_agreeing_windows(rng, np.array([2.6, 0.4]), 3)):
+        changed[0], restarted = changed[0].offer(y, b, 100.0 + j, config, True)
+        changed[1], _ = changed[1].offer(y, b, 100.0 + j, config, False)
+    assert restarted and changed[0].memory_equations == 0.0
+    # Forgotten at the streak's third window: nothing older is remembered (the stack's
+    # windows it replaces from then on were the old vehicle's), that window at most.
+    assert changed[1].memory_from_s == 102.0
+    assert changed[1].memory_equations <= 3.0

@@ -78,7 +78,9 @@ def _history(section: Section) -> HistoryConfig:
         flush_min=h.float("flush_min", d.flush_min, min=0.0),
         flush_min_inertia=h.float("flush_min_inertia", d.flush_min_inertia, min=0.0),
         flush_windows=h.int("flush_windows", d.flush_windows, min=1, max=100),
-        reject_outliers=h.bool("reject_outliers", d.reject_outliers))
+        reject_outliers=h.bool("reject_outliers", d.reject_outliers),
+        memory_s=h.float("memory_s", d.memory_s, min=0.0),
+        memory_s_inertia=h.float("memory_s_inertia", d.memory_s_inertia, min=0.0))
     h.done()
     return out
 

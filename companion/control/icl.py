@@ -522,8 +522,8 @@ class ICLController(Controller):
             i_nu0, i_n_nu, s_bar_inv = np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J))
         m_gain = (self._rate_m * mass_stack.information_inverse() if self._extended
                   else self._k_cl_gamma_m)
-        laws = (mass_stack.s_yy, mass_stack.s_yb, nu0, n_nu, fit, m_gain, inertia_stack.s_yy,
-                inertia_stack.s_yb, i_nu0, i_n_nu, s_bar_inv)
+        laws = (mass_stack.info_yy, mass_stack.info_yb, nu0, n_nu, fit, m_gain,
+                inertia_stack.info_yy, inertia_stack.info_yb, i_nu0, i_n_nu, s_bar_inv)
         sigma = self._standard_errors(mass_stack, inertia_stack)
         belief = np.concatenate([[self.belief.mass_kg], self.belief.inertia_diagonal])
         # The gains follow the stacks' fits, not the adaptive estimates: those also move with

@@ -322,13 +322,13 @@ class MracController(Controller):
         x, out = k.mrac_step(s.x, t_s, state.p_ned_m, state.v_ned_m_s, state.q_ned_frd,
                              state.omega_frd_rad_s, reference.flat_ned, reference.yaw_rad,
                              _NO_OUTPUTS if outputs is None else outputs, outputs is not None,
-                             state.landed, self._prm, *self._constants, stack.s_yy, stack.s_yb,
-                             self._mass_gain(stack))
+                             state.landed, self._prm, *self._constants, stack.info_yy,
+                             stack.info_yb, self._mass_gain(stack))
         if out[k.OUT_STAGE]:  # a window closed: the stack first, then the mass law
             window = out[k.OUT_CLOSED:k.OUT_CLOSED + k.N_MASS + 1]
             stack, _ = stack.offer(window[:3].reshape(3, 1), window[3:-1].copy(), t_s,
                                    self.history, True)
-            k.mrac_mass_law(x, out, t_s - s.t_prev_s, self._prm, stack.s_yy, stack.s_yb,
+            k.mrac_mass_law(x, out, t_s - s.t_prev_s, self._prm, stack.info_yy, stack.info_yb,
                             self._mass_gain(stack))
         self.state = MracState(x, stack)
         out.setflags(write=False)  # the command and the estimates are views of it

@@ -43,6 +43,22 @@ changed.
   the estimate for ``max_age_s``. Measured (tools/reproduce/outliers.py): the inertia
   estimate after three such glitches came out 400 % off without the rule, 3.0 % with it.
   A wrong estimate alone (at start-up) flags nothing: the stack's fit does not depend on it.
+- **Memory** (``memory_s``; the inertia's stack only by default, ``memory_s_inertia``): a
+  window that agreed with the stack and is not in it (not selected, or replaced) still
+  counts in the stack's fit, residual variance and standard errors, weighted
+  ``e^(−age/memory_s)`` (:attr:`HistoryStack.info_yy`); the selection, the outlier test and
+  the reported excitation use the stack's own windows. Twenty windows are ten seconds of
+  data: on a slow survey with 0.005 rad/s of gyro noise they determine a Crazyflie's roll
+  and pitch inertia to about 20 %, and as they were replaced the estimate wandered with them
+  (35 % worst over 30 minutes, the vehicle unchanged); with 300 s of memory the worst after
+  the first minute was 7.5 % and the standard error 5 %. The memory is of the vehicle as it
+  flies now: it is forgotten when the stack restarts after a detected change and when
+  ``flush_windows`` windows in a row disagree with the stack (the inertia's stack does not
+  restart on its own), and the windows recorded before that are not remembered when they
+  leave the stack. It reduces the scatter, not a bias: with gyro noise the closed loop's
+  regressors carry the noise it fed back (errors in variables), and on seed 000's quad's
+  survey the roll and pitch fit stays 35 % low, the projection holding the estimate at the
+  inertia triangle's edge (17 % low, its spread saying 20 %).
 - The excitation measure reported with the estimates is ``λ_min(S)``.
 """
 
@@ -71,16 +87,25 @@ class HistoryConfig:
     flush_min_inertia: float = 3e-4
     flush_windows: int = 3
     reject_outliers: bool = True  # hold disagreeing windows out of the stack
+    # The memory's time constant (s; 0: none): how long the windows that left the stack, or
+    # were not selected into it, still count in its fit (module notes, "Memory"). The mass's
+    # stack determines the mass to 0.1 % from its own windows; the inertia's, on a slow
+    # survey with gyro noise, to 20 % (see memory_s_inertia).
+    memory_s: float = 0.0
+    memory_s_inertia: float = 300.0
 
     def for_inertia(self) -> "HistoryConfig":
-        """The settings for the inertia's stack (its own floor, ``flush_min_inertia``)."""
-        return replace(self, flush_min=self.flush_min_inertia)
+        """The settings for the inertia's stack (its own floor, ``flush_min_inertia``, and
+        memory, ``memory_s_inertia``)."""
+        return replace(self, flush_min=self.flush_min_inertia, memory_s=self.memory_s_inertia)
 
     def __post_init__(self) -> None:
         if self.window_s <= 0.0 or self.size < 1 or self.max_age_s <= 0.0:
             raise ValueError("history: window_s, size and max_age_s must be positive")
         if self.regressor_filter_s < 0.0:
             raise ValueError("history: regressor_filter_s must be >= 0 (0: no filter)")
+        if self.memory_s < 0.0 or self.memory_s_inertia < 0.0:
+            raise ValueError("history: memory_s and memory_s_inertia must be >= 0 (0: none)")
         if self.selection not in ("max_min_eig", "fifo"):
             raise ValueError(f"history: unknown selection {self.selection!r}")
         if (self.flush_windows < 1 or self.flush_ratio <= 1.0 or self.flush_min < 0.0
@@ -268,6 +293,14 @@ class HistoryStack:
     flushes: int = 0
     outliers: int = 0  # windows dropped from the stack as outliers (held-out ones not counted)
     s_bb: float = 0.0  # Σ bᵀb
+    # The memory (module notes): the same sums over the windows that agreed with the stack
+    # and are not in it, each weighted e^(−age/memory_s); None while empty.
+    memory_yy: np.ndarray | None = None
+    memory_yb: np.ndarray | None = None
+    memory_bb: float = 0.0
+    memory_equations: float = 0.0  # their equations (k per window), weighted alike
+    memory_t_s: float = -math.inf  # when the weights were last brought up to date
+    memory_from_s: float = -math.inf  # when it was last forgotten: older windows are not its
 
     @classmethod
     def empty(cls, config: HistoryConfig, k: int, p: int) -> "HistoryStack":
@@ -281,10 +314,20 @@ class HistoryStack:
         """``λ_min(Σ yᵀy)``: zero until the stack determines every parameter."""
         return float(lambda_min(self.s_yy)) if self.count else 0.0
 
+    @cached_property
+    def info_yy(self) -> np.ndarray:
+        """``Σ yᵀy`` over the stack and its memory: the information the fits use."""
+        return self.s_yy if self.memory_yy is None else self.s_yy + self.memory_yy
+
+    @cached_property
+    def info_yb(self) -> np.ndarray:
+        """``Σ yᵀb`` over the stack and its memory."""
+        return self.s_yb if self.memory_yb is None else self.s_yb + self.memory_yb
+
     @cached_property  # read by every estimate's spread
     def _residual_variance(self) -> float:
         k, p = self.ys.shape[1], self.ys.shape[2]
-        dof = self.count * k - p
+        dof = self.count * k + self.memory_equations - p
         # Not before twice as many equations as parameters (as outlier_score): with fewer
         # the fit absorbs what the model leaves out and the variance is a chi-square of one
         # or two degrees of freedom. A slow-motor Crazyflie's inertia stack of 4 windows
@@ -293,12 +336,12 @@ class HistoryStack:
         # not hold it, and the vehicle crashed 0.9 s later.
         if dof < p:
             return math.inf
-        theta = np.linalg.lstsq(self.s_yy, self.s_yb, rcond=1e-12)[0]
-        return max(self.s_bb - float(theta @ self.s_yb), 0.0) / dof
+        theta = np.linalg.lstsq(self.info_yy, self.info_yb, rcond=1e-12)[0]
+        return max(self.s_bb + self.memory_bb - float(theta @ self.info_yb), 0.0) / dof
 
     def residual_variance(self) -> float:
-        """The stack's residual variance per equation at its least-squares θ (``inf`` until
-        it has at least twice as many equations as parameters)."""
+        """The residual variance per equation of the stack and its memory at their
+        least-squares θ (``inf`` until they hold twice as many equations as parameters)."""
         return self._residual_variance
 
     def partial_fit(self, k: int, prior_std: float | None = None,
@@ -321,19 +364,20 @@ class HistoryStack:
         Computed once per stack (the stack is immutable; the controllers ask every step)."""
         key = f"_partial_{k}_{prior_std}_{None if nuisance_std is None else nuisance_std.tobytes()}"
         if key not in self.__dict__:
-            s_nn = self.s_yy[k:, k:].copy()
+            s_yy, s_yb = self.info_yy, self.info_yb
+            s_nn = s_yy[k:, k:].copy()
             s_nn[np.diag_indices_from(s_nn)] *= 1.0 + 1e-6
             s_nn[np.diag_indices_from(s_nn)] += 1e-300
             if nuisance_std is not None:
                 variance = self.residual_variance()
                 if not math.isfinite(variance):
-                    p = self.s_yy.shape[0]
+                    p = s_yy.shape[0]
                     self.__dict__[key] = (np.zeros(p - k), np.zeros((p - k, k)), np.zeros((k, k)))
                     return self.__dict__[key]
                 s_nn[np.diag_indices_from(s_nn)] += variance / nuisance_std ** 2
-            nu0 = np.linalg.solve(s_nn, self.s_yb[k:])
-            n = np.linalg.solve(s_nn, self.s_yy[k:, :k])
-            s_bar = self.s_yy[:k, :k] - self.s_yy[:k, k:] @ n
+            nu0 = np.linalg.solve(s_nn, s_yb[k:])
+            n = np.linalg.solve(s_nn, s_yy[k:, :k])
+            s_bar = s_yy[:k, :k] - s_yy[:k, k:] @ n
             delta = 1e-3 * np.trace(s_bar) / k
             if prior_std is not None:
                 delta = max(delta, self.residual_variance() / prior_std ** 2)
@@ -378,8 +422,9 @@ class HistoryStack:
         key = f"_reduced_{k}_{prior_std}_{None if nuisance_std is None else nuisance_std.tobytes()}"
         if key not in self.__dict__:
             nu0, n, s_bar_inv = self.partial_fit(k, prior_std, nuisance_std)
-            self.__dict__[key] = (self.s_yy[:k, :k] - self.s_yy[:k, k:] @ n,
-                                  self.s_yb[:k] - self.s_yy[:k, k:] @ nu0, s_bar_inv)
+            s_yy, s_yb = self.info_yy, self.info_yb
+            self.__dict__[key] = (s_yy[:k, :k] - s_yy[:k, k:] @ n,
+                                  s_yb[:k] - s_yy[:k, k:] @ nu0, s_bar_inv)
         return self.__dict__[key]
 
     def information_inverse(self) -> float:
@@ -388,7 +433,7 @@ class HistoryStack:
         complement given the other parameters: until the stack determines those (two
         windows do not determine six parameters) the complement is near zero, and its
         inverse gave a normalised gain 1e5 times the full stack's and a crash."""
-        return 1.0 / (self.s_yy[0, 0] * (1.0 + 1e-3)) if self.count else 0.0
+        return 1.0 / (self.info_yy[0, 0] * (1.0 + 1e-3)) if self.count else 0.0
 
     def restarted(self, config: HistoryConfig) -> "HistoryStack":
         """The stack holding only its most recent windows (after a detected change), less the
@@ -424,9 +469,10 @@ class HistoryStack:
             score = outlier_score(self.ys, self.bs, self.count, -1, y, b, config.flush_ratio,
                                   config.flush_min)
             disagreeing = self.disagreeing + 1 if score > 1.0 else 0
+        memory = self._memory_at(t_s, config.memory_s, disagreeing >= r)
         moved = replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
                         recent_times=recent_times, recent_count=recent_count,
-                        disagreeing=disagreeing)
+                        disagreeing=disagreeing, **memory)
         if detect_change and disagreeing >= r:
             return moved.restarted(config), True
         if config.reject_outliers and 0 < disagreeing < r:
@@ -434,8 +480,11 @@ class HistoryStack:
 
         slot = _choose_slot(self.ys, self.times, self.count, y, t_s, self.s_yy,
                             config.max_age_s, config.selection == "fifo")
-        if slot < 0:
-            return moved, False
+        if slot < 0:  # not selected: remembered
+            return replace(moved, **_remembering(memory, config.memory_s, y, b)), False
+        if slot < self.count and self.times[slot] >= memory["memory_from_s"]:
+            # The window it replaces: remembered, unless it was of the vehicle forgotten.
+            memory = _remembering(memory, config.memory_s, self.ys[slot], self.bs[slot])
         ys, bs, times = self.ys.copy(), self.bs.copy(), self.times.copy()
         ys[slot], bs[slot], times[slot] = y, b, t_s
         count = max(self.count, slot + 1)
@@ -452,4 +501,29 @@ class HistoryStack:
         s_yy, s_yb, s_bb = _sums(ys, bs, count)
         return HistoryStack(ys, bs, times, count, recent_ys, recent_bs, recent_times,
                             recent_count, disagreeing, s_yy, s_yb, self.flushes,
-                            outliers, s_bb), False
+                            outliers, s_bb, **memory), False
+
+    def _memory_at(self, t_s: float, memory_s: float, forget: bool) -> dict:
+        """The memory's fields with its weights brought to ``t_s`` (empty if ``forget``: a
+        streak of disagreeing windows says the vehicle is no longer the one remembered)."""
+        since = t_s if forget else self.memory_from_s
+        if forget or memory_s <= 0.0 or self.memory_yy is None:
+            return {"memory_yy": None, "memory_yb": None, "memory_bb": 0.0,
+                    "memory_equations": 0.0, "memory_t_s": t_s, "memory_from_s": since}
+        w = math.exp(-max(t_s - self.memory_t_s, 0.0) / memory_s)
+        return {"memory_yy": w * self.memory_yy, "memory_yb": w * self.memory_yb,
+                "memory_bb": w * self.memory_bb,
+                "memory_equations": w * self.memory_equations, "memory_t_s": t_s,
+                "memory_from_s": since}
+
+
+def _remembering(memory: dict, memory_s: float, y: np.ndarray, b: np.ndarray) -> dict:
+    """``memory`` (fields of :meth:`HistoryStack._memory_at`) with the window ``(y, b)``."""
+    if memory_s <= 0.0:
+        return memory
+    p = y.shape[1]
+    yy = np.zeros((p, p)) if memory["memory_yy"] is None else memory["memory_yy"]
+    yb = np.zeros(p) if memory["memory_yb"] is None else memory["memory_yb"]
+    return {**memory, "memory_yy": yy + y.T @ y, "memory_yb": yb + y.T @ b,
+            "memory_bb": memory["memory_bb"] + float(b @ b),
+            "memory_equations": memory["memory_equations"] + y.shape[0]}
