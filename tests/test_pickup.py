@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from companion.config import ConfigError
+from companion.control.icl_step import (MASS_FALLBACK_OF_WEIGHT, TRUSTED_GRADIENT_FRACTION,
+                                        mass_fallback)
 from companion.estimation.force_observer import observe_force, transient_force
 from sitl_plant.campaign.spec import load_campaign
 from sitl_plant.harness.runner import run
@@ -170,3 +172,16 @@ def test_a_crazyflie_pickup_stays_off_the_ground():
     dropped = _crazyflie_pickup({"force_observer": False})
     assert held < 8.0  # at least an arm length (4.6 cm) of the 0.41 m to spare
     assert dropped > 8.9  # on the ground
+
+
+def test_a_trusted_mass_falls_back_to_its_gradient_while_the_observer_holds_a_pickup():
+    """mass_fallback: the ICL term off and the gradient at full gain only while the force
+    observer compensates more than MASS_FALLBACK_OF_WEIGHT of the weight for a trusted stack
+    (gradient below TRUSTED_GRADIENT_FRACTION of its gain)."""
+    weight, gamma_full = 10.0, 0.2
+    big = np.array([0.0, 0.0, 1.5 * MASS_FALLBACK_OF_WEIGHT * weight])
+    small = 0.5 * big
+    trusted, untrusted = 0.1 * TRUSTED_GRADIENT_FRACTION * gamma_full, gamma_full
+    assert mass_fallback(big, weight, 3.0, trusted, gamma_full) == (0.0, gamma_full)
+    assert mass_fallback(small, weight, 3.0, trusted, gamma_full) == (3.0, trusted)
+    assert mass_fallback(big, weight, 3.0, untrusted, gamma_full) == (3.0, untrusted)

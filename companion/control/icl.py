@@ -124,6 +124,11 @@ Discrete-time choices, and where this departs from the seed:
   see a pickup; meanwhile a 1.30 kg quad taking +0.62 kg sank 1.26 m (0.21 m with the
   observers), and a Crazyflie taking +13 % five percent of an arm off-centre tilted 7 degrees
   and left its mission. In steady flight the estimates explain the wrench and nothing is added.
+  While that compensation exceeds a tenth of the weight and the mass stack is trusted, the
+  mass law falls back to its gradient term at full gain, its ICL term off
+  (:func:`~companion.control.icl_step.mass_fallback`): the stack still holds the old mass
+  until it restarts, and m̂ then follows the tracking error as MRAC's does (Crazyflie
+  pickups, 200 runs: 30 failed instead of 42).
   The moment's compensation waits until the data confirm the inertia it is observed through
   (:func:`~companion.control.icl_step.moment_weight`): before that its "unexplained moment"
   is the belief's own error, and told an inertia 6.2x the vehicle's it rang the loop 1.5 m

@@ -386,6 +386,8 @@ def icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, gamma_m, m_s
     y_m = out[OUT_Y_M:OUT_Y_M + 3]
     e_x = out[OUT_E_X:OUT_E_X + 3]
     e_v = out[OUT_E_V:OUT_E_V + 3]
+    m_gain, gamma_m = mass_fallback(out[OUT_F_TRANSIENT:OUT_F_TRANSIENT + 3],
+                                    new[X_MASS] * prm[P_G], m_gain, gamma_m, prm[P_GAMMA_M])
     mass, psi_fit = mass_law(new[X_MASS], dt, m_s_yy, m_s_yb, m_nu0, m_n_nu, m_fit,
                              prm[P_D_MAX], prm[P_B_MAX], m_gain, gamma_m,
                              gradient_on, y_m, e_v, e_x, prm[P_C1], prm[P_MASS_LO],
@@ -397,6 +399,34 @@ def icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, gamma_m, m_s
         _adapt_rotational(new, out, dt, prm, gradient_on, gamma_j, k_cl_j, j_lo, j_hi, q_max,
                           i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
     _estimate_vector(new, out, prm)
+
+
+# The mass law falls back to its gradient term while the force observer's compensation
+# exceeds this fraction of the estimated weight and the stack is trusted (the gradient at
+# less than half its gain, ICLController._gradient_gains): mass_fallback.
+MASS_FALLBACK_OF_WEIGHT = 0.1
+TRUSTED_GRADIENT_FRACTION = 0.5
+
+
+@njit(cache=True)
+def mass_fallback(f_transient, weight_n, m_gain, gamma_m, gamma_full):
+    """The mass law's ICL and gradient gains for this step: ``(0, Γ_m)`` while the force
+    observer compensates more than MASS_FALLBACK_OF_WEIGHT of the weight (``f_transient``,
+    N) for a stack that is trusted, else ``(m_gain, gamma_m)`` as given. A sudden payload
+    is a force the trusted stack does not know: for the second and a half until three
+    windows disagree and it restarts, its ICL term holds m̂ at the old mass (at ``rate_m``)
+    and the gradient term, scaled down because the stack is trusted, cannot move it, so the
+    observer alone holds the vehicle up. The observer's residual says the model is wrong:
+    then m̂ follows the tracking error at the gradient's full gain, as MRAC's does. On the
+    pickup campaign's 200 Crazyflie runs (72 ms rotors, 0.41 m up, +10 to +60 %) 30 failed
+    instead of 42. Not from an untrusted stack: at start-up the observer sees the belief's
+    error and the ICL term is what converges (without the gate, actuator campaign run 200
+    tracked 5.7 cm instead of under 2.3)."""
+    norm = math.sqrt(f_transient[0] ** 2 + f_transient[1] ** 2 + f_transient[2] ** 2)
+    trusted = gamma_m < TRUSTED_GRADIENT_FRACTION * gamma_full
+    if trusted and norm > MASS_FALLBACK_OF_WEIGHT * weight_n:
+        return 0.0, gamma_full
+    return m_gain, gamma_m
 
 
 @njit(cache=True)
