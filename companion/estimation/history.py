@@ -58,7 +58,10 @@ changed.
   leave the stack. It reduces the scatter, not a bias: with gyro noise the closed loop's
   regressors carry the noise it fed back (errors in variables), and on seed 000's quad's
   survey the roll and pitch fit stays 35 % low, the projection holding the estimate at the
-  inertia triangle's edge (17 % low, its spread saying 20 %).
+  inertia triangle's edge (17 % low, its spread saying 20 %). Nor a model error: with a motor
+  lag or thrust curve the belief has wrong, the windows the selection passes over (little
+  excitation, the same lag error) weigh in, and on the actuator campaign's 40 s flights 409
+  of 499 ICL runs ended with the inertia within 10 %, 434 without the memory.
 - The excitation measure reported with the estimates is ``λ_min(S)``.
 """
 
