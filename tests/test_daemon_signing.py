@@ -24,12 +24,15 @@ FLIGHT = """
 airframe: seed000-quad
 controller: {type: icl}
 trajectory: {type: hover, position: [0, 0, -2.5]}  # at the take-off height
-duration_s: 6
+duration_s: 10
 on_complete: hold
 """
 # Measured 1.5 cm; one injected attitude flown (upside down, 9 rad/s) would cost metres.
 HOVER_RMSE_M = 0.05
-INJECT_EVERY_S = 0.01  # 150 packets in 1.5 s of wall time, well inside the flight
+# 150 packets in 0.3 s of wall time, well inside the flight: a lockstep flight of 6 s ran
+# faster than real time on a loaded machine and once ended before the last of 1.5 s of
+# packets was read (149 of 150 counted).
+INJECT_EVERY_S = 0.002
 
 
 def bad_packets(system_id: int) -> dict[str, list[bytes]]:
