@@ -165,3 +165,31 @@ def test_a_stacks_memory_forgets_a_vehicle_that_changed():
     # windows it replaces from then on were the old vehicle's), that window at most.
     assert changed[1].memory_from_s == 102.0
     assert changed[1].memory_equations <= 3.0
+
+
+def test_a_change_found_elsewhere_restarts_the_stack_only_if_its_own_windows_disagree():
+    """The mass's stack detects a pickup; the inertia's stack (which does not detect change
+    on its own) is kept, memory and all, while its windows agree, and restarts when a streak
+    of them disagrees within the watch that follows (HistoryStack.suspected)."""
+    rng = np.random.default_rng(9)
+    config = HistoryConfig(size=10, max_age_s=1e9, memory_s=50.0)
+    theta = np.array([1.3, -0.4])
+    stack = HistoryStack.empty(config, 3, 2)
+    for j, (y, b) in enumerate(_agreeing_windows(rng, theta, 60)):
+        stack, _ = stack.offer(y, b, float(j), config, False)
+    kept = stack.suspected(config)
+    assert kept.count == stack.count and kept.memory_equations == stack.memory_equations
+    assert kept.watching == 2 * config.flush_windows
+    unchanged = kept
+    for j, (y, b) in enumerate(_agreeing_windows(rng, theta, 2 * config.flush_windows + 1)):
+        unchanged, _ = unchanged.offer(y, b, 60.0 + j, config, False)
+    assert unchanged.flushes == 0 and unchanged.watching == 0
+    assert unchanged.memory_equations > stack.memory_equations * np.exp(-10.0 / 50.0)
+    changed, restarted = kept, False
+    for j, (y, b) in enumerate(_agreeing_windows(rng, 2.0 * theta, config.flush_windows)):
+        changed, restarted = changed.offer(y, b, 60.0 + j, config, False)
+    assert restarted and changed.flushes == 1 and changed.memory_equations == 0.0
+    # A stack whose latest window already disagreed restarts at once, as before.
+    y, b = next(_agreeing_windows(rng, 2.0 * theta, 1))
+    doubting, _ = stack.offer(y, b, 60.0, config, False)
+    assert doubting.disagreeing == 1 and doubting.suspected(config).flushes == 1

@@ -54,7 +54,8 @@ Discrete-time choices, and where this departs from the seed:
   removes most of the errors-in-variables bias that made the seed's inertia estimate
   converge 75 % low. The stacks are selected, aged and kept free of outlier windows, each
   on its own residuals; a change of vehicle is detected on the mass's windows and restarts
-  both (:mod:`companion.estimation.history`); ``selection: fifo`` with ``window_s`` = one control
+  the mass's stack, and the inertia's if its own windows disagree as well
+  (:mod:`companion.estimation.history`); ``selection: fifo`` with ``window_s`` = one control
   period and ``size: 10`` is the firmware's.
 - θ̂ is integrated by forward Euler at the measured Δt (as the firmware), then projected onto
   the configured bounds and the inertia triangle inequalities
@@ -652,7 +653,8 @@ class ICLController(Controller):
         """The closed windows to their stacks. Change is judged on the mass's windows
         (nearly noise-free): those of the inertia disagree also in a glitch's violent
         recovery, and a restart from them was worse than the glitch. Its outliers are held
-        out all the same. A payload that changed the mass changed the inertia too."""
+        out all the same. A payload that changed the mass may have changed the inertia: its
+        stack restarts if its windows say so (:meth:`HistoryStack.suspected`)."""
         changed = False
         closed = k.OUT_FIXED
         if out[k.OUT_OFFER_MASS]:
@@ -669,7 +671,7 @@ class ICLController(Controller):
                                                    window[kp:-1].copy(), t_s,
                                                    self._inertia_history, False)
         if changed:
-            inertia_stack = inertia_stack.restarted(self._inertia_history)
+            inertia_stack = inertia_stack.suspected(self._inertia_history)
         return mass_stack, inertia_stack
 
 

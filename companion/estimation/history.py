@@ -34,14 +34,22 @@ changed.
     regressions that ask for change detection): the stack restarts from those recent
     windows, less the first, which straddles the change;
   - a streak that ends sooner was an event the model does not have (a knock, a gust, a motor
-    or sensor glitch, a touch of the ground): its windows are dropped.
+    or sensor glitch, a touch of the ground): its windows are dropped;
+  - a change another regression found (the mass's, for the inertia's stack:
+    :meth:`HistoryStack.suspected`) restarts the stack only if its own latest window
+    disagreed too; otherwise the stack is kept and watched, a streak within its next
+    ``2 flush_windows`` windows restarting it. A payload on the centre of mass leaves the
+    inertia as it was, and restarting its stack threw away what the flight had taught:
+    with ArduPilot's whole-microsecond motor outputs, 10 s after a +25 % pickup the restarted
+    inertia was 3.7-4.9 % off J_xx in three of six runs (0.5-1.5 % in the others), 1.2-1.9 %
+    kept.
 
   Rejection, not down-weighting: such a window's error has no bound (a 0.1 s half-power
   motor glitch puts more moment into one window than the whole inertia signal of the
   stack), and the max-min-eigenvalue selection prefers exactly those windows, since a
   disturbance makes them look exciting; any weight above zero lets a few of them decide
   the estimate for ``max_age_s``. Measured (tools/reproduce/outliers.py): the inertia
-  estimate after three such glitches came out 400 % off without the rule, 3.0 % with it.
+  estimate after three such glitches came out 400 % off without the rule, 2.3 % with it.
   A wrong estimate alone (at start-up) flags nothing: the stack's fit does not depend on it.
 - **Memory** (``memory_s``; the inertia's stack only by default, ``memory_s_inertia``): a
   window that agreed with the stack and is not in it (not selected, or replaced) still
@@ -304,6 +312,9 @@ class HistoryStack:
     memory_equations: float = 0.0  # their equations (k per window), weighted alike
     memory_t_s: float = -math.inf  # when the weights were last brought up to date
     memory_from_s: float = -math.inf  # when it was last forgotten: older windows are not its
+    # Windows still to come for which a disagreeing streak restarts the stack although its
+    # regression does not detect change itself (:meth:`suspected`).
+    watching: int = 0
 
     @classmethod
     def empty(cls, config: HistoryConfig, k: int, p: int) -> "HistoryStack":
@@ -456,6 +467,16 @@ class HistoryStack:
                             self.recent_times, self.recent_count, 0, s_yy, s_yb,
                             self.flushes + 1, self.outliers, s_bb)
 
+    def suspected(self, config: HistoryConfig) -> "HistoryStack":
+        """The stack after another regression of the same vehicle detected a change (the
+        mass's, for the inertia's stack): restarted (:meth:`restarted`) if its own latest
+        window disagreed too or it could not yet judge; otherwise kept whole, memory and
+        all, and for its next ``2 flush_windows`` windows a disagreeing streak restarts it as
+        a change would (module notes, "Outliers and change")."""
+        if self.disagreeing > 0 or self.count < config.flush_windows:
+            return self.restarted(config)
+        return replace(self, watching=2 * config.flush_windows)
+
     def offer(self, y: np.ndarray, b: np.ndarray, t_s: float, config: HistoryConfig,
               detect_change: bool = True) -> tuple["HistoryStack", bool]:
         """The stack after a completed window ``(y, b)`` ending at ``t_s``, and whether it
@@ -475,8 +496,8 @@ class HistoryStack:
         memory = self._memory_at(t_s, config.memory_s, disagreeing >= r)
         moved = replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
                         recent_times=recent_times, recent_count=recent_count,
-                        disagreeing=disagreeing, **memory)
-        if detect_change and disagreeing >= r:
+                        disagreeing=disagreeing, watching=max(self.watching - 1, 0), **memory)
+        if (detect_change or self.watching > 0) and disagreeing >= r:
             return moved.restarted(config), True
         if config.reject_outliers and 0 < disagreeing < r:
             return moved, False  # held out until the streak decides (see the module's notes)
@@ -504,7 +525,7 @@ class HistoryStack:
         s_yy, s_yb, s_bb = _sums(ys, bs, count)
         return HistoryStack(ys, bs, times, count, recent_ys, recent_bs, recent_times,
                             recent_count, disagreeing, s_yy, s_yb, self.flushes,
-                            outliers, s_bb, **memory), False
+                            outliers, s_bb, **memory, watching=moved.watching), False
 
     def _memory_at(self, t_s: float, memory_s: float, forget: bool) -> dict:
         """The memory's fields with its weights brought to ``t_s`` (empty if ``forget``: a

@@ -132,8 +132,9 @@ def main() -> None:
         "of the stack's other windows exceeds 3 times the spread it would have if it agreed "
         "(their RMS residual, widened by what their fit does not know in the window's "
         "direction, its leverage) and 3 % of their RMS prediction (0.03 % for the inertia) "
-        "is held out; three in a row mean the vehicle changed (the mass's stack restarts "
-        "both), fewer were outliers and are dropped. Windows that entered while the "
+        "is held out; three in a row mean the vehicle changed (the mass's stack restarts, "
+        "and the inertia's too unless its own windows still agree), fewer were outliers "
+        "and are dropped. Windows that entered while the "
         "stack could not judge (right after a restart) are screened the same way once it "
         "can, one per new window. The tracking RMSE after the payload includes the "
         "transients of the two events in that stretch.",
