@@ -243,12 +243,19 @@ class CompanionService:
         log.info("link open: %s (warm-up done)", self.link.url)
         self._last_heard = loop.time()
         heartbeat = asyncio.create_task(self._heartbeats())
+        queue = self.link.queue
         try:
             while self.phase != "done":
-                try:
-                    msg = await asyncio.wait_for(self.link.queue.get(), STOP_POLL_S)
-                except asyncio.TimeoutError:
-                    msg = None
+                if queue.empty():
+                    try:
+                        msg = await asyncio.wait_for(queue.get(), STOP_POLL_S)
+                    except asyncio.TimeoutError:
+                        msg = None
+                else:
+                    # What a datagram brought (a state is three or four messages): taken
+                    # without a timed wait each, whose task and timer cost more than the
+                    # message's handling. The loop yields once the queue is empty.
+                    msg = queue.get_nowait()
                 if self.stop_requested:
                     self.phases.hand_back(self.config.failsafe.on_stop, "stop requested")
                     self.phase = "done"
