@@ -39,7 +39,7 @@ Crazyflie's centre of mass 1.1 mm, 0.5 mN m about it: more than its ``k_R`` hold
 radian, so the bound is 120 degrees' worth (at 30 degrees, with the observer at the attitude
 loop's frequency and a quarter of 1/τ, such payloads pitched it 20 degrees within 0.25 s and
 it struck the ground from 0.41 m). Its bandwidth is 3 times the attitude loop's natural
-frequency, at most 1/τ; its dead zone the moment ``k_R`` holds at 1 degree: relative to the
+frequency, at most 2/τ; its dead zone the moment ``k_R`` holds at 1 degree: relative to the
 loop, not to the vehicle's size, so that only what would tilt the vehicle is compensated.
 """
 
@@ -52,16 +52,20 @@ from numba import njit
 
 # The observer's bandwidth, as a multiple of the position loop's vertical natural frequency
 # sqrt(k_x,z / m̂) (faster than the loop it helps, or it adds nothing), and at most this
-# fraction of the rotors' bandwidth 1/τ: its residual is built from the applied thrust (the
+# multiple of the rotors' bandwidth 1/τ: its residual is built from the applied thrust (the
 # lag model's), so it sees a pickup at once and need not wait for the rotors, but it holds
-# the lag model's error, which beyond 1/τ it would feed back. Measured on the pickup
+# the lag model's error, which far beyond 1/τ it would feed back. Measured on the pickup
 # campaign's 200 Crazyflie runs (72 ms rotors, the loop at 1.8 rad/s), with the moment
 # observer below: 4x the loop capped at a quarter of 1/τ (3.5 rad/s) lost 96 of them (44
 # more touched the ground), 4x capped at 1/τ (7.1 rad/s) 42 (37), 8x (13.9 rad/s) 31 (23);
-# but at 8x a generic-quad-x pickup crashed through an inertia restart and a Crazyflie's
-# noise-free 30-minute survey ended with J_xx 33 % off (1.6 % at 4x), so it stays 4x.
+# with the mass fall-back and the inertia memory, 30 at 4x and 31 at 8x: it stays 4x. That
+# is below 1/τ on every vehicle whose loops are slowed for their motors (at most 0.53/τ);
+# the cap acts on the moment observer, at 3x an attitude loop slowed to ω τ = 0.4 (1.2/τ).
+# Held at 1/τ (13.9 rad/s instead of 16.8) it lost 30 of those 200 runs, at 2/τ 23; the
+# actuator campaign unchanged (ICL 499 of 500 ok, run 184 crashing where the geometric law
+# does; inertia within 10 % in 409 runs, mass within 2 % in 474).
 FORCE_OBSERVER_LOOP_RATIO = 4.0
-FORCE_OBSERVER_LAG_FRACTION = 1.0
+FORCE_OBSERVER_LAG_FRACTION = 2.0
 # The compensation's dead zone and its bound, of the estimated weight m̂ g.
 FORCE_DEADZONE_OF_WEIGHT = 0.03
 FORCE_MAX_OF_WEIGHT = 1.0
@@ -75,7 +79,7 @@ MOMENT_MAX_RAD = math.radians(120.0)
 
 def observer_rate_per_s(loop_rad_s: float, ratio: float, motor_time_constant_s: float) -> float:
     """An observer's default bandwidth λ (1/s): ``ratio`` times the natural frequency of the
-    loop it serves, at most :data:`FORCE_OBSERVER_LAG_FRACTION` of the rotors' bandwidth."""
+    loop it serves, at most :data:`FORCE_OBSERVER_LAG_FRACTION` times the rotors' bandwidth."""
     rate = ratio * loop_rad_s
     if motor_time_constant_s > 0.0:
         rate = min(rate, FORCE_OBSERVER_LAG_FRACTION / motor_time_constant_s)
