@@ -90,7 +90,10 @@ def test_mavsdk_arms_takes_off_flies_offboard_and_lands():
             assert wait_for(at_target, 12.0 / SPEED)
             # A 90 deg heading change at the position: turned at MPC_YAWRAUTO_MAX (45 deg/s)
             # and stopped at 90 without overshooting more than YAW_OVERSHOOT_MAX.
-            assert abs(tel.attitude_euler().yaw_deg) < 1.0
+            # The heading, turned by the yaw-rate phase, comes back to 0 at MPC_YAWRAUTO_MAX
+            # on its own clock: waited for, not assumed done when the position is reached
+            # (on a loaded machine it was still 5 degrees off then).
+            assert wait_for(lambda: abs(tel.attitude_euler().yaw_deg) < 1.0, 5.0 / SPEED)
             off.set_position_ned(PositionNedYaw(2.0, 1.0, -3.0, 90.0))
             headings = []
             deadline = time.monotonic() + 5.0 / SPEED  # 2.75 s of turn, then settling
