@@ -105,12 +105,18 @@ def _circle_path(phi, center, radius, dz_dphi):
 
 @njit(cache=True)
 def piecewise_eval(breaks, coeffs, t):
-    """Derivatives 0..4 (rows) of a piecewise polynomial at ``t`` (columns: its axes), clamped
-    to its span.
+    """Derivatives 0..4 (rows) of a piecewise polynomial at ``t`` (columns: its axes); outside
+    its span, held at rest at the nearer end (the position there, no derivatives).
 
-    ``coeffs[seg, axis, k]`` multiplies ``(t − breaks[seg])**k``.
+    ``coeffs[seg, axis, k]`` multiplies ``(t − breaks[seg])**k``. Held, not extrapolated nor
+    clamped with its derivatives: the waypoint spline ends with zero velocity and
+    acceleration but not zero jerk and snap, and a reference that kept them after the end
+    asked for a body rate forever (the Crazyflie with 127 ms motors flew off at 2 m/s a
+    second after a waypoint mission ended, the geometric law and ICL alike; with 72 ms it
+    hovered 19 cm off the last point).
     """
     n_seg = coeffs.shape[0]
+    held = t <= breaks[0] or t >= breaks[n_seg]
     if t <= breaks[0]:
         seg, tau = 0, 0.0
     elif t >= breaks[n_seg]:
@@ -122,7 +128,7 @@ def piecewise_eval(breaks, coeffs, t):
     n_axes = coeffs.shape[1]
     out = np.zeros((5, n_axes))
     for axis in range(n_axes):
-        for der in range(5):
+        for der in range(1 if held else 5):
             acc = 0.0
             for k in range(order - 1, der - 1, -1):
                 fall = 1.0

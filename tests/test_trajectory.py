@@ -73,6 +73,20 @@ def test_waypoints_pass_through_points_and_rest_at_the_end():
     assert traj.duration_s == pytest.approx(6.0)
 
 
+def test_after_its_end_a_spline_holds_its_last_point_at_rest():
+    """The spline ends with zero velocity and acceleration, not zero jerk and snap: after the
+    end (and before the start) the reference is the end point with no derivative at all,
+    or the attitude loop would be asked for a body rate for ever."""
+    points = np.array([[0, 0, -1], [2, 0, -2], [2, 3, -2], [0, 0, -1]], dtype=float)
+    traj = PiecewisePolynomial.through_points(points, 2.0, YawMotion())
+    assert np.max(np.abs(traj.derivatives(6.0 - 1e-9)[3:])) > 1e-3  # jerk, snap at the end
+    for t in (6.0, 6.5, 1000.0):
+        d = traj.derivatives(t)
+        np.testing.assert_allclose(d[0], points[-1], atol=1e-12)
+        np.testing.assert_array_equal(d[1:], 0.0)
+    np.testing.assert_array_equal(traj.derivatives(-1.0)[1:], 0.0)
+
+
 def test_figure8_extent_matches_size():
     traj = TRAJECTORIES["figure8"]
     pts = np.array([traj.derivatives(t)[0] for t in np.linspace(8.0, 16.0, 2001)])
