@@ -103,7 +103,39 @@ def test_rotational_increments_integrate_the_rigid_body_and_the_offset_moment():
                                        applied, f)
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
-    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q]), b, rtol=1e-8, atol=1e-12)
+    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q, [0.0]]), b, rtol=1e-8,
+                               atol=1e-12)
+
+
+def test_a_yaw_moment_in_other_units_is_explained_by_the_rows_own_j_zz():
+    """A belief whose k_m / k_f is off by r reads the yaw moment r times the truth: the yaw
+    row then says J_zz r, and the roll and pitch rows' gyroscopic terms, which need the true
+    J_zz, get it through δ_zz = (1 − r) J_zz (exact for J_xx = J_yy, no products)."""
+    rng = np.random.default_rng(5)
+    j = np.diag([0.015, 0.015, 0.028])
+    r, h = 1.25, 1e-5
+    m0 = np.array([0.02, -0.015, 0.004])
+    w = rng.standard_normal(3)
+    total = np.zeros(3 * N_ROT + 3)
+    for _ in range(1000):
+        def deriv(x):
+            return np.linalg.solve(j, m0 - cross(x, j @ x))
+        k1 = deriv(w)
+        k2 = deriv(w + 0.5 * h * k1)
+        k3 = deriv(w + 0.5 * h * k2)
+        k4 = deriv(w + h * k3)
+        w_next = w + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
+        read = m0 * np.array([1.0, 1.0, r])  # the yaw moment in the belief's torque units
+        total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
+                                       read, 0.0)
+        w = w_next
+    y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
+    theta = np.concatenate([[0.015, 0.015, 0.028 * r, 0.0, 0.0, 0.0], np.zeros(5),
+                            [(1.0 - r) * 0.028]])
+    np.testing.assert_allclose(y @ theta, b, rtol=1e-8, atol=1e-12)
+    without = theta.copy()
+    without[-1] = 0.0
+    assert np.max(np.abs(y @ without - b)) > 1e3 * np.max(np.abs(y @ theta - b))
 
 
 def test_icl_at_the_truth_equals_the_geometric_controller(states_and_refs):
@@ -228,11 +260,26 @@ def test_payload_step_is_learnt_within_15_s():
 
 def test_projection_keeps_inertia_physical():
     lo, hi = np.full(3, 0.001), np.full(3, 1.0)
-    out = project_inertia(np.array([0.01, 0.01, 0.05]), lo, hi)
+    out = project_inertia(np.array([0.01, 0.01, 0.05]), lo, hi, 0.0)
     assert out[2] <= out[0] + out[1] + 1e-15
-    np.testing.assert_allclose(project_inertia(np.array([1e-6, 0.02, 0.02]), lo, hi)[0], 0.001)
+    np.testing.assert_allclose(project_inertia(np.array([1e-6, 0.02, 0.02]), lo, hi, 0.0)[0],
+                               0.001)
     inside = np.array([0.013, 0.013, 0.024])
-    np.testing.assert_array_equal(project_inertia(inside, lo, hi), inside)
+    np.testing.assert_array_equal(project_inertia(inside, lo, hi, 0.0), inside)
+
+
+def test_the_triangle_allows_for_the_yaw_moments_units():
+    """J_zz is learnt in the belief's k_m units, J_xx and J_yy in its k_f's: with the ratio
+    known to 30 %, J_zz may reach 1.3 (J_xx + J_yy), no further, and the roll and pitch
+    inertia may exceed the other two by 30 % of J_zz."""
+    lo, hi = np.full(3, 1e-4), np.full(3, 1.0)
+    in_units = np.array([0.014, 0.016, 0.034])  # seed 000's quad with k_f believed 15 % low
+    np.testing.assert_array_equal(project_inertia(in_units, lo, hi, 0.3), in_units)
+    assert project_inertia(in_units, lo, hi, 0.0)[0] > in_units[0]  # the exact triangle moves it
+    out = project_inertia(np.array([0.01, 0.01, 0.05]), lo, hi, 0.3)
+    np.testing.assert_allclose(out[2], 1.3 * (out[0] + out[1]), rtol=1e-12)
+    out = project_inertia(np.array([0.05, 0.01, 0.02]), lo, hi, 0.3)
+    np.testing.assert_allclose(out[0], out[1] + 1.3 * out[2], rtol=1e-12)
 
 
 def test_history_stack_selection_raises_the_smallest_eigenvalue():

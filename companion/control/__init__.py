@@ -93,7 +93,8 @@ def _bounds(belief: Airframe, section: Section) -> Bounds:
                  b.vector("inertia_min", 3, d.inertia_min_kg_m2, min=0.0),
                  b.vector("inertia_max", 3, d.inertia_max_kg_m2, min=0.0),
                  b.float("com_offset_max_m", d.com_offset_max_m, min=0.0),
-                 b.vector("damping_max", 3, d.damping_max_nm_s, min=0.0))
+                 b.vector("damping_max", 3, d.damping_max_nm_s, min=0.0),
+                 b.float("yaw_unit_tolerance", d.yaw_unit_tolerance, min=0.0, max=1.0))
     if not 0.0 < out.mass_kg[0] < out.mass_kg[1]:
         raise b.error("mass", f"expected 0 < min < max, got {mass.tolist()}")
     if not np.all((out.inertia_min_kg_m2 > 0.0) & (out.inertia_min_kg_m2 < out.inertia_max_kg_m2)):

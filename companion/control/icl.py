@@ -170,7 +170,8 @@ from companion.estimation.force_observer import (FORCE_DEADZONE_OF_WEIGHT, FORCE
                                                  MOMENT_OBSERVER_LOOP_RATIO, observer_rate_per_s)
 from companion.estimation.history import (SPREAD_FLOOR_RELATIVE, HistoryConfig, HistoryStack,
                                          reported_spread)
-from companion.estimation.mass import (DRAG_MAX_PER_KG, N_DISTURBANCE, WIND_FORCE_MAX_G)
+from companion.estimation.mass import (DRAG_MAX_PER_KG, N_DISTURBANCE, SPREAD_PRIOR_STD,
+                                       WIND_FORCE_MAX_G)
 from companion.estimation.projection import project_inertia
 from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
 
@@ -228,6 +229,11 @@ class Bounds:
     com_offset_max_m: float = math.inf  # |c_x|, |c_y| from the belief's centre of mass
     damping_max_nm_s: np.ndarray = dataclasses.field(
         default_factory=lambda: np.full(3, np.inf))  # aerodynamic rate damping, per axis
+    # The inertia triangle's tolerance for J_zz's units against J_xx's and J_yy's: the
+    # belief's rotor torque-to-thrust ratio k_m / k_f known within this fraction
+    # (companion.estimation.projection). The actuator campaign's beliefs have k_f within
+    # 20 % and k_m exact, a ratio up to 25 % off; 0.3 is that with a margin.
+    yaw_unit_tolerance: float = 0.3
 
     @classmethod
     def around(cls, belief: Airframe) -> "Bounds":
@@ -267,12 +273,13 @@ class ICLState:
 
     @property
     def theta_nu(self) -> np.ndarray:
-        """[c_x, c_y] offset from the belief's centre of mass (m, FRD), [q] rate damping (N m s)."""
+        """[c_x, c_y] offset from the belief's centre of mass (m, FRD), [q] rate damping (N m s),
+        [δ_zz] the roll and pitch rows' J_zz less the yaw row's (kg m², rotational_increments)."""
         return self.x[k.X_THETA_NU:k.X_THETA_NU + N_NU]
 
     @property
     def disturbance(self) -> np.ndarray:
-        """ψ̂ = [d_x, d_y, d_z, b_N, b_E] (:mod:`companion.estimation.mass`)."""
+        """ψ̂ = [d_x, d_y, d_z, b_N, b_E, κ] (:mod:`companion.estimation.mass`)."""
         return self.x[k.X_PSI:k.X_PSI + N_DISTURBANCE]
 
     @property
@@ -375,6 +382,7 @@ class ICLController(Controller):
         prm[k.P_B_MAX] = WIND_FORCE_MAX_G * bnd.mass_kg[1] * GRAVITY_M_S2
         prm[k.P_MASS_LO], prm[k.P_MASS_HI] = bnd.mass_kg
         prm[k.P_C2], prm[k.P_RATE_J], prm[k.P_C_MAX] = a.c2, self._rate_j, bnd.com_offset_max_m
+        prm[k.P_YAW_UNIT_TOL] = bnd.yaw_unit_tolerance
         prm[k.P_RECORD_MASS] = 1.0 if self._rate_m + self._k_cl_gamma_m > 0.0 else 0.0
         prm[k.P_RECORD_INERTIA] = 1.0 if learn else 0.0
         prm[k.P_EXTENDED] = 1.0 if self._extended else 0.0
@@ -400,14 +408,17 @@ class ICLController(Controller):
         self._prm = prm
         # The nuisance parameters' priors, about zero (HistoryStack.partial_fit): a centre of
         # mass within a tenth of an arm, damping and drag within half their bounds, a wind
-        # force within a tenth of the weight.
+        # force within a tenth of the weight, the thrust curve's spread term within
+        # SPREAD_PRIOR_STD, the rows' J_zz within the yaw units' tolerance.
         q_max = self._damping_max(bnd)
         self._nu_prior_std = np.concatenate([np.full(2, NUISANCE_COM_PRIOR_ARMS
                                                      * belief.arm_length_m),
-                                             NUISANCE_BOUND_PRIOR * q_max])
+                                             NUISANCE_BOUND_PRIOR * q_max,
+                                             [max(bnd.yaw_unit_tolerance, 1e-6)
+                                              * float(belief.inertia_diagonal[2])]])
         self._psi_prior_std = np.concatenate([np.full(3, NUISANCE_BOUND_PRIOR * prm[k.P_D_MAX]),
                                               np.full(2, NUISANCE_WIND_PRIOR_G * belief.mass_kg
-                                                      * GRAVITY_M_S2)])
+                                                      * GRAVITY_M_S2), [SPREAD_PRIOR_STD]])
         self._b_alloc = np.ascontiguousarray(belief.allocation_matrix())
         self._constants = (self._b_alloc, self._gains, self._limits, self._gamma_j,
                            self._k_cl_j, bnd.inertia_min_kg_m2, bnd.inertia_max_kg_m2,
@@ -451,7 +462,8 @@ class ICLController(Controller):
         mass = min(max(float(mass_kg), b.mass_kg[0]), b.mass_kg[1])
         x[k.X_MASS] = mass
         x[k.X_THETA_J:k.X_THETA_J + 3] = project_inertia(np.asarray(inertia_diag, dtype=float),
-                                                         b.inertia_min_kg_m2, b.inertia_max_kg_m2)
+                                                         b.inertia_min_kg_m2, b.inertia_max_kg_m2,
+                                                         b.yaw_unit_tolerance)
         speeds = k.offsets(n, self._nm, self._ni)[0]
         x[speeds:speeds + n] = math.sqrt(mass * GRAVITY_M_S2 / n / self.belief.motor.k_f_n_s2)
         for start, size in ((k.X_OMEGA_HAT, 3), (k.X_OMEGA_PREV, 3), (k.X_QUAD_PREV, 6),
@@ -488,7 +500,7 @@ class ICLController(Controller):
                          wrench_source=self.wrench_source,
                          disturbance_force_ned_n=f_dist,
                          drag_frd_n_s_m=s.disturbance[:3].copy() if self._disturbance else None,
-                         rate_damping_frd_nm_s=s.theta_nu[2:].copy() if extended else None)
+                         rate_damping_frd_nm_s=s.theta_nu[2:5].copy() if extended else None)
 
     def estimate_vector(self) -> np.ndarray:
         if self._out is None or self._out_state is not self.state:  # none since this state

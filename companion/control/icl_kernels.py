@@ -17,7 +17,10 @@ from companion.estimation.projection import project_inertia
 from companion.geometry import matvec, matvec_t, quat_to_rotmat, rotmat_to_quat
 
 N_J = 6  # θ_J = [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz] (FRD, about the centre of mass)
-N_NU = 5  # ν = [c_x, c_y, q_x, q_y, q_z]: centre-of-mass offset, aerodynamic rate damping
+# ν = [c_x, c_y, q_x, q_y, q_z, δ_zz]: centre-of-mass offset, aerodynamic rate damping, and
+# how far the J_zz the roll and pitch rows' gyroscopic terms see (in the belief's thrust
+# units) is from the yaw row's (in its torque units; rotational_increments).
+N_NU = 6
 N_ROT = N_J + N_NU  # θ_rot = [θ_J, ν]
 DAMPING_MAX_PER_S = 20.0  # q_i <= 20 J_ii (1/s): no damping time constant below 50 ms
 PRODUCT_FRACTION_MAX = 0.3  # |J_ij| <= 0.3 √(J_ii J_jj): keeps Ĵ positive definite
@@ -73,6 +76,15 @@ def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean):
     given rotor speed). So the offset's columns are ``[[0, −∫f], [∫f, 0], [0, 0]]`` and the
     damping's ``diag(∫Ω)``. ΔΩ is exact, the rate quadratics and ∫Ω trapezoidal, ``∫ M``
     and ``∫ f`` the exact mean applied moment and thrust times ``dt``.
+
+    The units. The roll and pitch moments are differential thrust (the belief's ``k_f``),
+    the yaw moment drag torque (its ``k_m``), and ``J_zz`` is learnt from the yaw row, in the
+    torque's units; but ``J_zz`` is also in the roll and pitch rows, through the gyroscopic
+    terms ``(J_zz − J_yy) Ω₂Ω₃`` and ``(J_xx − J_zz) Ω₁Ω₃``, in the thrust's. With the belief's
+    ``k_m / k_f`` off by ``r`` they see ``J_zz / r``: the last column ``δ_zz`` is that
+    difference (the same entries as ``J_zz``'s in those rows, none in the yaw row). Without
+    it, seed 000's quad with ``k_f`` believed 18 % low and a 30 deg yaw oscillation learnt
+    ``J_yy`` 15 % low (0.2 % with the belief's ``k_m`` scaled alike).
     """
     out = np.empty(3 * N_ROT + 3)
     iq = 0.5 * (quad_prev + quad) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂, ∫Ω₁², ∫Ω₂², ∫Ω₃²
@@ -81,8 +93,11 @@ def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean):
     i1, i2, i3 = (0.5 * (w_prev[0] + w[0]) * dt, 0.5 * (w_prev[1] + w[1]) * dt,
                   0.5 * (w_prev[2] + w[2]) * dt)
     row = (d1, -iq[0], iq[0], d2 - iq[1], d3 + iq[2], iq[4] - iq[5], 0.0, -fi, i1, 0.0, 0.0,
+           iq[0],
            iq[1], d2, -iq[1], d1 + iq[0], iq[5] - iq[3], d3 - iq[2], fi, 0.0, 0.0, i2, 0.0,
-           -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0, 0.0, 0.0, i3)
+           -iq[1],
+           -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0, 0.0, 0.0, i3,
+           0.0)
     for i in range(3 * N_ROT):
         out[i] = row[i]
     for i in range(3):
@@ -113,7 +128,8 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, th
     derivatives are left out of Ȧ, Ä: it changes slowly next to the reference). The law's
     moment is about the centre of mass; the rotors are allocated about the belief's, so the
     thrust's lever arm through the estimated offset ``ν[:2]`` is taken off and the
-    aerodynamic damping ``ν[2:] Ω`` the rotors meet is added. ``d_hat`` is the observed
+    aerodynamic damping ``ν[2:5] Ω`` the rotors meet is added (and the roll and pitch rows'
+    own ``J_zz``, ``ν[5]``, in their gyroscopic terms). ``d_hat`` is the observed
     force the model leaves out (:mod:`companion.estimation.force_observer`); what of it
     ``F̂_d`` does not already cover is compensated beyond a dead zone
     (``transient_bounds``: dead zone and bound, N; a zero bound turns it off) and returned
@@ -138,7 +154,9 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, th
     m_transient = (transient_force(tau_hat, _NO_MOMENT, moment_bounds[0], moment_bounds[1])
                    if moment_bounds[1] > 0.0 else _NO_MOMENT)
     moment = (-kr * e_r - komega * e_omega - matvec(y_j, theta_j) - offset_moment(f, theta_nu[:2])
-              + theta_nu[2:] * omega - m_transient)
+              + theta_nu[2:5] * omega - m_transient)
+    moment[0] -= y_j[0, 2] * theta_nu[5]
+    moment[1] -= y_j[1, 2] * theta_nu[5]
     m = r_d.T @ r
     psi = 0.5 * (3.0 - m[0, 0] - m[1, 1] - m[2, 2])
     return (f, moment, rotmat_to_quat(r_d), omega - e_omega, e_x, e_v, e_r, e_omega, psi, y_m,
@@ -148,7 +166,7 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, th
 @njit(cache=True)
 def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2,
                      k_cl_j, rate_j, extended, s_yy, s_yb, nu0, n_nu, s_bar_inv, j_lo, j_hi,
-                     c_max, q_max):
+                     yaw_unit_tol, c_max, q_max):
     """One step of the inertia law (forward Euler) and the nuisance fit, then projection.
 
     ``extended``: the nuisance parameters ν (offset, damping) are not integrated: given θ̂_J
@@ -167,14 +185,14 @@ def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamm
         if gradient_on:
             rate3 += gamma_j[:3] * (np.ascontiguousarray(y_j[:, :3].T) @ (e_omega + c2 * e_r))
         out = np.zeros(N_J)
-        out[:3] = project_inertia(theta_j[:3] + dt * rate3, j_lo, j_hi)
+        out[:3] = project_inertia(theta_j[:3] + dt * rate3, j_lo, j_hi, yaw_unit_tol)
         return out, theta_nu.copy()
     nu = theta_nu.copy()
     if s_yy[N_J, N_J] > 0.0:
         nu = nu0 - matvec(n_nu, theta_j)
         for i in range(2):
             nu[i] = min(max(nu[i], -c_max), c_max)
-        for i in range(2, N_NU):
+        for i in range(2, 5):
             nu[i] = min(max(nu[i], 0.0), q_max[i - 2])
     residual = s_yb[:N_J].copy()
     for i in range(N_J):
@@ -185,7 +203,9 @@ def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamm
         rate += gamma_j * matvec_t(y_j, e_omega + c2 * e_r)
     theta_new = theta_j + dt * rate
     out = np.empty(N_J)
-    out[:3] = project_inertia(theta_new[:3], j_lo, j_hi)
+    out[:3] = project_inertia(theta_new[:3], j_lo, j_hi, yaw_unit_tol)
+    delta_max = yaw_unit_tol * out[2]  # the rows' J_zz within the units' tolerance
+    nu[5] = min(max(nu[5], -delta_max), delta_max)
     for k, (i, j) in enumerate(((0, 1), (0, 2), (1, 2))):
         limit = PRODUCT_FRACTION_MAX * math.sqrt(out[i] * out[j])
         out[3 + k] = min(max(theta_new[3 + k], -limit), limit)

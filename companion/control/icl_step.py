@@ -24,15 +24,15 @@ import numpy as np
 from numba import njit
 
 from companion.control.base import DT_MAX_S, DT_MIN_S
-from companion.control.icl_kernels import (N_ROT, adapt_rotational, icl_law,
+from companion.control.icl_kernels import (N_NU, N_ROT, adapt_rotational, icl_law,
                                            inertia_from_parameters, offset_moment,
                                            rate_quadratics, rotational_increments)
 from companion.estimation.actuators import applied_wrench
 from companion.estimation.angular_velocity import observe_rates
 from companion.estimation.force_observer import force_after, observe_moment
 from companion.estimation.icl import advance_window
-from companion.estimation.mass import (disturbance_increments, drag_regressor, mass_law,
-                                       translational_increments)
+from companion.estimation.mass import (N_DISTURBANCE, disturbance_increments, drag_regressor,
+                                       mass_law, translational_increments)
 
 # -- the state vector ---------------------------------------------------------------------
 X_OMEGA_HAT = 0  # 3: the rates flown on (observer output, or the gyro)
@@ -42,19 +42,19 @@ X_LAST_MOMENT = 12  # 3: the moment commanded last
 X_LAST_THRUST = 15
 X_T_PREV = 16  # NaN before the first sample
 X_THETA_J = 17  # 6: [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz]
-X_THETA_NU = 23  # 5: [c_x, c_y, q_x, q_y, q_z]
-X_MASS = 28
-X_PSI = 29  # 5: disturbance parameters (extended model with disturbance)
-X_V_PREV = 34  # 3
-X_B3_PREV = 37  # 3: R e3 at the previous sample
-X_DRAG_PREV = 40  # 9: R diag(Rᵀv) at the previous sample (row-major)
-X_DRAG_KNOWN = 49  # 1 once X_DRAG_PREV holds a value
-X_MASS_KNOWN_S = 50  # of the mass window's elapsed time, how much had known data
-X_INERTIA_KNOWN_S = 51
-X_FORCE_OBSERVED = 52  # 3: the force the model leaves out (force_observer), NED, N
-X_MOMENT_OBSERVED = 55  # 3: the moment it leaves out (roll, pitch; yaw 0), FRD, N m
-X_MOMENT_WEIGHT = 58  # 1 once that moment is compensated (moment_weight)
-X_FIXED = 59  # then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1),
+X_THETA_NU = 23  # 6: [c_x, c_y, q_x, q_y, q_z, δ_zz]
+X_MASS = 29
+X_PSI = 30  # 6: disturbance parameters (extended model with disturbance)
+X_V_PREV = 36  # 3
+X_B3_PREV = 39  # 3: R e3 at the previous sample
+X_DRAG_PREV = 42  # 9: R diag(Rᵀv) at the previous sample (row-major)
+X_DRAG_KNOWN = 51  # 1 once X_DRAG_PREV holds a value
+X_MASS_KNOWN_S = 52  # of the mass window's elapsed time, how much had known data
+X_INERTIA_KNOWN_S = 53
+X_FORCE_OBSERVED = 54  # 3: the force the model leaves out (force_observer), NED, N
+X_MOMENT_OBSERVED = 57  # 3: the moment it leaves out (roll, pitch; yaw 0), FRD, N m
+X_MOMENT_WEIGHT = 60  # 1 once that moment is compensated (moment_weight)
+X_FIXED = 61  # then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1),
 #               the inertia regression's filter (ni) and window (ni + 1)
 
 
@@ -120,7 +120,8 @@ P_FORCE_RATE = 29  # the force observer's bandwidth (1/s; 0: no observer)
 P_FORCE_BOUNDS = 30  # 2: its compensation's dead zone and bound, of the estimated weight
 P_MOMENT_RATE = 32  # the moment observer's bandwidth (1/s; 0: no observer)
 P_MOMENT_BOUNDS = 33  # 2: its compensation's dead zone and bound (N m)
-P_SIZE = 35
+P_YAW_UNIT_TOL = 35  # the inertia triangle's tolerance for J_zz's units (projection)
+P_SIZE = 36
 
 SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 
@@ -140,15 +141,16 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     dt = t - x[X_T_PREV]  # NaN on the first sample
     interval_ok = DT_MIN_S <= dt <= DT_MAX_S
     theta_j = x[X_THETA_J:X_THETA_J + 6]
-    theta_nu = x[X_THETA_NU:X_THETA_NU + 5]
+    theta_nu = x[X_THETA_NU:X_THETA_NU + N_NU]
     extended = prm[P_EXTENDED] != 0.0
     disturbance = prm[P_DISTURBANCE] != 0.0
 
     # The wrench the rotors applied over the interval.
     speeds_prev = x[o_speeds:o_speeds + rotors]
     saturated = False
+    spread = 0.0  # unknown without outputs: the thrust-curve term then sees nothing
     if interval_ok and have_outputs:
-        speeds, f_applied, m_applied, saturated = applied_wrench(
+        speeds, f_applied, m_applied, saturated, spread = applied_wrench(
             speeds_prev, outputs, dt, prm[P_K_F], prm[P_W_MIN], prm[P_W_MAX], prm[P_TAU],
             b_alloc)
     else:
@@ -167,11 +169,11 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     if gain < 1.0 and interval_ok:
         omega = observe_rates(omega_hat_prev,
                               m_applied + offset_moment(f_applied, theta_nu[:2])
-                              - theta_nu[2:] * omega_hat_prev,
+                              - theta_nu[2:5] * omega_hat_prev,
                               inertia_from_parameters(theta_j), dt, omega_meas, gain)
     else:
         omega = omega_meas
-    psi_d = x[X_PSI:X_PSI + 5] if disturbance else x[X_PSI:X_PSI]
+    psi_d = x[X_PSI:X_PSI + N_DISTURBANCE] if disturbance else x[X_PSI:X_PSI]
     d_hat = x[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3]
     tau_hat = x[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3]
     weight = moment_weight(x[X_MOMENT_WEIGHT], theta_j, trust)
@@ -194,7 +196,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     elif interval_ok:
         omega_prev = x[X_OMEGA_PREV:X_OMEGA_PREV + 3]
         model = (m_applied + offset_moment(f_applied, theta_nu[:2])
-                 - theta_nu[2:] * (0.5 * (omega_prev + omega_meas)))
+                 - theta_nu[2:5] * (0.5 * (omega_prev + omega_meas)))
         new[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3] = observe_moment(
             tau_hat, prm[P_MOMENT_RATE], dt, inertia_from_parameters(theta_j), omega_prev,
             omega_meas, model)
@@ -250,7 +252,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
                      else drag_now)
         increments = disturbance_increments(dt, prm[P_G], x[X_V_PREV:X_V_PREV + 3], v,
                                             x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied,
-                                            drag_prev, drag_now)
+                                            spread, drag_prev, drag_now)
     else:
         increments = translational_increments(dt, prm[P_G], x[X_V_PREV:X_V_PREV + 3], v,
                                               x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied)
@@ -394,7 +396,7 @@ def icl_laws(new, out, dt, prm, gamma_j, k_cl_j, j_lo, j_hi, q_max, gamma_m, m_s
                              prm[P_MASS_HI])
     new[X_MASS] = mass
     if m_fit:
-        new[X_PSI:X_PSI + 5] = psi_fit
+        new[X_PSI:X_PSI + N_DISTURBANCE] = psi_fit
     if out[OUT_ROTATIONAL] != 0.0:
         _adapt_rotational(new, out, dt, prm, gradient_on, gamma_j, k_cl_j, j_lo, j_hi, q_max,
                           i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv)
@@ -434,11 +436,11 @@ def _adapt_rotational(new, out, dt, prm, gradient_on, gamma_j, k_cl_j, j_lo, j_h
                       i_s_yy, i_s_yb, i_nu0, i_n_nu, i_s_bar_inv):
     """The inertia's update law and the nuisance fit, in place in ``new``."""
     theta_j, theta_nu = adapt_rotational(
-        new[X_THETA_J:X_THETA_J + 6], new[X_THETA_NU:X_THETA_NU + 5], dt,
+        new[X_THETA_J:X_THETA_J + 6], new[X_THETA_NU:X_THETA_NU + N_NU], dt,
         out[OUT_Y_J:OUT_Y_J + 18].reshape(3, 6), out[OUT_E_R:OUT_E_R + 3],
         out[OUT_E_OMEGA:OUT_E_OMEGA + 3], gradient_on and prm[P_MOMENT_APPLIED] != 0.0, gamma_j,
         prm[P_C2], k_cl_j, prm[P_RATE_J], prm[P_EXTENDED] != 0.0, i_s_yy, i_s_yb, i_nu0, i_n_nu,
-        i_s_bar_inv, j_lo, j_hi, prm[P_C_MAX], q_max)
+        i_s_bar_inv, j_lo, j_hi, prm[P_YAW_UNIT_TOL], prm[P_C_MAX], q_max)
     new[X_THETA_J:X_THETA_J + 6] = theta_j
-    new[X_THETA_NU:X_THETA_NU + 5] = theta_nu
+    new[X_THETA_NU:X_THETA_NU + N_NU] = theta_nu
 

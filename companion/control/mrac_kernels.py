@@ -136,8 +136,8 @@ def mrac_front(p, v, q, flat, yaw, m_hat, k_p, k_d, g, tan_max_tilt, f_transient
     thrust, q_r, b3, y_m, e_x, e_v, limited = position_loop(p, v, q, flat, yaw, m_hat, k_p, k_d,
                                                             g, tan_max_tilt, f_transient)
     if apply_outputs:
-        speeds, f_applied, m_applied, saturated = applied_wrench(speeds, outputs, dt, k_f,
-                                                                 w_min, w_max, tau, b_alloc)
+        speeds, f_applied, m_applied, saturated, _ = applied_wrench(speeds, outputs, dt, k_f,
+                                                                    w_min, w_max, tau, b_alloc)
     else:
         f_applied, m_applied, saturated = thrust, np.zeros(0), False
     return thrust, q_r, b3, y_m, e_x, e_v, limited, speeds, f_applied, m_applied, saturated

@@ -54,13 +54,24 @@ def advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau):
 
 
 @njit(cache=True)
+def thrust_spread(thrusts):
+    """``k_f Σ (ω_i − ω̄)²`` (N) from the rotors' thrusts ``k_f ω_i²``: how far apart the
+    rotors turn, in thrust units (zero when they all turn alike)."""
+    total, roots = 0.0, 0.0
+    for i in range(thrusts.shape[0]):
+        total += thrusts[i]
+        roots += math.sqrt(max(thrusts[i], 0.0))
+    return max(total - roots * roots / thrusts.shape[0], 0.0)
+
+
+@njit(cache=True)
 def applied_wrench(speeds, outputs, h, k_f, w_min, w_max, tau, b_alloc):
     """:func:`advance_rotors` and the mean wrench through the allocation matrix: the new
-    speeds, the mean thrust (N) and moment (N m) over the interval, and whether any output
-    sat at a limit."""
+    speeds, the mean thrust (N) and moment (N m) over the interval, whether any output sat
+    at a limit, and the rotors' :func:`thrust_spread` (N)."""
     new_speeds, thrusts, saturated = advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau)
     wrench = matvec(b_alloc, thrusts)
-    return new_speeds, wrench[0], wrench[1:], saturated
+    return new_speeds, wrench[0], wrench[1:], saturated, thrust_spread(thrusts)
 
 
 class MotorOutputModel:
@@ -82,6 +93,6 @@ class MotorOutputModel:
                 ) -> tuple[np.ndarray, float, np.ndarray, bool]:
         """Rotor speeds after an interval of ``dt`` with ``outputs`` held, the mean thrust (N)
         and moment (N m) over it, and whether any output sat at a limit."""
-        speeds, f, m, saturated = applied_wrench(speeds, outputs, dt, self.k_f, self.w_min,
-                                                 self.w_max, self.tau, self.b)
+        speeds, f, m, saturated, _ = applied_wrench(speeds, outputs, dt, self.k_f, self.w_min,
+                                                    self.w_max, self.tau, self.b)
         return speeds, f, m, saturated

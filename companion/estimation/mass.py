@@ -23,6 +23,22 @@ mass in :func:`companion.control.icl.adapt_rotational`), and the mass law's ICL 
 residual with ``ψ̂`` in (the Schur complement): velocity-correlated drag no longer leaks into
 the mass (1.3 % on a Crazyflie with rotor drag at 1.6 m/s before).
 
+The thrust curve's shape. The thrust ``F`` is the belief's ``Σ k_f ω_i²``; a vehicle whose
+rotors give ``a ω² + b ω`` (a linear term, as small rotors' identified curves have) gives
+``Σ (a ω_i² + b ω_i) = (a ω̄ + b) n ω̄ + a D/k_f`` with ``D = k_f Σ (ω_i − ω̄)²``
+(:func:`~companion.estimation.actuators.thrust_spread`), so
+
+    F ≈ m_eff y_m − κ ∫ D R e3 dτ,     κ = −b / (a ω̄ + b),     m_eff = m k_f ω̄ / (a ω̄ + b)
+
+``m_eff`` the mass in the belief's thrust units at equal rotor speeds (the weight the
+collective must carry), and ``κ`` in (−1, 0] (above zero for a curve steeper than
+quadratic). Without the column the spread is read as weight: a 25 kg quad whose yaw
+oscillation turned its rotor pairs 25 % apart, with 43 % of its thrust linear in the
+speed, learnt its mass 3.4 % high (0.3 % without the yaw oscillation). ``κ`` is the sixth
+disturbance parameter, fitted like the others given ``m̂`` with a prior spread
+``SPREAD_PRIOR_STD`` about zero: a flight whose spread never changes cannot tell it from
+weight, and then it stays near zero, the mass taking what it leaves.
+
 The ICL term's gain ``k_cl Γ_m`` is, by default, normalised: ``rate_m S_mm⁻¹``
 (:meth:`~companion.estimation.history.HistoryStack.information_inverse`), ``S_mm`` the
 stack's information on m alone (with ψ determined, its Schur complement is within 1 % of
@@ -59,7 +75,9 @@ def translational_increments(dt, g, v_prev, v, b3_prev, b3, f_mean):
     return out
 
 
-N_DISTURBANCE = 5  # ψ = [d_x, d_y, d_z (N/(m/s)), b_N, b_E (N)]
+N_DISTURBANCE = 6  # ψ = [d_x, d_y, d_z (N/(m/s)), b_N, b_E (N), κ (the thrust's spread term)]
+SPREAD_MAX = 1.0  # |κ|: a linear share of the thrust up to all of it, or as steep again
+SPREAD_PRIOR_STD = 0.5  # κ's prior spread about zero (the shipped curves give 0 to -0.6)
 DRAG_MAX_PER_KG = 2.0  # d <= 2 m (1/s): a drag time constant no shorter than 0.5 s
 WIND_FORCE_MAX_G = 0.5  # |b| <= half the (largest admissible) weight
 
@@ -76,9 +94,10 @@ def drag_regressor(r, v):
 
 
 @njit(cache=True)
-def disturbance_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, drag_prev, drag_now):
-    """``[y (3×6 row-major), F (3)]`` over one interval with the disturbance columns:
-    ``y_m``, ``−∫R diag(Rᵀv)`` (trapezoidal), ``ΔT e_N``, ``ΔT e_E``."""
+def disturbance_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, spread_mean, drag_prev,
+                           drag_now):
+    """``[y (3×7 row-major), F (3)]`` over one interval with the disturbance columns:
+    ``y_m``, ``−∫R diag(Rᵀv)`` (trapezoidal), ``ΔT e_N``, ``ΔT e_E``, ``−∫D R e3``."""
     base = translational_increments(dt, g, v_prev, v, b3_prev, b3, f_mean)
     p = 1 + N_DISTURBANCE
     out = np.zeros(3 * p + 3)
@@ -86,6 +105,7 @@ def disturbance_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, drag_prev, dra
         out[p * i] = base[i]
         for k in range(3):
             out[p * i + 1 + k] = -0.5 * (drag_prev[i, k] + drag_now[i, k]) * dt
+        out[p * i + 6] = -spread_mean * 0.5 * (b3_prev[i] + b3[i]) * dt
         out[3 * p + i] = base[3 + i]
     out[4] = dt
     out[p + 5] = dt
@@ -95,12 +115,13 @@ def disturbance_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, drag_prev, dra
 @njit(cache=True)
 def disturbance_fit(theta_m, nu0, n_nu, d_max, b_max):
     """``ψ̂ = ψ₀ − N m̂`` (:meth:`HistoryStack.partial_fit`), the drag projected onto
-    [0, d_max], the wind force onto [−b_max, b_max]."""
+    [0, d_max], the wind force onto [−b_max, b_max], κ onto [−SPREAD_MAX, SPREAD_MAX]."""
     psi = nu0 - n_nu[:, 0] * theta_m
     for i in range(3):
         psi[i] = min(max(psi[i], 0.0), d_max)
-    for i in range(3, N_DISTURBANCE):
+    for i in range(3, 5):
         psi[i] = min(max(psi[i], -b_max), b_max)
+    psi[5] = min(max(psi[5], -SPREAD_MAX), SPREAD_MAX)
     return psi
 
 
