@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from companion.airframes import load_airframe
+from companion.types import GRAVITY_M_S2
 from companion.control.icl_step import (P_BELIEF_J, P_BELIEF_MASS, P_FOLLOW_GAINS, P_SIZE,
                                         followed_gains, moment_weight, observer_gain)
 from companion.estimation.history import HistoryConfig, HistoryStack
@@ -179,3 +180,59 @@ def test_told_an_inertia_six_times_the_vehicles_icl_holds_its_mission():
     t = result.column("t_s")
     error = np.linalg.norm(result.timeseries[:, 1:4] - result.timeseries[:, 4:7], axis=1)
     assert error[t >= 2.0].max() < GAIN_MARGIN_PEAK_ARMS * af.arm_length_m
+
+
+# A belief whose rotor torque-to-thrust ratio k_m / k_f is off (here k_f believed 18 % low,
+# k_m right): the roll and pitch moments are learnt in its k_f units, the yaw moment in
+# k_m's, so the truth the estimates must reach is J_xx, J_yy x 0.82 and J_zz itself (and the
+# mass x 0.82). Held to the exact inertia triangle, and with the roll and pitch rows'
+# gyroscopic J_zz taken from the yaw row, this flight ended with J_xx 14.5 % high and J_zz
+# 4.8 % low; measured now: all three within 0.001 %. 3 % is the issue's 10 % with room
+# for the noise-free flight's scatter, and a third of the old error.
+UNITS_INERTIA_REL = 0.03
+UNITS_LOOP = {**LOOP, "repeat": 4, "points": [[0, 0, -1.5], [0.6, -0.6, -1.5], [0, 0.6, -1.5],
+                                              [-0.6, -0.6, -1.5], [0, 0, -1.5]]}
+
+
+def test_a_wrong_torque_to_thrust_ratio_is_learnt_as_units_not_as_inertia():
+    k_f_scale = 0.82
+    doc = {"airframe": "seed000-quad",
+           "controller": {"type": "icl", "belief": {"scale": {"mass": 0.8, "inertia": 1.4,
+                                                              "motor": {"k_f": k_f_scale}}}},
+           "trajectory": UNITS_LOOP, "duration_s": 40.0, "metrics_from_s": 20.0, "seed": 4}
+    result = run(scenario_from_mapping(doc, "seed000-quad, k_f believed 18 % low"))
+    assert result.status == "ok"
+    truth = load_airframe("seed000-quad").inertia_diagonal * np.array([k_f_scale, k_f_scale, 1.0])
+    learnt = np.array([result.column(f"est_j{a}_kg_m2")[-1] for a in ("xx", "yy", "zz")])
+    print(f"inertia in the belief's units: {np.round(learnt / truth - 1.0, 5).tolist()}")
+    assert np.max(np.abs(learnt / truth - 1.0)) <= UNITS_INERTIA_REL
+
+
+# A thrust curve 43 % linear in the speed (the Crazyflie's share) on the 25 kg quad, which the
+# belief's k_f w^2 does not know: its 30 deg yaw oscillation turns the rotor pairs far apart,
+# and that spread, read through a quadratic curve, looked like weight (+2.1 % at the end of
+# this flight). The mass regression's spread term takes it: measured -0.3 %, and the thrust
+# asks for the spread's cost (without that, 6.3 cm RMSE from 20 s instead of 1.5; 1.3 before
+# the spread term). The truth is the mass in the belief's thrust units at equal rotor speeds
+# (tools/reproduce/actuators.py's effective_truth); 1 % is half the campaign's 2 % target.
+LINEAR_CURVE_MASS_REL = 0.01
+LINEAR_CURVE_RMSE_M = 0.04  # from 20 s: a fifteenth of the arm (0.6 m); 6.3 cm fails it
+
+
+def test_a_thrust_curve_with_a_linear_term_does_not_read_the_rotors_spread_as_weight():
+    doc = {"airframe": {"base": "heavy-quad-25kg", "motor": {"thrust_linear": 0.43}},
+           "controller": {"type": "icl", "belief": {"motor": {"thrust_linear": 0.0},
+                                                    "scale": {"mass": 0.8}}},
+           "trajectory": UNITS_LOOP, "duration_s": 40.0, "metrics_from_s": 20.0, "seed": 4}
+    scenario = scenario_from_mapping(doc, "heavy quad, 43 % linear thrust")
+    result = run(scenario)
+    assert result.status == "ok"
+    motor, mass = scenario.airframe.motor, scenario.airframe.mass_kg
+    a, b = motor.thrust_coefficients
+    hover_n = mass * GRAVITY_M_S2 / scenario.airframe.rotor_count
+    speed = (np.sqrt(b * b + 4.0 * a * hover_n) - b) / (2.0 * a)
+    effective = mass * scenario.belief.motor.k_f_n_s2 * speed ** 2 / hover_n
+    learnt = result.column("est_mass_kg")[-1]
+    print(f"mass {learnt / effective - 1.0:+.4f}, RMSE {result.tracking['rmse_m'] * 100:.1f} cm")
+    assert abs(learnt / effective - 1.0) <= LINEAR_CURVE_MASS_REL
+    assert result.tracking["rmse_m"] <= LINEAR_CURVE_RMSE_M

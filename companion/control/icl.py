@@ -90,6 +90,23 @@ Discrete-time choices, and where this departs from the seed:
   of the offset (:func:`adapt_rotational`): the same convergence rate on a 30 g and a 25 kg
   vehicle, and after a restart from two windows. ``model: seed`` is the law as published
   (diagonal inertia, no offset, ``Γ_J k_cl``): the Lyapunov test runs it.
+- The belief's actuator model is itself uncertain, and two of its errors are fitted as
+  nuisance parameters rather than read as mass or inertia (measured on the actuator
+  campaign, examples/campaign-actuators.yaml, docs/results/actuators.md): (a) the yaw
+  moment is in the units of the belief's torque coefficient ``k_m``, roll and pitch in its
+  thrust coefficient's: ``δ_zz`` carries the roll and pitch rows' own ``J_zz``
+  (:func:`rotational_increments`) and the inertia triangle tolerates the difference
+  (``bounds.yaw_unit_tolerance``, :mod:`companion.estimation.projection`); (b) the thrust
+  curve's shape: ``κ`` in the mass regression (:mod:`companion.estimation.mass`), for the
+  rotors' spread read as weight. A thrust curve's *scale* is not separable from the mass
+  (``F = m a`` holds for ``s F`` and ``s m`` alike): the estimates are in the belief's
+  thrust units, which is what the control law needs. The motor lag's error is not fitted:
+  a column for the moment's sensitivity to the belief's time constant (a second rotor
+  model at 1.25 τ) took the campaign's inertia within 10 % from 447 to 464 of 499 runs, but
+  its fit is weak next to the inertia's (the moment's lag and ``J Ω̇`` are nearly
+  collinear) and sat at its bounds where the lag was right: a Crazyflie told its τ within
+  4 % ended with ``J_yy`` 32 % low, a 25 kg quad with its inertia 4x and 4.6 m RMSE (0.9 m
+  without, the geometric law 1.6 m).
 - A stack's residual variance, and with it every standard error, trust and prior ridge, waits
   for twice as many equations as parameters
   (:meth:`~companion.estimation.history.HistoryStack.residual_variance`): from an inertia

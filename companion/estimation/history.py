@@ -68,8 +68,10 @@ changed.
   survey the roll and pitch fit stays 35 % low, the projection holding the estimate at the
   inertia triangle's edge (17 % low, its spread saying 20 %). Nor a model error: with a motor
   lag or thrust curve the belief has wrong, the windows the selection passes over (little
-  excitation, the same lag error) weigh in, and on the actuator campaign's 40 s flights 409
-  of 499 ICL runs ended with the inertia within 10 %, 434 without the memory.
+  excitation, the same lag error) weigh in: on the actuator campaign's 40 s flights 409 of
+  499 ICL runs ended with the inertia within 10 %, 434 without the memory (before the yaw
+  moment's units and the thrust curve's shape were fitted, :mod:`companion.control.icl`;
+  452 with them).
 - The excitation measure reported with the estimates is ``λ_min(S)``.
 """
 

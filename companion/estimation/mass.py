@@ -31,13 +31,18 @@ rotors give ``a ω² + b ω`` (a linear term, as small rotors' identified curves
     F ≈ m_eff y_m − κ ∫ D R e3 dτ,     κ = −b / (a ω̄ + b),     m_eff = m k_f ω̄ / (a ω̄ + b)
 
 ``m_eff`` the mass in the belief's thrust units at equal rotor speeds (the weight the
-collective must carry), and ``κ`` in (−1, 0] (above zero for a curve steeper than
-quadratic). Without the column the spread is read as weight: a 25 kg quad whose yaw
+collective must carry), and ``κ`` in (−1, 0], held there: a rotor's thrust grows no faster
+than its speed squared (the inflow makes it slower). Left free, in two flights already
+ringing (where the geometric law diverged) ``κ̂`` went to +1 and the mass, asked to make up
+for the thrust the law then took off, to +56 and +80 %. Without the column the spread is read as weight: a 25 kg quad whose yaw
 oscillation turned its rotor pairs 25 % apart, with 43 % of its thrust linear in the
 speed, learnt its mass 3.4 % high (0.3 % without the yaw oscillation). ``κ`` is the sixth
 disturbance parameter, fitted like the others given ``m̂`` with a prior spread
 ``SPREAD_PRIOR_STD`` about zero: a flight whose spread never changes cannot tell it from
-weight, and then it stays near zero, the mass taking what it leaves.
+weight, and then it stays near zero, the mass taking what it leaves. The control law asks
+for the spread's cost, ``f − κ̂ D`` with the last interval's ``D``
+(:func:`~companion.control.icl_step.icl_step`): with the estimate alone the same quad
+tracked 6.3 cm RMS instead of 1.5 (the thrust sagging wherever the rotors turned apart).
 
 The ICL term's gain ``k_cl Γ_m`` is, by default, normalised: ``rate_m S_mm⁻¹``
 (:meth:`~companion.estimation.history.HistoryStack.information_inverse`), ``S_mm`` the
@@ -76,7 +81,7 @@ def translational_increments(dt, g, v_prev, v, b3_prev, b3, f_mean):
 
 
 N_DISTURBANCE = 6  # ψ = [d_x, d_y, d_z (N/(m/s)), b_N, b_E (N), κ (the thrust's spread term)]
-SPREAD_MAX = 1.0  # |κ|: a linear share of the thrust up to all of it, or as steep again
+SPREAD_MAX = 1.0  # -κ: a linear share of the thrust up to all of it
 SPREAD_PRIOR_STD = 0.5  # κ's prior spread about zero (the shipped curves give 0 to -0.6)
 DRAG_MAX_PER_KG = 2.0  # d <= 2 m (1/s): a drag time constant no shorter than 0.5 s
 WIND_FORCE_MAX_G = 0.5  # |b| <= half the (largest admissible) weight
@@ -115,13 +120,13 @@ def disturbance_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, spread_mean, d
 @njit(cache=True)
 def disturbance_fit(theta_m, nu0, n_nu, d_max, b_max):
     """``ψ̂ = ψ₀ − N m̂`` (:meth:`HistoryStack.partial_fit`), the drag projected onto
-    [0, d_max], the wind force onto [−b_max, b_max], κ onto [−SPREAD_MAX, SPREAD_MAX]."""
+    [0, d_max], the wind force onto [−b_max, b_max], κ onto [−SPREAD_MAX, 0]."""
     psi = nu0 - n_nu[:, 0] * theta_m
     for i in range(3):
         psi[i] = min(max(psi[i], 0.0), d_max)
     for i in range(3, 5):
         psi[i] = min(max(psi[i], -b_max), b_max)
-    psi[5] = min(max(psi[5], -SPREAD_MAX), SPREAD_MAX)
+    psi[5] = min(max(psi[5], -SPREAD_MAX), 0.0)
     return psi
 
 
