@@ -122,9 +122,9 @@ P_MOMENT_RATE = 32  # the moment observer's bandwidth (1/s; 0: no observer)
 P_MOMENT_BOUNDS = 33  # 2: its compensation's dead zone and bound (N m)
 P_YAW_UNIT_TOL = 35  # the inertia triangle's tolerance for J_zz's units (projection)
 P_SIZE = 36
-# The thrust asked for the rotors' spread (κ̂ D) stays within this share of the weight: a
-# 25 % speed spread with 43 % of the thrust linear costs about 3 %, and unbounded, in flights
-# already ringing (where the geometric law diverged), κ̂ and the mass fed each other (+95 %).
+# The thrust asked for the rotors' spread (−κ̂ D) stays within this share of the weight: a
+# 25 % speed spread with 43 % of the thrust linear costs about 3 %. (The mass running to
+# +56-95 % in two ringing runs was κ̂ > 0, not the cost's size: companion.estimation.mass.)
 SPREAD_COST_MAX_OF_WEIGHT = 0.05
 
 SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
@@ -188,13 +188,11 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         followed_gains(gains, trust, prm), limits, prm[P_G], d_hat,
         prm[P_FORCE_BOUNDS:P_FORCE_BOUNDS + 2] * (x[X_MASS] * prm[P_G]), weight * tau_hat,
         prm[P_MOMENT_BOUNDS:P_MOMENT_BOUNDS + 2])
-    weight_n = x[X_MASS] * prm[P_G]
     if disturbance:
-        # The rotors' spread as the last interval had it costs κ̂ of itself in thrust
+        # The rotors' spread as the last interval had it costs −κ̂ of itself in thrust
         # (companion.estimation.mass, "The thrust curve's shape"): asked for, not left to sag.
-        cost = min(max(-psi_d[5] * spread, -SPREAD_COST_MAX_OF_WEIGHT * weight_n),
-                   SPREAD_COST_MAX_OF_WEIGHT * weight_n)
-        f = max(f + cost, 0.0)
+        # κ̂ <= 0 and the spread >= 0, so the cost only adds thrust.
+        f += min(-psi_d[5] * spread, SPREAD_COST_MAX_OF_WEIGHT * x[X_MASS] * prm[P_G])
     b3 = r_now[:, 2].copy()
     # The observed force and moment, from this interval's data (used from the next step on).
     new[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3] = force_after(
