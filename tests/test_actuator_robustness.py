@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from companion.airframes import load_airframe
-from companion.types import GRAVITY_M_S2
 from companion.control.icl_step import (P_BELIEF_J, P_BELIEF_MASS, P_FOLLOW_GAINS, P_SIZE,
                                         followed_gains, moment_weight, observer_gain)
+from companion.estimation.actuators import effective_truth
 from companion.estimation.history import HistoryConfig, HistoryStack
 from sitl_plant.campaign.spec import load_campaign, sample
 from sitl_plant.harness.runner import run
@@ -214,7 +214,7 @@ def test_a_wrong_torque_to_thrust_ratio_is_learnt_as_units_not_as_inertia():
 # this flight). The mass regression's spread term takes it: measured -0.3 %, and the thrust
 # asks for the spread's cost (without that, 6.3 cm RMSE from 20 s instead of 1.5; 1.3 before
 # the spread term). The truth is the mass in the belief's thrust units at equal rotor speeds
-# (tools/reproduce/actuators.py's effective_truth); 1 % is half the campaign's 2 % target.
+# (companion.estimation.actuators.effective_truth); 1 % is half the campaign's 2 % target.
 LINEAR_CURVE_MASS_REL = 0.01
 LINEAR_CURVE_RMSE_M = 0.04  # from 20 s: a fifteenth of the arm (0.6 m); 6.3 cm fails it
 
@@ -227,11 +227,7 @@ def test_a_thrust_curve_with_a_linear_term_does_not_read_the_rotors_spread_as_we
     scenario = scenario_from_mapping(doc, "heavy quad, 43 % linear thrust")
     result = run(scenario)
     assert result.status == "ok"
-    motor, mass = scenario.airframe.motor, scenario.airframe.mass_kg
-    a, b = motor.thrust_coefficients
-    hover_n = mass * GRAVITY_M_S2 / scenario.airframe.rotor_count
-    speed = (np.sqrt(b * b + 4.0 * a * hover_n) - b) / (2.0 * a)
-    effective = mass * scenario.belief.motor.k_f_n_s2 * speed ** 2 / hover_n
+    effective = effective_truth(scenario.airframe, scenario.belief)[0]
     learnt = result.column("est_mass_kg")[-1]
     print(f"mass {learnt / effective - 1.0:+.4f}, RMSE {result.tracking['rmse_m'] * 100:.1f} cm")
     assert abs(learnt / effective - 1.0) <= LINEAR_CURVE_MASS_REL

@@ -23,7 +23,7 @@ import numpy as np
 from numba import njit
 
 from companion.geometry import matvec
-from companion.types import Airframe
+from companion.types import GRAVITY_M_S2, Airframe
 
 OUTPUT_LIMIT_EPS = 1e-6  # an output this close to 0 or 1 counts as saturated
 
@@ -72,6 +72,27 @@ def applied_wrench(speeds, outputs, h, k_f, w_min, w_max, tau, b_alloc):
     new_speeds, thrusts, saturated = advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau)
     wrench = matvec(b_alloc, thrusts)
     return new_speeds, wrench[0], wrench[1:], saturated, thrust_spread(thrusts)
+
+
+def effective_truth(truth: Airframe, belief: Airframe) -> tuple[float, np.ndarray]:
+    """The mass and inertia diagonal an estimator reading thrust through the belief's rotor
+    model converges to: the vehicle's in the belief's thrust-curve units at the true hover
+    speed ``ω_h`` (no measurement separates the mass from the thrust's scale). The mass
+    ``m T_b(ω_h) / T(ω_h)``; roll and pitch inertia ``J T_b'(ω_h) / T'(ω_h)`` (differential
+    thrust about hover), yaw ``J_zz Q_b'(ω_h) / Q'(ω_h)`` (drag torque). The truth itself
+    when the belief's curve is the vehicle's."""
+    m = truth.motor
+    a, b = m.thrust_coefficients
+    hover_n = truth.mass_kg * GRAVITY_M_S2 / truth.rotor_count
+    w = float(m.speed_for_command(m.command_for_thrust(hover_n)))
+    k_fb, k_mb = belief.motor.k_f_n_s2, belief.motor.k_m_nm_s2
+    kappa = m.k_m_nm_s2 / m.k_f_n_s2  # the vehicle's torque per thrust
+    slope = 2.0 * a * w + b
+    mass = truth.mass_kg * k_fb * w * w / hover_n
+    j = truth.inertia_diagonal.copy()
+    j[:2] *= 2.0 * k_fb * w / slope
+    j[2] *= 2.0 * k_mb * w / (kappa * slope)
+    return mass, j
 
 
 class MotorOutputModel:

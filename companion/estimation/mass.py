@@ -34,9 +34,10 @@ rotors give ``a ω² + b ω`` (a linear term, as small rotors' identified curves
 collective must carry), and ``κ`` in (−1, 0], held there: a rotor's thrust grows no faster
 than its speed squared (the inflow makes it slower). Left free, in two flights already
 ringing (where the geometric law diverged) ``κ̂`` went to +1 and the mass, asked to make up
-for the thrust the law then took off, to +56 and +80 %. Without the column the spread is read as weight: a 25 kg quad whose yaw
-oscillation turned its rotor pairs 25 % apart, with 43 % of its thrust linear in the
-speed, learnt its mass 3.4 % high (0.3 % without the yaw oscillation). ``κ`` is the sixth
+for the thrust the law then took off, to +56 and +80 %. Without the column the spread is
+read as weight: a 25 kg quad whose yaw oscillation turned its rotor pairs 25 % apart, with
+43 % of its thrust linear in the speed, learnt its mass 3.4 % high (0.3 % without the yaw
+oscillation). ``κ`` is the sixth
 disturbance parameter, fitted like the others given ``m̂`` with a prior spread
 ``SPREAD_PRIOR_STD`` about zero: a flight whose spread never changes cannot tell it from
 weight, and then it stays near zero, the mass taking what it leaves. The control law asks

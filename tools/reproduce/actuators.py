@@ -23,7 +23,7 @@ differential thrust about hover), the yaw inertia in those of its torque slope:
 
     J_xx,yy,eff = J · T_b'(ω_h) / T'(ω_h),     J_zz,eff = J_zz · Q_b'(ω_h) / Q'(ω_h).
 
-The errors are against these (and, beside them, against the plant's mass). With the belief's
+(:func:`companion.estimation.actuators.effective_truth`). The errors are against these (and, beside them, against the plant's mass). With the belief's
 thrust curve exact they are the truth.
 """
 
@@ -31,14 +31,13 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 
 from campaign_cli import campaign_main  # this folder (run as a script)
-from companion.types import GRAVITY_M_S2, Airframe
+from companion.estimation.actuators import effective_truth
 from sitl_plant.campaign.runner import run_campaign
 from sitl_plant.campaign.spec import sample
 from sitl_plant.harness.scenario import scenario_from_mapping
@@ -48,22 +47,6 @@ CONTROLLERS = ("icl", "geometric", "mrac", "backstepping")
 ADAPTIVE = ("icl", "mrac")  # those that estimate mass (and inertia)
 MASS_TOL, INERTIA_TOL = 0.02, 0.10  # the targets: at the end of the flight
 FAILED = ("crashed", "diverged", "error")
-
-
-def effective_truth(truth: Airframe, belief: Airframe) -> tuple[float, np.ndarray]:
-    """The mass and inertia diagonal in the belief's thrust-curve units (module notes)."""
-    m = truth.motor
-    a, b = m.thrust_coefficients
-    hover_n = truth.mass_kg * GRAVITY_M_S2 / truth.rotor_count
-    w = (math.sqrt(b * b + 4.0 * a * hover_n) - b) / (2.0 * a)
-    k_fb, k_mb = belief.motor.k_f_n_s2, belief.motor.k_m_nm_s2
-    kappa = m.k_m_nm_s2 / m.k_f_n_s2  # the vehicle's torque per thrust
-    slope = 2.0 * a * w + b
-    mass = truth.mass_kg * k_fb * w * w / hover_n
-    j = truth.inertia_diagonal.copy()
-    j[:2] *= 2.0 * k_fb * w / slope
-    j[2] *= 2.0 * k_mb * w / (kappa * slope)
-    return mass, j
 
 
 def fly(spec, controller: str, runs: int | None, workers: int | None) -> list[dict]:
