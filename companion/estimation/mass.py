@@ -37,10 +37,10 @@ ringing (where the geometric law diverged) ``κ̂`` went to +1 and the mass, ask
 for the thrust the law then took off, to +56 and +80 %. Without the column the spread is
 read as weight: a 25 kg quad whose yaw oscillation turned its rotor pairs 25 % apart, with
 43 % of its thrust linear in the speed, learnt its mass 3.4 % high (0.3 % without the yaw
-oscillation). ``κ`` is the sixth
-disturbance parameter, fitted like the others given ``m̂`` with a prior spread
-``SPREAD_PRIOR_STD`` about zero: a flight whose spread never changes cannot tell it from
-weight, and then it stays near zero, the mass taking what it leaves. The control law asks
+oscillation). ``κ`` is the sixth disturbance parameter, fitted like the others given ``m̂``
+with a prior spread ``SPREAD_PRIOR_STD`` about zero: a flight whose spread never changes
+cannot tell it from weight, and then it stays near zero, the mass taking what it leaves.
+The control law asks
 for the spread's cost, ``f − κ̂ D`` with the last interval's ``D``
 (:func:`~companion.control.icl_step.icl_step`): with the estimate alone the same quad
 tracked 6.3 cm RMS instead of 1.5 (the thrust sagging wherever the rotors turned apart).

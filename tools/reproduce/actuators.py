@@ -23,8 +23,9 @@ differential thrust about hover), the yaw inertia in those of its torque slope:
 
     J_xx,yy,eff = J · T_b'(ω_h) / T'(ω_h),     J_zz,eff = J_zz · Q_b'(ω_h) / Q'(ω_h).
 
-(:func:`companion.estimation.actuators.effective_truth`). The errors are against these (and, beside them, against the plant's mass). With the belief's
-thrust curve exact they are the truth.
+(:func:`companion.estimation.actuators.effective_truth`). The errors are against these (and,
+beside them, against the plant's mass). With the belief's thrust curve exact they are the
+truth.
 """
 
 from __future__ import annotations
