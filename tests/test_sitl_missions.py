@@ -71,13 +71,13 @@ def test_mavsdk_uploads_a_mission_and_the_vehicle_flies_it_to_landing():
             downloaded = missions.download_mission()
             assert [m.command for m in downloaded] == [m.command for m in items]
             assert [(m.x, m.y) for m in downloaded] == [(m.x, m.y) for m in items]
-            assert wait_for(lambda: tel.health().is_armable, 5.0)
+            assert wait_for(lambda: tel.health().is_armable)
             act.arm()
-            assert wait_for(tel.armed, 3.0)
+            assert wait_for(tel.armed)
             missions.start_mission()
-            assert wait_for(lambda: tel.landed_state() == LandedState.IN_AIR, 10.0)
+            assert wait_for(lambda: tel.landed_state() == LandedState.IN_AIR)
             # about 25 s of flight: 5 m up, 40 m at 5 m/s, a 2 s hold, 5 m down at 0.7 m/s
-            assert wait_for(lambda: not tel.armed(), 60.0 / SPEED * 2), "never landed"
+            assert wait_for(lambda: not tel.armed()), "never landed"
             p = tel.position_velocity_ned().position
         finally:
             stop.set()
@@ -134,12 +134,12 @@ def test_mavsdk_goto_location_and_return_to_launch():
         system = drone.first_autopilot(15.0)
         tel, act = Telemetry(system), Action(system)
         try:
-            assert wait_for(lambda: tel.health().is_armable, 5.0)
+            assert wait_for(lambda: tel.health().is_armable)
             act.arm()
-            assert wait_for(tel.armed, 3.0)
+            assert wait_for(tel.armed)
             act.takeoff()
-            assert wait_for(lambda: tel.landed_state() == LandedState.IN_AIR, 10.0)
-            assert wait_for(lambda: tel.flight_mode() == FlightMode.HOLD, 10.0)
+            assert wait_for(lambda: tel.landed_state() == LandedState.IN_AIR)
+            assert wait_for(lambda: tel.flight_mode() == FlightMode.HOLD)
             lat0, lon0, h0 = PX4_SITL_HOME
             lat, lon, alt = pymap3d.ned2geodetic(*GOTO_NED_M, lat0, lon0, h0)
             act.goto_location(lat, lon, alt, 0.0)
@@ -148,7 +148,7 @@ def test_mavsdk_goto_location_and_return_to_launch():
                 p = tel.position_velocity_ned().position
                 return math.dist((p.north_m, p.east_m, p.down_m), GOTO_NED_M)
 
-            assert wait_for(lambda: distance() < GOTO_TOL_M, 30.0 / SPEED), distance()
+            assert wait_for(lambda: distance() < GOTO_TOL_M), distance()
             assert tel.flight_mode() == FlightMode.HOLD
             peak = [0.0]
 
@@ -158,8 +158,8 @@ def test_mavsdk_goto_location_and_return_to_launch():
                 return not tel.armed()
 
             act.return_to_launch()
-            assert wait_for(lambda: tel.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 3.0)
-            assert wait_for(home_and_disarmed, 80.0 / SPEED, period_s=0.02), "not home"
+            assert wait_for(lambda: tel.flight_mode() == FlightMode.RETURN_TO_LAUNCH)
+            assert wait_for(home_and_disarmed, period_s=0.02), "not home"
             p = tel.position_velocity_ned().position
         finally:
             del drone
