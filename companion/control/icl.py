@@ -488,7 +488,7 @@ class ICLController(Controller):
             x[start:start + size] = np.nan
         x[k.X_LAST_THRUST] = mass * GRAVITY_M_S2
         return ICLState(x, HistoryStack.empty(self.history, 3, self._p_mass),
-                        HistoryStack.empty(self._inertia_history, 3, self._p_rot))
+                        HistoryStack.empty(self._inertia_history, 3, self._p_rot, N_J))
 
     def reset(self, mass_kg: float | None = None, inertia_diag: np.ndarray | None = None) -> None:
         """Start estimating again from the given values (default: the belief; the centre of

@@ -9,8 +9,11 @@ changed.
 - **Selection** (``max_min_eig``, after Chowdhary & Johnson, "Theory and flight-test
   validation of a concurrent-learning adaptive controller", JGCD 2011): while the stack has
   room a window is added; when full, a new window replaces the entry whose replacement
-  raises ``λ_min(S)`` the most, and only if it raises it at all. ``fifo`` keeps the last
-  ``size`` windows, as seed 000's firmware does (ten one-sample windows).
+  raises ``λ_min(S̄)`` the most, and only if it raises it at all. ``S̄`` is the information
+  on the regression's own parameters given its nuisance ones (:func:`information`; the
+  inertia's six given the offset, damping and actuator terms, ``S`` itself for the mass's
+  stack). ``fifo`` keeps the last ``size`` windows, as seed 000's firmware does (ten
+  one-sample windows).
 - **Ageing**: an entry older than ``max_age_s`` is replaced first, so the stack keeps
   describing the vehicle as it flies now, but only by a window that keeps
   ``AGED_KEEP_FRACTION`` of the stack's ``λ_min(S)``; otherwise the max-min rule decides as
@@ -24,7 +27,25 @@ changed.
   alike). The window *disagrees* when its residual ``‖b − y θ_fit‖`` exceeds both
   ``flush_ratio`` times the stack's RMS residual at ``θ_fit`` (widened by the window's
   leverage, :func:`outlier_score`) and ``flush_min`` times the
-  stack's RMS prediction ``‖y_j θ_fit‖``. The first bound is the stack's own noise and
+  stack's RMS prediction ``‖y_j θ_fit‖``; or when the stack is full and the window alone
+  outweighs it in some direction (its leverage ``tr(y S⁻¹ yᵀ)`` above ``k`` times the stack's
+  windows): the stack cannot judge it, and the max-min selection would let it decide that
+  direction. Not before the stack is full: a young stack's fit is barely determined, each
+  new kind of motion had a leverage 20 to 10⁵ times its windows (a Crazyflie's first
+  seconds of a waypoint loop), and held out, the stack never grew and its fit threw the
+  inertia from bound to bound; a full stack's stayed below 0.5 on the long flights'
+  missions, a payload pickup's was 10⁶. A payload
+  picked up mid-window is such a window: its moment is 10⁴ times the stack's, along
+  directions (the motor lag's and the thrust curve's columns) the hovers before had barely
+  moved, so its prediction interval was as wide and it agreed; accepted, it took a
+  Crazyflie's roll and pitch inertia to their 5x bound within the window. New motion that
+  persists enters after ``flush_windows`` windows, as any streak does on a stack that does
+  not detect change. Measured on the Crazyflie's 200 runs of examples/campaign-pickup.yaml
+  (a 30 g quad picking up 10-50 % of its mass off its centre; the geometric law loses 166):
+  ICL lost 24 with the selection on the raw ``λ_min(S)`` and no leverage limit; with the
+  motor lag's and thrust curve's columns in the inertia's regression, 68, then 42 with the
+  selection on ``S̄``, PICKUPS with the limit too.
+  The first bound is the stack's own noise and
   model-error level, whatever the regression (gyro noise dominates the inertia's windows,
   5-30 % of a window's moment at 0.01 rad/s, nearly nothing the mass's); the second keeps a
   near-exact stack from calling every window an outlier. A disagreeing window is held out
@@ -154,7 +175,28 @@ AGED_KEEP_FRACTION = 0.9
 
 
 @njit(cache=True)
-def _choose_slot(ys, times, count, y_new, t_new, s_yy, max_age, fifo):
+def information(s, primary):
+    """What the selection maximises: ``λ_min`` of the information on the first ``primary``
+    parameters given the others, the Schur complement ``S̄ = S_αα − S_αν S_νν⁻¹ S_να``
+    (``S`` itself when ``primary`` covers them all). On the whole ``S`` the smallest
+    eigenvalue is whichever direction is smallest in its own units: with the motor lag's
+    and the thrust curve's columns among the inertia's nuisances (kg m² s, a fraction) it
+    was theirs, or the yaw lag's and yaw damping's nearly collinear pair (normalised
+    ``λ_min`` 4e-4), and the stack kept the windows that told those apart instead of the
+    inertia. ``S_νν`` carries partial_fit's 1e-6 relative ridge, for nuisances no window has
+    excited yet."""
+    p = s.shape[0]
+    if primary >= p:
+        return lambda_min(s)
+    s_nn = s[primary:, primary:].copy()
+    for i in range(p - primary):
+        s_nn[i, i] = s_nn[i, i] * (1.0 + 1e-6) + 1e-300
+    n = np.linalg.solve(s_nn, np.ascontiguousarray(s[primary:, :primary]))
+    return lambda_min(s[:primary, :primary] - np.ascontiguousarray(s[:primary, primary:]) @ n)
+
+
+@njit(cache=True)
+def _choose_slot(ys, times, count, y_new, t_new, s_yy, max_age, fifo, primary):
     """Index to write ``y_new`` into, or -1 to discard it."""
     n = ys.shape[0]
     if count < n:
@@ -166,13 +208,13 @@ def _choose_slot(ys, times, count, y_new, t_new, s_yy, max_age, fifo):
     if fifo:
         return oldest
     new_term = y_new.T @ y_new
-    lam_now = lambda_min(s_yy)
-    if t_new - times[oldest] > max_age and lambda_min(
-            s_yy - ys[oldest].T @ ys[oldest] + new_term) >= AGED_KEEP_FRACTION * lam_now:
+    lam_now = information(s_yy, primary)
+    if t_new - times[oldest] > max_age and information(
+            s_yy - ys[oldest].T @ ys[oldest] + new_term, primary) >= AGED_KEEP_FRACTION * lam_now:
         return oldest
     best, best_lam = -1, lam_now
     for j in range(n):
-        lam = lambda_min(s_yy - ys[j].T @ ys[j] + new_term)
+        lam = information(s_yy - ys[j].T @ ys[j] + new_term, primary)
         if lam > best_lam * (1.0 + 1e-12):
             best, best_lam = j, lam
     return best
@@ -189,9 +231,12 @@ def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
     externally studentised residual) and ``π`` their RMS prediction ``‖y_j θ‖``. 0 when those windows cannot judge: fewer equations than twice the
     parameters (a stack that just determines θ fits itself exactly and would call every new
     window an outlier) or a parameter they do not determine (``λ_min`` below 1e-12 of the
-    trace)."""
+    trace). ``inf`` (it disagrees) when the stack is full and the window's leverage exceeds
+    ``k`` times its windows: it alone outweighs them in some direction and they cannot judge
+    it."""
     grams, crosses = _window_products(ys, bs, count)
-    return _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor)
+    return _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor,
+                  1.0 if count == ys.shape[0] else np.inf)
 
 
 @njit(cache=True)
@@ -208,9 +253,11 @@ def _window_products(ys, bs, count):
 
 
 @njit(cache=True)
-def _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor):
+def _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor, leverage_max):
     """:func:`outlier_score` from the windows' products (summed in window order, as the
-    stack's sums are)."""
+    stack's sums are), with the leverage limit ``leverage_max`` (of ``k`` times the windows
+    used; ``inf`` for :func:`worst_window`, where a window that alone determines a direction
+    is the stack's information, not a window to drop)."""
     k, p = ys.shape[1], ys.shape[2]
     s_yy = np.zeros((p, p))
     s_yb = np.zeros(p)
@@ -239,6 +286,8 @@ def _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor):
     # poorly; without the leverage it called every new window an outlier and never learnt.
     leverage = np.trace(y @ np.linalg.solve(s_yy, np.ascontiguousarray(y.T)))
     noise = np.sqrt(num / (used - p / k) * (1.0 + leverage / k))
+    if leverage > leverage_max * k * used:
+        return np.inf
     threshold = max(ratio * noise, floor * np.sqrt(den / used))
     if threshold <= 0.0:
         return 0.0
@@ -252,7 +301,7 @@ def worst_window(ys, bs, count, ratio, floor):
     grams, crosses = _window_products(ys, bs, count)
     worst, worst_score = -1, 0.0
     for j in range(count):
-        score = _score(grams, crosses, ys, bs, count, j, ys[j], bs[j], ratio, floor)
+        score = _score(grams, crosses, ys, bs, count, j, ys[j], bs[j], ratio, floor, np.inf)
         if score > worst_score:
             worst, worst_score = j, score
     return worst, worst_score
@@ -317,13 +366,18 @@ class HistoryStack:
     # Windows still to come for which a disagreeing streak restarts the stack although its
     # regression does not detect change itself (:meth:`suspected`).
     watching: int = 0
+    # The parameters the selection keeps the stack informative about (the first ``primary``;
+    # the rest are nuisances, :func:`information`); all of them if 0.
+    primary: int = 0
 
     @classmethod
-    def empty(cls, config: HistoryConfig, k: int, p: int) -> "HistoryStack":
+    def empty(cls, config: HistoryConfig, k: int, p: int, primary: int = 0) -> "HistoryStack":
+        """An empty stack for windows of ``k`` equations in ``p`` parameters, its selection
+        for the first ``primary`` of them (all if 0)."""
         n, r = config.size, config.flush_windows
         return cls(np.zeros((n, k, p)), np.zeros((n, k)), np.full(n, -np.inf), 0,
                    np.zeros((r, k, p)), np.zeros((r, k)), np.zeros(r), 0, 0,
-                   np.zeros((p, p)), np.zeros(p))
+                   np.zeros((p, p)), np.zeros(p), primary=primary)
 
     @cached_property  # the stack is immutable; estimates are read every control step
     def excitation(self) -> float:
@@ -467,7 +521,7 @@ class HistoryStack:
         s_yy, s_yb, s_bb = _sums(ys, bs, keep)
         return HistoryStack(ys, bs, times, keep, self.recent_ys, self.recent_bs,
                             self.recent_times, self.recent_count, 0, s_yy, s_yb,
-                            self.flushes + 1, self.outliers, s_bb)
+                            self.flushes + 1, self.outliers, s_bb, primary=self.primary)
 
     def suspected(self, config: HistoryConfig) -> "HistoryStack":
         """The stack after another regression of the same vehicle detected a change (the
@@ -505,7 +559,8 @@ class HistoryStack:
             return moved, False  # held out until the streak decides (see the module's notes)
 
         slot = _choose_slot(self.ys, self.times, self.count, y, t_s, self.s_yy,
-                            config.max_age_s, config.selection == "fifo")
+                            config.max_age_s, config.selection == "fifo",
+                            self.primary or self.s_yy.shape[0])
         if slot < 0:  # not selected: remembered
             return replace(moved, **_remembering(memory, config.memory_s, y, b)), False
         if slot < self.count and self.times[slot] >= memory["memory_from_s"]:
@@ -527,7 +582,8 @@ class HistoryStack:
         s_yy, s_yb, s_bb = _sums(ys, bs, count)
         return HistoryStack(ys, bs, times, count, recent_ys, recent_bs, recent_times,
                             recent_count, disagreeing, s_yy, s_yb, self.flushes,
-                            outliers, s_bb, **memory, watching=moved.watching), False
+                            outliers, s_bb, **memory, watching=moved.watching,
+                            primary=self.primary), False
 
     def _memory_at(self, t_s: float, memory_s: float, forget: bool) -> dict:
         """The memory's fields with its weights brought to ``t_s`` (empty if ``forget``: a
