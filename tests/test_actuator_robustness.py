@@ -215,11 +215,16 @@ def test_a_wrong_torque_to_thrust_ratio_is_learnt_as_units_not_as_inertia():
 # asks for the spread's cost (without that, 6.3 cm RMSE from 20 s instead of 1.5; 1.3 before
 # the spread term). The truth is the mass in the belief's thrust units at equal rotor speeds
 # (companion.estimation.actuators.effective_truth); 1 % is half the campaign's 2 % target.
+# The same spread made moments the quadratic curve does not predict (a yaw spread times a
+# pitch command rolls the vehicle): J_yy -11.6 % before the rotational regression's κ_M
+# column, measured -0.2 % with it; the truth the inertia in the units of the belief's thrust
+# slope at hover (effective_truth again), 5 % half the campaign's 10 % target.
 LINEAR_CURVE_MASS_REL = 0.01
+LINEAR_CURVE_INERTIA_REL = 0.05
 LINEAR_CURVE_RMSE_M = 0.04  # from 20 s: a fifteenth of the arm (0.6 m); 6.3 cm fails it
 
 
-def test_a_thrust_curve_with_a_linear_term_does_not_read_the_rotors_spread_as_weight():
+def test_a_thrust_curve_with_a_linear_term_does_not_read_the_rotors_spread_as_weight_or_inertia():
     doc = {"airframe": {"base": "heavy-quad-25kg", "motor": {"thrust_linear": 0.43}},
            "controller": {"type": "icl", "belief": {"motor": {"thrust_linear": 0.0},
                                                     "scale": {"mass": 0.8}}},
@@ -227,8 +232,12 @@ def test_a_thrust_curve_with_a_linear_term_does_not_read_the_rotors_spread_as_we
     scenario = scenario_from_mapping(doc, "heavy quad, 43 % linear thrust")
     result = run(scenario)
     assert result.status == "ok"
-    effective = effective_truth(scenario.airframe, scenario.belief)[0]
+    effective, inertia = effective_truth(scenario.airframe, scenario.belief)
     learnt = result.column("est_mass_kg")[-1]
-    print(f"mass {learnt / effective - 1.0:+.4f}, RMSE {result.tracking['rmse_m'] * 100:.1f} cm")
+    learnt_j = np.array([result.column(f"est_j{axis}_kg_m2")[-1] for axis in ("xx", "yy", "zz")])
+    print(f"mass {learnt / effective - 1.0:+.4f}, inertia "
+          f"{np.round(learnt_j / inertia - 1.0, 4).tolist()}, "
+          f"RMSE {result.tracking['rmse_m'] * 100:.1f} cm")
     assert abs(learnt / effective - 1.0) <= LINEAR_CURVE_MASS_REL
+    assert np.max(np.abs(learnt_j / inertia - 1.0)) <= LINEAR_CURVE_INERTIA_REL
     assert result.tracking["rmse_m"] <= LINEAR_CURVE_RMSE_M

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import copy
+import dataclasses
 
 import numpy as np
 import pytest
@@ -15,6 +16,7 @@ from companion.control.geometric import GeometricController
 from companion.control.icl import (N_ROT, AdaptationGains, ICLController, inertia_from_parameters,
                                   offset_moment, rate_quadratics, rotational_increments,
                                   rotational_regressor)
+from companion.estimation.actuators import applied_wrench
 from companion.estimation.history import HistoryConfig, HistoryStack
 from companion.estimation.projection import project_inertia
 from companion.geometry import cross
@@ -100,11 +102,44 @@ def test_rotational_increments_integrate_the_rigid_body_and_the_offset_moment():
         w_next = w + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
         applied = m_c0 - offset_moment(f, c)  # what the rotors give about the belief's centre
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
-                                       applied, f)
+                                       applied, f, np.zeros(3))
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
-    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q, [0.0]]), b, rtol=1e-8,
+    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q, [0.0, 0.0]]), b, rtol=1e-8,
                                atol=1e-12)
+
+
+def test_a_thrust_curve_with_a_linear_term_is_the_beliefs_moment_plus_kappa_m_times_the_spreads():
+    """Rotors whose thrust is ``a ω² + b ω`` read through the belief's ``k_f ω²``: at any rotor
+    speeds (here up to 35 % apart, as a heavy quad's yaw turns them) each axis's moment is
+    the belief's, in the units of its slope at the mean speed, plus ``κ_M`` times the moment
+    of the spreads ``k_f (ω_i − ω̄)²`` (applied_wrench's), one ``κ_M = a / (s k_f) − 1`` for
+    all three axes (rotational_increments). Exact for a centre of mass at the rotors' centre."""
+    truth = load_airframe("heavy-quad-25kg")
+    truth = dataclasses.replace(truth, motor=dataclasses.replace(truth.motor, thrust_linear=0.4))
+    k_fb = 0.9 * truth.motor.k_f_n_s2  # the belief's k_f (k_m exact: the yaw in other units)
+    belief = dataclasses.replace(truth, motor=dataclasses.replace(truth.motor, k_f_n_s2=k_fb,
+                                                                  thrust_linear=0.0))
+    w_min, w_max = truth.motor.speed_min_rad_s, truth.motor.speed_max_rad_s
+    a, b = truth.motor.thrust_coefficients
+    torque_per_thrust = truth.motor.k_m_nm_s2 / truth.motor.k_f_n_s2
+    rng = np.random.default_rng(8)
+    worst_without = 0.0  # the slope alone's largest error, of the moment's size
+    for _ in range(20):
+        speeds = rng.uniform(0.65, 1.35, 4) * 250.0
+        u = (speeds - w_min) / (w_max - w_min)
+        _, _, m_belief, _, spread = applied_wrench(speeds, u, 0.004, k_fb, w_min, w_max, 0.05,
+                                                   belief.allocation_matrix())
+        true_moment = (truth.allocation_matrix() @ truth.motor.thrust_for_speed(speeds))[1:]
+        w_mean = speeds.mean()
+        slope = (2.0 * a * w_mean + b) / (2.0 * k_fb * w_mean)  # true over believed, at w̄
+        kappa_m = a / (slope * k_fb) - 1.0
+        units = np.array([slope, slope, slope * torque_per_thrust * k_fb / truth.motor.k_m_nm_s2])
+        np.testing.assert_allclose(true_moment, units * (m_belief + kappa_m * spread[1:]),
+                                   rtol=1e-9, atol=1e-9)
+        worst_without = max(worst_without, float(np.max(np.abs(true_moment - units * m_belief))
+                                                 / np.max(np.abs(true_moment))))
+    assert worst_without > 0.05
 
 
 def test_a_yaw_moment_in_other_units_is_explained_by_the_rows_own_j_zz():
@@ -127,14 +162,14 @@ def test_a_yaw_moment_in_other_units_is_explained_by_the_rows_own_j_zz():
         w_next = w + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
         read = m0 * np.array([1.0, 1.0, r])  # the yaw moment in the belief's torque units
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
-                                       read, 0.0)
+                                       read, 0.0, np.zeros(3))
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
     theta = np.concatenate([[0.015, 0.015, 0.028 * r, 0.0, 0.0, 0.0], np.zeros(5),
-                            [(1.0 - r) * 0.028]])
+                            [(1.0 - r) * 0.028, 0.0]])
     np.testing.assert_allclose(y @ theta, b, rtol=1e-8, atol=1e-12)
     without = theta.copy()
-    without[-1] = 0.0
+    without[-2] = 0.0
     assert np.max(np.abs(y @ without - b)) > 1e3 * np.max(np.abs(y @ theta - b))
 
 

@@ -90,7 +90,7 @@ Discrete-time choices, and where this departs from the seed:
   of the offset (:func:`adapt_rotational`): the same convergence rate on a 30 g and a 25 kg
   vehicle, and after a restart from two windows. ``model: seed`` is the law as published
   (diagonal inertia, no offset, ``Γ_J k_cl``): the Lyapunov test runs it.
-- The belief's actuator model is itself uncertain, and two of its errors are fitted as
+- The belief's actuator model is itself uncertain, and three of its errors are fitted as
   nuisance parameters rather than read as mass or inertia (measured on the actuator
   campaign, examples/campaign-actuators.yaml, docs/results/actuators.md): (a) the yaw
   moment is in the units of the belief's torque coefficient ``k_m``, roll and pitch in its
@@ -98,7 +98,10 @@ Discrete-time choices, and where this departs from the seed:
   (:func:`rotational_increments`) and the inertia triangle tolerates the difference
   (``bounds.yaw_unit_tolerance``, :mod:`companion.estimation.projection`); (b) the thrust
   curve's shape: ``κ`` in the mass regression (:mod:`companion.estimation.mass`), for the
-  rotors' spread read as weight. A thrust curve's *scale* is not separable from the mass
+  rotors' spread read as weight; (c) the same shape in the moments: ``κ_M``, the moment of
+  the rotors' spreads (:func:`rotational_increments`), compensated in the law's moment like
+  ``κ``'s cost in its thrust (the campaign's inertia within 10 % from 452 to 467 of 498
+  runs, all 25 kg quads with a linear term). A thrust curve's *scale* is not separable from the mass
   (``F = m a`` holds for ``s F`` and ``s m`` alike): the estimates are in the belief's
   thrust units, which is what the control law needs. The motor lag's error is not fitted:
   a column for the moment's sensitivity to the belief's time constant (a second rotor
@@ -291,7 +294,8 @@ class ICLState:
     @property
     def theta_nu(self) -> np.ndarray:
         """[c_x, c_y] offset from the belief's centre of mass (m, FRD), [q] rate damping (N m s),
-        [δ_zz] the roll and pitch rows' J_zz less the yaw row's (kg m², rotational_increments)."""
+        [δ_zz] the roll and pitch rows' J_zz less the yaw row's (kg m²), [κ_M] the thrust
+        curve's shape in the moments (rotational_increments)."""
         return self.x[k.X_THETA_NU:k.X_THETA_NU + N_NU]
 
     @property
@@ -426,13 +430,14 @@ class ICLController(Controller):
         # The nuisance parameters' priors, about zero (HistoryStack.partial_fit): a centre of
         # mass within a tenth of an arm, damping and drag within half their bounds, a wind
         # force within a tenth of the weight, the thrust curve's spread term within
-        # SPREAD_PRIOR_STD, the rows' J_zz within the yaw units' tolerance.
+        # SPREAD_PRIOR_STD, the rows' J_zz within the yaw units' tolerance, κ_M as κ.
         q_max = self._damping_max(bnd)
         self._nu_prior_std = np.concatenate([np.full(2, NUISANCE_COM_PRIOR_ARMS
                                                      * belief.arm_length_m),
                                              NUISANCE_BOUND_PRIOR * q_max,
                                              [max(bnd.yaw_unit_tolerance, 1e-6)
-                                              * float(belief.inertia_diagonal[2])]])
+                                              * float(belief.inertia_diagonal[2]),
+                                              SPREAD_PRIOR_STD]])
         self._psi_prior_std = np.concatenate([np.full(3, NUISANCE_BOUND_PRIOR * prm[k.P_D_MAX]),
                                               np.full(2, NUISANCE_WIND_PRIOR_G * belief.mass_kg
                                                       * GRAVITY_M_S2), [SPREAD_PRIOR_STD]])

@@ -17,10 +17,11 @@ from companion.estimation.projection import project_inertia
 from companion.geometry import matvec, matvec_t, quat_to_rotmat, rotmat_to_quat
 
 N_J = 6  # θ_J = [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz] (FRD, about the centre of mass)
-# ν = [c_x, c_y, q_x, q_y, q_z, δ_zz]: centre-of-mass offset, aerodynamic rate damping, and
-# how far the J_zz the roll and pitch rows' gyroscopic terms see (in the belief's thrust
-# units) is from the yaw row's (in its torque units; rotational_increments).
-N_NU = 6
+# ν = [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M]: centre-of-mass offset, aerodynamic rate
+# damping, how far the J_zz the roll and pitch rows' gyroscopic terms see (in the belief's
+# thrust units) is from the yaw row's (in its torque units), and the thrust curve's shape
+# in the moments (rotational_increments).
+N_NU = 7
 N_ROT = N_J + N_NU  # θ_rot = [θ_J, ν]
 DAMPING_MAX_PER_S = 20.0  # q_i <= 20 J_ii (1/s): no damping time constant below 50 ms
 PRODUCT_FRACTION_MAX = 0.3  # |J_ij| <= 0.3 √(J_ii J_jj): keeps Ĵ positive definite
@@ -66,8 +67,8 @@ def rotational_regressor(omega, omega_bar_vec):
 
 
 @njit(cache=True)
-def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean):
-    """``[y_rot (3×11 row-major), M̄ (3)]`` over one interval: ``y_rot θ_rot = ∫ M``.
+def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean, m_spread):
+    """``[y_rot (3×N_ROT row-major), M̄ (3)]`` over one interval: ``y_rot θ_rot = ∫ M``.
 
     ``∫(JΩ̇ + Ω × JΩ) = ∫ M_c`` about the centre of mass, and ``M_c = M + f (c × e3) −
     diag(q) Ω`` with ``M`` the applied moment (about the belief's centre of mass, rebuilt
@@ -85,6 +86,19 @@ def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean):
     difference (the same entries as ``J_zz``'s in those rows, none in the yaw row). Without
     it, seed 000's quad with ``k_f`` believed 18 % low and a 30 deg yaw oscillation learnt
     ``J_yy`` 15 % low (0.2 % with the belief's ``k_m`` scaled alike).
+
+    The thrust curve's shape. Rotors giving ``a ω² + b ω`` read through the belief's
+    ``k_f ω²``: with ``ω_i = ω̄ + d_i`` and moment arms ``y_i`` summing to zero,
+    ``Σ y_i (a ω_i² + b ω_i) = (2aω̄ + b) Σ y_i d_i + a Σ y_i d_i²`` while the belief reads
+    ``k_f (2ω̄ Σ y_i d_i + Σ y_i d_i²)``. In the units of the belief's slope at ``ω̄``
+    (``s = (2aω̄ + b) / (2 k_f ω̄)``, the units the inertia is learnt in) the moment is the
+    belief's plus ``κ_M B_M D``, ``D_i = k_f d_i²`` the rotors' spreads
+    (:func:`~companion.estimation.actuators.thrust_spread`) and ``κ_M = a / (s k_f) − 1`` in
+    (−1, 0]: one coefficient for the three axes (the drag torque follows the thrust), the
+    last column, ``−∫ B_M D``. The spreads' moment is what a yaw spread and a pitch command
+    make together (``Σ y_i d_i²`` has their product): a 25 kg quad with 43 % of its thrust
+    linear and a 30 deg yaw oscillation learnt ``J_yy`` 11.6 % low without the column,
+    0.2 % with it (the campaign's run 34: ``κ̂_M`` −0.398, ``a / (s k_f) − 1`` −0.392).
     """
     out = np.empty(3 * N_ROT + 3)
     iq = 0.5 * (quad_prev + quad) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂, ∫Ω₁², ∫Ω₂², ∫Ω₃²
@@ -92,12 +106,13 @@ def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean):
     fi = f_mean * dt
     i1, i2, i3 = (0.5 * (w_prev[0] + w[0]) * dt, 0.5 * (w_prev[1] + w[1]) * dt,
                   0.5 * (w_prev[2] + w[2]) * dt)
+    s1, s2, s3 = -m_spread[0] * dt, -m_spread[1] * dt, -m_spread[2] * dt
     row = (d1, -iq[0], iq[0], d2 - iq[1], d3 + iq[2], iq[4] - iq[5], 0.0, -fi, i1, 0.0, 0.0,
-           iq[0],
+           iq[0], s1,
            iq[1], d2, -iq[1], d1 + iq[0], iq[5] - iq[3], d3 - iq[2], fi, 0.0, 0.0, i2, 0.0,
-           -iq[1],
+           -iq[1], s2,
            -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0, 0.0, 0.0, i3,
-           0.0)
+           0.0, s3)
     for i in range(3 * N_ROT):
         out[i] = row[i]
     for i in range(3):
@@ -194,6 +209,7 @@ def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamm
             nu[i] = min(max(nu[i], -c_max), c_max)
         for i in range(2, 5):
             nu[i] = min(max(nu[i], 0.0), q_max[i - 2])
+        nu[6] = min(max(nu[6], -1.0), 0.0)  # as the mass's κ (companion.estimation.mass)
     residual = s_yb[:N_J].copy()
     for i in range(N_J):
         for k in range(N_ROT):

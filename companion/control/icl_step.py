@@ -42,20 +42,21 @@ X_LAST_MOMENT = 12  # 3: the moment commanded last
 X_LAST_THRUST = 15
 X_T_PREV = 16  # NaN before the first sample
 X_THETA_J = 17  # 6: [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz]
-X_THETA_NU = 23  # 6: [c_x, c_y, q_x, q_y, q_z, δ_zz]
-X_MASS = 29
-X_PSI = 30  # 6: disturbance parameters (extended model with disturbance)
-X_V_PREV = 36  # 3
-X_B3_PREV = 39  # 3: R e3 at the previous sample
-X_DRAG_PREV = 42  # 9: R diag(Rᵀv) at the previous sample (row-major)
-X_DRAG_KNOWN = 51  # 1 once X_DRAG_PREV holds a value
-X_MASS_KNOWN_S = 52  # of the mass window's elapsed time, how much had known data
-X_INERTIA_KNOWN_S = 53
-X_FORCE_OBSERVED = 54  # 3: the force the model leaves out (force_observer), NED, N
-X_MOMENT_OBSERVED = 57  # 3: the moment it leaves out (roll, pitch; yaw 0), FRD, N m
-X_MOMENT_WEIGHT = 60  # 1 once that moment is compensated (moment_weight)
-X_FIXED = 61  # then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1),
-#               the inertia regression's filter (ni) and window (ni + 1)
+X_THETA_NU = 23  # N_NU: [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M]
+X_MASS = X_THETA_NU + N_NU
+X_PSI = X_MASS + 1  # N_DISTURBANCE: disturbance parameters (extended model with disturbance)
+X_V_PREV = X_PSI + N_DISTURBANCE  # 3
+X_B3_PREV = X_V_PREV + 3  # 3: R e3 at the previous sample
+X_DRAG_PREV = X_B3_PREV + 3  # 9: R diag(Rᵀv) at the previous sample (row-major)
+X_DRAG_KNOWN = X_DRAG_PREV + 9  # 1 once X_DRAG_PREV holds a value
+X_MASS_KNOWN_S = X_DRAG_KNOWN + 1  # of the mass window's elapsed time, how much was known
+X_INERTIA_KNOWN_S = X_MASS_KNOWN_S + 1
+X_FORCE_OBSERVED = X_INERTIA_KNOWN_S + 1  # 3: the force the model leaves out, NED, N
+X_MOMENT_OBSERVED = X_FORCE_OBSERVED + 3  # 3: the moment it leaves out (yaw 0), FRD, N m
+X_MOMENT_WEIGHT = X_MOMENT_OBSERVED + 3  # 1 once that moment is compensated (moment_weight)
+# Then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1), the inertia
+# regression's filter (ni) and window (ni + 1).
+X_FIXED = X_MOMENT_WEIGHT + 1
 
 
 def state_size(rotors: int, nm: int, ni: int) -> int:
@@ -152,7 +153,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     # The wrench the rotors applied over the interval.
     speeds_prev = x[o_speeds:o_speeds + rotors]
     saturated = False
-    spread = 0.0  # unknown without outputs: the thrust-curve term then sees nothing
+    spread = np.zeros(4)  # unknown without outputs: the thrust-curve terms then see nothing
     if interval_ok and have_outputs:
         speeds, f_applied, m_applied, saturated, spread = applied_wrench(
             speeds_prev, outputs, dt, prm[P_K_F], prm[P_W_MIN], prm[P_W_MAX], prm[P_TAU],
@@ -170,9 +171,10 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     # mass) or the gyro's.
     omega_hat_prev = x[X_OMEGA_HAT:X_OMEGA_HAT + 3]
     gain = observer_gain(prm[P_OBSERVER_GAIN], trust)
+    m_curve = theta_nu[6] * spread[1:]  # the moment the thrust curve's shape adds
     if gain < 1.0 and interval_ok:
         omega = observe_rates(omega_hat_prev,
-                              m_applied + offset_moment(f_applied, theta_nu[:2])
+                              m_applied + m_curve + offset_moment(f_applied, theta_nu[:2])
                               - theta_nu[2:5] * omega_hat_prev,
                               inertia_from_parameters(theta_j), dt, omega_meas, gain)
     else:
@@ -192,7 +194,10 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         # The rotors' spread as the last interval had it costs −κ̂ of itself in thrust
         # (companion.estimation.mass, "The thrust curve's shape"): asked for, not left to sag.
         # κ̂ <= 0 and the spread >= 0, so the cost only adds thrust.
-        f += min(-psi_d[5] * spread, SPREAD_COST_MAX_OF_WEIGHT * x[X_MASS] * prm[P_G])
+        f += min(-psi_d[5] * spread[0], SPREAD_COST_MAX_OF_WEIGHT * x[X_MASS] * prm[P_G])
+    # In the moments the spread adds κ̂_M B_M D (rotational_increments): taken off what is
+    # asked, so that what the rotors make is the law's moment.
+    moment = moment - m_curve
     b3 = r_now[:, 2].copy()
     # The observed force and moment, from this interval's data (used from the next step on).
     new[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3] = force_after(
@@ -204,7 +209,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         new[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3] = 0.0
     elif interval_ok:
         omega_prev = x[X_OMEGA_PREV:X_OMEGA_PREV + 3]
-        model = (m_applied + offset_moment(f_applied, theta_nu[:2])
+        model = (m_applied + m_curve + offset_moment(f_applied, theta_nu[:2])
                  - theta_nu[2:5] * (0.5 * (omega_prev + omega_meas)))
         new[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3] = observe_moment(
             tau_hat, prm[P_MOMENT_RATE], dt, inertia_from_parameters(theta_j), omega_prev,
@@ -261,7 +266,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
                      else drag_now)
         increments = disturbance_increments(dt, prm[P_G], x[X_V_PREV:X_V_PREV + 3], v,
                                             x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied,
-                                            spread, drag_prev, drag_now)
+                                            spread[0], drag_prev, drag_now)
     else:
         increments = translational_increments(dt, prm[P_G], x[X_V_PREV:X_V_PREV + 3], v,
                                               x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied)
@@ -282,7 +287,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         if known:
             full = rotational_increments(dt, x[X_OMEGA_PREV:X_OMEGA_PREV + 3], omega_meas,
                                          x[X_QUAD_PREV:X_QUAD_PREV + 6], quad, m_applied,
-                                         f_applied)
+                                         f_applied, spread[1:])
             if extended:
                 increments = full
             else:  # the seed's model: J's diagonal columns only

@@ -55,23 +55,31 @@ def advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau):
 
 @njit(cache=True)
 def thrust_spread(thrusts):
-    """``k_f Σ (ω_i − ω̄)²`` (N) from the rotors' thrusts ``k_f ω_i²``: how far apart the
-    rotors turn, in thrust units (zero when they all turn alike)."""
-    total, roots = 0.0, 0.0
-    for i in range(thrusts.shape[0]):
-        total += thrusts[i]
-        roots += math.sqrt(max(thrusts[i], 0.0))
-    return max(total - roots * roots / thrusts.shape[0], 0.0)
+    """``k_f (ω_i − ω̄)²`` (N) per rotor from the rotors' thrusts ``k_f ω_i²``: how far each
+    rotor turns from the rotors' mean speed, in thrust units (zero when they all turn
+    alike)."""
+    n = thrusts.shape[0]
+    roots = np.empty(n)
+    mean_root = 0.0
+    for i in range(n):
+        roots[i] = math.sqrt(max(thrusts[i], 0.0))
+        mean_root += roots[i] / n
+    out = np.empty(n)
+    for i in range(n):
+        out[i] = (roots[i] - mean_root) ** 2
+    return out
 
 
 @njit(cache=True)
 def applied_wrench(speeds, outputs, h, k_f, w_min, w_max, tau, b_alloc):
     """:func:`advance_rotors` and the mean wrench through the allocation matrix: the new
     speeds, the mean thrust (N) and moment (N m) over the interval, whether any output sat
-    at a limit, and the rotors' :func:`thrust_spread` (N)."""
+    at a limit, and the wrench of the rotors' :func:`thrust_spread` (``[Σ D_i, B_M D]``: the
+    total spread (N) and the moment the spread would make through the allocation, N m)."""
     new_speeds, thrusts, saturated = advance_rotors(speeds, outputs, h, k_f, w_min, w_max, tau)
     wrench = matvec(b_alloc, thrusts)
-    return new_speeds, wrench[0], wrench[1:], saturated, thrust_spread(thrusts)
+    spread = matvec(b_alloc, thrust_spread(thrusts))
+    return new_speeds, wrench[0], wrench[1:], saturated, spread
 
 
 def effective_truth(truth: Airframe, belief: Airframe) -> tuple[float, np.ndarray]:

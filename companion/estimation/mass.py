@@ -25,8 +25,8 @@ the mass (1.3 % on a Crazyflie with rotor drag at 1.6 m/s before).
 
 The thrust curve's shape. The thrust ``F`` is the belief's ``Σ k_f ω_i²``; a vehicle whose
 rotors give ``a ω² + b ω`` (a linear term, as small rotors' identified curves have) gives
-``Σ (a ω_i² + b ω_i) = (a ω̄ + b) n ω̄ + a D/k_f`` with ``D = k_f Σ (ω_i − ω̄)²``
-(:func:`~companion.estimation.actuators.thrust_spread`), so
+``Σ (a ω_i² + b ω_i) = (a ω̄ + b) n ω̄ + a D/k_f`` with ``D = k_f Σ (ω_i − ω̄)²`` (the sum of
+:func:`~companion.estimation.actuators.thrust_spread`), so
 
     F ≈ m_eff y_m − κ ∫ D R e3 dτ,     κ = −b / (a ω̄ + b),     m_eff = m k_f ω̄ / (a ω̄ + b)
 
