@@ -13,7 +13,7 @@ from companion.allocation import Mixer
 from companion.config import Section
 from companion.control import build_controller
 from companion.control.geometric import GeometricController
-from companion.control.icl import (N_ROT, AdaptationGains, ICLController, inertia_from_parameters,
+from companion.control.icl import (N_J, N_ROT, AdaptationGains, ICLController, inertia_from_parameters,
                                   offset_moment, rate_quadratics, rotational_increments,
                                   rotational_regressor)
 from companion.estimation.actuators import applied_wrench
@@ -102,10 +102,10 @@ def test_rotational_increments_integrate_the_rigid_body_and_the_offset_moment():
         w_next = w + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
         applied = m_c0 - offset_moment(f, c)  # what the rotors give about the belief's centre
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
-                                       applied, f, np.zeros(3))
+                                       applied, f, np.zeros(3), np.zeros(3))
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
-    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q, [0.0, 0.0]]), b, rtol=1e-8,
+    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q, np.zeros(5)]), b, rtol=1e-8,
                                atol=1e-12)
 
 
@@ -142,6 +142,41 @@ def test_a_thrust_curve_with_a_linear_term_is_the_beliefs_moment_plus_kappa_m_ti
     assert worst_without > 0.05
 
 
+def test_a_wrong_motor_lag_is_the_lag_columns_not_the_inertias():
+    """Rotors with a lag τ read through a belief's τ_b: the moment rebuilt through τ_b is
+    ``M_b = M + (τ − τ_b) L_b(Ṁ)`` exactly (L_b the belief's lag), and with ``Ṁ = J Ω̈``
+    the lag columns (the change of the gyro's rate of change through L_b) carry
+    ``(τ − τ_b) J_ii``; the inertia's columns stay the truth's. One axis (no gyroscopic
+    term, whose own lag the columns leave out), moment steps every 20 ms, 20 µs steps."""
+    rng = np.random.default_rng(3)
+    j_xx, tau, tau_b, h = 0.015, 0.06, 0.10, 2e-5
+    m_true = m_belief = 0.0
+    w, wdot, lagged = np.zeros(3), np.zeros(3), np.zeros(3)
+    total = np.zeros(3 * N_ROT + 3)
+    for step in range(30000):  # 0.6 s
+        if step % 1000 == 0:
+            command = rng.uniform(-0.02, 0.02)
+        m_true_next = command + (m_true - command) * np.exp(-h / tau)
+        m_belief_next = command + (m_belief - command) * np.exp(-h / tau_b)
+        w_next = w + np.array([0.5 * (m_true + m_true_next) * h / j_xx, 0.0, 0.0])
+        wdot = (w_next - w) / h
+        change = (1.0 - np.exp(-h / tau_b)) * (wdot - lagged) if step else np.zeros(3)
+        lagged = lagged + change if step else wdot
+        applied = np.array([0.5 * (m_belief + m_belief_next), 0.0, 0.0])
+        total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
+                                       applied, 0.0, np.zeros(3), change)
+        w, m_true, m_belief = w_next, m_true_next, m_belief_next
+    y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
+    theta = np.zeros(N_ROT)
+    theta[0], theta[N_J + 7] = j_xx, (tau - tau_b) * j_xx
+    residual = abs(y[0] @ theta - b[0])
+    without = theta.copy()
+    without[N_J + 7] = 0.0
+    print(f"with the lag column {residual:.3e}, without {abs(y[0] @ without - b[0]):.3e}")
+    assert residual <= 1e-3 * np.sum(np.abs(y[0] * theta))
+    assert abs(y[0] @ without - b[0]) > 100.0 * residual
+
+
 def test_a_yaw_moment_in_other_units_is_explained_by_the_rows_own_j_zz():
     """A belief whose k_m / k_f is off by r reads the yaw moment r times the truth: the yaw
     row then says J_zz r, and the roll and pitch rows' gyroscopic terms, which need the true
@@ -162,14 +197,14 @@ def test_a_yaw_moment_in_other_units_is_explained_by_the_rows_own_j_zz():
         w_next = w + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
         read = m0 * np.array([1.0, 1.0, r])  # the yaw moment in the belief's torque units
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
-                                       read, 0.0, np.zeros(3))
+                                       read, 0.0, np.zeros(3), np.zeros(3))
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
     theta = np.concatenate([[0.015, 0.015, 0.028 * r, 0.0, 0.0, 0.0], np.zeros(5),
-                            [(1.0 - r) * 0.028, 0.0]])
+                            [(1.0 - r) * 0.028], np.zeros(4)])
     np.testing.assert_allclose(y @ theta, b, rtol=1e-8, atol=1e-12)
     without = theta.copy()
-    without[-2] = 0.0
+    without[N_J + 5] = 0.0
     assert np.max(np.abs(y @ without - b)) > 1e3 * np.max(np.abs(y @ theta - b))
 
 

@@ -5,6 +5,7 @@ issue "Estimates and control you can trust for a whole flight"."""
 from __future__ import annotations
 
 import logging
+import math
 from pathlib import Path
 
 import numpy as np
@@ -83,19 +84,22 @@ def _pickup_doc(controller: dict) -> dict:
             "duration_s": 50, "seed": 7}
 
 
-def _fly(controller: dict) -> tuple[float, float]:
+def _fly(controller: dict, must_fly: bool = True) -> tuple[float, float]:
     """The largest sag below the reference in the 10 s after the pickup, and the tracking
-    RMSE 10-20 s after it (m)."""
+    RMSE 10-20 s after it (m). ``must_fly`` false: a flight that ends on the ground gives its
+    sag until then (and no RMSE)."""
     logging.disable(logging.WARNING)
     try:
         result = run(scenario_from_mapping(_pickup_doc(controller), "pickup"))
     finally:
         logging.disable(logging.NOTSET)
-    assert result.status == "ok"
+    assert result.status == "ok" or (not must_fly and result.status == "crashed")
     t = result.column("t_s")
     error = result.timeseries[:, 1:4] - result.timeseries[:, 4:7]
     sag = float(error[(t >= 30.0) & (t < 40.0), 2].max())
     late = (t >= 40.0) & (t < 50.0)
+    if not np.any(late):
+        return sag, math.nan
     return sag, float(np.sqrt(np.mean(np.sum(error[late] ** 2, axis=1))))
 
 
@@ -106,7 +110,9 @@ SAG_MAX_M = 0.30
 
 def test_icl_holds_a_heavy_pickup_within_30_cm_and_tracks_like_mrac():
     sag, rmse = _fly({"type": "icl"})
-    sag_off, _ = _fly({"type": "icl", "adaptation": {"force_observer": False}})
+    # Without the observer the vehicle sinks to within centimetres of the ground (1.5 m
+    # down): 1.28 m at 33 s, then it touches or crashes depending on the estimator's details.
+    sag_off, _ = _fly({"type": "icl", "adaptation": {"force_observer": False}}, must_fly=False)
     _, rmse_mrac = _fly({"type": "mrac"})
     assert sag < SAG_MAX_M
     assert sag_off > 2.0 * sag  # the observer is what holds it

@@ -90,7 +90,7 @@ Discrete-time choices, and where this departs from the seed:
   of the offset (:func:`adapt_rotational`): the same convergence rate on a 30 g and a 25 kg
   vehicle, and after a restart from two windows. ``model: seed`` is the law as published
   (diagonal inertia, no offset, ``Γ_J k_cl``): the Lyapunov test runs it.
-- The belief's actuator model is itself uncertain, and three of its errors are fitted as
+- The belief's actuator model is itself uncertain, and four of its errors are fitted as
   nuisance parameters rather than read as mass or inertia (measured on the actuator
   campaign, examples/campaign-actuators.yaml, docs/results/actuators.md): (a) the yaw
   moment is in the units of the belief's torque coefficient ``k_m``, roll and pitch in its
@@ -99,17 +99,21 @@ Discrete-time choices, and where this departs from the seed:
   (``bounds.yaw_unit_tolerance``, :mod:`companion.estimation.projection`); (b) the thrust
   curve's shape: ``κ`` in the mass regression (:mod:`companion.estimation.mass`), for the
   rotors' spread read as weight; (c) the same shape in the moments: ``κ_M``, the moment of
-  the rotors' spreads (:func:`rotational_increments`), compensated in the law's moment like
-  ``κ``'s cost in its thrust (the campaign's inertia within 10 % from 452 to 467 of 498
-  runs, all 25 kg quads with a linear term). A thrust curve's *scale* is not separable from the mass
-  (``F = m a`` holds for ``s F`` and ``s m`` alike): the estimates are in the belief's
-  thrust units, which is what the control law needs. The motor lag's error is not fitted:
-  a column for the moment's sensitivity to the belief's time constant (a second rotor
-  model at 1.25 τ) took the campaign's inertia within 10 % from 447 to 464 of 499 runs, but
-  its fit is weak next to the inertia's (the moment's lag and ``J Ω̇`` are nearly
-  collinear) and sat at its bounds where the lag was right: a Crazyflie told its τ within
-  4 % ended with ``J_yy`` 32 % low, a 25 kg quad with its inertia 4x and 4.6 m RMSE (0.9 m
-  without, the geometric law 1.6 m).
+  the rotors' spreads, compensated in the law's moment like ``κ``'s cost in its thrust;
+  (d) the motor lag: ``p_i = (τ − τ_b) J_ii`` on the change of the gyro's rate of change
+  through the belief's lag (:func:`rotational_increments` derives both). On the campaign
+  the inertia within 10 % went from 452 to 467 of 498 runs with (c) (all of them 25 kg
+  quads with a linear term) and to 484 with (d). A thrust curve's *scale* is not separable
+  from the mass (``F = m a`` holds for ``s F`` and ``s m`` alike): the estimates are in the
+  belief's thrust units, which is what the control law needs. What (d) does not reach:
+  with gyro noise the lag column's fit is weak on a Crazyflie (its rates' noise is large
+  next to its angular accelerations), the errors-in-variables bias takes ``p`` back to zero,
+  and a belief 1.7-1.9x slow still leaves the roll and pitch inertia 10-14 % low (run 220:
+  ``τ̂`` 0.096 s for a true 0.098 s noise-free, the belief's 0.189 s with 0.005 rad/s). A
+  first-order version (the moment's sensitivity to ``τ_b``, a second rotor model at
+  1.25 τ) took the inertia from 447 to 464 of 499 but sat at its bounds where the lag was
+  right, and a column of raw second differences of the gyro, unfiltered by the belief's
+  lag, carried the gyro noise the rate loop feeds into the outputs into the fit.
 - A stack's residual variance, and with it every standard error, trust and prior ridge, waits
   for twice as many equations as parameters
   (:meth:`~companion.estimation.history.HistoryStack.residual_variance`): from an inertia
@@ -207,6 +211,7 @@ GAIN_TRUST_FRACTION = 0.1  # a parameter's standard error at which the gains fol
 NUISANCE_COM_PRIOR_ARMS = 0.1  # the centre-of-mass offset's prior spread, of the arm length
 NUISANCE_BOUND_PRIOR = 0.5  # damping's and drag's, of their bounds
 NUISANCE_WIND_PRIOR_G = 0.1  # a steady wind force's, of the weight
+LAG_PRIOR_OF_BELIEF = 1.0  # the motor lag's error's, of the belief's time constant
 
 
 @dataclass(frozen=True)
@@ -437,7 +442,9 @@ class ICLController(Controller):
                                              NUISANCE_BOUND_PRIOR * q_max,
                                              [max(bnd.yaw_unit_tolerance, 1e-6)
                                               * float(belief.inertia_diagonal[2]),
-                                              SPREAD_PRIOR_STD]])
+                                              SPREAD_PRIOR_STD],
+                                             LAG_PRIOR_OF_BELIEF * m.time_constant_s
+                                             * belief.inertia_diagonal])
         self._psi_prior_std = np.concatenate([np.full(3, NUISANCE_BOUND_PRIOR * prm[k.P_D_MAX]),
                                               np.full(2, NUISANCE_WIND_PRIOR_G * belief.mass_kg
                                                       * GRAVITY_M_S2), [SPREAD_PRIOR_STD]])
@@ -489,7 +496,8 @@ class ICLController(Controller):
         speeds = k.offsets(n, self._nm, self._ni)[0]
         x[speeds:speeds + n] = math.sqrt(mass * GRAVITY_M_S2 / n / self.belief.motor.k_f_n_s2)
         for start, size in ((k.X_OMEGA_HAT, 3), (k.X_OMEGA_PREV, 3), (k.X_QUAD_PREV, 6),
-                            (k.X_T_PREV, 1), (k.X_V_PREV, 3), (k.X_B3_PREV, 3)):
+                            (k.X_T_PREV, 1), (k.X_V_PREV, 3), (k.X_B3_PREV, 3),
+                            (k.X_WDOT_LAGGED, 3)):
             x[start:start + size] = np.nan
         x[k.X_LAST_THRUST] = mass * GRAVITY_M_S2
         return ICLState(x, HistoryStack.empty(self.history, 3, self._p_mass),

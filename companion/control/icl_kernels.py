@@ -17,11 +17,14 @@ from companion.estimation.projection import project_inertia
 from companion.geometry import matvec, matvec_t, quat_to_rotmat, rotmat_to_quat
 
 N_J = 6  # θ_J = [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz] (FRD, about the centre of mass)
-# ν = [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M]: centre-of-mass offset, aerodynamic rate
-# damping, how far the J_zz the roll and pitch rows' gyroscopic terms see (in the belief's
-# thrust units) is from the yaw row's (in its torque units), and the thrust curve's shape
-# in the moments (rotational_increments).
-N_NU = 7
+# ν = [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M, p_x, p_y, p_z]: centre-of-mass offset,
+# aerodynamic rate damping, how far the J_zz the roll and pitch rows' gyroscopic terms see
+# (in the belief's thrust units) is from the yaw row's (in its torque units), the thrust
+# curve's shape in the moments, and the motor lag's error ((τ − τ_b) J_ii, kg m² s; all in
+# rotational_increments).
+N_NU = 10
+N_LAG = 7  # where p starts in ν
+LAG_RANGE = (0.2, 4.0)  # the vehicle's motor lag, of the belief's
 N_ROT = N_J + N_NU  # θ_rot = [θ_J, ν]
 DAMPING_MAX_PER_S = 20.0  # q_i <= 20 J_ii (1/s): no damping time constant below 50 ms
 PRODUCT_FRACTION_MAX = 0.3  # |J_ij| <= 0.3 √(J_ii J_jj): keeps Ĵ positive definite
@@ -67,7 +70,7 @@ def rotational_regressor(omega, omega_bar_vec):
 
 
 @njit(cache=True)
-def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean, m_spread):
+def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean, m_spread, lag_change):
     """``[y_rot (3×N_ROT row-major), M̄ (3)]`` over one interval: ``y_rot θ_rot = ∫ M``.
 
     ``∫(JΩ̇ + Ω × JΩ) = ∫ M_c`` about the centre of mass, and ``M_c = M + f (c × e3) −
@@ -99,6 +102,19 @@ def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean, m_spre
     make together (``Σ y_i d_i²`` has their product): a 25 kg quad with 43 % of its thrust
     linear and a 30 deg yaw oscillation learnt ``J_yy`` 11.6 % low without the column,
     0.2 % with it (the campaign's run 34: ``κ̂_M`` −0.398, ``a / (s k_f) − 1`` −0.392).
+
+    The motor lag. ``M`` is rebuilt through the belief's lag ``L_b`` (time constant ``τ_b``)
+    from the outputs ``u``; the rotors' is ``τ``. With ``(1 + τ s) M_true = B T(u) = (1 + τ_b s)
+    M`` (both first order in the thrust), ``M = M_true + (τ − τ_b) L_b(Ṁ_true)`` exactly, and
+    ``Ṁ_true ≈ J Ω̈`` (the gyroscopic term's own rate of change left out): three columns
+    ``Δ L_b(Ω̇_i)``, the change over the interval of the gyro's rate of change passed through
+    the belief's lag (icl_step's ``X_WDOT_LAGGED``), with ``p_i = (τ − τ_b) J_ii``. The lag
+    is not a first-order correction here: a belief 1.8x slow reads the moments at the
+    attitude loop's frequencies about 20 % large in phase, ``(1 + ω² τ τ_b) / (1 + ω² τ_b²)``
+    below one, and the inertia that much low (−12 % on the Crazyflie runs of the campaign).
+    The belief's lag filters the column (a column of raw second differences of the gyro,
+    the unfiltered form ``(1 + τ s) M_true = B T(u)``, carried the gyro noise the rate loop
+    feeds into ``u`` into the fit: its lag sat at the bound on a Crazyflie told its right τ).
     """
     out = np.empty(3 * N_ROT + 3)
     iq = 0.5 * (quad_prev + quad) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂, ∫Ω₁², ∫Ω₂², ∫Ω₃²
@@ -107,12 +123,13 @@ def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean, m_spre
     i1, i2, i3 = (0.5 * (w_prev[0] + w[0]) * dt, 0.5 * (w_prev[1] + w[1]) * dt,
                   0.5 * (w_prev[2] + w[2]) * dt)
     s1, s2, s3 = -m_spread[0] * dt, -m_spread[1] * dt, -m_spread[2] * dt
+    a1, a2, a3 = lag_change[0], lag_change[1], lag_change[2]
     row = (d1, -iq[0], iq[0], d2 - iq[1], d3 + iq[2], iq[4] - iq[5], 0.0, -fi, i1, 0.0, 0.0,
-           iq[0], s1,
+           iq[0], s1, a1, 0.0, 0.0,
            iq[1], d2, -iq[1], d1 + iq[0], iq[5] - iq[3], d3 - iq[2], fi, 0.0, 0.0, i2, 0.0,
-           -iq[1], s2,
+           -iq[1], s2, 0.0, a2, 0.0,
            -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0, 0.0, 0.0, i3,
-           0.0, s3)
+           0.0, s3, 0.0, 0.0, a3)
     for i in range(3 * N_ROT):
         out[i] = row[i]
     for i in range(3):
@@ -181,7 +198,7 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, th
 @njit(cache=True)
 def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamma_j, c2,
                      k_cl_j, rate_j, extended, s_yy, s_yb, nu0, n_nu, s_bar_inv, j_lo, j_hi,
-                     yaw_unit_tol, c_max, q_max):
+                     yaw_unit_tol, c_max, q_max, lead):
     """One step of the inertia law (forward Euler) and the nuisance fit, then projection.
 
     ``extended``: the nuisance parameters ν (offset, damping) are not integrated: given θ̂_J
@@ -210,6 +227,9 @@ def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamm
         for i in range(2, 5):
             nu[i] = min(max(nu[i], 0.0), q_max[i - 2])
         nu[6] = min(max(nu[6], -1.0), 0.0)  # as the mass's κ (companion.estimation.mass)
+        for i in range(3):  # the vehicle's lag within LAG_RANGE of the belief's
+            nu[N_LAG + i] = min(max(nu[N_LAG + i], (LAG_RANGE[0] - 1.0) * lead * theta_j[i]),
+                                (LAG_RANGE[1] - 1.0) * lead * theta_j[i])
     residual = s_yb[:N_J].copy()
     for i in range(N_J):
         for k in range(N_ROT):

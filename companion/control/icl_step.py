@@ -54,9 +54,11 @@ X_INERTIA_KNOWN_S = X_MASS_KNOWN_S + 1
 X_FORCE_OBSERVED = X_INERTIA_KNOWN_S + 1  # 3: the force the model leaves out, NED, N
 X_MOMENT_OBSERVED = X_FORCE_OBSERVED + 3  # 3: the moment it leaves out (yaw 0), FRD, N m
 X_MOMENT_WEIGHT = X_MOMENT_OBSERVED + 3  # 1 once that moment is compensated (moment_weight)
+X_WDOT_LAGGED = X_MOMENT_WEIGHT + 1  # 3: the gyro's rate of change through the belief's
+#                                      motor lag (rad/s², NaN until the first interval)
 # Then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1), the inertia
 # regression's filter (ni) and window (ni + 1).
-X_FIXED = X_MOMENT_WEIGHT + 1
+X_FIXED = X_WDOT_LAGGED + 3
 
 
 def state_size(rotors: int, nm: int, ni: int) -> int:
@@ -203,18 +205,29 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     new[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3] = force_after(
         d_hat, prm[P_FORCE_RATE], landed, interval_ok, dt, x[X_MASS], prm[P_G],
         x[X_V_PREV:X_V_PREV + 3], v, x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied)
+    omega_prev = x[X_OMEGA_PREV:X_OMEGA_PREV + 3]
     # The moment only where it is this controller's (torque mode) and known.
     if (landed or prm[P_MOMENT_RATE] == 0.0 or prm[P_MOMENT_APPLIED] == 0.0
             or source == SOURCE_NONE):
         new[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3] = 0.0
     elif interval_ok:
-        omega_prev = x[X_OMEGA_PREV:X_OMEGA_PREV + 3]
         model = (m_applied + m_curve + offset_moment(f_applied, theta_nu[:2])
                  - theta_nu[2:5] * (0.5 * (omega_prev + omega_meas)))
         new[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3] = observe_moment(
             tau_hat, prm[P_MOMENT_RATE], dt, inertia_from_parameters(theta_j), omega_prev,
             omega_meas, model)
     quad = rate_quadratics(omega_meas)
+    # The gyro's rate of change through the belief's motor lag, and its change over the
+    # interval: the lag error's column (rotational_increments).
+    lagged = x[X_WDOT_LAGGED:X_WDOT_LAGGED + 3]
+    lag_change = np.zeros(3)
+    if interval_ok:
+        wdot = (omega_meas - omega_prev) / dt
+        if math.isfinite(lagged[0]):
+            lag_change = (1.0 - math.exp(-dt / prm[P_TAU])) * (wdot - lagged)
+            new[X_WDOT_LAGGED:X_WDOT_LAGGED + 3] = lagged + lag_change
+        else:
+            new[X_WDOT_LAGGED:X_WDOT_LAGGED + 3] = wdot
     adapting = interval_ok and not landed
     gradient_on = not (saturated or limited)
 
@@ -285,9 +298,9 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         known = source == SOURCE_COMMANDED or complete
         increments = np.zeros(ni)
         if known:
-            full = rotational_increments(dt, x[X_OMEGA_PREV:X_OMEGA_PREV + 3], omega_meas,
+            full = rotational_increments(dt, omega_prev, omega_meas,
                                          x[X_QUAD_PREV:X_QUAD_PREV + 6], quad, m_applied,
-                                         f_applied, spread[1:])
+                                         f_applied, spread[1:], lag_change)
             if extended:
                 increments = full
             else:  # the seed's model: J's diagonal columns only
@@ -454,7 +467,7 @@ def _adapt_rotational(new, out, dt, prm, gradient_on, gamma_j, k_cl_j, j_lo, j_h
         out[OUT_Y_J:OUT_Y_J + 18].reshape(3, 6), out[OUT_E_R:OUT_E_R + 3],
         out[OUT_E_OMEGA:OUT_E_OMEGA + 3], gradient_on and prm[P_MOMENT_APPLIED] != 0.0, gamma_j,
         prm[P_C2], k_cl_j, prm[P_RATE_J], prm[P_EXTENDED] != 0.0, i_s_yy, i_s_yb, i_nu0, i_n_nu,
-        i_s_bar_inv, j_lo, j_hi, prm[P_YAW_UNIT_TOL], prm[P_C_MAX], q_max)
+        i_s_bar_inv, j_lo, j_hi, prm[P_YAW_UNIT_TOL], prm[P_C_MAX], q_max, prm[P_TAU])
     new[X_THETA_J:X_THETA_J + 6] = theta_j
     new[X_THETA_NU:X_THETA_NU + N_NU] = theta_nu
 
