@@ -144,8 +144,8 @@ def test_a_stacks_memory_keeps_what_the_windows_it_let_go_said():
 
 def test_a_stacks_memory_forgets_a_vehicle_that_changed():
     """The memory describes the vehicle as it flies now: it fades with memory_s and is gone
-    after a detected change (the stack restarts) and after a streak of windows that disagree
-    with the stack (the inertia's stack, which does not restart on its own)."""
+    after a detected change: the stack restarts on a streak of windows that disagree with
+    it, full as it is here, whether or not its regression asks for change detection."""
     rng = np.random.default_rng(8)
     config = HistoryConfig(size=10, max_age_s=1e9, memory_s=50.0)
     stack = HistoryStack.empty(config, 3, 2)
@@ -161,10 +161,7 @@ def test_a_stacks_memory_forgets_a_vehicle_that_changed():
         changed[0], restarted = changed[0].offer(y, b, 100.0 + j, config, True)
         changed[1], _ = changed[1].offer(y, b, 100.0 + j, config, False)
     assert restarted and changed[0].memory_equations == 0.0
-    # Forgotten at the streak's third window: nothing older is remembered (the stack's
-    # windows it replaces from then on were the old vehicle's), that window at most.
-    assert changed[1].memory_from_s == 102.0
-    assert changed[1].memory_equations <= 3.0
+    assert changed[1].flushes == 1 and changed[1].memory_equations == 0.0
 
 
 def test_a_change_found_elsewhere_restarts_the_stack_only_if_its_own_windows_disagree():

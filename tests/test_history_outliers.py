@@ -100,3 +100,21 @@ def test_a_lasting_change_still_restarts_the_stack():
         flags.append(changed)
     assert flags == [False, False, True]
     assert stack.flushes == 1 and stack.count == cfg.flush_windows - 1
+
+
+def test_a_full_stacks_lasting_streak_is_a_change_even_where_change_is_not_asked_for():
+    """The inertia's stack does not ask for change detection (a pickup on the centre of
+    mass leaves the inertia as it was); a streak on its full stack is a change all the same,
+    and a young stack's streak enters it instead (its fit disagrees with each new kind of
+    motion)."""
+    cfg = HistoryConfig(size=20, selection="fifo", flush_windows=3)
+    rng = np.random.default_rng(10)
+    full = filled(cfg, rng)
+    for k in range(3):
+        full, changed = full.offer(*window(rng, GROSS), 20.0 + k, cfg, False)
+    assert changed and full.flushes == 1 and full.count == cfg.flush_windows - 1
+    young = filled(cfg, rng, n=10)
+    for k in range(3):
+        young, changed = young.offer(*window(rng, GROSS), 10.0 + k, cfg, False)
+    assert not changed and young.flushes == 0
+    assert young.count == 11 and 12.0 in young.times  # the streak's third window entered

@@ -38,13 +38,13 @@ changed.
   picked up mid-window is such a window: its moment is 10⁴ times the stack's, along
   directions (the motor lag's and the thrust curve's columns) the hovers before had barely
   moved, so its prediction interval was as wide and it agreed; accepted, it took a
-  Crazyflie's roll and pitch inertia to their 5x bound within the window. New motion that
-  persists enters after ``flush_windows`` windows, as any streak does on a stack that does
-  not detect change. Measured on the Crazyflie's 200 runs of examples/campaign-pickup.yaml
-  (a 30 g quad picking up 10-50 % of its mass off its centre; the geometric law loses 166):
-  ICL lost 24 with the selection on the raw ``λ_min(S)`` and no leverage limit; with the
-  motor lag's and thrust curve's columns in the inertia's regression, 68, then 42 with the
-  selection on ``S̄``, PICKUPS with the limit too.
+  Crazyflie's roll and pitch inertia to their 5x bound within the window. Measured on the
+  Crazyflie's 200 runs of examples/campaign-pickup.yaml (a 30 g quad picking up 10-50 % of
+  its mass off its centre; the geometric law loses 166): ICL lost 24 with the selection on
+  the raw ``λ_min(S)``, no leverage limit and the inertia's streaks let into the stack; with
+  the motor lag's and thrust curve's columns in the inertia's regression, 68, then 42 with
+  the selection on ``S̄``, 32 with the limit too, and 27 with a full stack's streak taken
+  as a change (below).
   The first bound is the stack's own noise and
   model-error level, whatever the regression (gyro noise dominates the inertia's windows,
   5-30 % of a window's moment at 0.01 rad/s, nearly nothing the mass's); the second keeps a
@@ -52,8 +52,16 @@ changed.
   of the stack (``reject_outliers``, on by default) while the streak decides:
 
   - after ``flush_windows`` consecutive disagreeing windows the vehicle has changed (on the
-    regressions that ask for change detection): the stack restarts from those recent
-    windows, less the first, which straddles the change;
+    regressions that ask for change detection, and on any full stack): the stack restarts
+    from those recent windows, less the first, which straddles the change. A full stack's
+    fit is determined, so a streak that lasts is new physics, whatever the regression: let
+    in window by window, as the inertia's streaks were, the windows of a pickup the mass's
+    stack had missed (a 10 % payload, its straddling window accepted) met the old vehicle's
+    in one fit, and the inertia went to its lower bound and crashed the Crazyflie. A young
+    stack's streak enters it (its fit, from about twice as many equations as parameters,
+    disagrees with each new kind of motion), and the stack drops no window as an outlier
+    right after it: it dropped one a window, held the Crazyflie's 16-parameter inertia
+    stack at 11 windows, and its fit threw the inertia from bound to bound;
   - a streak that ends sooner was an event the model does not have (a knock, a gust, a motor
     or sensor glitch, a touch of the ground): its windows are dropped;
   - a change another regression found (the mass's, for the inertia's stack:
@@ -82,8 +90,8 @@ changed.
   (35 % worst over 30 minutes, the vehicle unchanged); with 300 s of memory the worst after
   the first minute was 7.5 % and the standard error 5 %. The memory is of the vehicle as it
   flies now: it is forgotten when the stack restarts after a detected change and when
-  ``flush_windows`` windows in a row disagree with the stack (the inertia's stack does not
-  restart on its own), and the windows recorded before that are not remembered when they
+  ``flush_windows`` windows in a row disagree with the stack (a young stack's streak, which
+  does not restart it), and the windows recorded before that are not remembered when they
   leave the stack. It reduces the scatter, not a bias: with gyro noise the closed loop's
   regressors carry the noise it fed back (errors in variables), and on seed 000's quad's
   survey the roll and pitch fit stays 35 % low, the projection holding the estimate at the
@@ -92,7 +100,7 @@ changed.
   excitation, the same lag error) weigh in: on the actuator campaign's 40 s flights 409 of
   499 ICL runs ended with the inertia within 10 %, 434 without the memory (before the yaw
   moment's units and the thrust curve's shape were fitted, :mod:`companion.control.icl`;
-  452 with them).
+  452 with them, 490 with the motor lag's and the moment's spread columns too).
 - The excitation measure reported with the estimates is ``λ_min(S)``.
 """
 
@@ -230,10 +238,10 @@ def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
     window's leverage ``tr(y S⁻¹ yᵀ)`` (a prediction interval, not only the noise: the
     externally studentised residual) and ``π`` their RMS prediction ``‖y_j θ‖``. 0 when those windows cannot judge: fewer equations than twice the
     parameters (a stack that just determines θ fits itself exactly and would call every new
-    window an outlier) or a parameter they do not determine (``λ_min`` below 1e-12 of the
-    trace). ``inf`` (it disagrees) when the stack is full and the window's leverage exceeds
-    ``k`` times its windows: it alone outweighs them in some direction and they cannot judge
-    it."""
+    window an outlier). ``inf`` (it disagrees) when the stack is full and the window's
+    leverage exceeds ``k`` times its windows: it alone outweighs them in some direction (one
+    they have not excited has a leverage of 1e9, the fit's scaled ridge, below) and they
+    cannot judge it."""
     grams, crosses = _window_products(ys, bs, count)
     return _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor,
                   1.0 if count == ys.shape[0] else np.inf)
@@ -269,9 +277,19 @@ def _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor, leverage_max
             used += 1
     if used * k < 2 * p:
         return 0.0
-    if lambda_min(s_yy) <= 1e-12 * np.trace(s_yy):
-        return 0.0
-    theta = np.linalg.solve(s_yy, s_yb)
+    # The fit in units that make S's diagonal one, with a 1e-9 ridge there: the columns'
+    # scales differ by ten orders (the mass's g ΔT, the thrust curve's spread term), and on
+    # S itself a test for a singular stack (λ_min below 1e-12 of the trace) held every
+    # window of a Crazyflie's mass stack "undetermined", so its change detection never ran.
+    # A direction no window has excited stays at zero, and a new window that moves along it
+    # has a leverage of 1e9: it is not judged, as it cannot be.
+    scale = np.empty(p)
+    for i in range(p):
+        scale[i] = 1.0 / np.sqrt(s_yy[i, i]) if s_yy[i, i] > 0.0 else 1.0
+    s_scaled = s_yy * np.outer(scale, scale)
+    for i in range(p):
+        s_scaled[i, i] += 1e-9
+    theta = scale * np.linalg.solve(s_scaled, scale * s_yb)
     num = 0.0
     den = 0.0
     for j in range(count):
@@ -284,7 +302,8 @@ def _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor, leverage_max
     # what their fit does not know in the window's direction (its leverage y S⁻¹ yᵀ). A
     # stack that determines θ poorly (a few early windows) predicts new kinds of motion
     # poorly; without the leverage it called every new window an outlier and never learnt.
-    leverage = np.trace(y @ np.linalg.solve(s_yy, np.ascontiguousarray(y.T)))
+    y_scaled = y * scale
+    leverage = np.trace(y_scaled @ np.linalg.solve(s_scaled, np.ascontiguousarray(y_scaled.T)))
     noise = np.sqrt(num / (used - p / k) * (1.0 + leverage / k))
     if leverage > leverage_max * k * used:
         return np.inf
@@ -536,7 +555,9 @@ class HistoryStack:
     def offer(self, y: np.ndarray, b: np.ndarray, t_s: float, config: HistoryConfig,
               detect_change: bool = True) -> tuple["HistoryStack", bool]:
         """The stack after a completed window ``(y, b)`` ending at ``t_s``, and whether it
-        concluded that the vehicle changed (then the stack restarts from recent windows)."""
+        concluded that the vehicle changed (then the stack restarts from recent windows).
+        ``detect_change``: whether a streak of a stack that is not yet full is a change too
+        (a full stack's always is; module notes, "Outliers and change")."""
         r = config.flush_windows
         recent_ys = np.roll(self.recent_ys, -1, axis=0)
         recent_bs = np.roll(self.recent_bs, -1, axis=0)
@@ -553,7 +574,8 @@ class HistoryStack:
         moved = replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
                         recent_times=recent_times, recent_count=recent_count,
                         disagreeing=disagreeing, watching=max(self.watching - 1, 0), **memory)
-        if (detect_change or self.watching > 0) and disagreeing >= r:
+        full = self.count == self.ys.shape[0]  # its streak is a change (module notes)
+        if (detect_change or self.watching > 0 or full) and disagreeing >= r:
             return moved.restarted(config), True
         if config.reject_outliers and 0 < disagreeing < r:
             return moved, False  # held out until the streak decides (see the module's notes)
@@ -570,7 +592,7 @@ class HistoryStack:
         ys[slot], bs[slot], times[slot] = y, b, t_s
         count = max(self.count, slot + 1)
         outliers = self.outliers
-        if config.reject_outliers and count > r:
+        if config.reject_outliers and count > r and disagreeing < r:
             # What entered while the stack could not judge (right after a restart, when a
             # ground touch or a knock looks like any other window) is found once it can.
             worst, score = worst_window(ys, bs, count, config.flush_ratio, config.flush_min)
