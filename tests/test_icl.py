@@ -353,7 +353,10 @@ def test_the_triangle_allows_for_the_yaw_moments_units():
 
 
 def test_history_stack_selection_raises_the_smallest_eigenvalue():
-    cfg = HistoryConfig(size=3)
+    # The selection alone: with the outlier rule the rich window, whose leverage along the
+    # two directions the weak windows barely excite is far beyond what a full stack can
+    # judge, would be held out (tests/test_history_outliers.py has the rule's cases).
+    cfg = HistoryConfig(size=3, reject_outliers=False)
     stack = HistoryStack.empty(cfg, 3, 3)
     rng = np.random.default_rng(2)
     theta = np.array([1.0, 2.0, 3.0])
