@@ -34,8 +34,11 @@ changed.
   new kind of motion had a leverage 20 to 10⁵ times its windows (a Crazyflie's first
   seconds of a waypoint loop), and held out, the stack never grew and its fit threw the
   inertia from bound to bound; a full stack's stayed below 0.5 on the long flights'
-  missions, a payload pickup's was 10⁶. A payload
-  picked up mid-window is such a window: its moment is 10⁴ times the stack's, along
+  missions, a payload pickup's was 10⁶. The first bound is the stack's own noise and
+  model-error level, whatever the regression (gyro noise dominates the inertia's windows,
+  5-30 % of a window's moment at 0.01 rad/s, nearly nothing the mass's); the second keeps a
+  near-exact stack from calling every window an outlier. A payload picked up mid-window
+  is a window that outweighs the stack: its moment is 10⁴ times the stack's, along
   directions (the motor lag's and the thrust curve's columns) the hovers before had barely
   moved, so its prediction interval was as wide and it agreed; accepted, it took a
   Crazyflie's roll and pitch inertia to their 5x bound within the window. Measured on the
@@ -44,12 +47,8 @@ changed.
   the raw ``λ_min(S)``, no leverage limit and the inertia's streaks let into the stack; with
   the motor lag's and thrust curve's columns in the inertia's regression, 68, then 42 with
   the selection on ``S̄``, 32 with the limit too, and 27 with a full stack's streak taken
-  as a change (below).
-  The first bound is the stack's own noise and
-  model-error level, whatever the regression (gyro noise dominates the inertia's windows,
-  5-30 % of a window's moment at 0.01 rad/s, nearly nothing the mass's); the second keeps a
-  near-exact stack from calling every window an outlier. A disagreeing window is held out
-  of the stack (``reject_outliers``, on by default) while the streak decides:
+  as a change (below). A disagreeing window is held out of the stack
+  (``reject_outliers``, on by default) while the streak decides:
 
   - after ``flush_windows`` consecutive disagreeing windows the vehicle has changed (on the
     regressions that ask for change detection, and on any full stack): the stack restarts
@@ -236,8 +235,8 @@ def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
     The threshold is ``max(ratio × ρ √(1 + h/k), floor × π)``, with ``ρ`` those windows' RMS
     residual at their least-squares θ (per window, for its degrees of freedom), ``h`` the
     window's leverage ``tr(y S⁻¹ yᵀ)`` (a prediction interval, not only the noise: the
-    externally studentised residual) and ``π`` their RMS prediction ``‖y_j θ‖``. 0 when those windows cannot judge: fewer equations than twice the
-    parameters (a stack that just determines θ fits itself exactly and would call every new
+    externally studentised residual) and ``π`` their RMS prediction ``‖y_j θ‖``. 0 when
+    those windows cannot judge: fewer equations than twice the parameters (a stack that just determines θ fits itself exactly and would call every new
     window an outlier). ``inf`` (it disagrees) when the stack is full and the window's
     leverage exceeds ``k`` times its windows: it alone outweighs them in some direction (one
     they have not excited has a leverage of 1e9, the fit's scaled ridge, below) and they
