@@ -37,6 +37,7 @@ bench: $(TEST_STAMP)
 	$(BIN)/python tools/bench/controller_speed.py
 	$(BIN)/python tools/bench/lockstep_speed.py
 	$(BIN)/python tools/bench/companion_latency.py
+	$(BIN)/python tools/bench/daemon_stages.py
 	$(BIN)/python tools/bench/cold_start.py
 	$(BIN)/python tools/bench/plan_speed.py
 	$(BIN)/python tools/bench/margins.py

@@ -189,6 +189,15 @@ class CompanionService:
             self.outbox.heartbeat()
             await asyncio.sleep(1.0)
 
+    async def _wakes(self) -> None:
+        """A None into an empty queue every STOP_POLL_S: the run loop wakes to check for a
+        stop request and a lost link while no message comes."""
+        queue = self.link.queue
+        while True:
+            await asyncio.sleep(STOP_POLL_S)
+            if queue.empty():
+                queue.put_nowait(None)
+
     # -- the run ------------------------------------------------------------------------------------
     def warm_up(self) -> None:
         """Run the controller on a made-up hover and restore its state.
@@ -243,19 +252,14 @@ class CompanionService:
         log.info("link open: %s (warm-up done)", self.link.url)
         self._last_heard = loop.time()
         heartbeat = asyncio.create_task(self._heartbeats())
+        wakes = asyncio.create_task(self._wakes())
         queue = self.link.queue
         try:
             while self.phase != "done":
-                if queue.empty():
-                    try:
-                        msg = await asyncio.wait_for(queue.get(), STOP_POLL_S)
-                    except asyncio.TimeoutError:
-                        msg = None
-                else:
-                    # What a datagram brought (a state is three or four messages): taken
-                    # without a timed wait each, whose task and timer cost more than the
-                    # message's handling. The loop yields once the queue is empty.
-                    msg = queue.get_nowait()
+                # No timed wait per message: its task and timer cost more than the message's
+                # handling (a lockstep state comes as three or four datagrams). A queued
+                # message is taken without yielding; the loop yields once the queue is empty.
+                msg = await queue.get()
                 if self.stop_requested:
                     self.phases.hand_back(self.config.failsafe.on_stop, "stop requested")
                     self.phase = "done"
@@ -273,6 +277,7 @@ class CompanionService:
                              "" if self.phase == "connect" else " (link lost)")
         finally:
             heartbeat.cancel()
+            wakes.cancel()
             self.link.close()
             if self.run_log is not None:
                 self.run_log.close()
@@ -324,6 +329,8 @@ class CompanionService:
         queue = self.link.queue
         while not queue.empty():
             nxt = queue.get_nowait()
+            if nxt is None:  # a wake (_wakes): the message is the news
+                continue
             if not self.telemetry.from_autopilot(nxt):
                 self.counters["foreign_messages"] += 1
                 continue
