@@ -199,6 +199,23 @@ def test_never_retakes_control_after_the_autopilot_leaves_offboard():
     assert svc.phase == "done" and len(link.setpoints()) == n
 
 
+def test_a_vehicle_disarmed_in_external_control_is_not_flown_on(caplog):
+    """PX4's land detector (a vehicle that sank to the ground in OFFBOARD) or a pilot's kill
+    switch disarms it and leaves the mode as it was: no setpoint after that, none when it
+    is armed again, and the flight is not complete."""
+    svc, link = flying_service()
+    t = fly(svc, 0.0, 0.1)
+    n = len(link.setpoints())
+    svc.armed = False
+    with caplog.at_level(logging.WARNING):
+        t = fly(svc, t, t + 0.1)
+    assert svc.phase == "done" and len(link.setpoints()) == n
+    assert "vehicle disarmed" in caplog.text
+    svc.armed = True
+    fly(svc, t, t + 1.0)
+    assert len(link.setpoints()) == n and not svc.phases.completed
+
+
 def test_link_loss_and_return_do_not_resume_control():
     svc, link = flying_service()
     svc.one_shot = False

@@ -240,6 +240,14 @@ class FlightPhases:
                             "stopping, not taking control back", t, self.tm.mode)
                 self.goal = None
                 self.go("done" if self.one_shot else "airborne", t)
+            elif not self.tm.armed:
+                # Disarmed with the mode left as it was: PX4's land detector on a vehicle
+                # that sank to the ground (a sagging pack), a pilot's kill switch. Setpoints
+                # to a disarmed vehicle, and estimates learnt on the ground, would be wrong.
+                log.warning("vehicle disarmed at t = %.2f s in external control: stopping, "
+                            "not arming it again", t)
+                self.goal = None
+                self.go("done" if self.one_shot else "idle", t)
         elif ph == "landing":
             if not self.tm.armed:
                 self.go("done" if self.one_shot else "idle", t)
