@@ -37,6 +37,24 @@ CSV_COLUMNS = ("t_s", "phase", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", 
 
 TLOG, CSV = "flight.tlog", "controller.csv"
 CSV_HEADER = ",".join(CSV_COLUMNS) + "\n"
+_EMPTY_ESTIMATES = "," * (len(CSV_COLUMNS) - 1 - CSV_COLUMNS.index("est_mass_kg"))
+
+
+def _num(x) -> str:
+    return "" if x is None else repr(float(x))
+
+
+def _nums(values, n: int) -> str:
+    """``n`` comma-separated numbers, or ``n`` empty fields where ``values`` is None."""
+    return "," * (n - 1) if values is None else ",".join(map(_num, values))
+
+
+def _estimates(est) -> str:
+    """The row's estimate columns, from ``est_mass_kg`` on."""
+    source = "" if est.wrench_source is None else est.wrench_source
+    return (f"{_num(est.mass_kg)},{_nums(est.inertia_kg_m2, 3)},{_num(est.excitation_mass)},"
+            f"{_num(est.excitation_inertia)},{_nums(est.com_offset_xy_frd_m, 2)},{source},"
+            f"{_num(est.mass_sd_kg)},{_nums(est.inertia_sd_kg_m2, 3)}")
 
 
 class RunLog:
@@ -82,25 +100,12 @@ class RunLog:
         self.rotations += 1
 
     def row(self, t_s, phase, p, ref, setpoint, est) -> None:
-        """One control update; ``setpoint`` is ``[thrust, x, y, z]`` as sent."""
-        def num(x):
-            return "" if x is None else repr(float(x))
-
-        inertia = [None] * 3 if est is None or est.inertia_kg_m2 is None else est.inertia_kg_m2
-        com = ([None] * 2 if est is None or est.com_offset_xy_frd_m is None
-               else est.com_offset_xy_frd_m)
-        sd = ([None] * 3 if est is None or est.inertia_sd_kg_m2 is None
-              else est.inertia_sd_kg_m2)
+        """One control update; ``setpoint`` is ``[thrust, x, y, z]`` as sent. Numbers are
+        written as ``repr(float)`` (they read back exactly), an absent one as empty."""
         err = float(((p - ref) ** 2).sum() ** 0.5)
-        values = ([num(t_s), phase] + [num(x) for x in p] + [num(x) for x in ref] + [num(err)]
-                  + [num(x) for x in setpoint]
-                  + [num(None if est is None else est.mass_kg)] + [num(x) for x in inertia]
-                  + [num(None if est is None else est.excitation_mass),
-                     num(None if est is None else est.excitation_inertia)]
-                  + [num(x) for x in com]
-                  + ["" if est is None or est.wrench_source is None else est.wrench_source]
-                  + [num(None if est is None else est.mass_sd_kg)] + [num(x) for x in sd])
-        line = ",".join(values) + "\n"
+        numbers = ",".join(map(_num, [*p.tolist(), *ref.tolist(), err, *setpoint]))
+        line = (f"{_num(t_s)},{phase},{numbers},"
+                f"{_EMPTY_ESTIMATES if est is None else _estimates(est)}\n")
         self.csv.write(line)
         self._grew(CSV, len(line))
         self._maybe_flush()
