@@ -71,12 +71,10 @@ async def serve(vehicle: SimulatedVehicle, bridge: Bridge, speed: float,
                 silent = False  # the peer is back: lockstep again
             bridge.setpoint_arrived.clear()
             state_sent = bridge.tick(vehicle.t_s)
-            waited = lockstep and state_sent and not silent
-            if waited:
-                try:  # (asyncio.timeout: one timer, where wait_for adds a task per period)
-                    async with asyncio.timeout(LOCKSTEP_GUARD_S):
-                        await bridge.setpoint_arrived.wait()
-                except TimeoutError:
+            if lockstep and state_sent and not silent:
+                try:
+                    await asyncio.wait_for(bridge.setpoint_arrived.wait(), LOCKSTEP_GUARD_S)
+                except asyncio.TimeoutError:
                     silent = True
                     wall0, sim0 = loop.time(), vehicle.t_s
                     log.warning("lockstep: no setpoint for %.1f s, running free", LOCKSTEP_GUARD_S)
@@ -84,8 +82,7 @@ async def serve(vehicle: SimulatedVehicle, bridge: Bridge, speed: float,
             if truth_log is not None:
                 truth_log.write(vehicle)
             if lockstep and not silent:
-                if not waited:  # the links receive while it waits; else they must get a turn
-                    await asyncio.sleep(0)
+                await asyncio.sleep(0)
                 continue
             delay = wall0 + (vehicle.t_s - sim0) / speed - loop.time()
             await asyncio.sleep(delay if delay > 0 else 0)
