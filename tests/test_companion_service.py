@@ -7,6 +7,7 @@ every vehicle time is exact and each safety rule is checked against its threshol
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import math
 
@@ -16,7 +17,9 @@ import pytest
 from companion.daemon.autopilots import ArduPilot, Px4
 from companion.daemon.flight_config import flight_config_from_mapping
 from companion.mavlink import codec, encode, mavlink
+from companion.compiled import kernel_signatures
 from companion.daemon.service import CompanionService
+from companion.types import VehicleState
 
 DT = 0.004  # 250 Hz telemetry
 HOLD_PX4 = (4, 3)
@@ -214,6 +217,23 @@ def test_a_vehicle_disarmed_in_external_control_is_not_flown_on(caplog):
     svc.armed = True
     fly(svc, t, t + 1.0)
     assert len(link.setpoints()) == n and not svc.phases.completed
+
+
+def test_the_warm_up_compiles_the_tilt_limited_rate_setpoint():
+    """A first manoeuvre beyond the tilt limit builds the limited setpoint anew (other
+    argument types): compiled in flight, it stalled a cold-cache daemon for seconds, its
+    lockstep vehicle ran free and sank. After the warm-up it compiles nothing."""
+    svc, _link = flying_service(flight(mode="rate"))
+    svc.warm_up()
+    warm = kernel_signatures()
+    state = VehicleState(1.0, np.array([0.0, 0.0, -2.0]), np.zeros(3), [1.0, 0.0, 0.0, 0.0],
+                         [0.0, 0.0, 0.0], motor_outputs=np.full(4, 0.5))  # as _paired builds it
+    cmd = svc.controller.update(1.0, state, svc.plan.trajectory.reference(1.0))
+    half = 0.5 * (svc.config.limits.max_tilt_rad + 0.3)
+    tilted = dataclasses.replace(cmd, q_sp_ned_frd=np.array([math.cos(half), math.sin(half),
+                                                             0.0, 0.0]))
+    svc.control.body_rates(state, tilted)
+    assert kernel_signatures() - warm == frozenset()
 
 
 def test_link_loss_and_return_do_not_resume_control():

@@ -22,6 +22,7 @@ stale for ``grace_s`` in control, the vehicle is handed back (``on_stop``: hold 
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import logging
 import math
 import os
@@ -47,7 +48,7 @@ from companion.daemon.telemetry import Telemetry
 from companion.geometry import euler_from_quat
 from companion.mavlink import mavlink
 from companion.trajectory import Hover, YawMotion, compile_kernels
-from companion.types import VehicleState
+from companion.types import Command, VehicleState
 
 log = logging.getLogger(__name__)
 
@@ -66,6 +67,13 @@ def _delegate(part: str, name: str) -> property:
     """An attribute of the service that lives in one of its parts (kept for its users)."""
     return property(lambda self: getattr(getattr(self, part), name),
                     lambda self, value: setattr(getattr(self, part), name, value))
+
+
+def _over_tilted(cmd: Command, max_tilt_rad: float) -> Command:
+    """``cmd`` with its attitude setpoint tilted 0.2 rad beyond ``max_tilt_rad`` (about x)."""
+    half = 0.5 * (max_tilt_rad + 0.2)
+    return dataclasses.replace(cmd, q_sp_ned_frd=np.array([math.cos(half), math.sin(half),
+                                                           0.0, 0.0]))
 
 
 class CompanionService:
@@ -227,8 +235,12 @@ class CompanionService:
                                  motor_outputs=None if k % 500 > 400 else outputs)
             cmd = self.controller.update(t, state, ref)
             if cmd.q_sp_ned_frd is not None:
-                self.control.body_rates(state, cmd)
-                euler_from_quat(self.config.limits.tilt(cmd.q_sp_ned_frd))  # attitude mode
+                # And once beyond the tilt limit: the limited setpoint is built anew (other
+                # argument types), the path a first hard manoeuvre takes in flight.
+                for c in (cmd, _over_tilted(cmd, self.config.limits.max_tilt_rad)) if k == 0 \
+                        else (cmd,):
+                    self.control.body_rates(state, c)
+                    euler_from_quat(self.config.limits.tilt(c.q_sp_ned_frd))  # attitude mode
             if k % 100 == 0:  # a link with a varying delay flies predicted states
                 predicted(state, 0.01)
             if k % 50 == 49:
