@@ -29,7 +29,8 @@ FINAL_MASS_KG = 1.45  # examples/demo-vehicle.yaml: 1.16 kg + 0.29 kg payload at
 MASS_REL = 0.02  # measured -0.01 %; 2 % is the product's "back within 2 %" promise
 INERTIA = (0.013, 0.013, 0.024)
 INERTIA_REL = 0.05  # measured within 0.5 %; 5 % as the daemon's own end-to-end tests
-DEMO_TIMEOUT_S = 600  # a cold compile of both programs on a loaded 2-core machine, and the flight
+DEMO_TIMEOUT_S = 1200  # the demo's start guard (900 s: a cold compile of both programs took
+# more than 300 s on a loaded 2-core machine) and its flight
 
 
 def _alive(pid: int) -> bool:

@@ -40,7 +40,7 @@ FLIGHT = ROOT / "examples" / "demo-flight.toml"
 MASS_KG, PAYLOAD_KG, PAYLOAD_T_S = 1.16, 0.29, 40.0
 INERTIA = (0.013, 0.013, 0.024)  # the payload is at the centre of mass: inertia unchanged
 PRINT_EVERY_S = 4.0
-START_TIMEOUT_S = 300.0  # wall time for both processes to warm up (a slow machine, cold cache)
+START_TIMEOUT_S = 900.0  # both processes warming up: a cold cache took > 300 s on a loaded 2-core machine
 FLIGHT_TIMEOUT_S = 300.0
 EXIT_FAILED, EXIT_START, EXIT_INTERRUPTED = 1, 2, 130
 
