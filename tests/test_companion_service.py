@@ -14,10 +14,10 @@ import math
 import numpy as np
 import pytest
 
+from companion.compiled import kernel_signatures
 from companion.daemon.autopilots import ArduPilot, Px4
 from companion.daemon.flight_config import flight_config_from_mapping
 from companion.mavlink import codec, encode, mavlink
-from companion.compiled import kernel_signatures
 from companion.daemon.service import CompanionService
 from companion.types import VehicleState
 

@@ -237,8 +237,10 @@ class CompanionService:
             if cmd.q_sp_ned_frd is not None:
                 # And once beyond the tilt limit: the limited setpoint is built anew (other
                 # argument types), the path a first hard manoeuvre takes in flight.
-                for c in (cmd, _over_tilted(cmd, self.config.limits.max_tilt_rad)) if k == 0 \
-                        else (cmd,):
+                setpoints = [cmd]
+                if k == 0:
+                    setpoints.append(_over_tilted(cmd, self.config.limits.max_tilt_rad))
+                for c in setpoints:
                     self.control.body_rates(state, c)
                     euler_from_quat(self.config.limits.tilt(c.q_sp_ned_frd))  # attitude mode
             if k % 100 == 0:  # a link with a varying delay flies predicted states

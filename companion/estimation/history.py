@@ -236,11 +236,11 @@ def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
     residual at their least-squares θ (per window, for its degrees of freedom), ``h`` the
     window's leverage ``tr(y S⁻¹ yᵀ)`` (a prediction interval, not only the noise: the
     externally studentised residual) and ``π`` their RMS prediction ``‖y_j θ‖``. 0 when
-    those windows cannot judge: fewer equations than twice the parameters (a stack that just determines θ fits itself exactly and would call every new
-    window an outlier). ``inf`` (it disagrees) when the stack is full and the window's
-    leverage exceeds ``k`` times its windows: it alone outweighs them in some direction (one
-    they have not excited has a leverage of 1e9, the fit's scaled ridge, below) and they
-    cannot judge it."""
+    those windows cannot judge: fewer equations than twice the parameters (a stack that just
+    determines θ fits itself exactly and would call every new window an outlier). ``inf``
+    (it disagrees) when the stack is full and the window's leverage exceeds ``k`` times its
+    windows: it alone outweighs them in some direction (one they have not excited has a
+    leverage of 1e9, the fit's scaled ridge, below) and they cannot judge it."""
     grams, crosses = _window_products(ys, bs, count)
     return _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor,
                   1.0 if count == ys.shape[0] else np.inf)

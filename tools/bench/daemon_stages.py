@@ -95,9 +95,6 @@ class _Wire:
         out, self.sent = self.sent, []
         return out
 
-    def close(self) -> None:
-        pass
-
 
 class _Timers:
     """Per-period sums of each timed method's wall time, ns."""
