@@ -5,6 +5,7 @@ what one program loads at start."""
 from __future__ import annotations
 
 import ast
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -111,6 +112,49 @@ def test_the_daemons_module_list_in_docs_architecture_is_the_tree():
     tree = {p.name for p in (ROOT / "companion" / "daemon").glob("*.py")}
     assert listed == tree, (f"only listed: {sorted(listed - tree)}; "
                             f"only in the tree: {sorted(tree - listed)}")
+
+
+def listed_paths(block: str) -> set[str]:
+    """The paths of docs/architecture.md's tree: the first column of the lines indented at
+    most two spaces (a description runs on in deeper ones). Names after a comma are in the
+    folder of the first; an indented line continues a list that ended with a comma, or else
+    lists what is inside the folder named above it."""
+    paths: set[str] = set()
+    base = inside = ""
+    continued = False
+    for line in block.splitlines():
+        if not line.strip() or len(line) - len(line.lstrip()) > 2:
+            continue
+        column = re.split(r"\s{2,}", line.strip())[0]
+        names = [n.strip() for n in column.split(",") if n.strip()]
+        if not line.startswith(" "):
+            base = names[0].rstrip("/").rpartition("/")[0]
+            base = base + "/" if base else ""
+            if names[-1].endswith("/"):
+                inside = base + names[-1] if "/" not in names[-1].rstrip("/") else names[-1]
+        folder = base if not line.startswith(" ") or continued else inside
+        for name in names:
+            path = name if "/" in name.rstrip("/") else folder + name
+            paths.add(path.rstrip("/"))
+        continued = column.endswith(",")
+    return paths
+
+
+def test_the_tree_in_docs_architecture_is_the_tree():
+    """docs/architecture.md's tree names every module and package at the top of the three
+    programs' packages, and nothing that is not there: a reader looking for where a job
+    lives is sent to a file that exists."""
+    text = (ROOT / "docs" / "architecture.md").read_text()
+    block = text.split("## The tree", 1)[1].split("```", 2)[1]
+    listed = listed_paths(block)
+    missing = [f"{p.parent.name}/{p.name}" for pkg in ("companion", "sitl_plant", "mission")
+               for p in sorted((ROOT / pkg).iterdir())
+               if (p.suffix == ".py" and p.stem not in ("__init__", "__main__"))
+               or (p.is_dir() and (p / "__init__.py").exists())
+               if f"{pkg}/{p.name}".removesuffix("/") not in listed]
+    assert not missing, f"in the tree, not in docs/architecture.md: {missing}"
+    absent = sorted(p for p in listed if not (ROOT / p).exists())
+    assert not absent, f"in docs/architecture.md, not in the tree: {absent}"
 
 
 def test_the_served_vehicle_loads_no_controller():

@@ -355,7 +355,7 @@ def test_condition_yaw_turns_to_the_heading_at_the_rate_asked_for():
     c.fly(1.0)
     after_1s = math.degrees(euler_from_quat(c.plant.q_ned_frd)[2])
     assert after_1s < 1.5 * rate_deg_s  # a ramp at the rate, not a step to 90 deg
-    c.fly(8.0)  # 3 s of ramp, then the slow yaw loop's settling (see the README's table)
+    c.fly(8.0)  # 3 s of ramp, then the slow yaw loop's settling (see docs/sitl-plant.md's table)
     assert math.degrees(euler_from_quat(c.plant.q_ned_frd)[2]) == pytest.approx(90.0, abs=2.0)
     assert c.ap.condition_yaw(c.t, [30.0, 0.0, -1.0, 1.0]) == ACCEPTED  # 30 deg to the left
     c.fly(8.0)

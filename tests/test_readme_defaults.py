@@ -1,7 +1,8 @@
-"""The README's tables of controller defaults ("defaults shown") against the dataclasses that
-hold them: each default lives in one place, the README cannot drift from it.
+"""The controller settings shown with their defaults ("defaults shown", docs/controllers.md;
+in the README before the manual moved to docs/) against the dataclasses that hold them: each
+default lives in one place, the documentation cannot drift from it.
 
-Values in the README that carry a scaling (``0.1 m0/1.16``: the seed's value scaled to the
+Values shown that carry a scaling (``0.1 m0/1.16``: the seed's value scaled to the
 belief) are compared by their leading number, the unscaled default."""
 
 from __future__ import annotations
@@ -18,20 +19,20 @@ from companion.control.icl import AdaptationGains
 from companion.control.mrac import MracGains
 from companion.estimation.history import HistoryConfig
 
-README = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+DOC = (Path(__file__).resolve().parents[1] / "docs" / "controllers.md").read_text()
 NUMBER = re.compile(r"^-?\d+(\.\d+)?(e-?\d+)?")
 
 
 def readme_block(key: str) -> dict[str, str]:
-    """``name: value`` pairs of the README's ``key:`` entry in its controller settings: a flow
+    """``name: value`` pairs of the ``key:`` entry in docs/controllers.md's settings: a flow
     mapping on the line(s) after ``key:`` or an indented block below it."""
-    m = re.search(rf"^\s*{key}:\s*\{{(.*?)\}}", README, re.M | re.S)
+    m = re.search(rf"^\s*{key}:\s*\{{(.*?)\}}", DOC, re.M | re.S)
     if m:
         body = m.group(1)
         pairs = [p.strip() for p in re.split(r",\s*(?=[a-z_][a-z_0-9]*:)", body.replace("\n", " "))]
         return dict(p.split(":", 1) for p in pairs if ":" in p)
-    m = re.search(rf"^(\s*){key}:\s*$((?:\n\1\s+\S.*)+)", README, re.M)
-    assert m, f"README has no {key} settings"
+    m = re.search(rf"^(\s*){key}:\s*$((?:\n\1\s+\S.*)+)", DOC, re.M)
+    assert m, f"docs/controllers.md has no {key} settings"
     out = {}
     for line in m.group(2).strip().splitlines():
         name, value = line.split("#")[0].split(":", 1)
@@ -48,7 +49,7 @@ def compare(name: str, shown: str, default) -> None:
     else:
         value = np.atleast_1d(np.asarray(default, dtype=float))
         lead = NUMBER.match(shown)
-        assert lead, f"{name}: README shows {shown!r}"
+        assert lead, f"{name}: docs/controllers.md shows {shown!r}"
         assert np.allclose(value, float(lead.group(0))), f"{name}: {shown} vs {default}"
 
 
@@ -59,6 +60,6 @@ def test_readme_shows_the_dataclass_defaults(key, cls):
     defaults = cls()
     fields = {f.name for f in dataclasses.fields(cls)}
     unknown = set(shown) - fields
-    assert not unknown, f"README's {key} shows keys {unknown} the dataclass does not have"
+    assert not unknown, f"docs/controllers.md's {key} shows keys {unknown} the dataclass does not have"
     for name, value in shown.items():
         compare(f"{key}.{name}", value, getattr(defaults, name))

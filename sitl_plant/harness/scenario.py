@@ -1,7 +1,7 @@
 """Scenario files: what to fly, on which airframe, with which controller, sensors and events.
 
-A scenario is YAML (see ``examples/figure8.yaml`` and the README's table of keys). It is read
-and validated once, into a :class:`Scenario`; every problem is a one-line
+A scenario is YAML (see ``examples/figure8.yaml`` and docs/sitl-plant.md's table of keys). It
+is read and validated once, into a :class:`Scenario`; every problem is a one-line
 :class:`~companion.config.ConfigError` naming the file and the key.
 """
 
