@@ -53,6 +53,34 @@ def drop_partial_frame(mav: mavlink.MAVLink) -> bool:
     return True
 
 
+def decode_frames(mav: mavlink.MAVLink, data: bytes, datagram: bool,
+                  limit: int | None = None) -> tuple[list, int, int]:
+    """The good messages in received bytes, and how many frames were dropped as bad and as
+    failing their signature: the one decoder of both ends (the daemon's link, the served
+    vehicle's). ``datagram``: the bytes are whole frames (UDP), so an earlier datagram's
+    unfinished frame is dropped first (:func:`drop_partial_frame`), and after garbage the
+    parser starts clean. ``limit``: at most that many frames are looked at."""
+    bad = signature = 0
+    if datagram and drop_partial_frame(mav):
+        bad += 1
+    try:
+        messages = mav.parse_buffer(data) or []
+    except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
+        if datagram:
+            drop_partial_frame(mav)
+        return [], bad + 1, signature
+    good = []
+    for msg in messages[:limit]:
+        if msg.get_type() == "BAD_DATA":
+            if "signature" in str(getattr(msg, "reason", "")):
+                signature += 1
+            else:
+                bad += 1
+            continue
+        good.append(msg)
+    return good, bad, signature
+
+
 # -- MAVLink 2 signing ---------------------------------------------------------------------
 SIGNING_EPOCH_S = 1420070400  # 2015-01-01T00:00:00Z; signature timestamps count 10 µs from it
 

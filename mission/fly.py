@@ -21,11 +21,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import csv
 import json
 import math
 import signal
-import socket
 import sys
 import tempfile
 import time
@@ -35,7 +33,11 @@ import numpy as np
 
 from companion.airframes import load_airframe
 from companion.config import ConfigError, load_config
+from mission.api_client import EXIT_USAGE, ApiClient, ApiError, read_token
+from mission.flown import path_errors, track_errors
 from mission.planner import Waypoint, plan
+from mission.planning import plan_mission, write_trajectory
+from mission.rundir import last_flight, read_csv
 
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 START_TIMEOUT_S = 300.0  # both processes warm up (a cold numba cache compiles for a while)
@@ -44,7 +46,6 @@ POLL_S = 0.5
 START_TOLERANCE_M = 0.05  # a first waypoint this close to the take-off point is the start
 GEOFENCE_MARGIN_M = 10.0
 CONNECTED_TIME_FACTOR = 4.0  # a daemon's vehicle may be simulated slower than real time
-PATH_SAMPLE_HZ = 100.0  # the planned path's samples: 2 cm apart at 2 m/s
 
 
 class FlightError(Exception):
@@ -85,7 +86,6 @@ def add_fly_parser(sub) -> None:
 
 
 def cmd_fly(args: argparse.Namespace) -> int:
-    from mission.cli import plan_mission, write_trajectory
 
     mission, result, _ = plan_mission(args.file, args.v_max, args.a_max)
     if not (math.isfinite(args.speed) and args.speed > 0):
@@ -112,7 +112,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
                 outcome = _fly_sim(args, run_dir, takeoff_m, result, stack, progress)
             else:
                 outcome = _fly_connected(args, run_dir, result, progress)
-    except FlightError as exc:
+    except (FlightError, ApiError) as exc:
         progress.end()
         print(f"mission: {exc} (logs in {run_dir})", file=sys.stderr)
         return exc.status
@@ -134,7 +134,7 @@ def cmd_fly(args: argparse.Namespace) -> int:
             if args.sim:
                 outcome.update(path=_flown_path(_truth_track(run_dir), waypoints,
                                                 result)["path"])
-    except FlightError as exc:
+    except (FlightError, ApiError) as exc:
         print(f"mission: {exc}", file=sys.stderr)
         return EXIT_FAILED
     outcome.update(mission=mission.source, run_dir=str(run_dir),
@@ -336,46 +336,15 @@ def _truth_track(run_dir: Path) -> np.ndarray:
     path = run_dir / "truth.csv"
     if not path.exists():
         raise FlightError(f"{path}: missing (the vehicle wrote no truth log)")
-    with open(path, newline="") as f:
-        rows = [(float(r["p_n_m"]), float(r["p_e_m"]), float(r["p_d_m"]))
-                for r in csv.DictReader(f)]
-    p = np.array(rows).reshape(-1, 3)
+    truth = read_csv(path)
+    p = np.column_stack([truth[k] for k in ("p_n_m", "p_e_m", "p_d_m")]).reshape(-1, 3)
     return p[p[:, 2] < -0.3]
 
 
-def _passes(p: np.ndarray, waypoints: np.ndarray) -> list[int]:
-    """The sample at which the flight passed each waypoint, in order: the indices
-    i_0 <= i_1 <= ... that minimise the summed distances (dynamic programming; a loop that ends
-    where it began is matched at its start and at its end)."""
-    cost = np.linalg.norm(p - waypoints[0], axis=1)
-    back = []
-    for w in waypoints[1:]:
-        best = np.minimum.accumulate(cost)  # the cheapest earlier pass, up to each sample
-        arg = np.zeros(len(cost), dtype=int)
-        for i in range(1, len(cost)):  # where that cheapest pass was
-            arg[i] = arg[i - 1] if cost[arg[i - 1]] <= cost[i] else i
-        back.append(arg)
-        cost = best + np.linalg.norm(p - w, axis=1)
-    at = [int(np.argmin(cost))]
-    for arg in reversed(back):
-        at.append(int(arg[at[-1]]))
-    return at[::-1]
-
-
 def _flown_path(p: np.ndarray, waypoints: np.ndarray, result) -> dict:
-    """How far the flown path was from the planned one, whatever its timing: each flown
-    position's distance to the planned path (sampled at PATH_SAMPLE_HZ of its time), from the
-    first waypoint's closest approach to the last's; and each waypoint's closest approach."""
     if len(p) == 0:
         raise FlightError("the vehicle never flew (no position above 0.3 m)")
-    times = np.linspace(0.0, result.duration_s, max(2, int(result.duration_s * PATH_SAMPLE_HZ)))
-    planned = result.trajectory.sample(times)[0][:, 0]
-    at = _passes(p, waypoints)
-    closest = [float(np.linalg.norm(p[i] - w)) for i, w in zip(at, waypoints)]
-    leg = p[at[0]:at[-1] + 1]
-    d = np.array([np.min(np.linalg.norm(planned - x, axis=1)) for x in leg])
-    return {"path": {"rmse_m": float(np.sqrt(np.mean(d ** 2))), "max_m": float(d.max())},
-            "waypoint_errors_m": closest, "max_waypoint_error_m": max(closest)}
+    return path_errors(p, waypoints, result)
 
 
 def _check_alive(daemon, plant) -> None:
@@ -386,8 +355,11 @@ def _check_alive(daemon, plant) -> None:
 
 
 def _fly_connected(args, run_dir: Path, result, progress: "_Progress") -> dict:
-    client = ApiClient(args.connect, args.api_token_file)
+    client = ApiClient(args.connect)
     try:
+        if (args.api_token_file is not None
+                and not client.authenticate(read_token(args.api_token_file)).get("ok")):
+            raise FlightError("the daemon's API refused the token", EXIT_USAGE)
         answer = client.request({"cmd": "load", "trajectory": result.trajectory.to_mapping()})
         if not answer.get("ok"):
             raise FlightError(f"the daemon refused the plan: {answer.get('error')}")
@@ -414,56 +386,6 @@ def _fly_connected(args, run_dir: Path, result, progress: "_Progress") -> dict:
         client.close()
     return {"status": "ok" if status.get("completed") else "failed",
             "estimates": status.get("estimates"), "daemon": status}
-
-
-class ApiClient:
-    """One connection to the daemon's local API (JSON lines)."""
-
-    def __init__(self, spec: str, token_file: str | None = None) -> None:
-        try:
-            if spec.startswith("unix:"):
-                self.sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
-                self.sock.connect(spec[5:])
-            elif spec.startswith("tcp://"):
-                host, _, port = spec[6:].rpartition(":")
-                self.sock = socket.create_connection((host.strip("[]"), int(port)), timeout=5)
-            else:
-                raise ConfigError(f"--connect: expected unix:PATH or tcp://127.0.0.1:PORT, got "
-                                  f"{spec!r}")
-        except (OSError, ValueError) as exc:
-            raise FlightError(f"cannot reach the daemon's API at {spec}: {exc}", 2) from None
-        self.sock.settimeout(5.0)
-        self.file = self.sock.makefile("rw", encoding="utf-8")
-        if token_file is not None:
-            try:
-                token = Path(token_file).read_text().strip()
-            except OSError as exc:
-                raise ConfigError(f"--api-token-file {token_file}: {exc.strerror}") from None
-            if not self.request({"token": token}).get("ok"):
-                raise FlightError("the daemon's API refused the token", 2)
-
-    def request(self, message: dict) -> dict:
-        try:
-            self.file.write(json.dumps(message) + "\n")
-            self.file.flush()
-            line = self.file.readline()
-        except OSError as exc:
-            raise FlightError(f"the daemon's API connection failed: {exc}") from None
-        if not line:
-            raise FlightError("the daemon closed its API connection")
-        return json.loads(line)
-
-    def status(self) -> dict | None:
-        try:
-            answer = self.request({"cmd": "status"})
-        except FlightError:
-            return None  # the daemon is ending: its exit status says how
-        return answer.get("status")
-
-    def close(self) -> None:
-        with contextlib.suppress(OSError):
-            self.file.close()
-            self.sock.close()
 
 
 class _Progress:
@@ -503,13 +425,11 @@ def _estimates_of(summary: dict) -> dict:
 def _truth(path: Path) -> dict | None:
     if not path.exists():
         return None
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    if not rows:
+    truth = read_csv(path)
+    if len(truth.get("mass_kg", ())) == 0:
         return None
-    last = rows[-1]
-    return {"mass_kg": float(last["mass_kg"]),
-            "inertia_kg_m2": [float(last[k]) for k in ("jxx", "jyy", "jzz")]}
+    return {"mass_kg": float(truth["mass_kg"][-1]),
+            "inertia_kg_m2": [float(truth[k][-1]) for k in ("jxx", "jyy", "jzz")]}
 
 
 def flown_track(run_dir: Path) -> dict[str, np.ndarray]:
@@ -518,32 +438,13 @@ def flown_track(run_dir: Path) -> dict[str, np.ndarray]:
     path = run_dir / "controller.csv"
     if not path.exists():
         raise FlightError(f"{path}: missing (the daemon wrote no control log)")
-    rows: list[dict] = []
-    with open(path, newline="") as f:
-        previous = None
-        for r in csv.DictReader(f):
-            if r["phase"] == "fly":
-                if previous != "fly":
-                    rows = []  # a new flight begins
-                rows.append(r)
-            previous = r["phase"]
+    flight = last_flight(read_csv(path))
     cols = ("t_s", "p_n_m", "p_e_m", "p_d_m", "ref_n_m", "ref_e_m", "ref_d_m", "error_m")
-    data = {c: np.array([float(r[c]) for r in rows]) for c in cols}
-    return data
+    return {c: np.asarray(flight.get(c, ()), dtype=float) for c in cols}
 
 
 def _flown(run_dir: Path, waypoints: np.ndarray) -> dict:
-    track = flown_track(run_dir)
-    if len(track["t_s"]) == 0:
-        return {"tracking": {"rmse_m": None, "max_error_m": None},
-                "waypoint_errors_m": [None] * len(waypoints)}
-    p = np.column_stack([track["p_n_m"], track["p_e_m"], track["p_d_m"]])
-    err = track["error_m"]
-    closest = [float(np.min(np.linalg.norm(p - w, axis=1))) for w in waypoints]
-    return {"tracking": {"rmse_m": float(np.sqrt(np.mean(err ** 2))),
-                         "max_error_m": float(err.max()),
-                         "flown_s": float(track["t_s"][-1] - track["t_s"][0])},
-            "waypoint_errors_m": closest, "max_waypoint_error_m": max(closest)}
+    return track_errors(flown_track(run_dir), waypoints)
 
 
 def _print_outcome(o: dict) -> None:

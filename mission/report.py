@@ -13,15 +13,14 @@ from __future__ import annotations
 
 import argparse
 import base64
-import csv
 import html
 import json
-import math
 from pathlib import Path
 
 import numpy as np
 
 from companion.config import ConfigError, load_json
+from mission.rundir import read_csv
 
 FIGURES = ("path", "error", "estimates", "motors")
 
@@ -34,25 +33,6 @@ def add_report_parser(sub) -> None:
     rep.set_defaults(func=cmd_report)
 
 
-def _read_csv(path: Path) -> dict[str, np.ndarray]:
-    try:
-        with open(path, newline="") as f:
-            reader = csv.DictReader(f)
-            rows = list(reader)
-            fields = reader.fieldnames or []
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    out: dict[str, np.ndarray] = {}
-    for name in fields:
-        values = [r[name] for r in rows]
-        try:
-            out[name] = np.array([float(v) if v not in ("", None) else math.nan
-                                  for v in values])
-        except ValueError:
-            out[name] = np.array(values, dtype=object)
-    return out
-
-
 def load_run(run_dir: Path) -> dict:
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
@@ -60,12 +40,12 @@ def load_run(run_dir: Path) -> dict:
     ctl_path = run_dir / "controller.csv"
     if not ctl_path.exists():
         raise ConfigError(f"{run_dir}: no controller.csv (not a companion run directory)")
-    ctl = _read_csv(ctl_path)
+    ctl = read_csv(ctl_path)
     if "t_s" not in ctl or len(ctl["t_s"]) == 0:
         raise ConfigError(f"{ctl_path}: no control updates logged")
     run = {"dir": run_dir, "ctl": ctl, "truth": None, "waypoints": None, "motors": None}
     if (run_dir / "truth.csv").exists():
-        run["truth"] = _read_csv(run_dir / "truth.csv")
+        run["truth"] = read_csv(run_dir / "truth.csv")
     if (run_dir / "trajectory.json").exists():
         doc = load_json(run_dir / "trajectory.json")
         info = doc.get("info", {}) if isinstance(doc, dict) else {}

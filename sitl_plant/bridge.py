@@ -21,7 +21,7 @@ import math
 
 import numpy as np
 
-from companion.mavlink import codec, drop_partial_frame, encode, mavlink
+from companion.mavlink import codec, decode_frames, encode, mavlink
 from sitl_plant import telemetry
 from sitl_plant.firmware.autopilot import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
 from sitl_plant.firmware.mission import (GLOBAL_FRAMES, RELATIVE_FRAMES, MissionItem,
@@ -96,21 +96,11 @@ class Link(asyncio.DatagramProtocol):
 
     def _received(self, data: bytes, addr) -> None:
         self.peer = addr
-        if drop_partial_frame(self.mav):  # a datagram holds whole frames
-            self.bad_frames += 1
-        try:
-            messages = self.mav.parse_buffer(data) or []
-        except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
-            self.bad_frames += 1
-            drop_partial_frame(self.mav)
-            return
-        for msg in messages[:MAX_MESSAGES_PER_DATAGRAM]:
-            if msg.get_type() == "BAD_DATA":
-                if "signature" in str(getattr(msg, "reason", "")):
-                    self.signature_rejects += 1
-                else:
-                    self.bad_frames += 1
-                continue
+        messages, bad, signature = decode_frames(self.mav, data, True,
+                                                 MAX_MESSAGES_PER_DATAGRAM)
+        self.bad_frames += bad
+        self.signature_rejects += signature
+        for msg in messages:
             self.heard = True
             try:
                 self.bridge.handle(self, msg)

@@ -4,16 +4,15 @@ token), the way the mission CLI will."""
 
 from __future__ import annotations
 
-import json
 import os
 import signal
-import socket
 import stat
 import subprocess
 import sys
 import time
 from contextlib import contextmanager
 
+from mission.api_client import ApiClient, ApiError
 from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, drain, pymavlink_link, sitl,
                                wait_message, worker_instance)
 
@@ -26,45 +25,15 @@ on_complete: land
 FIGURE8 = {"type": "figure8", "center": [0, 0, -2.5], "size": [1.2, 0.6], "period_s": 8}
 
 
-class ApiClient:
-    """One JSON-lines connection."""
-
-    def __init__(self, address, token=None, timeout_s=10.0):
-        family = socket.AF_UNIX if isinstance(address, str) else socket.AF_INET
-        self.sock = socket.socket(family, socket.SOCK_STREAM)
-        self.sock.settimeout(timeout_s)
-        self.sock.connect(address)
-        self.file = self.sock.makefile("rwb")
-        if token is not None:
-            self.first = self.call_raw({"token": token})
-
-    def call_raw(self, request):
-        self.file.write((json.dumps(request) + "\n").encode())
-        self.file.flush()
-        return self.read()
-
-    def read(self):
-        line = self.file.readline()
-        return json.loads(line) if line else None
-
-    def call(self, cmd, **fields):
-        return self.call_raw({"cmd": cmd, **fields})
-
-    def status(self):
-        return self.call("status")["status"]
-
-    def wait_for(self, predicate, timeout_s, what):
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            status = self.status()
-            if predicate(status):
-                return status
-            time.sleep(0.05)
-        raise AssertionError(f"timed out waiting for {what}; last status {status}")
-
-    def close(self):
-        self.file.close()
-        self.sock.close()
+def wait_for(client, predicate, timeout_s, what):
+    """The status once ``predicate`` holds for it (polled; the daemon answers at once)."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        status = client.status()
+        if predicate(status):
+            return status
+        time.sleep(0.05)
+    raise AssertionError(f"timed out waiting for {what}; last status {status}")
 
 
 @contextmanager
@@ -104,25 +73,25 @@ def test_api_flies_pauses_resumes_and_lands_over_a_0600_unix_socket(tmp_path):
             daemon(tmp_path, instance, "--api", f"unix:{sock_path}") as proc:
         wait_for_path(sock_path)
         assert stat.S_IMODE(os.stat(sock_path).st_mode) == 0o600  # owner only
-        api, events = ApiClient(sock_path), ApiClient(sock_path)
+        api, events = (ApiClient(f"unix:{sock_path}", 10.0) for _ in range(2))
         gcs = pymavlink_link(GCS_PEER + instance)
         try:
-            api.wait_for(lambda s: s["phase"] == "idle", 20, "the autopilot link")
+            wait_for(api, lambda s: s["phase"] == "idle", 20, "the autopilot link")
             assert api.call("start") == {"ok": False, "error": "no trajectory loaded"}
             assert not api.call("load", trajectory={"type": "spiral"})["ok"]  # named error
             assert api.call("load", trajectory=FIGURE8, duration_s=20)["ok"]
             assert events.call("subscribe") == {"ok": True}
             assert api.call("start")["ok"]
-            api.wait_for(lambda s: s["phase"] == "fly" and s["plan_elapsed_s"] > 4.0, 60,
+            wait_for(api, lambda s: s["phase"] == "fly" and s["plan_elapsed_s"] > 4.0, 60,
                          "4 s of the figure-eight")
             assert api.call("pause")["ok"]
-            paused = api.wait_for(lambda s: s["phase"] == "airborne", 10, "hold after pause")
+            paused = wait_for(api, lambda s: s["phase"] == "airborne", 10, "hold after pause")
             assert px4_mode(gcs)[:2] == (4, 3)  # the vehicle is in Hold
             elapsed = paused["plan_elapsed_s"]
             assert api.call("start")["ok"]
-            resumed = api.wait_for(lambda s: s["phase"] == "fly", 20, "the flight resumed")
+            resumed = wait_for(api, lambda s: s["phase"] == "fly", 20, "the flight resumed")
             assert resumed["plan_elapsed_s"] >= elapsed  # from where it paused, not from 0
-            done = api.wait_for(lambda s: s["completed"] and s["phase"] == "idle", 90,
+            done = wait_for(api, lambda s: s["completed"] and s["phase"] == "idle", 90,
                                 "the end of the trajectory and the landing")
             assert not done["armed"] and done["estimates"]["mass_kg"] > 0
             stream = [events.read() for _ in range(20)]
@@ -145,15 +114,16 @@ def test_tcp_api_requires_the_bearer_token(tmp_path):
         deadline = time.monotonic() + 20
         while True:
             try:
-                bad = ApiClient(("127.0.0.1", port), token="wrong-token-wrong-token")
+                bad = ApiClient(f"tcp://127.0.0.1:{port}", 10.0)
                 break
-            except ConnectionRefusedError:
+            except ApiError:
                 assert time.monotonic() < deadline
                 time.sleep(0.1)
-        assert bad.first == {"ok": False, "error": "bad token"} and bad.read() is None  # closed
+        assert bad.authenticate("wrong-token-wrong-token") == {"ok": False, "error": "bad token"}
+        assert bad.read() is None  # closed
         bad.close()
-        good = ApiClient(("127.0.0.1", port), token="s3cret-token-0123456789")
-        assert good.first == {"ok": True}
+        good = ApiClient(f"tcp://127.0.0.1:{port}", 10.0)
+        assert good.authenticate("s3cret-token-0123456789") == {"ok": True}
         status = good.status()
         assert status["phase"] == "connect"  # no vehicle on that port
         assert good.call("takeoff") == {"ok": False, "error": "no autopilot link (phase connect)"}
@@ -167,19 +137,19 @@ def test_link_loss_is_survived_and_control_is_not_resumed(tmp_path):
     with daemon(tmp_path, instance, "--api", f"unix:{sock_path}") as proc:
         with sitl(instance, 2.0, "--airframe", "seed000-quad") as plant:
             wait_for_path(sock_path)
-            api = ApiClient(sock_path)
-            api.wait_for(lambda s: s["phase"] == "idle", 20, "the autopilot link")
+            api = ApiClient(f"unix:{sock_path}", 10.0)
+            wait_for(api, lambda s: s["phase"] == "idle", 20, "the autopilot link")
             api.call("load", trajectory=FIGURE8, duration_s=60)
             api.call("start")
-            api.wait_for(lambda s: s["phase"] == "fly", 60, "offboard flight")
+            wait_for(api, lambda s: s["phase"] == "fly", 60, "offboard flight")
             plant.kill()  # the autopilot disappears mid-flight
             plant.wait()
-            lost = api.wait_for(lambda s: s["phase"] == "lost", 10, "the link loss")
+            lost = wait_for(api, lambda s: s["phase"] == "lost", 10, "the link loss")
             assert lost["counters"]["link_losses"] == 1 and lost["goal"] is None
         with sitl(instance, 2.0, "--airframe", "seed000-quad"):  # ...and comes back
             gcs = pymavlink_link(GCS_PEER + instance)
             try:
-                api.wait_for(lambda s: s["phase"] == "idle", 20, "the link back")
+                wait_for(api, lambda s: s["phase"] == "idle", 20, "the link back")
                 drain(gcs)
                 for _ in range(3):  # three new heartbeats of the vehicle: nothing may happen
                     wait_message(gcs, "HEARTBEAT", lambda m: m.get_srcComponent() == 1,

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from mission.fly import ApiClient
+from mission.api_client import ApiClient
 from tests.sitl_server import COMPILED_IN_FLIGHT, Companion, OFFBOARD_PEER, sitl, worker_instance
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -27,7 +27,7 @@ import re
 import time
 
 from companion.config import ConfigError
-from companion.mavlink import codec, drop_partial_frame, enable_signing, encode
+from companion.mavlink import codec, decode_frames, enable_signing, encode
 
 log = logging.getLogger(__name__)
 
@@ -92,22 +92,12 @@ class MavlinkLink:
         """Decode bytes from the transport into the queue; returns how many of them were
         from ``peer_source``. A datagram holds whole frames: what a bad one left half-parsed is dropped
         first, so it cannot swallow the next good one."""
-        if datagram and drop_partial_frame(self.mav):
-            self.bad_frames += 1
-        try:
-            messages = self.mav.parse_buffer(data) or []
-        except Exception:  # noqa: BLE001 - pymavlink raises assorted errors on garbage
-            self.bad_frames += 1
-            return 0
+        messages, bad, signature = decode_frames(self.mav, data, datagram)
+        self.bad_frames += bad
+        self.signature_rejects += signature
         taken = 0
         received = time.monotonic()
         for msg in messages:
-            if msg.get_type() == "BAD_DATA":
-                if "signature" in str(getattr(msg, "reason", "")):
-                    self.signature_rejects += 1
-                else:
-                    self.bad_frames += 1
-                continue
             msg._received = received  # wall clock, for the link's delay (daemon.latency)
             if self.recorder is not None:
                 self.recorder.frame(msg.get_msgbuf())
