@@ -238,85 +238,99 @@ class Bridge:
         return target_system in (0, self.system_id) and target_component in (0, 1)
 
     def handle(self, link: Link, msg) -> None:
+        """One message from a client: forwarded (the offboard link's GCS traffic), or handed
+        to its handler in HANDLERS when it is addressed to this vehicle."""
         mid = msg.get_msgId()
         if link is self.offboard and mid in FORWARDED:
             self.gcs.send_raw(msg.get_msgbuf())
             return
         if not self._for_us(msg):
             return
-        t = self.vehicle.t_s
-        ap = self.vehicle.autopilot
         if mid in SETPOINTS and link is self.offboard:
             self.setpoint_arrived.set()  # even a refused one answers the state (lockstep)
-        if mid in (mavlink.MAVLINK_MSG_ID_COMMAND_LONG, mavlink.MAVLINK_MSG_ID_COMMAND_INT):
-            if mid == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
-                params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
-                          msg.param6, msg.param7]
-            else:  # COMMAND_INT: x, y are degE7 or scaled integers, z a float
-                params = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
-                          float(msg.y), msg.z]
-            if msg.command == mavlink.MAV_CMD_DO_REPOSITION:
-                result = self._reposition(msg, params)
-            else:
-                result = self.command(link, msg.command, params)
-            link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0,
-                                                          msg.get_srcSystem(),
-                                                          msg.get_srcComponent()))
-        elif mid in MISSION_MESSAGES:
-            if getattr(msg, "current", 0) == GUIDED_REQUEST:
-                done = ap.guided_request(t, MissionItem.from_message(msg))
-                if done is not None:
-                    link.send(mavlink.MAVLink_mission_ack_message(
-                        msg.get_srcSystem(), msg.get_srcComponent(),
-                        mavlink.MAV_MISSION_ACCEPTED if done else mavlink.MAV_MISSION_ERROR,
-                        mavlink.MAV_MISSION_TYPE_MISSION))
-                    return
-            self.missions.handle(link, msg, t, ap.mission, ap.mission_current)
-        elif mid == mavlink.MAVLINK_MSG_ID_MISSION_SET_CURRENT:
-            if not ap.set_mission_current(msg.seq):
+        handler = HANDLERS.get(mid)
+        if handler is not None:
+            handler(self, link, msg, self.vehicle.t_s)
+
+    # -- the handlers: (link, message, vehicle time) each ---------------------------------
+    def _command(self, link: Link, msg, t: float) -> None:
+        """COMMAND_LONG or COMMAND_INT, answered with a COMMAND_ACK."""
+        if msg.get_msgId() == mavlink.MAVLINK_MSG_ID_COMMAND_LONG:
+            params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5,
+                      msg.param6, msg.param7]
+        else:  # COMMAND_INT: x, y are degE7 or scaled integers, z a float
+            params = [msg.param1, msg.param2, msg.param3, msg.param4, float(msg.x),
+                      float(msg.y), msg.z]
+        if msg.command == mavlink.MAV_CMD_DO_REPOSITION:
+            result = self._reposition(msg, params)
+        else:
+            result = self.command(link, msg.command, params)
+        link.send(mavlink.MAVLink_command_ack_message(msg.command, result, 0, 0,
+                                                      msg.get_srcSystem(),
+                                                      msg.get_srcComponent()))
+
+    def _mission(self, link: Link, msg, t: float) -> None:
+        """The mission protocol (MissionTransfer), or a guided go-to (ArduPilot's current=2)."""
+        ap = self.vehicle.autopilot
+        if getattr(msg, "current", 0) == GUIDED_REQUEST:
+            done = ap.guided_request(t, MissionItem.from_message(msg))
+            if done is not None:
                 link.send(mavlink.MAVLink_mission_ack_message(
                     msg.get_srcSystem(), msg.get_srcComponent(),
-                    mavlink.MAV_MISSION_INVALID_SEQUENCE, 0))
-        elif mid == mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET:
-            self._attitude_target(msg, t)
-        elif mid == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED:
-            self._position_target(msg, t)
-        elif mid == mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT:
-            self._position_target(msg, t)
-        elif mid == mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET:
-            if not ap.takes_torque_setpoints:
-                return  # PX4 v1.14 on has no handler for it: ignored without an answer
-            controls = np.array(msg.controls[:4], dtype=float)
-            if msg.group_mlx != 0 or not np.all(np.isfinite(controls)):
-                self._reject("actuator controls")
+                    mavlink.MAV_MISSION_ACCEPTED if done else mavlink.MAV_MISSION_ERROR,
+                    mavlink.MAV_MISSION_TYPE_MISSION))
                 return
-            ap.submit(Setpoint("actuators", t, controls=controls))
-        elif mid == mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST:
-            for i, name in enumerate(ap.params.names):
-                self._param_value(link, name, i)
-        elif mid == mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ:
-            name = msg.param_id if msg.param_index < 0 else (
-                ap.params.names[msg.param_index] if msg.param_index < len(ap.params.names) else None)
-            if name in ap.params.values:
-                self._param_value(link, name)
-        elif mid == mavlink.MAVLINK_MSG_ID_PARAM_SET:
-            try:
-                ap.params.set(msg.param_id, msg.param_value)
-            except ParamError as exc:
-                ap.say(4, str(exc))
-            if msg.param_id in ap.params.values:
-                self._param_value(link, msg.param_id)
-        elif mid == mavlink.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL:
-            # No MAVLink FTP here: NAK every request at once, so that a ground station such as
-            # MAVProxy falls back to the parameter protocol instead of waiting for a timeout.
-            request = bytes(msg.payload)
-            nak = bytearray(12 + 1)
-            nak[0:3] = request[0:3]  # seq, session
-            nak[3], nak[4], nak[5] = FTP_NAK, 1, request[3]  # opcode, size, req_opcode
-            nak[12] = FTP_ERR_FILE_NOT_FOUND
-            link.send(mavlink.MAVLink_file_transfer_protocol_message(
-                0, msg.get_srcSystem(), msg.get_srcComponent(), list(nak) + [0] * (251 - len(nak))))
-        elif mid == mavlink.MAVLINK_MSG_ID_TIMESYNC and msg.tc1 == 0:
+        self.missions.handle(link, msg, t, ap.mission, ap.mission_current)
+
+    def _mission_set_current(self, link: Link, msg, t: float) -> None:
+        if not self.vehicle.autopilot.set_mission_current(msg.seq):
+            link.send(mavlink.MAVLink_mission_ack_message(
+                msg.get_srcSystem(), msg.get_srcComponent(),
+                mavlink.MAV_MISSION_INVALID_SEQUENCE, 0))
+
+    def _actuator_controls(self, link: Link, msg, t: float) -> None:
+        ap = self.vehicle.autopilot
+        if not ap.takes_torque_setpoints:
+            return  # PX4 v1.14 on has no handler for it: ignored without an answer
+        controls = np.array(msg.controls[:4], dtype=float)
+        if msg.group_mlx != 0 or not np.all(np.isfinite(controls)):
+            self._reject("actuator controls")
+            return
+        ap.submit(Setpoint("actuators", t, controls=controls))
+
+    def _param_request_list(self, link: Link, msg, t: float) -> None:
+        for i, name in enumerate(self.vehicle.autopilot.params.names):
+            self._param_value(link, name, i)
+
+    def _param_request_read(self, link: Link, msg, t: float) -> None:
+        params = self.vehicle.autopilot.params
+        name = msg.param_id if msg.param_index < 0 else (
+            params.names[msg.param_index] if msg.param_index < len(params.names) else None)
+        if name in params.values:
+            self._param_value(link, name)
+
+    def _param_set(self, link: Link, msg, t: float) -> None:
+        ap = self.vehicle.autopilot
+        try:
+            ap.params.set(msg.param_id, msg.param_value)
+        except ParamError as exc:
+            ap.say(4, str(exc))
+        if msg.param_id in ap.params.values:
+            self._param_value(link, msg.param_id)
+
+    def _file_transfer(self, link: Link, msg, t: float) -> None:
+        # No MAVLink FTP here: NAK every request at once, so that a ground station such as
+        # MAVProxy falls back to the parameter protocol instead of waiting for a timeout.
+        request = bytes(msg.payload)
+        nak = bytearray(12 + 1)
+        nak[0:3] = request[0:3]  # seq, session
+        nak[3], nak[4], nak[5] = FTP_NAK, 1, request[3]  # opcode, size, req_opcode
+        nak[12] = FTP_ERR_FILE_NOT_FOUND
+        link.send(mavlink.MAVLink_file_transfer_protocol_message(
+            0, msg.get_srcSystem(), msg.get_srcComponent(), list(nak) + [0] * (251 - len(nak))))
+
+    def _timesync(self, link: Link, msg, t: float) -> None:
+        if msg.tc1 == 0:  # a request (an answer has tc1 set)
             link.send(mavlink.MAVLink_timesync_message(self.vehicle.time_usec * 1000, msg.ts1))
 
     def _param_value(self, link: Link, name: str, index: int | None = None) -> None:
@@ -330,14 +344,14 @@ class Bridge:
         self.rejected_setpoints += 1
         self.vehicle.autopilot.say(4, f"Rejected {what}: bad values")
 
-    def _attitude_target(self, msg, t: float) -> None:
+    def _attitude_target(self, link: Link, msg, t: float) -> None:
         why = self.vehicle.autopilot.attitude_target(
             t, msg.type_mask, msg.q, [msg.body_roll_rate, msg.body_pitch_rate, msg.body_yaw_rate],
             float(msg.thrust))
         if why is not None:
             self._reject(why)
 
-    def _position_target(self, msg, t: float) -> None:
+    def _position_target(self, link: Link, msg, t: float) -> None:
         """SET_POSITION_TARGET_LOCAL_NED (LOCAL_NED, BODY_NED) or _GLOBAL_INT (GLOBAL_INT with
         an AMSL altitude, GLOBAL_RELATIVE_ALT_INT and GLOBAL_TERRAIN_ALT_INT above home: the
         plant's ground is flat at home), the type mask honoured."""
@@ -482,3 +496,21 @@ class Bridge:
         else:
             return UNSUPPORTED
         return ACCEPTED
+
+
+# What each message a client sends does (Bridge.handle): one handler per message id.
+HANDLERS = {
+    mavlink.MAVLINK_MSG_ID_COMMAND_LONG: Bridge._command,
+    mavlink.MAVLINK_MSG_ID_COMMAND_INT: Bridge._command,
+    **{mid: Bridge._mission for mid in MISSION_MESSAGES},
+    mavlink.MAVLINK_MSG_ID_MISSION_SET_CURRENT: Bridge._mission_set_current,
+    mavlink.MAVLINK_MSG_ID_SET_ATTITUDE_TARGET: Bridge._attitude_target,
+    mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_LOCAL_NED: Bridge._position_target,
+    mavlink.MAVLINK_MSG_ID_SET_POSITION_TARGET_GLOBAL_INT: Bridge._position_target,
+    mavlink.MAVLINK_MSG_ID_SET_ACTUATOR_CONTROL_TARGET: Bridge._actuator_controls,
+    mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_LIST: Bridge._param_request_list,
+    mavlink.MAVLINK_MSG_ID_PARAM_REQUEST_READ: Bridge._param_request_read,
+    mavlink.MAVLINK_MSG_ID_PARAM_SET: Bridge._param_set,
+    mavlink.MAVLINK_MSG_ID_FILE_TRANSFER_PROTOCOL: Bridge._file_transfer,
+    mavlink.MAVLINK_MSG_ID_TIMESYNC: Bridge._timesync,
+}

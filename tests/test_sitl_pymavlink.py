@@ -176,7 +176,9 @@ def test_garbage_and_bad_setpoints_do_not_stop_the_vehicle(links):
     offboard.mav.set_attitude_target_send(0, SYSID, 1, 128, [1, 0, 0, 0], math.nan, 0, 0, 0.5)
     offboard.mav.set_attitude_target_send(0, SYSID, 1, 0, [2, 0, 0, 0], 0, 0, 0, 0.5)
     texts = []
-    deadline = time.monotonic() + 2.0
+    # The vehicle works through the 3000 datagrams' backlog first: on a loaded 2-core
+    # machine that took more than the 2 s this wait once had.
+    deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline and len(texts) < 2:
         msg = offboard.recv_match(type="STATUSTEXT", blocking=True, timeout=0.3)
         if msg is not None and "Rejected" in msg.text:
