@@ -17,27 +17,29 @@ ROOT = Path(__file__).resolve().parents[1]
 # What may be imported where. A module matches the most specific rule (longest prefix).
 PURE = {"socket", "asyncio", "selectors", "threading", "subprocess", "serial", "time",
         "datetime", "signal", "pymavlink", "companion.daemon", "companion.mavlink",
-        "sitl_plant", "mission", "tools"}
+        "sitl_plant", "mission", "tools", "robot_arm"}
 LIBRARY = {"socket", "asyncio", "selectors", "threading", "subprocess", "serial", "signal",
-           "companion.daemon", "sitl_plant", "mission", "tools"}
+           "companion.daemon", "sitl_plant", "mission", "tools", "robot_arm"}
 RULES = {
     # The laws: no I/O, no clock, no knowledge of who calls them.
     "companion.control": PURE,
     "companion.estimation": PURE,
     "companion.geometry": PURE,
     "companion.allocation": PURE,
-    "companion.arm": PURE,
     "companion.types": PURE,
     # The rest of the library: may read files (configuration, logs), never a socket.
     "companion": LIBRARY,
     # The daemon: everything of the library, nothing of the simulator or the mission tool.
-    "companion.daemon": {"sitl_plant", "mission", "tools"},
-    "companion.cli": {"sitl_plant", "mission", "tools"},
-    "companion.__main__": {"sitl_plant", "mission", "tools"},
+    "companion.daemon": {"sitl_plant", "mission", "tools", "robot_arm"},
+    "companion.cli": {"sitl_plant", "mission", "tools", "robot_arm"},
+    "companion.__main__": {"sitl_plant", "mission", "tools", "robot_arm"},
     # The simulator stands on the library, never on the daemon or the mission tool.
-    "sitl_plant": {"companion.daemon", "mission", "tools"},
+    "sitl_plant": {"companion.daemon", "mission", "tools", "robot_arm"},
     # The mission tool talks to the daemon over its API and starts the simulator as processes.
-    "mission": {"companion.daemon", "sitl_plant", "tools"},
+    "mission": {"companion.daemon", "sitl_plant", "tools", "robot_arm"},
+    # The robot-arm seeds stand apart: their laws pure, their simulation on the library only.
+    "robot_arm.control": PURE - {"robot_arm"},
+    "robot_arm": {"companion.daemon", "sitl_plant", "mission", "tools"},
 }
 ALLOWED = {("mission", "sitl_plant.launch")}  # mission fly --sim starts the processes
 
@@ -68,7 +70,8 @@ def forbidden(name: str, banned: set[str]) -> bool:
     return any(name == b or name.startswith(b + ".") for b in banned)
 
 
-MODULES = sorted(p for package in ("companion", "sitl_plant", "mission")
+PACKAGES = ("companion", "sitl_plant", "mission", "robot_arm")
+MODULES = sorted(p for package in PACKAGES
                  for p in (ROOT / package).rglob("*.py"))
 
 
@@ -147,7 +150,7 @@ def test_the_tree_in_docs_architecture_is_the_tree():
     text = (ROOT / "docs" / "architecture.md").read_text()
     block = text.split("## The tree", 1)[1].split("```", 2)[1]
     listed = listed_paths(block)
-    missing = [f"{p.parent.name}/{p.name}" for pkg in ("companion", "sitl_plant", "mission")
+    missing = [f"{p.parent.name}/{p.name}" for pkg in PACKAGES
                for p in sorted((ROOT / pkg).iterdir())
                if (p.suffix == ".py" and p.stem not in ("__init__", "__main__"))
                or (p.is_dir() and (p / "__init__.py").exists())

@@ -8,12 +8,12 @@ import math
 import numpy as np
 import pytest
 
-from companion.arm import rrp, two_link
-from companion.arm.trajectories import quintic, seed002_cycles
+from robot_arm.control import rrp, two_link
+from robot_arm.control.trajectories import quintic, seed002_cycles
 from companion.estimation.velocity_observer import (ObserverGains, VelocityObserver,
                                                     bounded_error)
-from sitl_plant.arm.rrp import RRPArm
-from sitl_plant.arm.two_link import TwoLinkArm
+from robot_arm.sim.rrp import RRPArm
+from robot_arm.sim.two_link import TwoLinkArm
 
 RTOL_IDENTITY = 1e-12  # exact algebra in float64
 FD_STEP_S = 1e-6

@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sitl_plant.arm import seed002, seed004
+from robot_arm.sim import seed002, seed004
 
 # Seed 002's reported experiment (sec. 5.2) and seed-notes' pass criteria.
 MAX_ERROR_RAD = (0.01, 0.015)  # max |e1| after 2 s, joints 1 and 2

@@ -2,7 +2,7 @@
 
 Writes docs/results/seed002.md and PNG plots in docs/results/seed002/; with --json prints one
 JSON object instead of the summary line (max_error_rad, velocity_error_rad_s, estimates, truth
-and the rest of :func:`sitl_plant.arm.seed002.reproduce`).
+and the rest of :func:`robot_arm.sim.seed002.reproduce`).
 
     python tools/reproduce/seed002.py [--out docs/results] [--json]
 """
@@ -20,8 +20,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from companion.arm.trajectories import seed002_cycles  # noqa: E402
-from sitl_plant.arm import seed002  # noqa: E402
+from robot_arm.control.trajectories import seed002_cycles  # noqa: E402
+from robot_arm.sim import seed002  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -55,7 +55,7 @@ def plot(logs: dict, folder: Path) -> None:
 
 def estimate_plot(folder: Path) -> None:
     """p_hat over time from both sets (a separate pass recording the estimates)."""
-    from companion.arm.output_feedback import AdaptiveOutputFeedback, OutputFeedbackGains
+    from robot_arm.control.output_feedback import AdaptiveOutputFeedback, OutputFeedbackGains
 
     class Recording(AdaptiveOutputFeedback):
         def update(self, t, q):
@@ -123,17 +123,17 @@ def write_markdown(f: dict, wall: float, path: Path) -> None:
         "## Set-up",
         "",
         "- Arm: p = (3.6, 0.2, 0.15) kg m² (the seed's), C11 corrected to -p3 q2' s2, torque "
-        "limits 245 / 40 N m; RK4 at 0.1 ms (`sitl_plant/arm/two_link.py`).",
+        "limits 245 / 40 N m; RK4 at 0.1 ms (`robot_arm/sim/two_link.py`).",
         "- Trajectory: 14 cycles in 16 s (2 s accelerating, 12 x 1 s, 2 s decelerating), the "
         "joint-space surrogate q_i = q_i0 + A_i sin(phi + phi_i), A = (0.32, 0.8) rad, peak "
-        "speeds 2.0 and 5.0 rad/s (`companion/arm/trajectories.py`). The seed's Cartesian "
+        "speeds 2.0 and 5.0 rad/s (`robot_arm/control/trajectories.py`). The seed's Cartesian "
         "circle and link lengths are not given.",
-        "- Proposed law (`companion/arm/output_feedback.py`), sampled at 4 ms: K_p = (1500, "
+        "- Proposed law (`robot_arm/control/output_feedback.py`), sampled at 4 ms: K_p = (1500, "
         "100), K_d = (250, 15), lambda_c = 5, eta1 = 25, eta2 = 75, Gamma = (5, 0.5, 0.5). "
         "The seed gives no gains. With seed-notes' starting observer gains (50, 150) the 4 ms "
         "loop settles on estimates 2.8x the truth (eta2 T = 0.6); at 1 ms they converge, so it "
         "is the sampling, and (25, 75) converges at 4 ms.",
-        "- PBC (`companion/arm/passivity.py`): K_p = 400, K_d = 40, F_v = (200, 15), the same "
+        "- PBC (`robot_arm/control/passivity.py`): K_p = 400, K_d = 40, F_v = (200, 15), the same "
         "20 rad/s bandwidth as the proposed law's PD part; not pushed further. With higher "
         "gains it tracks better still (K_p = 900, K_d = 60: 0.0003 / 0.0007 rad at 4 ms), so "
         "\"similar\" holds against a PBC of equal bandwidth: once the estimates have converged "

@@ -4,7 +4,7 @@ Writes docs/results/seed004.md and PNG plots in docs/results/seed004/; with --js
 JSON object (energy_drift_rel, pv_omega0_rel_error, pv_damping_rel_error,
 gravity_offset_rel_error, ramp_error_rel_error, centralized_max_error_rad,
 feedback_linearization_max_error_rad, mrac_final_error_rad and the rest of
-:func:`sitl_plant.arm.seed004.reproduce`). The seed reports no numbers ("tested in
+:func:`robot_arm.sim.seed004.reproduce`). The seed reports no numbers ("tested in
 MATLAB-Simulink"), so each figure is checked against the seed's own formulas.
 
     python tools/reproduce/seed004.py [--out docs/results] [--json]
@@ -22,7 +22,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from sitl_plant.arm import seed004  # noqa: E402
+from robot_arm.sim import seed004  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -101,9 +101,9 @@ def write_markdown(f: dict, wall: float, path: Path) -> None:
         "## Set-up",
         "",
         "- Arm: l1 = 0.6 m, l1* = 0.36 m, l3 = 0.2 m, m1 = 7 kg, m3 = 4 kg "
-        "(`companion/arm/rrp.py`); drives (not in the seed, seed-notes' values): R = 1 ohm, "
+        "(`robot_arm/control/rrp.py`); drives (not in the seed, seed-notes' values): R = 1 ohm, "
         "L = 1 mH, C_M = C_E = 0.05, J_M = 5e-5 kg m², N = 100, F_v = 1e-3; the matrix model "
-        "without algebraic loops in `sitl_plant/arm/rrp.py`.",
+        "without algebraic loops in `robot_arm/sim/rrp.py`.",
         f"- PV gains from the seed's rules (omega_m = 60 rad/s, K_P at 80 % of its bound at "
         f"the smallest inertia, K_V critical at the largest): {gains}.",
         "- omega_0 and damping are fitted to each step response (least squares of q'' on "

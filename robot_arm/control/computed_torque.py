@@ -30,8 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
-from companion.arm import rrp
-from companion.arm.trajectories import Reference
+from robot_arm.control import rrp
+from robot_arm.control.trajectories import Reference
 
 
 def error_dynamics(k_p, k_d) -> np.ndarray:

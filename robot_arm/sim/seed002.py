@@ -8,12 +8,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.arm.output_feedback import AdaptiveOutputFeedback, OutputFeedbackGains
-from companion.arm.passivity import PassivityBased, PassivityGains
-from companion.arm.trajectories import SEED002_DURATION_S, seed002_cycles
-from companion.arm.two_link import THETA_SEED002
-from sitl_plant.arm.harness import ENCODER_QUANTUM_RAD, ArmLog, run_sampled
-from sitl_plant.arm.two_link import TwoLinkArm
+from robot_arm.control.output_feedback import AdaptiveOutputFeedback, OutputFeedbackGains
+from robot_arm.control.passivity import PassivityBased, PassivityGains
+from robot_arm.control.trajectories import SEED002_DURATION_S, seed002_cycles
+from robot_arm.control.two_link import THETA_SEED002
+from robot_arm.sim.harness import ENCODER_QUANTUM_RAD, ArmLog, run_sampled
+from robot_arm.sim.two_link import TwoLinkArm
 
 INITIAL_SETS = {"set1": (1.5, 0.01, 0.3), "set2": (6.0, 0.5, 0.6)}  # seed 002 sec. 5.2
 SAMPLE_S = 0.004  # the seed's DSP loop

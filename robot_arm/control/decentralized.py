@@ -1,7 +1,7 @@
 """Seed 004's joint servos (Šolc, sec. 4.1-4.2): decentralized PV control and nominal control.
 
 Each drive with L neglected and the other joints locked is ``q'' = a22 q' + b2 u + f2 P``
-(:meth:`companion.arm.rrp.DriveParams.second_order`). The PV servo ``u = K_P (q_D - q) - K_V q'``
+(:meth:`robot_arm.control.rrp.DriveParams.second_order`). The PV servo ``u = K_P (q_D - q) - K_V q'``
 gives (seed eqs. 4.5-4.13)
 
     q/q_D = K_P K_d / (T_m s² + (1 + K_d K_V) s + K_d K_P)
@@ -22,7 +22,7 @@ critical damping, ``(2 sqrt(T_m K_P K_d) - 1) / K_d``, at the largest ``T_m``.
   which is exact for the coupled arm.
 
 Signs as the seed's: errors are desired minus actual. These are continuous-time laws (the seed
-designs and simulates them so); :func:`sitl_plant.arm.harness.run_continuous` flies them.
+designs and simulates them so); :func:`robot_arm.sim.harness.run_continuous` flies them.
 """
 
 from __future__ import annotations
@@ -32,8 +32,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.arm import rrp
-from companion.arm.trajectories import Reference
+from robot_arm.control import rrp
+from robot_arm.control.trajectories import Reference
 
 STRUCTURAL_MARGIN = 0.8  # K_P at 80 % of the 0.25 omega_m² T_m / K_d bound (omega_0 < 0.5 omega_m)
 

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.arm import two_link
-from companion.arm.trajectories import Reference as JointReference
+from robot_arm.control import two_link
+from robot_arm.control.trajectories import Reference as JointReference
 
 
 @dataclass(frozen=True)

@@ -14,7 +14,7 @@ Signs as the seed's: ``theta_tilde = theta_hat - theta`` (the reverse of seed 00
 Departures from the seed:
 - eq. (4) prints ``Y_d'`` inside the integral; the integration by parts of
   ``theta_hat' = -Gamma Y_d' (e_v - e2_hat)`` (with ``e_r' = e_v - e2_hat``) needs its time
-  derivative ``dY_d/dt`` (:func:`companion.arm.two_link.regressor_rate`).
+  derivative ``dY_d/dt`` (:func:`robot_arm.control.two_link.regressor_rate`).
 - the printed law jumps by ``-Gamma Y_d(0)' e_r(0)`` at t = 0; the ``Y_d(0)' e_r(0)`` term
   removes it (zero for a trajectory starting at rest).
 - discrete time, at the sample period T (the seed's DSP ran at 4 ms): the integrals by the
@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.arm import two_link
-from companion.arm.trajectories import Reference as JointReference
+from robot_arm.control import two_link
+from robot_arm.control.trajectories import Reference as JointReference
 from companion.estimation.velocity_observer import ObserverGains, VelocityObserver, bounded_error
 
 

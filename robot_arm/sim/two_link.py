@@ -1,5 +1,5 @@
 """Seed 002's two-link direct-drive arm as a truth model: the rigid body of
-:mod:`companion.arm.two_link` (the C11 typo corrected), joint friction, torque limits.
+:mod:`robot_arm.control.two_link` (the C11 typo corrected), joint friction, torque limits.
 
 State ``x = (q1, q2, q1', q2')`` in rad and rad/s; input the joint torques (N m), held over each
 integration call (zero-order hold).
@@ -14,8 +14,8 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from companion.arm.two_link import TwoLinkParams
-from sitl_plant.arm.friction import friction
+from robot_arm.control.two_link import TwoLinkParams
+from robot_arm.sim.friction import friction
 
 TORQUE_LIMIT_NM = (245.0, 40.0)  # seed 002 sec. 5.1: base and elbow motors
 

@@ -10,13 +10,13 @@ import math
 import numpy as np
 from scipy.linalg import expm
 
-from companion.arm import rrp
-from companion.arm.computed_torque import (FeedbackLinearization, MracGains,
+from robot_arm.control import rrp
+from robot_arm.control.computed_torque import (FeedbackLinearization, MracGains,
                                            ModelReferenceAdaptive, error_dynamics)
-from companion.arm.decentralized import (NominalServo, PVServo, design_pv, predicted_response)
-from companion.arm.trajectories import quintic
-from sitl_plant.arm.harness import ArmLog, run_continuous, run_sampled
-from sitl_plant.arm.rrp import RRPArm
+from robot_arm.control.decentralized import (NominalServo, PVServo, design_pv, predicted_response)
+from robot_arm.control.trajectories import quintic
+from robot_arm.sim.harness import ArmLog, run_continuous, run_sampled
+from robot_arm.sim.rrp import RRPArm
 
 ARM = rrp.RRPParams()
 DRIVE = rrp.DriveParams()

@@ -1,6 +1,6 @@
 """Seed 004's RRP manipulator as a truth model, with or without its DC drives.
 
-The rigid body of :mod:`companion.arm.rrp`; the drives of its docstring in matrix form (seed
+The rigid body of :mod:`robot_arm.control.rrp`; the drives of its docstring in matrix form (seed
 eqs. 3.17-3.21), which has no algebraic loop: the joint accelerations come from one linear solve
 
     (H(q) + diag(N² J_M)) q'' = diag(C_M N) i - diag(F_v) q' - h(q, q') + friction
@@ -24,8 +24,8 @@ from functools import cached_property
 import numpy as np
 from numba import njit
 
-from companion.arm.rrp import DriveParams, RRPParams
-from sitl_plant.arm.friction import friction
+from robot_arm.control.rrp import DriveParams, RRPParams
+from robot_arm.sim.friction import friction
 
 # Offsets into the parameter vector of _rhs.
 _ARM, _R, _L, _KM, _KE, _JM, _N, _FV, _FC, _LOCK = 0, 6, 9, 12, 15, 18, 21, 24, 27, 30
