@@ -59,6 +59,23 @@ quad, 136 % on the Crazyflie, whose mass estimate then ran away with its thrust 
 (88 ms) motors made its position loop ring, though told its right mass. Normalised, the ICL
 term approaches the stack's least-squares mass at ``rate_m`` on every vehicle, and that
 error is ``Γ_m c₁ g e / (m rate_m)``: 3.5 % per metre on every vehicle.
+
+What the mass does not separate: rotors that spin down slower than up (the airframe's
+``time_constant_down_ratio`` r > 1). Whenever the commands move they make more thrust than
+the symmetric lag the thrust is read through: to first order ``ω − ω_b`` follows
+``λ |ω̇_b|`` through the lag, ``λ = (τ_down − τ_up) / 2``, so the excess is ``λ`` times the
+rotors' rectified thrust rate ``Σ 2 k_f ω_i |ω̇_i|``, low-passed by τ. On the actuator
+campaign's run 9 (a 25 kg quad, τ 0.154 s up and 0.240 s down, the belief's 0.149 s) the
+excess averages 6.2 N, 2.5 % of the weight; that column explains 96 % of its variance over
+1 s windows (coefficient 0.26 s/s, 0.29 predicted), and the mass ends 2.9 % low (0.4 % with
+r = 1). Under a mission that keeps turning (the campaign's yaw oscillation never stops) the
+mean excess is a constant share of the weight, which no regression tells from mass. A
+seventh disturbance column for it took 10 of the campaign's 15 mass misses within 2 %, but
+over 1 s windows it is 0.992 correlated with the spread's column (both follow the yaw
+oscillation): the two traded against each other (κ̂ −0.9 and μ̂ −0.4 where about −0.5 and
++0.3 are right), and of the 14 runs it was tried on one crashed and five tracked 1.8-4.3x
+worse. Not adopted: these are docs/results/actuators.md's mass misses (all 25 kg quads,
+14 of the 15 with r > 1.15).
 """
 
 from __future__ import annotations
