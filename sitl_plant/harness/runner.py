@@ -206,44 +206,126 @@ def run(scenario: Scenario, controller: Controller | None = None,
         return _fly(scenario, controller, progress)
 
 
-def _fly(scenario: Scenario, controller: Controller | None,
-         progress: Callable[[float], None] | None) -> RunResult:
-    wall_start = time.perf_counter()
-    rng = np.random.default_rng(scenario.seed)
-    if controller is None:
-        controller = build_controller(scenario.controller_type, scenario.belief,
-                                      scenario.controller, scenario.sensors.gyro_noise_std > 0.0)
+def _surroundings(scenario: Scenario, rng, dt_c: float):
+    """The plant at the scenario's initial state in its wind, the gusts (or None) and the
+    sensors: what a run's controller flies in."""
     plant = Plant(scenario.airframe, scenario.physics_rate_hz)
     init = scenario.initial
     plant.reset(init.p_ned_m, init.v_ned_m_s, init.q_ned_frd, np.zeros(3), init.on_ground)
     plant.set_wind(scenario.wind_velocity_ned_m_s, scenario.wind_force_ned_n)
-    dt_c = 1.0 / scenario.control_rate_hz
     gusts = None
     if scenario.turbulence is not None:
         gusts = DrydenGusts(scenario.turbulence.w20_m_s, scenario.turbulence.altitude_m,
                             scenario.wind_velocity_ned_m_s, dt_c, rng)
-    sensors = Sensors(scenario.sensors, rng, dt_c)
-    mixer = Mixer(scenario.belief)
-    motor = scenario.belief.motor
-    mixing = (mixer.b_pinv, mixer.t_min, mixer.t_max, motor.k_f_n_s2, motor.speed_min_rad_s,
-              motor.speed_max_rad_s)
-    dynamics = None
-    traj = scenario.trajectory
-    steps_per = scenario.physics_steps_per_control
-    delay_steps = int(round(scenario.control_delay_s * scenario.physics_rate_hz))
-    pending: collections.deque = collections.deque()
-    u_applied = np.full(plant.n_rotors, 0.0 if init.on_ground else plant.truth_airframe().hover_command)
-    events = collections.deque(scenario.events)
+    return plant, gusts, Sensors(scenario.sensors, rng, dt_c)
 
+
+def _step_delayed(plant: Plant, pending: collections.deque, u_applied: np.ndarray, start: int,
+                  steps: int) -> np.ndarray:
+    """The physics steps ``start`` to ``start + steps`` with the commands that ``pending``
+    (``(step it arrives at, command)``, in order) delivers on the way; the command applied
+    at the end."""
+    end = start + steps
+    while start < end:
+        if pending and pending[0][0] <= start:
+            u_applied = pending.popleft()[1]
+            continue
+        stop = min(end, pending[0][0]) if pending else end
+        plant.step(u_applied, stop - start)
+        start = stop
+    return u_applied
+
+
+def _estimates_summary(est) -> dict | None:
+    """A run's final estimates as its JSON has them (None for a controller without)."""
+    if est is None:
+        return None
+    out = {"mass": est.mass_kg,
+           "inertia": None if est.inertia_kg_m2 is None else list(map(float, est.inertia_kg_m2))}
+    if est.disturbance_force_ned_n is not None:
+        out["disturbance_force_n"] = list(map(float, est.disturbance_force_ned_n))
+    if est.com_offset_xy_frd_m is not None:
+        out["com_offset_xy_m"] = list(map(float, est.com_offset_xy_frd_m))
+    if est.mass_sd_kg is not None:
+        out["mass_sd"] = est.mass_sd_kg
+    if est.inertia_sd_kg_m2 is not None:
+        out["inertia_sd"] = list(map(float, est.inertia_sd_kg_m2))
+    for key in ("excitation_mass", "excitation_inertia"):
+        if getattr(est, key) is not None:
+            out[key] = getattr(est, key)
+    return out
+
+
+def _mixing(belief) -> tuple:
+    """The mixer's arguments of _mix_record_step: the belief's allocation and rotors."""
+    mixer = Mixer(belief)
+    motor = belief.motor
+    return (mixer.b_pinv, mixer.t_min, mixer.t_max, motor.k_f_n_s2, motor.speed_min_rad_s,
+            motor.speed_max_rad_s)
+
+
+def _dynamics(plant: Plant, t: float, events: collections.deque, gusts, dynamics: tuple | None,
+              fused_steps: int) -> tuple:
+    """The plant's arguments of _mix_record_step at time ``t``: the events due by then
+    applied and the next gust set (both change the plant's parameters, so they are read
+    anew), else ``dynamics`` as it was."""
+    if events and events[0].t_s <= t + 1e-9:
+        while events and events[0].t_s <= t + 1e-9:
+            apply_event(plant, events.popleft())
+        dynamics = None  # the plant's parameters may have changed
+    if gusts is not None:
+        plant.set_gust(gusts.step())
+        dynamics = None
+    if dynamics is None:
+        dynamics = (plant.mass_kg, plant.inertia_kg_m2, plant.com_offset_frd_m, plant.x,
+                    fused_steps, plant.dt_s, *plant.dynamics())
+    return dynamics
+
+
+def _result(scenario: Scenario, controller: Controller, plant: Plant, rows: np.ndarray,
+            status: str, wall_start: float) -> RunResult:
+    """A run's result from its rows (the control steps flown) and how it ended."""
+    error = rows[:, 1:4] - rows[:, 4:7]
+    truth = plant.truth_airframe()
+    return RunResult(status=status, sim_time_s=len(rows) * (1.0 / scenario.control_rate_hz),
+                     wall_time_s=time.perf_counter() - wall_start,
+                     truth_mass_kg=truth.mass_kg,
+                     truth_inertia_kg_m2=[float(v) for v in truth.inertia_diagonal],
+                     estimates=_estimates_summary(controller.estimates()),
+                     tracking=tracking_metrics(rows[:, 0], error, scenario.metrics_from_s),
+                     timeseries=rows,
+                     truth_com_offset_xy_m=[float(v) for v in truth.com_offset_frd_m[:2]])
+
+
+def _tables(scenario: Scenario, dt_c: float) -> tuple:
+    """The number of control steps, every step's reference (flat outputs and yaw: the
+    trajectory does not depend on the flight, so one compiled pass), the rows to fill
+    (NaN) and each step's squared far bound (far_bound_m)."""
     n_ctrl = int(round(scenario.duration_s * scenario.control_rate_hz))
-    # Every step's reference in one compiled pass (the trajectory does not depend on the flight).
-    flat_refs, yaw_refs = reference_table(*traj.sample(np.arange(n_ctrl) * dt_c))
+    flat_refs, yaw_refs = reference_table(*scenario.trajectory.sample(np.arange(n_ctrl) * dt_c))
     rows = np.full((n_ctrl, len(COLUMNS)), np.nan)
     far2 = far_bound_m(scenario.airframe.arm_length_m, flat_refs[:, 0, :]) ** 2
+    return n_ctrl, flat_refs, yaw_refs, rows, far2
+
+
+def _fly(scenario: Scenario, controller: Controller | None,
+         progress: Callable[[float], None] | None) -> RunResult:
+    wall_start, rng = time.perf_counter(), np.random.default_rng(scenario.seed)
+    if controller is None:
+        controller = build_controller(scenario.controller_type, scenario.belief,
+                                      scenario.controller, scenario.sensors.gyro_noise_std > 0.0)
+    dt_c = 1.0 / scenario.control_rate_hz
+    plant, gusts, sensors = _surroundings(scenario, rng, dt_c)
+    mixing = _mixing(scenario.belief)
+    dynamics = None
+    steps_per = scenario.physics_steps_per_control
+    delay_steps = int(round(scenario.control_delay_s * scenario.physics_rate_hz))
+    u_applied = np.full(plant.n_rotors, 0.0 if scenario.initial.on_ground
+                        else plant.truth_airframe().hover_command)
+    pending, events = collections.deque(), collections.deque(scenario.events)
+    n_ctrl, flat_refs, yaw_refs, rows, far2 = _tables(scenario, dt_c)
     far_limit, far_steps = int(round(FAR_SUSTAINED_S * scenario.control_rate_hz)), 0
-    status = "ok"
-    k_done = 0
-    next_progress = 1.0
+    status, k_done, next_progress = "ok", 0, 1.0
     # The loop runs 250 times per simulated second: what it calls is looked up once.
     measure, update, estimate_vector = (sensors.measure, controller.update,
                                         controller.estimate_vector)
@@ -253,16 +335,7 @@ def _fly(scenario: Scenario, controller: Controller | None,
                                      steps_per if delay_steps == 0 else 0)
     for k in range(n_ctrl):
         t = k * dt_c
-        if events and events[0].t_s <= t + 1e-9:
-            while events and events[0].t_s <= t + 1e-9:
-                apply_event(plant, events.popleft())
-            dynamics = None  # the plant's parameters may have changed
-        if gusts is not None:
-            plant.set_gust(gusts.step())
-            dynamics = None
-        if dynamics is None:
-            dynamics = (plant.mass_kg, plant.inertia_kg_m2, plant.com_offset_frd_m, x,
-                        fused_steps, plant.dt_s, *plant.dynamics())
+        dynamics = _dynamics(plant, t, events, gusts, dynamics, fused_steps)
         state = measure(t, x[0:3], x[3:6], x[6:10], x[10:13],
                         plant.specific_force_frd_m_s2(u_applied) if accelerometer else None,
                         plant.landed, u_applied)
@@ -278,60 +351,19 @@ def _fly(scenario: Scenario, controller: Controller | None,
         k_done = k + 1
         if est is not None and k % spread_every == 0:
             rows[k, _SD:_SD + 4] = controller.uncertainty_vector()
-
         if delay_steps == 0:
             u_applied = u
             plant.stepped(steps_per, landed, impact)
         else:
-            start = k * steps_per
-            end = start + steps_per
-            pending.append((start + delay_steps, u))
-            while start < end:
-                if pending and pending[0][0] <= start:
-                    u_applied = pending.popleft()[1]
-                    continue
-                stop = min(end, pending[0][0]) if pending else end
-                plant.step(u_applied, stop - start)
-                start = stop
+            pending.append((k * steps_per + delay_steps, u))
+            u_applied = _step_delayed(plant, pending, u_applied, k * steps_per, steps_per)
             diverged, err2 = _diverged(x, flat)
         far_steps = far_steps + 1 if err2 > far2 else 0
-
-        if plant.last_impact_m_s > CRASH_IMPACT_M_S:
-            status = "crashed"
-            break
-        if diverged or far_steps > far_limit:
-            status = "diverged"
+        if plant.last_impact_m_s > CRASH_IMPACT_M_S or diverged or far_steps > far_limit:
+            status = "crashed" if plant.last_impact_m_s > CRASH_IMPACT_M_S else "diverged"
             break
         if progress is not None and t >= next_progress:
             progress(t)
             next_progress += 1.0
 
-    rows = rows[:k_done]
-    t_col = rows[:, 0]
-    error = rows[:, 1:4] - rows[:, 4:7]
-    truth = plant.truth_airframe()
-    est = controller.estimates()
-    estimates = None
-    if est is not None:
-        estimates = {"mass": est.mass_kg,
-                     "inertia": None if est.inertia_kg_m2 is None else list(map(float, est.inertia_kg_m2))}
-        if est.disturbance_force_ned_n is not None:
-            estimates["disturbance_force_n"] = list(map(float, est.disturbance_force_ned_n))
-        if est.com_offset_xy_frd_m is not None:
-            estimates["com_offset_xy_m"] = list(map(float, est.com_offset_xy_frd_m))
-        if est.mass_sd_kg is not None:
-            estimates["mass_sd"] = est.mass_sd_kg
-        if est.inertia_sd_kg_m2 is not None:
-            estimates["inertia_sd"] = list(map(float, est.inertia_sd_kg_m2))
-        for key in ("excitation_mass", "excitation_inertia"):
-            if getattr(est, key) is not None:
-                estimates[key] = getattr(est, key)
-    sim_time = k_done * dt_c
-    return RunResult(status=status, sim_time_s=sim_time,
-                     wall_time_s=time.perf_counter() - wall_start,
-                     truth_mass_kg=truth.mass_kg,
-                     truth_inertia_kg_m2=[float(v) for v in truth.inertia_diagonal],
-                     estimates=estimates,
-                     tracking=tracking_metrics(t_col, error, scenario.metrics_from_s),
-                     timeseries=rows,
-                     truth_com_offset_xy_m=[float(v) for v in truth.com_offset_frd_m[:2]])
+    return _result(scenario, controller, plant, rows[:k_done], status, wall_start)
