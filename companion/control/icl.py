@@ -386,6 +386,47 @@ class ICLController(Controller):
         self._p_rot = N_ROT if self._extended else 3
         self._nm, self._ni = 3 * self._p_mass + 3, 3 * self._p_rot + 3
         self._mixer = Mixer(belief)
+        # The mass's ICL gain: k_cl_m Γ_m (seed), or rate_m (S̄ + δ)⁻¹ per stack (extended,
+        # companion.estimation.mass: the same rate on every vehicle).
+        self._rate_m = a.rate_m if learn and self._extended else 0.0
+        self._k_cl_gamma_m = a.k_cl_m * a.gamma_m if learn and not self._extended else 0.0
+        self._prm = self._kernel_constants(learn)
+        self._nu_prior_std, self._psi_prior_std = self._nuisance_priors()
+        bnd = self.bounds
+        self._b_alloc = np.ascontiguousarray(belief.allocation_matrix())
+        self._constants = (self._b_alloc, self._gains, self._limits, self._gamma_j,
+                           self._k_cl_j, bnd.inertia_min_kg_m2, bnd.inertia_max_kg_m2,
+                           self._damping_max(bnd))
+        self._fits: tuple = (None, None, ())  # the stacks the cached law inputs are for
+        self._errors: tuple = ()  # σ and the reduced systems of those stacks
+        self.wrench_source: str | None = None
+        self._out: np.ndarray | None = None  # the outputs of the last update
+        self._out_state: ICLState | None = None  # the state that update left
+        self.state = self.initial_state(belief.mass_kg, belief.inertia_diagonal)
+
+    def _nuisance_priors(self) -> tuple[np.ndarray, np.ndarray]:
+        """The nuisance parameters' prior spreads about zero (HistoryStack.partial_fit), of
+        the inertia's stack and of the mass's: a centre of mass within a tenth of an arm,
+        damping and drag within half their bounds, a wind force within a tenth of the
+        weight, the thrust curve's spread term within SPREAD_PRIOR_STD, the rows' J_zz
+        within the yaw units' tolerance, κ_M as κ, the lag's error within the belief's lag."""
+        belief, bnd = self.belief, self.bounds
+        m = belief.motor
+        q_max = self._damping_max(bnd)
+        nu = np.concatenate([np.full(2, NUISANCE_COM_PRIOR_ARMS * belief.arm_length_m),
+                             NUISANCE_BOUND_PRIOR * q_max,
+                             [max(bnd.yaw_unit_tolerance, 1e-6) * float(belief.inertia_diagonal[2]),
+                              SPREAD_PRIOR_STD],
+                             LAG_PRIOR_OF_BELIEF * m.time_constant_s * belief.inertia_diagonal])
+        psi = np.concatenate([np.full(3, NUISANCE_BOUND_PRIOR * self._prm[k.P_D_MAX]),
+                              np.full(2, NUISANCE_WIND_PRIOR_G * belief.mass_kg * GRAVITY_M_S2),
+                              [SPREAD_PRIOR_STD]])
+        return nu, psi
+
+    def _kernel_constants(self, learn: bool) -> np.ndarray:
+        """The compiled update's constants (icl_step's ``P_*``): the belief's rotors, the
+        windows, the gains and bounds of the laws, the observers' bandwidths."""
+        a, belief, rate_observer_gain = self.adaptation, self.belief, self.rate_observer_gain
         m, bnd = belief.motor, self.bounds
         prm = np.zeros(k.P_SIZE)
         prm[k.P_K_F], prm[k.P_W_MIN] = m.k_f_n_s2, m.speed_min_rad_s
@@ -394,10 +435,6 @@ class ICLController(Controller):
         prm[k.P_G] = GRAVITY_M_S2
         prm[k.P_FILTER_S], prm[k.P_WINDOW_S] = (self.history.regressor_filter_s,
                                                 self.history.window_s)
-        # The mass's ICL gain: k_cl_m Γ_m (seed), or rate_m (S̄ + δ)⁻¹ per stack (extended,
-        # companion.estimation.mass: the same rate on every vehicle).
-        self._rate_m = a.rate_m if learn and self._extended else 0.0
-        self._k_cl_gamma_m = a.k_cl_m * a.gamma_m if learn and not self._extended else 0.0
         prm[k.P_GAMMA_M], prm[k.P_C1] = a.gamma_m, a.c1
         # The drag estimate is compensated as velocity feedback of the opposite sign to the
         # loop's k_v: bounded below half of it, so that a drag fitted from a transient (the
@@ -431,33 +468,7 @@ class ICLController(Controller):
                                                        m.time_constant_s)
             prm[k.P_MOMENT_BOUNDS:k.P_MOMENT_BOUNDS + 2] = (k_r * MOMENT_DEADZONE_RAD,
                                                             k_r * MOMENT_MAX_RAD)
-        self._prm = prm
-        # The nuisance parameters' priors, about zero (HistoryStack.partial_fit): a centre of
-        # mass within a tenth of an arm, damping and drag within half their bounds, a wind
-        # force within a tenth of the weight, the thrust curve's spread term within
-        # SPREAD_PRIOR_STD, the rows' J_zz within the yaw units' tolerance, κ_M as κ.
-        q_max = self._damping_max(bnd)
-        self._nu_prior_std = np.concatenate([np.full(2, NUISANCE_COM_PRIOR_ARMS
-                                                     * belief.arm_length_m),
-                                             NUISANCE_BOUND_PRIOR * q_max,
-                                             [max(bnd.yaw_unit_tolerance, 1e-6)
-                                              * float(belief.inertia_diagonal[2]),
-                                              SPREAD_PRIOR_STD],
-                                             LAG_PRIOR_OF_BELIEF * m.time_constant_s
-                                             * belief.inertia_diagonal])
-        self._psi_prior_std = np.concatenate([np.full(3, NUISANCE_BOUND_PRIOR * prm[k.P_D_MAX]),
-                                              np.full(2, NUISANCE_WIND_PRIOR_G * belief.mass_kg
-                                                      * GRAVITY_M_S2), [SPREAD_PRIOR_STD]])
-        self._b_alloc = np.ascontiguousarray(belief.allocation_matrix())
-        self._constants = (self._b_alloc, self._gains, self._limits, self._gamma_j,
-                           self._k_cl_j, bnd.inertia_min_kg_m2, bnd.inertia_max_kg_m2,
-                           self._damping_max(bnd))
-        self._fits: tuple = (None, None, ())  # the stacks the cached law inputs are for
-        self._errors: tuple = ()  # σ and the reduced systems of those stacks
-        self.wrench_source: str | None = None
-        self._out: np.ndarray | None = None  # the outputs of the last update
-        self._out_state: ICLState | None = None  # the state that update left
-        self.state = self.initial_state(belief.mass_kg, belief.inertia_diagonal)
+        return prm
 
     def _damping_max(self, bounds: Bounds) -> np.ndarray:
         """The rate damping estimate's bound: the configured one, and below half the
