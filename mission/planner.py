@@ -216,31 +216,11 @@ def _solve_min_derivative(points: np.ndarray, times: np.ndarray, r: int,
 CORRIDOR_SAMPLES = 12  # per segment, inside (0, 1): where the corridor is imposed
 
 
-def _solve_in_corridors(points: np.ndarray, times: np.ndarray, r: int,
-                        corridors: list[float | None]) -> np.ndarray:
-    """As :func:`_solve_min_derivative` for the three position axes, with the path of each
-    segment that has a corridor held within it of the straight line between its waypoints
-    (Mellinger & Kumar 2011, "corridor constraints"): at ``CORRIDOR_SAMPLES`` instants each
-    component of the offset perpendicular to the line is bounded by ``δ/√3``, so its length is
-    at most ``δ`` there. Linear inequalities: a QP, solved by OSQP (not by hand); OSQP's
-    active set then goes back into the KKT system, solved exactly, so the waypoints and the
-    continuity hold to round-off as without corridors."""
-    try:
-        import osqp
-    except ImportError:
-        raise PlanningError("corridor_m needs the OSQP solver: pip install "
-                            "'adaptive-companion[solvers]'") from None
-    n_seg, n_axes = len(times), 3
-    nc = 2 * r
-    nv = n_seg * nc
-    a_eq, n_con = _constraint_matrix(times, r)
-    h = _cost_matrix(nc, r)
-    weights = (times / float(np.mean(times))) ** (1 - 2 * r)
-    q_axis = sp.block_diag([w * h for w in weights], format="csc")
-    p_mat = sp.block_diag([2.0 * q_axis] * n_axes, format="csc")
-    b_eq = np.zeros((n_con, n_axes))
-    b_eq[0:2 * n_seg:2] = points[:-1]
-    b_eq[1:2 * n_seg:2] = points[1:]
+def _corridor_rows(points: np.ndarray, corridors: list[float | None], nc: int, nv: int,
+                   n_axes: int):
+    """The corridors' inequality rows ``lo <= G c <= hi`` on the coefficients ``c`` (all
+    axes, ``nv`` per axis, ``nc`` per segment): at each of CORRIDOR_SAMPLES instants of a
+    segment with a corridor, each component of the offset from its line within ``δ/√3``."""
     rows, cols, vals, lo, hi = [], [], [], [], []
     row = 0
     taus = (np.arange(CORRIDOR_SAMPLES) + 0.5) / CORRIDOR_SAMPLES
@@ -266,7 +246,53 @@ def _solve_in_corridors(points: np.ndarray, times: np.ndarray, r: int,
                 lo.append(offset[a] - bound)
                 hi.append(offset[a] + bound)
                 row += 1
-    g = sp.csc_matrix((vals, (rows, cols)), shape=(row, n_axes * nv))
+    return sp.csc_matrix((vals, (rows, cols)), shape=(row, n_axes * nv)), lo, hi
+
+
+def _exact_on_active_set(res, p_mat, a_eq_all, g, eq: np.ndarray, lo: list, hi: list
+                         ) -> np.ndarray:
+    """The QP's solution again with its active corridor bounds (non-zero multipliers) as
+    equalities beside the waypoint and continuity rows, solved exactly: ADMM and its
+    polishing leave the equalities at 1e-9. OSQP's own where the active set is degenerate."""
+    y = res.y[a_eq_all.shape[0]:]
+    active = np.nonzero(np.abs(y) > 1e-9 * max(1.0, float(np.max(np.abs(y)))))[0]
+    bounds = np.where(y[active] < 0.0, np.asarray(lo)[active], np.asarray(hi)[active])
+    a_act = sp.vstack([a_eq_all, g[active]], format="csc")
+    kkt = sp.bmat([[p_mat, a_act.T], [a_act, None]], format="csc")
+    n = p_mat.shape[0]
+    rhs = np.concatenate([np.zeros(n), eq, bounds])
+    try:
+        return spla.splu(kkt).solve(rhs)[:n]
+    except RuntimeError:  # a degenerate active set: keep the polished solution
+        return res.x
+
+
+def _solve_in_corridors(points: np.ndarray, times: np.ndarray, r: int,
+                        corridors: list[float | None]) -> np.ndarray:
+    """As :func:`_solve_min_derivative` for the three position axes, with the path of each
+    segment that has a corridor held within it of the straight line between its waypoints
+    (Mellinger & Kumar 2011, "corridor constraints"): at ``CORRIDOR_SAMPLES`` instants each
+    component of the offset perpendicular to the line is bounded by ``δ/√3``, so its length is
+    at most ``δ`` there. Linear inequalities: a QP, solved by OSQP (not by hand); OSQP's
+    active set then goes back into the KKT system, solved exactly, so the waypoints and the
+    continuity hold to round-off as without corridors."""
+    try:
+        import osqp
+    except ImportError:
+        raise PlanningError("corridor_m needs the OSQP solver: pip install "
+                            "'adaptive-companion[solvers]'") from None
+    n_seg, n_axes = len(times), 3
+    nc = 2 * r
+    nv = n_seg * nc
+    a_eq, n_con = _constraint_matrix(times, r)
+    h = _cost_matrix(nc, r)
+    weights = (times / float(np.mean(times))) ** (1 - 2 * r)
+    q_axis = sp.block_diag([w * h for w in weights], format="csc")
+    p_mat = sp.block_diag([2.0 * q_axis] * n_axes, format="csc")
+    b_eq = np.zeros((n_con, n_axes))
+    b_eq[0:2 * n_seg:2] = points[:-1]
+    b_eq[1:2 * n_seg:2] = points[1:]
+    g, lo, hi = _corridor_rows(points, corridors, nc, nv, n_axes)
     a_all = sp.vstack([sp.block_diag([a_eq] * n_axes), g], format="csc")
     eq = b_eq.T.ravel()
     solver = osqp.OSQP()
@@ -277,18 +303,7 @@ def _solve_in_corridors(points: np.ndarray, times: np.ndarray, r: int,
     if res.info.status_val not in (1, 2) or res.x is None:  # solved (or to reduced accuracy)
         raise PlanningError(f"the corridors cannot be met ({res.info.status}): widen "
                             f"corridor_m or add waypoints")
-    # The active corridor bounds (non-zero multipliers) as equalities, with the waypoint and
-    # continuity rows, solved exactly: ADMM and its polishing leave the equalities at 1e-9.
-    y = res.y[n_axes * n_con:]
-    active = np.nonzero(np.abs(y) > 1e-9 * max(1.0, float(np.max(np.abs(y)))))[0]
-    bounds = np.where(y[active] < 0.0, np.asarray(lo)[active], np.asarray(hi)[active])
-    a_act = sp.vstack([sp.block_diag([a_eq] * n_axes), g[active]], format="csc")
-    kkt = sp.bmat([[p_mat, a_act.T], [a_act, None]], format="csc")
-    rhs = np.concatenate([np.zeros(n_axes * nv), eq, bounds])
-    try:
-        x = spla.splu(kkt).solve(rhs)[:n_axes * nv]
-    except RuntimeError:  # a degenerate active set: keep the polished solution
-        x = res.x
+    x = _exact_on_active_set(res, p_mat, sp.block_diag([a_eq] * n_axes), g, eq, lo, hi)
     coeffs = x.reshape(n_axes, n_seg, nc).transpose(1, 0, 2)
     residual = a_eq @ coeffs.transpose(1, 0, 2).reshape(n_axes, nv).T - b_eq
     if np.max(np.abs(residual)) > 1e-8 * max(1.0, float(np.max(np.abs(points)))):
@@ -446,9 +461,7 @@ def _to_local_time(coeffs_tau: np.ndarray, durations: np.ndarray) -> np.ndarray:
     return out
 
 
-def plan(waypoints: list[Waypoint], limits: Limits, planner: str = "minsnap",
-         time_allocation: str = "trapezoid") -> Plan:
-    """The mission through ``waypoints`` (local NED): a flyable trajectory and its figures."""
+def _check_request(waypoints: list[Waypoint], planner: str, time_allocation: str) -> None:
     if planner not in PLANNERS:
         raise PlanningError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
     if time_allocation not in TIME_ALLOCATIONS:
@@ -457,6 +470,34 @@ def plan(waypoints: list[Waypoint], limits: Limits, planner: str = "minsnap",
         raise PlanningError(f"expected at least 2 waypoints, got {len(waypoints)}")
     if planner == "spline43" and any(w.corridor_m is not None for w in waypoints):
         raise PlanningError("corridor_m is for the minsnap and minjerk planners")
+
+
+def _leg(waypoints: list[Waypoint], pts: np.ndarray, first: int, limits: Limits, planner: str,
+         time_allocation: str) -> tuple[np.ndarray, np.ndarray]:
+    """One leg's polynomial coefficients (unscaled) and segment times, through its
+    ``waypoints`` (``pts``: their positions and headings; ``first``: the first one's index in
+    the mission, for errors)."""
+    same = np.nonzero(np.all(np.abs(np.diff(pts, axis=0)) < 1e-9, axis=1))[0]
+    if len(same):
+        raise PlanningError(f"waypoints {first + same[0]} and {first + same[0] + 1} are the "
+                            f"same point and heading (use hold_s to wait there)")
+    times = _leg_times(waypoints, pts, limits, planner)
+    if planner == "spline43":
+        return _solve_spline43(pts, times), times
+    r = ORDER[planner]
+    if time_allocation == "refined" and len(times) > 1:
+        times = _refine(pts, times, r)
+    corridors = [w.corridor_m for w in waypoints[1:]]
+    coeffs = _solve_min_derivative(pts, times, r)
+    if any(c is not None for c in corridors):
+        coeffs[:, :3] = _solve_in_corridors(pts[:, :3], times, r, corridors)
+    return coeffs, times
+
+
+def plan(waypoints: list[Waypoint], limits: Limits, planner: str = "minsnap",
+         time_allocation: str = "trapezoid") -> Plan:
+    """The mission through ``waypoints`` (local NED): a flyable trajectory and its figures."""
+    _check_request(waypoints, planner, time_allocation)
     ned = np.array([w.ned_m for w in waypoints], dtype=float)
     points4 = np.column_stack([ned, _headings(waypoints)])
     # Legs end at holds (and at the last waypoint).
@@ -476,22 +517,8 @@ def plan(waypoints: list[Waypoint], limits: Limits, planner: str = "minsnap",
 
     hold_at(0)
     for first, last in zip(bounds[:-1], bounds[1:]):
-        pts = points4[first:last + 1]
-        same = np.nonzero(np.all(np.abs(np.diff(pts, axis=0)) < 1e-9, axis=1))[0]
-        if len(same):
-            raise PlanningError(f"waypoints {first + same[0]} and {first + same[0] + 1} are the "
-                                f"same point and heading (use hold_s to wait there)")
-        times = _leg_times(waypoints[first:last + 1], pts, limits, planner)
-        if planner == "spline43":
-            coeffs = _solve_spline43(pts, times)
-        else:
-            r = ORDER[planner]
-            if time_allocation == "refined" and len(times) > 1:
-                times = _refine(pts, times, r)
-            corridors = [w.corridor_m for w in waypoints[first + 1:last + 1]]
-            coeffs = _solve_min_derivative(pts, times, r)
-            if any(c is not None for c in corridors):
-                coeffs[:, :3] = _solve_in_corridors(pts[:, :3], times, r, corridors)
+        coeffs, times = _leg(waypoints[first:last + 1], points4[first:last + 1], first, limits,
+                             planner, time_allocation)
         k, limiting = _time_scale(coeffs, times, limits)
         durations = times / k
         seg_coeffs.append(_to_local_time(coeffs, durations))

@@ -137,6 +137,72 @@ def load_flight_config(path: str | Path, trajectory_path: str | Path | None = No
                                       trajectory_path, duration_s)
 
 
+def _thrust_curve(tc: Section, belief: Airframe, cfg: FlightConfig) -> None:
+    """``thrust_curve``: the rate-mode thrust curve and the voltage compensation."""
+    try:
+        cfg.thrust_curve = ThrustCurve(tc.float("max_thrust_n", belief.thrust_max_n, min=0.0,
+                                                min_exclusive=True),
+                                       tc.float("expo", 0.0, min=0.0, max=1.0))
+    except ValueError as exc:
+        raise tc.error(None, str(exc)) from None
+    cfg.voltage_compensation = tc.bool("voltage_compensation", True)
+    cfg.reference_voltage_v = tc.float("reference_voltage_v", None, min=0.0, min_exclusive=True)
+    tc.done()
+
+
+def _limits(lim: Section) -> SetpointLimits:
+    """``limits``: the setpoints' thrust range, tilt and rates."""
+    d = SetpointLimits()
+    thrust_min = lim.float("thrust_min", d.thrust_min, min=0.0, max=1.0)
+    thrust_max = lim.float("thrust_max", d.thrust_max, min=0.0, max=1.0)
+    if not thrust_min < thrust_max:
+        raise lim.error("thrust_max", f"expected thrust_max > thrust_min ({thrust_min:g})")
+    limits = SetpointLimits(
+        thrust_min, thrust_max,
+        math.radians(lim.float("max_tilt_deg", math.degrees(d.max_tilt_rad), min=1.0, max=89.0)),
+        np.radians(lim.vector("max_rate_deg_s", 3, np.degrees(d.max_rate_frd_rad_s),
+                              scalar_ok=True, min=0.0, min_exclusive=True)))
+    lim.done()
+    return limits
+
+
+def _failsafe(fs: Section) -> Failsafe:
+    """``failsafe``: stale states, the link, what a stop does, the divergence check."""
+    f = Failsafe()
+    failsafe = Failsafe(
+        fs.float("stale_s", f.stale_s, min=0.004, max=5.0),
+        fs.float("grace_s", f.grace_s, min=0.0, max=10.0),
+        fs.float("link_timeout_s", f.link_timeout_s, min=0.5, max=60.0),
+        fs.str("on_stop", f.on_stop, choices=("hold", "land")),
+        fs.float("divergence_error_m", f.divergence_error_m, min=0.0, min_exclusive=True),
+        fs.float("divergence_s", f.divergence_s, min=0.0, min_exclusive=True))
+    fs.done()
+    return failsafe
+
+
+def _plan(root: Section, trajectory_path: str | Path | None,
+          duration_s: float | None) -> FlightPlan | None:
+    """The plan to fly: ``--trajectory`` (a file) over the configuration's ``trajectory``,
+    with ``duration_s`` (``--duration``, or the top-level key); None without either."""
+    plan = None
+    if root.has("trajectory"):
+        traj = root.section("trajectory")
+        data = dict(traj.data)
+        if root.has("duration_s"):  # the top-level spelling of the foundation's scenarios
+            data["duration_s"] = root.raw("duration_s")
+        if trajectory_path is None:
+            plan = plan_from_section(Section(data, traj.source, traj.path), duration_s)
+    elif root.has("duration_s"):
+        raise root.error("duration_s", "given without a trajectory")
+    if trajectory_path is not None:
+        tpath = Path(trajectory_path)
+        plan = plan_from_section(Section(load_config(tpath), str(tpath)), duration_s)
+    elif duration_s is not None and plan is None:
+        raise ConfigError("--duration: no trajectory to fly (give --trajectory or a "
+                          "trajectory in the config)")
+    return plan
+
+
 def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
                                trajectory_path: str | Path | None = None,
                                duration_s: float | None = None) -> FlightConfig:
@@ -155,40 +221,11 @@ def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
                                  f"on the moment it commands)")
     cfg.attitude_gains = root.vector("attitude_gains", 3, list(DEFAULT_ATTITUDE_GAINS),
                                      min=0.0, min_exclusive=True)
-    tc = root.section("thrust_curve")
-    try:
-        cfg.thrust_curve = ThrustCurve(tc.float("max_thrust_n", belief.thrust_max_n, min=0.0,
-                                                min_exclusive=True),
-                                       tc.float("expo", 0.0, min=0.0, max=1.0))
-    except ValueError as exc:
-        raise tc.error(None, str(exc)) from None
-    cfg.voltage_compensation = tc.bool("voltage_compensation", True)
-    cfg.reference_voltage_v = tc.float("reference_voltage_v", None, min=0.0, min_exclusive=True)
-    tc.done()
-    lim = root.section("limits")
-    d = SetpointLimits()
-    thrust_min = lim.float("thrust_min", d.thrust_min, min=0.0, max=1.0)
-    thrust_max = lim.float("thrust_max", d.thrust_max, min=0.0, max=1.0)
-    if not thrust_min < thrust_max:
-        raise lim.error("thrust_max", f"expected thrust_max > thrust_min ({thrust_min:g})")
-    cfg.limits = SetpointLimits(
-        thrust_min, thrust_max,
-        math.radians(lim.float("max_tilt_deg", math.degrees(d.max_tilt_rad), min=1.0, max=89.0)),
-        np.radians(lim.vector("max_rate_deg_s", 3, np.degrees(d.max_rate_frd_rad_s),
-                              scalar_ok=True, min=0.0, min_exclusive=True)))
-    lim.done()
+    _thrust_curve(root.section("thrust_curve"), belief, cfg)
+    cfg.limits = _limits(root.section("limits"))
     if root.has("geofence"):
         cfg.geofence = _geofence(root.section("geofence"))
-    fs = root.section("failsafe")
-    f = Failsafe()
-    cfg.failsafe = Failsafe(
-        fs.float("stale_s", f.stale_s, min=0.004, max=5.0),
-        fs.float("grace_s", f.grace_s, min=0.0, max=10.0),
-        fs.float("link_timeout_s", f.link_timeout_s, min=0.5, max=60.0),
-        fs.str("on_stop", f.on_stop, choices=("hold", "land")),
-        fs.float("divergence_error_m", f.divergence_error_m, min=0.0, min_exclusive=True),
-        fs.float("divergence_s", f.divergence_s, min=0.0, min_exclusive=True))
-    fs.done()
+    cfg.failsafe = _failsafe(root.section("failsafe"))
     cfg.takeoff_altitude_m = root.float("takeoff_altitude_m", 2.5, min=0.5, max=100.0)
     cfg.estimate_rate_hz = root.float("estimate_rate_hz", 10.0, min=0.1, max=50.0)
     cfg.on_complete = root.str("on_complete", "land", choices=("land", "hold"))
@@ -199,21 +236,7 @@ def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
             raise root.error("motor_output_range", f"expected [stopped, full] with stopped < "
                                                    f"full, got [{lo:g}, {hi:g}]")
         cfg.motor_output_range = (float(lo), float(hi))
-    if root.has("trajectory"):
-        traj = root.section("trajectory")
-        data = dict(traj.data)
-        if root.has("duration_s"):  # the top-level spelling of the foundation's scenarios
-            data["duration_s"] = root.raw("duration_s")
-        if trajectory_path is None:
-            cfg.plan = plan_from_section(Section(data, traj.source, traj.path), duration_s)
-    elif root.has("duration_s"):
-        raise root.error("duration_s", "given without a trajectory")
-    if trajectory_path is not None:
-        tpath = Path(trajectory_path)
-        cfg.plan = plan_from_section(Section(load_config(tpath), str(tpath)), duration_s)
-    elif duration_s is not None and cfg.plan is None:
-        raise ConfigError("--duration: no trajectory to fly (give --trajectory or a "
-                          "trajectory in the config)")
+    cfg.plan = _plan(root, trajectory_path, duration_s)
     # Check the controller section now (unknown keys, bad gains), not at the first start.
     cfg.new_controller()
     root.done()
