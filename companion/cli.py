@@ -49,6 +49,25 @@ def _cmd_airframes(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _check_run_arguments(args: argparse.Namespace) -> None:
+    if args.duration is not None and not args.duration > 0:
+        raise ValueError(f"--duration: expected a positive number of seconds, got {args.duration}")
+    if args.log_max_mb is not None and not args.log_max_mb >= 0.01:
+        raise ValueError(f"--log-max-mb: expected a size of at least 0.01 MB, got "
+                         f"{args.log_max_mb}")
+
+
+def _signing_key(args: argparse.Namespace) -> bytes | None:
+    """``--signing-key``'s key (None: unsigned; ``--accept-unsigned`` needs a key)."""
+    if args.signing_key is not None:
+        from companion.mavlink import signing_key_from_file
+
+        return signing_key_from_file(args.signing_key)
+    if args.accept_unsigned:
+        raise ValueError("--accept-unsigned: only with --signing-key")
+    return None
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     import asyncio
     import json
@@ -60,11 +79,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from companion.daemon.runlog import RunLog
     from companion.daemon.service import COMPONENT_ID, CompanionService
 
-    if args.duration is not None and not args.duration > 0:
-        raise ValueError(f"--duration: expected a positive number of seconds, got {args.duration}")
-    if args.log_max_mb is not None and not args.log_max_mb >= 0.01:
-        raise ValueError(f"--log-max-mb: expected a size of at least 0.01 MB, got "
-                         f"{args.log_max_mb}")
+    _check_run_arguments(args)
     config = load_flight_config(args.config, args.trajectory, args.duration)
     if args.check:
         plan = (f"{type(config.plan.trajectory).__name__} for {config.plan.duration_s:g} s"
@@ -72,14 +87,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"{args.config}: ok: {config.controller_kind} in {config.mode} mode, belief "
               f"{config.belief.name} {config.belief.mass_kg:.4g} kg, trajectory {plan}")
         return EXIT_OK
-    key = None
-    if args.signing_key is not None:
-        from companion.mavlink import signing_key_from_file
-
-        key = signing_key_from_file(args.signing_key)
-    elif args.accept_unsigned:
-        raise ValueError("--accept-unsigned: only with --signing-key")
-    link = MavlinkLink(args.connect, 1, COMPONENT_ID, key, args.accept_unsigned)
+    link = MavlinkLink(args.connect, 1, COMPONENT_ID, _signing_key(args), args.accept_unsigned)
     one_shot = config.plan is not None and not args.serve
     if not one_shot and args.api is None:
         raise ValueError("nothing to do: give a trajectory (--trajectory or in the config) "

@@ -68,14 +68,13 @@ class FlightSamples:
     outputs_message: str | None = None
 
 
-def read_tlog(path: str | Path) -> FlightSamples:
-    """The samples the fit needs, from a ``flight.tlog``."""
+def _tlog_messages(path: Path) -> tuple[list, list, list, list, list, str | None]:
+    """The rows the fit reads, in the log's order: attitudes ``(t, q)``, velocities
+    ``(t, v)``, the companion's thrust setpoints ``(t, thrust)``, landed states ``(index of
+    the next attitude, state)``, motor outputs ``(t, u...)`` and the outputs' message."""
     import companion.mavlink  # noqa: F401  (MAVLink 2 before pymavlink loads)
     from pymavlink import mavutil
 
-    path = Path(path)
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such flight log")
     log = mavutil.mavlink_connection(str(path))
     att, pos, sp, landed, outs = [], [], [], [], []
     out_kind = None
@@ -105,6 +104,28 @@ def read_tlog(path: str | Path) -> FlightSamples:
             outs.append((msg.time_usec / 1e6, *[getattr(msg, f"servo{i}_raw")
                                                 for i in range(1, 9)]))
     log.close()
+    return att, pos, sp, landed, outs, out_kind
+
+
+def _in_air(n: int, landed: list) -> np.ndarray:
+    """Whether each of ``n`` attitude samples was in the air, from the landed states."""
+    in_air = np.zeros(n, dtype=bool)
+    state, marks = 0, iter(landed)
+    mark = next(marks, None)
+    for k in range(n):
+        while mark is not None and mark[0] <= k:
+            state = mark[1]
+            mark = next(marks, None)
+        in_air[k] = state == IN_AIR
+    return in_air
+
+
+def read_tlog(path: str | Path) -> FlightSamples:
+    """The samples the fit needs, from a ``flight.tlog``."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such flight log")
+    att, pos, sp, landed, outs, out_kind = _tlog_messages(path)
     if len(att) < 10 or len(pos) < 10 or len(sp) < 10:
         raise ConfigError(f"{path}: too few samples (attitude {len(att)}, position {len(pos)}, "
                           f"thrust setpoints {len(sp)}): a rate-mode flight is needed")
@@ -119,14 +140,7 @@ def read_tlog(path: str | Path) -> FlightSamples:
     idx = np.searchsorted(sp[:, 0], t + 1e-6, side="right") - 1  # the setpoint in force
     thrust = np.where(idx >= 0, sp[np.maximum(idx, 0), 1], np.nan)
     fresh = (idx >= 0) & (t - sp[np.maximum(idx, 0), 0] <= SETPOINT_STALE_S)
-    in_air = np.zeros(len(t), dtype=bool)
-    state, marks = 0, iter(landed)
-    mark = next(marks, None)
-    for k in range(len(t)):
-        while mark is not None and mark[0] <= k:
-            state = mark[1]
-            mark = next(marks, None)
-        in_air[k] = state == IN_AIR
+    in_air = _in_air(len(t), landed)
     held = None
     if outs:
         outs = np.array(sorted(outs))

@@ -267,6 +267,35 @@ def _vehicle_arguments(args, run_dir: Path) -> list[str]:
     return ["--scenario", str(path)]
 
 
+def _follow_autopilot_mission(conn, target: int, plant, progress: "_Progress",
+                              timeout_s: float) -> int:
+    """Follow the autopilot's own mission until it disarms after arming; the items reached."""
+    from pymavlink import mavutil
+
+    armed_seen, reached = False, 0
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if plant.proc.poll() is not None:
+            raise FlightError(f"vehicle exited {plant.proc.returncode}: {plant.last_line()}")
+        msg = conn.recv_match(type=["HEARTBEAT", "MISSION_ITEM_REACHED", "COMMAND_ACK"],
+                              blocking=True, timeout=POLL_S)
+        if msg is None:
+            continue
+        kind = msg.get_type()
+        if kind == "COMMAND_ACK" and msg.result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
+            raise FlightError(f"the autopilot refused command {msg.command} (result "
+                              f"{msg.result})")
+        if kind == "MISSION_ITEM_REACHED":
+            reached += 1
+            progress.say(f"autopilot mission: item {msg.seq} reached")
+        if kind == "HEARTBEAT" and msg.get_srcSystem() == target:
+            armed = bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
+            armed_seen = armed_seen or armed
+            if armed_seen and not armed:
+                return reached
+    raise FlightError("the autopilot's mission did not end in time")
+
+
 def _fly_autopilot_mission(args, mission, run_dir: Path, stack: contextlib.ExitStack,
                            progress: "_Progress") -> dict:
     """The plan as a MAVLink mission flown by the vehicle's own autopilot (no companion)."""
@@ -298,29 +327,8 @@ def _fly_autopilot_mission(args, mission, run_dir: Path, stack: contextlib.ExitS
                                1, 0, 0, 0, 0, 0, 0)
     conn.mav.command_long_send(target, 1, mavutil.mavlink.MAV_CMD_MISSION_START, 0,
                                0, 0, 0, 0, 0, 0, 0)
-    armed_seen, reached = False, 0
-    deadline = time.monotonic() + FLIGHT_MARGIN_S + 600.0 / args.speed
-    while time.monotonic() < deadline:
-        if plant.proc.poll() is not None:
-            raise FlightError(f"vehicle exited {plant.proc.returncode}: {plant.last_line()}")
-        msg = conn.recv_match(type=["HEARTBEAT", "MISSION_ITEM_REACHED", "COMMAND_ACK"],
-                              blocking=True, timeout=POLL_S)
-        if msg is None:
-            continue
-        kind = msg.get_type()
-        if kind == "COMMAND_ACK" and msg.result != mavutil.mavlink.MAV_RESULT_ACCEPTED:
-            raise FlightError(f"the autopilot refused command {msg.command} (result "
-                              f"{msg.result})")
-        if kind == "MISSION_ITEM_REACHED":
-            reached += 1
-            progress.say(f"autopilot mission: item {msg.seq} reached")
-        if kind == "HEARTBEAT" and msg.get_srcSystem() == target:
-            armed = bool(msg.base_mode & mavutil.mavlink.MAV_MODE_FLAG_SAFETY_ARMED)
-            armed_seen = armed_seen or armed
-            if armed_seen and not armed:
-                break
-    else:
-        raise FlightError("the autopilot's mission did not end in time")
+    reached = _follow_autopilot_mission(conn, target, plant, progress,
+                                        FLIGHT_MARGIN_S + 600.0 / args.speed)
     plant.stop()  # the truth log is closed and complete
     outcome = {"status": "ok" if reached == upload["items"] else "failed",
                "autopilot_mission": {"items": upload["items"], "reached": reached},

@@ -158,6 +158,32 @@ def _yaml_mission(path: Path, v_max, a_max) -> Mission:
     return Mission(str(path), waypoints, limits, planner, allocation, home, lands=False)
 
 
+def _qgc_item(s: Section, item, lands: bool) -> tuple[int, list[float]]:
+    """A plan item's command and its seven parameters (null as NaN), checked: a SimpleItem
+    with a supported command, none after the landing."""
+    kind = s.raw("type", None)
+    if kind != "SimpleItem":
+        what = item.get("complexItemType", kind) if isinstance(item, dict) else kind
+        raise s.error("type", f"{what} is not supported (only SimpleItems: take-off, "
+                              f"waypoint, loiter time, land, return to launch)")
+    command = s.raw("command")
+    if command not in QGC_COMMANDS:
+        name = KNOWN_UNSUPPORTED.get(command, "")
+        raise s.error("command", f"MAV_CMD {command}{' (' + name + ')' if name else ''} is "
+                                 f"not supported (supported: " + ", ".join(
+                                     f"{c} {n}" for c, n in QGC_COMMANDS.items()) + ")")
+    if lands:
+        raise s.error("command", "a mission item after the landing (land or return to "
+                                 "launch ends the mission)")
+    params = s.raw("params")
+    if not isinstance(params, list) or len(params) != 7:
+        raise s.error("params", "expected 7 values (param1..param7)")
+    p = [math.nan if v is None else v for v in params]
+    if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p):
+        raise s.error("params", "expected numbers or null")
+    return command, p
+
+
 def _qgc_plan(path: Path, v_max, a_max) -> Mission:
     root = Section(load_json(path), str(path))
     if root.raw("fileType", None) != "Plan":
@@ -175,26 +201,7 @@ def _qgc_plan(path: Path, v_max, a_max) -> Mission:
     lands = False
     for i, item in enumerate(items):
         s = Section(item, str(path), f"mission.items[{i}]")
-        kind = s.raw("type", None)
-        if kind != "SimpleItem":
-            what = item.get("complexItemType", kind) if isinstance(item, dict) else kind
-            raise s.error("type", f"{what} is not supported (only SimpleItems: take-off, "
-                                  f"waypoint, loiter time, land, return to launch)")
-        command = s.raw("command")
-        if command not in QGC_COMMANDS:
-            name = KNOWN_UNSUPPORTED.get(command, "")
-            raise s.error("command", f"MAV_CMD {command}{' (' + name + ')' if name else ''} is "
-                                     f"not supported (supported: " + ", ".join(
-                                         f"{c} {n}" for c, n in QGC_COMMANDS.items()) + ")")
-        if lands:
-            raise s.error("command", "a mission item after the landing (land or return to "
-                                     "launch ends the mission)")
-        params = s.raw("params")
-        if not isinstance(params, list) or len(params) != 7:
-            raise s.error("params", "expected 7 values (param1..param7)")
-        p = [math.nan if v is None else v for v in params]
-        if not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in p):
-            raise s.error("params", "expected numbers or null")
+        command, p = _qgc_item(s, item, lands)
         current = waypoints[-1].ned_m if waypoints else np.zeros(3)
         if command in (NAV_RTL,):
             ned = np.array([0.0, 0.0, current[2]])

@@ -117,14 +117,26 @@ def summarise(run: dict) -> dict:
 
 
 def _figures(run: dict, out: Path) -> list[str]:
+    """The report's figures written to ``out``; their names (FIGURES, those there are data
+    for)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    ctl = run["ctl"]
-    t = ctl["t_s"]
     made = []
+    for name, draw in (("path", _path_figure), ("error", _error_figure),
+                       ("estimates", _estimates_figure), ("motors", _motors_figure)):
+        fig = draw(plt, run)
+        if fig is not None:
+            fig.savefig(out / f"{name}.png", dpi=100)
+            plt.close(fig)
+            made.append(name)
+    return made
+
+
+def _path_figure(plt, run: dict):
+    ctl, t = run["ctl"], run["ctl"]["t_s"]
     fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 4.5), constrained_layout=True)
     ax1.plot(ctl["ref_e_m"], ctl["ref_n_m"], "k--", lw=0.9, label="reference")
     ax1.plot(ctl["p_e_m"], ctl["p_n_m"], lw=1.0, label="flown")
@@ -141,18 +153,19 @@ def _figures(run: dict, out: Path) -> list[str]:
     ax2.set_xlabel("vehicle time (s)")
     ax2.set_ylabel("altitude above the local origin (m)")
     ax2.set_title("side view")
-    fig.savefig(out / "path.png", dpi=100)
-    plt.close(fig)
-    made.append("path")
+    return fig
 
+
+def _error_figure(plt, run: dict):
     fig, ax = plt.subplots(figsize=(10, 3.5), constrained_layout=True)
-    ax.plot(t, 100 * ctl["error_m"], lw=0.8)
+    ax.plot(run["ctl"]["t_s"], 100 * run["ctl"]["error_m"], lw=0.8)
     ax.set_xlabel("vehicle time (s)")
     ax.set_ylabel("position error (cm)")
-    fig.savefig(out / "error.png", dpi=100)
-    plt.close(fig)
-    made.append("error")
+    return fig
 
+
+def _estimates_figure(plt, run: dict):
+    ctl, t = run["ctl"], run["ctl"]["t_s"]
     fig, (axm, axj) = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
     axm.plot(t, ctl["est_mass_kg"], label="estimate")
     for name, label in (("est_jxx", "J_xx"), ("est_jyy", "J_yy"), ("est_jzz", "J_zz")):
@@ -167,22 +180,20 @@ def _figures(run: dict, out: Path) -> list[str]:
     axj.set_xlabel("vehicle time (s)")
     axm.legend(fontsize=8)
     axj.legend(fontsize=8, ncol=3)
-    fig.savefig(out / "estimates.png", dpi=100)
-    plt.close(fig)
-    made.append("estimates")
+    return fig
 
-    if run["motors"] is not None:
-        tm, u, unit = run["motors"]
-        fig, ax = plt.subplots(figsize=(10, 3.5), constrained_layout=True)
-        for i in range(u.shape[1]):
-            ax.plot(tm, u[:, i], lw=0.7, label=f"motor {i + 1}")
-        ax.set_xlabel("autopilot time (s)")
-        ax.set_ylabel(f"output ({unit})")
-        ax.legend(fontsize=8, ncol=4)
-        fig.savefig(out / "motors.png", dpi=100)
-        plt.close(fig)
-        made.append("motors")
-    return made
+
+def _motors_figure(plt, run: dict):
+    if run["motors"] is None:
+        return None
+    tm, u, unit = run["motors"]
+    fig, ax = plt.subplots(figsize=(10, 3.5), constrained_layout=True)
+    for i in range(u.shape[1]):
+        ax.plot(tm, u[:, i], lw=0.7, label=f"motor {i + 1}")
+    ax.set_xlabel("autopilot time (s)")
+    ax.set_ylabel(f"output ({unit})")
+    ax.legend(fontsize=8, ncol=4)
+    return fig
 
 
 def _rows(summary: dict) -> list[tuple[str, str]]:

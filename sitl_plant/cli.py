@@ -105,41 +105,52 @@ def _version(text: str) -> tuple[int, int, int]:
     return int(parts[0]), int(parts[1]), int(parts[2])
 
 
+def _param_overrides(assignments: list[str]) -> dict[str, float]:
+    """``--param NAME=VALUE`` (repeated) as a mapping; a one-line error for a bad one."""
+    overrides: dict[str, float] = {}
+    for assignment in assignments:
+        name, _, value = assignment.partition("=")
+        try:
+            overrides[name] = float(value)
+        except ValueError:
+            raise ValueError(f"--param {assignment!r}: expected NAME=NUMBER") from None
+    return overrides
+
+
+def _served_vehicle(args: argparse.Namespace, params, firmware):
+    """The vehicle ``serve`` flies: the scenario's (airframe, rates, sensors, events), or the
+    airframe's with the defaults."""
+    from companion.airframes import load_airframe
+    from sitl_plant.vehicle import SimulatedVehicle
+
+    if args.scenario:
+        from sitl_plant.harness.scenario import load_scenario
+
+        sc = load_scenario(args.scenario)
+        return SimulatedVehicle(sc.airframe, sc.control_rate_hz, sc.physics_rate_hz, params,
+                                sc.sensors, sc.seed, sc.events, firmware=firmware)
+    return SimulatedVehicle(load_airframe(args.airframe, "--airframe", "airframe"),
+                            params=params, firmware=firmware)
+
+
 def _cmd_serve(args: argparse.Namespace) -> int:
     import asyncio
 
-    from companion.airframes import load_airframe
     from sitl_plant.bridge import Bridge
     from sitl_plant.firmware import PERSONALITIES
     from sitl_plant.firmware.params import Parameters
     from sitl_plant.serve import serve
-    from sitl_plant.vehicle import SimulatedVehicle
 
     if not args.speed > 0:
         raise ValueError("--speed: expected a positive number")
     if not 0 <= args.instance <= 200:
         raise ValueError("--instance: expected 0..200")
     firmware = PERSONALITIES[args.personality]
-    overrides: dict[str, float] = {}
     params = None
     if args.params and Path(args.params).exists():
         params = Parameters.load(args.params, firmware.param_specs)
-    for assignment in args.param or []:
-        name, _, value = assignment.partition("=")
-        try:
-            number = float(value)
-        except ValueError:
-            raise ValueError(f"--param {assignment!r}: expected NAME=NUMBER") from None
-        overrides[name] = number
-    if args.scenario:
-        from sitl_plant.harness.scenario import load_scenario
-
-        sc = load_scenario(args.scenario)
-        vehicle = SimulatedVehicle(sc.airframe, sc.control_rate_hz, sc.physics_rate_hz, params,
-                                   sc.sensors, sc.seed, sc.events, firmware=firmware)
-    else:
-        vehicle = SimulatedVehicle(load_airframe(args.airframe, "--airframe", "airframe"),
-                                   params=params, firmware=firmware)
+    overrides = _param_overrides(args.param or [])
+    vehicle = _served_vehicle(args, params, firmware)
     for name, value in overrides.items():
         vehicle.autopilot.params.set(name, value)
     if args.px4_version is not None:
@@ -231,6 +242,13 @@ class _Bar:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sitl-plant", description=__doc__.split("\n\n")[0])
     sub = parser.add_subparsers(dest="command", required=True)
+    _add_sim_parser(sub)
+    _add_campaign_parser(sub)
+    _add_serve_parser(sub)
+    return parser
+
+
+def _add_sim_parser(sub) -> None:
     sim = sub.add_parser("sim", help="run a scenario in-process (plant + controller)")
     sim.add_argument("scenario", help="scenario YAML file")
     sim.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -239,6 +257,9 @@ def build_parser() -> argparse.ArgumentParser:
     sim.add_argument("--check", action="store_true",
                      help="validate the scenario, then exit (0 or 2) without running it")
     sim.set_defaults(func=_cmd_sim)
+
+
+def _add_campaign_parser(sub) -> None:
     camp = sub.add_parser("campaign", help="many harness runs of one scenario, values varied "
                                            "(Monte-Carlo, sweeps) on a local process pool")
     camp.add_argument("file", help="campaign file: scenario, runs, seed, vary")
@@ -257,6 +278,9 @@ def build_parser() -> argparse.ArgumentParser:
                            "varied key")
     camp.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     camp.set_defaults(func=_cmd_campaign)
+
+
+def _add_serve_parser(sub) -> None:
     srv = sub.add_parser("serve", help="run the vehicle as a MAVLink 2 endpoint (PX4 SITL ports)")
     srv.add_argument("--airframe", default="generic-quad-x", help="shipped name or .yaml file")
     srv.add_argument("--scenario", help="scenario YAML: airframe, sensors, events, rates, seed")
@@ -291,7 +315,6 @@ def build_parser() -> argparse.ArgumentParser:
     srv.add_argument("--gcs-unsigned", choices=("none", "telemetry", "all"), default="telemetry",
                      help="unsigned messages taken on the ground-station link when signing")
     srv.set_defaults(func=_cmd_serve)
-    return parser
 
 
 def main(argv: list[str] | None = None) -> int:

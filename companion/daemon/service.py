@@ -296,6 +296,10 @@ class CompanionService:
             if self.run_log is not None:
                 self.run_log.close()
             report_compiled_in_flight(warm, "companion run")
+        return self.summary()
+
+    def summary(self) -> dict:
+        """What ``companion run`` prints at the end (one JSON object)."""
         est = self.controller.estimates()
         version = self.telemetry.version
         return {"completed": self.completed, "refusal": self.refusal,
