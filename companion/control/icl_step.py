@@ -27,6 +27,7 @@ from companion.control.base import DT_MAX_S, DT_MIN_S
 from companion.control.icl_kernels import (N_NU, N_ROT, adapt_rotational, icl_law,
                                            inertia_from_parameters, offset_moment,
                                            rate_quadratics, rotational_increments)
+from companion.control.layout import declare
 from companion.estimation.actuators import applied_wrench
 from companion.estimation.angular_velocity import observe_rates
 from companion.estimation.force_observer import force_after, observe_moment
@@ -34,31 +35,33 @@ from companion.estimation.icl import advance_window
 from companion.estimation.mass import (N_DISTURBANCE, disturbance_increments, drag_regressor,
                                        mass_law, translational_increments)
 
-# -- the state vector ---------------------------------------------------------------------
-X_OMEGA_HAT = 0  # 3: the rates flown on (observer output, or the gyro)
-X_OMEGA_PREV = 3  # 3: the gyro at the previous sample
-X_QUAD_PREV = 6  # 6: rate_quadratics at the previous sample
-X_LAST_MOMENT = 12  # 3: the moment commanded last
-X_LAST_THRUST = 15
-X_T_PREV = 16  # NaN before the first sample
-X_THETA_J = 17  # 6: [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz]
-X_THETA_NU = 23  # N_NU: [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M]
-X_MASS = X_THETA_NU + N_NU
-X_PSI = X_MASS + 1  # N_DISTURBANCE: disturbance parameters (extended model with disturbance)
-X_V_PREV = X_PSI + N_DISTURBANCE  # 3
-X_B3_PREV = X_V_PREV + 3  # 3: R e3 at the previous sample
-X_DRAG_PREV = X_B3_PREV + 3  # 9: R diag(Rᵀv) at the previous sample (row-major)
-X_DRAG_KNOWN = X_DRAG_PREV + 9  # 1 once X_DRAG_PREV holds a value
-X_MASS_KNOWN_S = X_DRAG_KNOWN + 1  # of the mass window's elapsed time, how much was known
-X_INERTIA_KNOWN_S = X_MASS_KNOWN_S + 1
-X_FORCE_OBSERVED = X_INERTIA_KNOWN_S + 1  # 3: the force the model leaves out, NED, N
-X_MOMENT_OBSERVED = X_FORCE_OBSERVED + 3  # 3: the moment it leaves out (yaw 0), FRD, N m
-X_MOMENT_WEIGHT = X_MOMENT_OBSERVED + 3  # 1 once that moment is compensated (moment_weight)
-X_WDOT_LAGGED = X_MOMENT_WEIGHT + 1  # 3: the gyro's rate of change through the belief's
-#                                      motor lag (rad/s², NaN until the first interval)
-# Then: rotor speeds (n), the mass regression's filter (nm) and window (nm + 1), the inertia
-# regression's filter (ni) and window (ni + 1).
-X_FIXED = X_WDOT_LAGGED + 3
+# -- the state vector (companion.control.layout) ------------------------------------------
+STATE = (
+    ("OMEGA_HAT", 3),  # the rates flown on (observer output, or the gyro)
+    ("OMEGA_PREV", 3),  # the gyro at the previous sample
+    ("QUAD_PREV", 6),  # rate_quadratics at the previous sample
+    ("LAST_MOMENT", 3),  # the moment commanded last
+    ("LAST_THRUST", 1),
+    ("T_PREV", 1),  # NaN before the first sample
+    ("THETA_J", 6),  # [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz]
+    ("THETA_NU", N_NU),  # [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M, p_x, p_y, p_z]
+    ("MASS", 1),
+    ("PSI", N_DISTURBANCE),  # disturbance parameters (extended model with disturbance)
+    ("V_PREV", 3),
+    ("B3_PREV", 3),  # R e3 at the previous sample
+    ("DRAG_PREV", 9),  # R diag(Rᵀv) at the previous sample (row-major)
+    ("DRAG_KNOWN", 1),  # 1 once X_DRAG_PREV holds a value
+    ("MASS_KNOWN_S", 1),  # of the mass window's elapsed time, how much was known
+    ("INERTIA_KNOWN_S", 1),
+    ("FORCE_OBSERVED", 3),  # the force the model leaves out, NED, N
+    ("MOMENT_OBSERVED", 3),  # the moment it leaves out (yaw 0), FRD, N m
+    ("MOMENT_WEIGHT", 1),  # 1 once that moment is compensated (moment_weight)
+    ("WDOT_LAGGED", 3),  # the gyro's rate of change through the belief's motor lag
+    #                      (rad/s², NaN until the first interval)
+)
+# X_FIXED: then rotor speeds (n), the mass regression's filter (nm) and window (nm + 1), the
+# inertia regression's filter (ni) and window (ni + 1).
+declare(globals(), "X_", STATE, "FIXED")
 
 
 def state_size(rotors: int, nm: int, ni: int) -> int:
@@ -81,50 +84,55 @@ def offsets(rotors: int, nm: int, ni: int) -> tuple[int, int, int, int, int]:
 
 
 # -- the outputs ----------------------------------------------------------------------------
-OUT_THRUST = 0
-OUT_MOMENT = 1  # 3
-OUT_Q_SP = 4  # 4
-OUT_RATE_FF = 8  # 3
-OUT_E_X = 11  # 3
-OUT_E_V = 14
-OUT_E_R = 17
-OUT_E_OMEGA = 20
-OUT_PSI = 23  # attitude error function Ψ
-OUT_ADAPTING = 24
-OUT_F_DIST = 25  # 3: the compensated disturbance force (NED)
-OUT_STAGE = 28  # 1: windows closed, the laws wait for the offers (OUT_OFFER_*)
-OUT_OFFER_MASS = 29
-OUT_OFFER_INERTIA = 30
-OUT_GRADIENT = 31  # the gradient terms are on (nothing saturated or limited)
-OUT_ROTATIONAL = 32  # the inertia law runs this step (the moment is known)
-OUT_Y_M = 33  # 3
-OUT_Y_J = 36  # 18: Y_J (3×6, row-major)
-OUT_ESTIMATES = 54  # 9: Controller.estimate_vector after this update
-OUT_FINITE = 63  # 1 when the command (thrust, moment, setpoint, feed-forward) is finite
-OUT_F_TRANSIENT = 64  # 3: the observed force compensated in the thrust vector (NED, N)
-OUT_M_TRANSIENT = 67  # 3: the observed moment taken off the moment (FRD, N m)
-OUT_FIXED = 70  # then: the closed mass window (nm + 1), the closed inertia window (ni + 1)
+OUTPUTS = (
+    ("THRUST", 1),
+    ("MOMENT", 3),
+    ("Q_SP", 4),
+    ("RATE_FF", 3),
+    ("E_X", 3),
+    ("E_V", 3),
+    ("E_R", 3),
+    ("E_OMEGA", 3),
+    ("PSI", 1),  # attitude error function Ψ
+    ("ADAPTING", 1),
+    ("F_DIST", 3),  # the compensated disturbance force (NED)
+    ("STAGE", 1),  # windows closed, the laws wait for the offers (OUT_OFFER_*)
+    ("OFFER_MASS", 1),
+    ("OFFER_INERTIA", 1),
+    ("GRADIENT", 1),  # the gradient terms are on (nothing saturated or limited)
+    ("ROTATIONAL", 1),  # the inertia law runs this step (the moment is known)
+    ("Y_M", 3),
+    ("Y_J", 18),  # Y_J (3×6, row-major)
+    ("ESTIMATES", 9),  # Controller.estimate_vector after this update
+    ("FINITE", 1),  # 1 when the command (thrust, moment, setpoint, feed-forward) is finite
+    ("F_TRANSIENT", 3),  # the observed force compensated in the thrust vector (NED, N)
+    ("M_TRANSIENT", 3),  # the observed moment taken off the moment (FRD, N m)
+)
+# OUT_FIXED: then the closed mass window (nm + 1), the closed inertia window (ni + 1).
+declare(globals(), "OUT_", OUTPUTS, "FIXED")
 
 # -- the constants (ICLController._prm) -------------------------------------------------------
-P_K_F, P_W_MIN, P_W_MAX, P_TAU = 0, 1, 2, 3
-P_OBSERVER_GAIN = 4  # 0: no observer
-P_G = 5
-P_FILTER_S, P_WINDOW_S = 6, 7
-P_GAMMA_M, P_C1 = 8, 9  # (the mass's ICL gain depends on the stack: icl_laws' m_gain)
-P_D_MAX, P_B_MAX, P_MASS_LO, P_MASS_HI = 10, 11, 12, 13
-P_C2, P_RATE_J, P_C_MAX = 14, 15, 16
-P_RECORD_MASS, P_RECORD_INERTIA = 17, 18  # 1: offer closed windows to the stack
-P_MOMENT_APPLIED, P_EXTENDED, P_DISTURBANCE = 19, 20, 21
-P_BELIEF_COM = 22  # 2: the belief's centre of mass (x, y) from the rotor-plane centre
-P_BELIEF_MASS = 24  # the belief's mass and inertia diagonal (3), which the gains were set for
-P_BELIEF_J = 25
-P_FOLLOW_GAINS = 28  # 1: the gains follow the trusted estimates (followed_gains)
-P_FORCE_RATE = 29  # the force observer's bandwidth (1/s; 0: no observer)
-P_FORCE_BOUNDS = 30  # 2: its compensation's dead zone and bound, of the estimated weight
-P_MOMENT_RATE = 32  # the moment observer's bandwidth (1/s; 0: no observer)
-P_MOMENT_BOUNDS = 33  # 2: its compensation's dead zone and bound (N m)
-P_YAW_UNIT_TOL = 35  # the inertia triangle's tolerance for J_zz's units (projection)
-P_SIZE = 36
+CONSTANTS = (
+    ("K_F", 1), ("W_MIN", 1), ("W_MAX", 1), ("TAU", 1),  # the belief's rotors
+    ("OBSERVER_GAIN", 1),  # 0: no observer
+    ("G", 1),
+    ("FILTER_S", 1), ("WINDOW_S", 1),
+    ("GAMMA_M", 1), ("C1", 1),  # (the mass's ICL gain depends on the stack: icl_laws' m_gain)
+    ("D_MAX", 1), ("B_MAX", 1), ("MASS_LO", 1), ("MASS_HI", 1),
+    ("C2", 1), ("RATE_J", 1), ("C_MAX", 1),
+    ("RECORD_MASS", 1), ("RECORD_INERTIA", 1),  # 1: offer closed windows to the stack
+    ("MOMENT_APPLIED", 1), ("EXTENDED", 1), ("DISTURBANCE", 1),
+    ("BELIEF_COM", 2),  # the belief's centre of mass (x, y) from the rotor-plane centre
+    ("BELIEF_MASS", 1),  # the belief's mass and inertia diagonal, which the gains were set for
+    ("BELIEF_J", 3),
+    ("FOLLOW_GAINS", 1),  # 1: the gains follow the trusted estimates (followed_gains)
+    ("FORCE_RATE", 1),  # the force observer's bandwidth (1/s; 0: no observer)
+    ("FORCE_BOUNDS", 2),  # its compensation's dead zone and bound, of the estimated weight
+    ("MOMENT_RATE", 1),  # the moment observer's bandwidth (1/s; 0: no observer)
+    ("MOMENT_BOUNDS", 2),  # its compensation's dead zone and bound (N m)
+    ("YAW_UNIT_TOL", 1),  # the inertia triangle's tolerance for J_zz's units (projection)
+)
+declare(globals(), "P_", CONSTANTS)
 # The thrust asked for the rotors' spread (−κ̂ D) stays within this share of the weight: a
 # 25 % speed spread with 43 % of the thrust linear costs about 3 %. (The mass running to
 # +56-95 % in two ringing runs was κ̂ > 0, not the cost's size: companion.estimation.mass.)

@@ -17,29 +17,34 @@ import numpy as np
 from numba import njit
 
 from companion.control.base import DT_MAX_S, DT_MIN_S
+from companion.control.layout import declare
 from companion.control.mrac_kernels import attitude_step, inertia_from_lambda, mrac_front
 from companion.estimation.force_observer import force_after, transient_force
 from companion.estimation.icl import advance_window
 from companion.estimation.mass import mass_law, translational_increments
 
-# -- the state vector ---------------------------------------------------------------------
-X_STARTED = 0  # 1 once the attitude loop has its first command
-X_T_PREV = 1  # NaN before the first sample
-X_MASS = 2
-X_KNOWN_S = 3  # of the mass window's elapsed time, how much had known data
-X_Q_C = 4  # 4: the command filter's attitude
-X_OMEGA_C = 8  # 3: its rate (command frame)
-X_OMEGA_M = 11  # 3: the reference model's rate
-X_THETA = 14  # 9: Θ̂ (row-major)
-X_LAMBDA = 23  # 9: Λ̂
-X_TAU_D = 32  # 3: τ̂_d
-X_LAST_TAU = 35  # 3: the moment commanded at the previous sample
-X_V_PREV = 38  # 3
-X_B3_PREV = 41  # 3: R e3 at the previous sample
-X_INERTIA = 44  # 3: the inertia diagonal Λ̂ implies (the belief's until the loop starts)
-X_FORCE_OBSERVED = 47  # 3: the force the model leaves out (force_observer), NED, N
-X_FIXED = 50  # then: rotor speeds (n), the mass window's filter (6) and window (7)
 N_MASS = 6  # y_m (3) and F (3)
+
+# -- the state vector (companion.control.layout) ------------------------------------------
+STATE = (
+    ("STARTED", 1),  # 1 once the attitude loop has its first command
+    ("T_PREV", 1),  # NaN before the first sample
+    ("MASS", 1),
+    ("KNOWN_S", 1),  # of the mass window's elapsed time, how much had known data
+    ("Q_C", 4),  # the command filter's attitude
+    ("OMEGA_C", 3),  # its rate (command frame)
+    ("OMEGA_M", 3),  # the reference model's rate
+    ("THETA", 9),  # Θ̂ (row-major)
+    ("LAMBDA", 9),  # Λ̂
+    ("TAU_D", 3),  # τ̂_d
+    ("LAST_TAU", 3),  # the moment commanded at the previous sample
+    ("V_PREV", 3),
+    ("B3_PREV", 3),  # R e3 at the previous sample
+    ("INERTIA", 3),  # the inertia diagonal Λ̂ implies (the belief's until the loop starts)
+    ("FORCE_OBSERVED", 3),  # the force the model leaves out (force_observer), NED, N
+)
+# X_FIXED: then rotor speeds (n), the mass window's filter (N_MASS) and window (N_MASS + 1).
+declare(globals(), "X_", STATE, "FIXED")
 
 
 def state_size(rotors: int) -> int:
@@ -47,26 +52,30 @@ def state_size(rotors: int) -> int:
 
 
 # -- the outputs ----------------------------------------------------------------------------
-OUT_THRUST = 0
-OUT_MOMENT = 1  # 3
-OUT_Q_SP = 4  # 4: the reference attitude
-OUT_FINITE = 8
-OUT_STAGE = 9  # 1: a window closed, the mass law waits for the stack (closed window below)
-OUT_GRADIENT = 10
-OUT_Y_M, OUT_E_X, OUT_E_V = 11, 14, 17  # 3 each: what the mass law reads
-OUT_ESTIMATES = 20  # 9: Controller.estimate_vector
-OUT_CLOSED = 29  # 7: the closed window
-OUT_SIZE = OUT_CLOSED + N_MASS + 1
+OUTPUTS = (
+    ("THRUST", 1),
+    ("MOMENT", 3),
+    ("Q_SP", 4),  # the reference attitude
+    ("FINITE", 1),
+    ("STAGE", 1),  # a window closed, the mass law waits for the stack (closed window below)
+    ("GRADIENT", 1),
+    ("Y_M", 3), ("E_X", 3), ("E_V", 3),  # what the mass law reads
+    ("ESTIMATES", 9),  # Controller.estimate_vector
+    ("CLOSED", N_MASS + 1),  # the closed window
+)
+declare(globals(), "OUT_", OUTPUTS)
 
 # -- the constants (MracController._prm) ------------------------------------------------------
-P_K_P, P_K_D, P_G, P_TAN_TILT = 0, 1, 2, 3
-P_K_F, P_W_MIN, P_W_MAX, P_TAU = 4, 5, 6, 7
-P_ADAPT_FROM = 8
-P_FILTER_S, P_WINDOW_S, P_RECORD = 9, 10, 11
-P_GAMMA_M, P_C1, P_MASS_LO, P_MASS_HI = 12, 13, 14, 15  # (the ICL gain: mrac_step's m_gain)
-P_FORCE_RATE = 16  # the force observer's bandwidth (1/s; 0: no observer)
-P_FORCE_BOUNDS = 17  # 2: its compensation's dead zone and bound, of the estimated weight
-P_SIZE = 19
+CONSTANTS = (
+    ("K_P", 1), ("K_D", 1), ("G", 1), ("TAN_TILT", 1),
+    ("K_F", 1), ("W_MIN", 1), ("W_MAX", 1), ("TAU", 1),  # the belief's rotors
+    ("ADAPT_FROM", 1),
+    ("FILTER_S", 1), ("WINDOW_S", 1), ("RECORD", 1),
+    ("GAMMA_M", 1), ("C1", 1), ("MASS_LO", 1), ("MASS_HI", 1),  # (the ICL gain: m_gain)
+    ("FORCE_RATE", 1),  # the force observer's bandwidth (1/s; 0: no observer)
+    ("FORCE_BOUNDS", 2),  # its compensation's dead zone and bound, of the estimated weight
+)
+declare(globals(), "P_", CONSTANTS)
 
 _NO_FIT = np.zeros(0)
 _NO_FORCE = np.zeros(3)
