@@ -23,7 +23,7 @@ import numpy as np
 
 from companion.mavlink import codec, decode_frames, encode, mavlink
 from sitl_plant import telemetry
-from sitl_plant.firmware.autopilot import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
+from sitl_plant.firmware.core import DENIED, UNSUPPORTED, ACCEPTED, Setpoint
 from sitl_plant.firmware.mission import (GLOBAL_FRAMES, RELATIVE_FRAMES, MissionItem,
                                          MissionTransfer)
 from sitl_plant.firmware.params import ParamError

@@ -16,7 +16,8 @@ import numpy as np
 
 
 from companion.types import Airframe, VehicleState
-from sitl_plant.firmware.autopilot import PX4_SITL_HOME, Autopilot
+from sitl_plant.firmware.core import PX4_SITL_HOME, FirmwareCore
+from sitl_plant.firmware.px4 import PX4
 from sitl_plant.physics.events import apply_event
 from sitl_plant.firmware.params import Parameters
 from sitl_plant.physics.battery import LipoPack, rotor_power_w
@@ -29,7 +30,7 @@ class SimulatedVehicle:
     def __init__(self, airframe: Airframe, control_rate_hz: float = 250.0,
                  physics_rate_hz: float = 1000.0, params: Parameters | None = None,
                  sensors: SensorConfig | None = None, seed: int = 0, events=(),
-                 home_geodetic=PX4_SITL_HOME, firmware: type[Autopilot] = Autopilot) -> None:
+                 home_geodetic=PX4_SITL_HOME, firmware: type[FirmwareCore] = PX4) -> None:
         self.plant = Plant(airframe, physics_rate_hz)
         self.plant.reset([0.0, 0.0, 0.0], np.zeros(3), [1.0, 0.0, 0.0, 0.0], np.zeros(3),
                          on_ground=True)

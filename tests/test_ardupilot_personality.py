@@ -11,7 +11,7 @@ import pytest
 
 from companion.airframes import load_airframe
 from sitl_plant.firmware.ardupilot import ArduCopter
-from sitl_plant.firmware.autopilot import ACCEPTED, FAILED, LANDED_IN_AIR, LANDED_ON_GROUND
+from sitl_plant.firmware.core import ACCEPTED, FAILED, LANDED_IN_AIR, LANDED_ON_GROUND
 from sitl_plant.physics.plant import Plant
 from tests.sitl_server import (GCS_PEER, ack_for, drain, mavutil, pymavlink_link, sitl,
                                wait_message, worker_instance)
@@ -174,7 +174,7 @@ GUIDED_TOL_M = 0.2  # position hold of the PX4-like loops, settled
 def test_guided_position_target_is_flown_to_and_held():
     """SET_POSITION_TARGET_LOCAL_NED in GUIDED (the issue: ignored before, the vehicle stayed
     at its take-off point): flown to at WPNAV_SPEED and held without renewal."""
-    from sitl_plant.firmware.autopilot import Setpoint
+    from sitl_plant.firmware.core import Setpoint
 
     c = Copter()
     c.airborne()
@@ -185,7 +185,7 @@ def test_guided_position_target_is_flown_to_and_held():
 
 
 def test_guided_velocity_target_stops_when_not_renewed():
-    from sitl_plant.firmware.autopilot import Setpoint
+    from sitl_plant.firmware.core import Setpoint
 
     c = Copter()
     c.airborne()
@@ -280,7 +280,7 @@ HEADING_TOL_DEG = 2.0  # the heading loop settled; the bearing frozen 2 m before
 def test_a_guided_destination_is_faced_by_wp_yaw_behavior(behaviour, expected_deg):
     """ArduCopter turns toward a position target that has no yaw (WP_YAW_BEHAVIOR 1 or 2; the
     default 2): (4, 2) m from the take-off point is a bearing of atan2(2, 4) = 26.57 deg."""
-    from sitl_plant.firmware.autopilot import Setpoint
+    from sitl_plant.firmware.core import Setpoint
 
     c = Copter()
     c.ap.params.set("WP_YAW_BEHAVIOR", behaviour)
@@ -296,7 +296,7 @@ def test_a_guided_velocity_target_is_faced_once_faster_than_5_percent_of_wpnav_s
         east_m_s, expected_deg):
     """AC_PosControl turns the vehicle along a velocity target without a yaw, once it asks
     for more than 5 % of WPNAV_SPEED (10 m/s: 0.5 m/s); slower, the heading is kept."""
-    from sitl_plant.firmware.autopilot import Setpoint
+    from sitl_plant.firmware.core import Setpoint
 
     c = Copter()
     c.airborne()
@@ -321,7 +321,7 @@ def _waypoint(north_m, east_m, up_m, command=16, params=(0.0, 0.0, 0.0, 0.0)):
 def test_guided_requests_and_reposition_fly_to_a_destination_in_guided_only():
     """MISSION_ITEM with current = 2 (guided request) needs GUIDED; DO_REPOSITION switches to
     GUIDED when its CHANGE_MODE flag is set, and is denied outside GUIDED without it."""
-    from sitl_plant.firmware.autopilot import DENIED
+    from sitl_plant.firmware.core import DENIED
 
     c = Copter()
     c.airborne()

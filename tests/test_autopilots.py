@@ -10,7 +10,7 @@ import pytest
 from companion.daemon.autopilots import ArduPilot, ProfileError, Px4
 from companion.mavlink import mavlink
 from sitl_plant.firmware.ardupilot import MODE_NUMBERS
-from sitl_plant.firmware.autopilot import custom_mode
+from sitl_plant.firmware.px4 import custom_mode
 
 
 def heartbeat(autopilot, custom):

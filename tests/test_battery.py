@@ -9,7 +9,8 @@ import pytest
 from companion.airframes import load_airframe
 from companion.daemon.battery import FACTOR_RANGE, VoltageCompensation, speed_scaled_outputs
 from companion.types import GRAVITY_M_S2
-from sitl_plant.firmware.autopilot import ACCEPTED, Autopilot, Setpoint
+from sitl_plant.firmware.core import ACCEPTED, Setpoint
+from sitl_plant.firmware.px4 import PX4
 from sitl_plant.firmware.params import Parameters
 from sitl_plant.physics.battery import (V_REFERENCE_CELL, LipoPack, default_pack,
                                         open_circuit_cell_v, rotor_power_w)
@@ -101,7 +102,7 @@ def test_px4_scales_thrust_and_torque_with_the_cell_voltage_when_enabled():
     controls = np.array([0.05, -0.02, 0.01, 0.4])
 
     def outputs(enabled, cell_v, sent):
-        ap = Autopilot(af, Parameters({"MC_BAT_SCALE_EN": enabled}))
+        ap = PX4(af, Parameters({"MC_BAT_SCALE_EN": enabled}))
         ap.battery_cell_v, ap.battery_remaining = cell_v, 0.5
         ap.arm(0.0, True)
         ap.landed_state = 2  # in the air: the offboard controls are flown
@@ -150,6 +151,6 @@ def test_reported_outputs_are_read_at_the_speed_they_give_now():
 
 
 def test_px4_accepts_the_battery_parameters():
-    ap = Autopilot(load_airframe("seed000-quad"))
+    ap = PX4(load_airframe("seed000-quad"))
     assert ap.params["BAT1_N_CELLS"] == 4 and ap.params["MC_BAT_SCALE_EN"] == 0
     assert ap.params.set("COM_LOW_BAT_ACT", 2) == 2 and ap.land(0.0) != ACCEPTED  # disarmed

@@ -23,7 +23,6 @@ import pytest
 from companion.config import load_config
 from companion.daemon.flight_config import flight_config_from_mapping
 from companion.daemon.service import CompanionService
-from companion.mavlink import mavlink
 from tests.test_companion_service import FakeLink
 from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, Companion, mavutil, pymavlink_link,
                                 refused_flight, sitl, wait_message, worker_instance)

@@ -22,7 +22,7 @@ from hypothesis import strategies as st
 from companion.daemon.link import MavlinkLink
 from companion.mavlink import codec, mavlink
 from tests.sitl_server import worker_instance
-from tests.test_companion_service import DT, attitude, feed, fly, flying_service, position
+from tests.test_companion_service import DT, feed, fly, flying_service, position
 from tools.fuzz_daemon import FrameFuzzer, run
 
 FUZZ_FRAMES = 20_000  # the suite's run; tools/fuzz_daemon.py defaults to 1,000,000

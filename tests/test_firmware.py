@@ -9,9 +9,9 @@ import pytest
 
 from companion.airframes import load_airframe
 from companion.geometry import euler_from_quat
-from sitl_plant.firmware.autopilot import (ACCEPTED, DENIED, LANDED_IN_AIR, LANDED_ON_GROUND,
-                                           TEMPORARILY_REJECTED, Autopilot, Setpoint,
-                                           custom_mode)
+from sitl_plant.firmware.core import (ACCEPTED, DENIED, LANDED_IN_AIR, LANDED_ON_GROUND,
+                                      TEMPORARILY_REJECTED, Setpoint)
+from sitl_plant.firmware.px4 import PX4, custom_mode
 from sitl_plant.firmware.params import ParamError, Parameters
 from sitl_plant.physics.plant import Plant
 
@@ -24,7 +24,7 @@ class Flight:
         self.af = load_airframe(airframe)
         self.plant = Plant(self.af)
         self.plant.reset([0, 0, 0], np.zeros(3), [1, 0, 0, 0], np.zeros(3), on_ground=True)
-        self.ap = Autopilot(self.af, params)
+        self.ap = PX4(self.af, params)
         self.t = 0.0
 
     def fly(self, seconds, setpoint=None):

@@ -182,7 +182,7 @@ def test_a_reposition_without_the_change_mode_flag_leaves_the_mode_alone():
     """PX4's commander: MAV_DO_REPOSITION_FLAGS_CHANGE_MODE switches to Hold; without it the
     go-to is flown only in Hold already, answered ACCEPTED up to v1.14, UNSUPPORTED from
     v1.15."""
-    from sitl_plant.firmware.autopilot import ACCEPTED, UNSUPPORTED
+    from sitl_plant.firmware.core import ACCEPTED, UNSUPPORTED
 
     v = SimulatedVehicle(load_airframe("seed000-quad"))
     ap = v.autopilot

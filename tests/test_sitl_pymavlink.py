@@ -9,7 +9,7 @@ import time
 
 import pytest
 
-from sitl_plant.firmware.autopilot import LANDED_IN_AIR, LANDED_ON_GROUND
+from sitl_plant.firmware.core import LANDED_IN_AIR, LANDED_ON_GROUND
 from tests.sitl_server import (GCS_PEER, OFFBOARD_PEER, ack_for, drain, pymavlink_link, sitl,
                                wait_message, worker_instance)
 

@@ -124,8 +124,8 @@ def main() -> None:
     if args.json:
         print(json.dumps(rows))
         return
-    print(f"| link | completed | tracking RMSE (cm) | mass (%) | inertia x, y, z (%) | "
-          f"setpoints | stale states | out of order | divergences |")
+    print("| link | completed | tracking RMSE (cm) | mass (%) | inertia x, y, z (%) | "
+          "setpoints | stale states | out of order | divergences |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         if "error" in r:

@@ -3,6 +3,6 @@ offboard rules, rate/attitude/position controllers, mixer, battery. No I/O: the 
 bridge feeds it commands and setpoints and reads its state."""
 
 from sitl_plant.firmware.ardupilot import ArduCopter
-from sitl_plant.firmware.autopilot import Autopilot
+from sitl_plant.firmware.px4 import PX4
 
-PERSONALITIES = {"px4": Autopilot, "ardupilot": ArduCopter}
+PERSONALITIES = {"px4": PX4, "ardupilot": ArduCopter}

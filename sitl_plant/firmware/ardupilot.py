@@ -21,6 +21,10 @@ ArduCopter's GCS_Mavlink.cpp and mode_guided.cpp):
 - Motor outputs as SERVO_OUTPUT_RAW (PWM µs); the parameter table adds ArduPilot's names
   (GUID_OPTIONS, GUID_TIMEOUT, WPNAV_SPEED_UP/DN in cm/s, LAND_SPEED, DISARM_DELAY) to the
   control loops' gains, which keep the names of the shared PX4-like loops.
+
+The arming mechanics, land detection, the control cascade and the mission runner are the
+core's (:mod:`sitl_plant.firmware.core`); this module is the rest, readable alone (it does not
+build on the PX4 personality).
 """
 
 from __future__ import annotations
@@ -30,9 +34,9 @@ import math
 import numpy as np
 
 from companion.mavlink import mavlink
-from sitl_plant.firmware.autopilot import (ACCEPTED, DENIED, FAILED, LANDED_ON_GROUND, Autopilot,
-                                           Setpoint)
-from sitl_plant.firmware.control import attitude_from_thrust, attitude_rate_setpoint
+from sitl_plant.firmware.core import (ACCEPTED, DENIED, FAILED, LANDED_ON_GROUND,
+                                      TAKEOFF_REACHED_M, FirmwareCore, Setpoint)
+from sitl_plant.firmware.control import attitude_from_thrust
 from sitl_plant.firmware.mission import MissionItem, RouteHeading, cruise_toward
 from sitl_plant.firmware.params import SPECS, ParamSpec, Parameters
 
@@ -83,7 +87,9 @@ class _MissionParams:
         return self.params[name] if alias is None else self.params[alias] / 100.0
 
 
-class ArduCopter(Autopilot):
+class ArduCopter(FirmwareCore):
+    """One vehicle's firmware with ArduCopter's behaviour."""
+
     personality = "ardupilot"
     autopilot_id = 3  # MAV_AUTOPILOT_ARDUPILOTMEGA
     version = (4, 5, 7)  # ArduCopter, reported in AUTOPILOT_VERSION
@@ -91,10 +97,13 @@ class ArduCopter(Autopilot):
     param_specs = ARDUPILOT_SPECS
     external_mode = "GUIDED"
     warm_up_params = ({"GUID_OPTIONS": 0}, {"GUID_OPTIONS": THRUST_AS_THRUST})
+    initial_mode = "STABILIZE"
+    # AUTO flies the mission from item 1: item 0 is home (ArduPilot's mission numbering).
+    mission_mode, rtl_mode, hold_mode, first_item = "AUTO", "RTL", "LOITER", 1
+    holds_on_entry = HOLDING_MODES + GUIDED_MODES
 
     def __init__(self, airframe, params: Parameters | None = None) -> None:
         super().__init__(airframe, params)
-        self.mode = "STABILIZE"
         self._takeoff_active = False
         self._armed_on_ground_t: float | None = None
         self._timed_out = False
@@ -114,13 +123,8 @@ class ArduCopter(Autopilot):
     # -- commands -------------------------------------------------------------------------
     def _set_mode(self, name: str, t_s: float) -> None:
         if name != self.mode:
-            self._takeoff_active = False
+            self._takeoff_active = False  # a mode change ends a guided take-off
         super()._set_mode(name, t_s)
-        if name in HOLDING_MODES or name in GUIDED_MODES:
-            self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
-
-    # AUTO flies the mission from item 1: item 0 is home (ArduPilot's mission numbering).
-    mission_mode, rtl_mode, hold_mode, first_item = "AUTO", "RTL", "LOITER", 1
 
     @property
     def land_speed_m_s(self) -> float:
@@ -168,9 +172,7 @@ class ArduCopter(Autopilot):
             return FAILED
         alt = 2.5 if altitude_m is None or not math.isfinite(altitude_m) or altitude_m <= 0 \
             else altitude_m
-        target = self._p.copy()
-        target[2] = self.home_ned_m[2] - alt
-        self.takeoff_target, self.hold_yaw = target, self._yaw
+        self._climb_target(alt)
         self._takeoff_active = True
         self.setpoint = None
         return ACCEPTED
@@ -246,12 +248,13 @@ class ArduCopter(Autopilot):
     def _landing(self) -> bool:
         return self.mode == "LAND" or self._mission_landing
 
-    def _update_landed(self, t_s, v, on_ground) -> None:
-        super()._update_landed(t_s, v, on_ground)
-        if (self.mode == "LAND" and self.armed and self.landed_state == LANDED_ON_GROUND
-                and self._touchdown_t is not None and t_s - self._touchdown_t >= LAND_DISARM_S):
-            self._touchdown_t = None
-            self.arm(t_s, False)
+    def _touchdown_disarm_s(self) -> float:
+        """LAND disarms LAND_DISARM_S after touchdown; any landing, after the land detector's
+        COM_DISARM_LAND (of the shared parameter table) if that is sooner."""
+        delay = super()._touchdown_disarm_s()
+        if self.mode != "LAND":
+            return delay
+        return LAND_DISARM_S if delay < 0 else min(delay, LAND_DISARM_S)
 
     # -- the loop -------------------------------------------------------------------------
     def _controls(self, t_s, dt, p, v, q, omega) -> np.ndarray:
@@ -259,21 +262,14 @@ class ArduCopter(Autopilot):
         if self.mode != "GUIDED":
             self.turn_rate_rad_s = None
         if self.mode == "LAND":
-            hold = self.hold_position
-            q_sp, thrust = self.pos_ctl.update(p, v, dt, np.array([hold[0], hold[1], p[2]]),
-                                               np.array([0.0, 0.0, pr["LAND_SPEED"] / 100.0]),
-                                               None, self.hold_yaw)
-            return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr), omega, dt, thrust)
+            q_sp, thrust = self._descend(dt, p, v, self.land_speed_m_s, self.hold_yaw)
+            return self._attitude_loop(q, q_sp, omega, dt, thrust)
         if self.mode in GUIDED_MODES and self._takeoff_active:
-            target = self.takeoff_target
-            if abs(p[2] - target[2]) < 0.1:
+            if abs(p[2] - self.takeoff_target[2]) < TAKEOFF_REACHED_M:
                 self._takeoff_active = False
-                self.hold_position = target.copy()
-            climb = pr["WPNAV_SPEED_UP"] / 100.0
-            q_sp, thrust = self.pos_ctl.update(p, v, dt, np.array([target[0], target[1], p[2]]),
-                                               np.array([0.0, 0.0, -climb if p[2] > target[2]
-                                                         else 0.0]), None, self.hold_yaw)
-            return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr), omega, dt, thrust)
+                self.hold_position = self.takeoff_target.copy()
+            q_sp, thrust = self._climb(dt, p, v, pr["WPNAV_SPEED_UP"] / 100.0, self.hold_yaw)
+            return self._attitude_loop(q, q_sp, omega, dt, thrust)
         sp = self.setpoint
         if self.mode == "GUIDED" and sp is not None and sp.kind == "local":
             return self._guided_local(sp, t_s, dt, p, v, q, omega)
@@ -281,11 +277,13 @@ class ArduCopter(Autopilot):
             if self.offboard_available(t_s):
                 return self._guided_target(sp, dt, p, v, q, omega)
             # Timed out: level, hold the altitude, keep the heading.
-            q_sp, thrust = self.pos_ctl.update(p, v, dt, None, np.array([v[0], v[1], 0.0]),
-                                               None, self._yaw)
-            return self._rate_loop(attitude_rate_setpoint(q, attitude_from_thrust(
-                np.array([0.0, 0.0, -1.0]), self._yaw), pr), omega, dt, thrust)
-        return super()._controls(t_s, dt, p, v, q, omega)
+            _, thrust = self.pos_ctl.update(p, v, dt, None, np.array([v[0], v[1], 0.0]), None,
+                                            self._yaw)
+            level = attitude_from_thrust(np.array([0.0, 0.0, -1.0]), self._yaw)
+            return self._attitude_loop(q, level, omega, dt, thrust)
+        if self._flying_runner():  # AUTO, RTL, a go-to
+            return self._fly_runner(t_s, dt, p, v, q, omega)
+        return self._hold(dt, p, v, q, omega)  # STABILIZE, ALT_HOLD, LOITER, BRAKE, GUIDED
 
     def condition_yaw(self, t_s: float, params: list[float]) -> int:
         """MAV_CMD_CONDITION_YAW in GUIDED (ArduCopter's mode_guided): param 1 the heading
@@ -383,8 +381,7 @@ class ArduCopter(Autopilot):
             self.hold_yaw, self.turn_rate_rad_s = self._yaw, None
             q_sp, thrust = self.pos_ctl.update(p, v, dt, position, velocity, acceleration,
                                                self._yaw)
-            return self._rate_loop(attitude_rate_setpoint(q, q_sp, pr, sp.yaw_rate), omega, dt,
-                                   thrust)
+            return self._attitude_loop(q, q_sp, omega, dt, thrust, sp.yaw_rate)
         # The target's heading, the one CONDITION_YAW asked for, or the destination's.
         if sp.yaw is not None:
             self.hold_yaw, self.turn_rate_rad_s = sp.yaw, None
@@ -409,5 +406,4 @@ class ArduCopter(Autopilot):
                                             None, self._yaw)
         if sp.kind == "rates":
             return self._rate_loop(sp.rates, omega, dt, thrust)
-        return self._rate_loop(attitude_rate_setpoint(q, sp.q, pr, sp.yaw_rate or 0.0), omega, dt,
-                               thrust)
+        return self._attitude_loop(q, sp.q, omega, dt, thrust, sp.yaw_rate or 0.0)

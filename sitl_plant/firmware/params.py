@@ -85,7 +85,7 @@ SPECS: dict[str, ParamSpec] = {
     "COM_OBL_RC_ACT": ParamSpec(5, 0, 7, integer=True,
                                 description="offboard loss action: 0 position, 4 land, 5 hold"),
     "COM_DISARM_LAND": ParamSpec(2.0, -1.0, 20.0, description="s on ground before disarm"),
-    # The pack: the vehicle's defaults (Autopilot.default_params) fit its airframe.
+    # The pack: the vehicle's defaults (FirmwareCore.default_params) fit its airframe.
     "BAT1_N_CELLS": ParamSpec(3, 1, 14, integer=True, description="cells in series"),
     "BAT1_CAPACITY": ParamSpec(5000.0, 1.0, 100000.0, description="mAh"),
     "BAT1_R_INTERNAL": ParamSpec(-1.0, -1.0, 0.2,

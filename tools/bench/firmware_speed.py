@@ -1,7 +1,7 @@
 """Emulated autopilot speed: microseconds per control step of the firmware a served vehicle
 runs (sitl_plant.firmware), in each kind of flight it does.
 
-Every step of a served vehicle at 250 Hz control runs one ``Autopilot.step``: position hold,
+Every step of a served vehicle at 250 Hz control runs one ``FirmwareCore.step``: position hold,
 an offboard position setpoint turning the heading, offboard body rates, a mission leg. The
 plant is not stepped (the state is held), so this is the firmware alone; best of
 ``--repeat`` runs of ``--steps`` steps each, for the PX4 and ArduPilot personalities.
@@ -20,14 +20,15 @@ import numpy as np
 from companion.airframes import load_airframe
 from companion.mavlink import mavlink
 from sitl_plant.firmware.ardupilot import ArduCopter
-from sitl_plant.firmware.autopilot import Autopilot, Setpoint
+from sitl_plant.firmware.core import FirmwareCore, Setpoint
 from sitl_plant.firmware.mission import MissionItem
+from sitl_plant.firmware.px4 import PX4
 
 DT_S = 0.004
 HOVER_NED_M = np.array([0.0, 0.0, -3.0])
 
 
-def flight(personality: type[Autopilot], kind: str) -> Autopilot:
+def flight(personality: type[FirmwareCore], kind: str) -> FirmwareCore:
     ap = personality(load_airframe("generic-quad-x"))
     ap.arm(0.0, True)
     ap.landed_state = 2  # in the air: every loop runs, integrators included
@@ -45,7 +46,7 @@ def flight(personality: type[Autopilot], kind: str) -> Autopilot:
     return ap
 
 
-def time_steps(ap: Autopilot, steps: int) -> float:
+def time_steps(ap: FirmwareCore, steps: int) -> float:
     p, v = HOVER_NED_M.copy(), np.zeros(3)
     q, omega = np.array([1.0, 0.0, 0.0, 0.0]), np.zeros(3)
     t = 0.0
@@ -63,7 +64,7 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=20000)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
-    for personality in (Autopilot, ArduCopter):
+    for personality in (PX4, ArduCopter):
         for kind in ("position hold", "offboard position + yaw", "offboard rates",
                      "mission leg"):
             best = min(time_steps(flight(personality, kind), args.steps)

@@ -1,28 +1,36 @@
-"""The emulated PX4 autopilot: arming, flight modes, offboard rules, failsafes, controllers.
+"""The personality-neutral core of the emulated autopilot: what every multirotor firmware does.
 
-It behaves as PX4 does toward MAVLink clients (see shared/reference/mavlink-px4-emulation.md):
+:class:`FirmwareCore` holds the vehicle's firmware state (armed, mode name, landed state, the
+last external setpoint, the hold point, home, the mission and what an auto mode flies) and the
+machinery every personality shares:
 
-- Modes (PX4 custom_mode = ``sub << 24 | main << 16``): POSCTL (position hold without sticks),
-  AUTO.TAKEOFF (climb to MIS_TAKEOFF_ALT above home, then Hold), AUTO.LOITER (Hold),
-  AUTO.LAND (descend at MPC_LAND_SPEED, disarm COM_DISARM_LAND after touchdown), OFFBOARD.
-  Other PX4 modes are refused (DENIED).
-- Offboard: every setpoint is proof of life in any mode; OFFBOARD is refused with
-  TEMPORARILY_REJECTED unless a setpoint arrived within COM_OF_LOSS_T; in OFFBOARD, no setpoint
-  for COM_OF_LOSS_T triggers COM_OBL_RC_ACT (4: Land; anything else: Hold), announced in a
-  status text. Setpoints: body rates + normalised thrust, attitude + thrust, position /
-  velocity / acceleration (local NED) and actuator controls (normalised roll, pitch, yaw
-  moment and thrust: the torque mode).
-- Arming only on the ground (or forced), disarming only on the ground (or forced).
-- Land detection from the plant's ground contact, the thrust and the vertical speed.
+- ``step``: sensed state → normalised motor outputs (supervision, land detection, idle on the
+  ground, the personality's controls, battery scaling, the mixer);
+- arming mechanics (only on the ground unless forced; home is where the vehicle arms);
+- the landed-state machine (ground contact, take-off, landing) and the disarm after touchdown;
+- the control cascade below the mode logic (:mod:`sitl_plant.firmware.control`): heading
+  smoothing, position loop, attitude and rate loops;
+- the mission runner's plumbing (:mod:`sitl_plant.firmware.mission`): loading, the current
+  item, flying a mission, a return to launch or a go-to, reporting items reached.
 
-All times are simulation time, passed in by the caller; the class reads no clock.
-Command results use MAVLink's MAV_RESULT values.
+A personality (:mod:`sitl_plant.firmware.px4`, :mod:`sitl_plant.firmware.ardupilot`) is a
+peer subclass that supplies what a MAVLink client sees differ: its identity (the class
+attributes below), its mode table (``custom_mode``, ``base_mode``, ``set_mode``), its
+setpoint rules (``attitude_target``, ``offboard_available``), its commands (``takeoff``,
+``takeoff_command``, ``land``, ``reposition``, ``condition_yaw``, ``guided_request``), its
+failsafes (``_supervise``), when it spins up and lands (``_leaving_ground``, ``_taking_off``,
+``_landing``, ``_touchdown_disarm_s``) and the controls of its modes (``_controls``). A third
+personality subclasses this class and fills in the same list; nothing here names a mode.
+
+All times are simulation time, passed in by the caller; the class reads no clock. Command
+results use MAVLink's MAV_RESULT values.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+from abc import ABC, abstractmethod
 from collections import deque
 from dataclasses import dataclass
 
@@ -35,23 +43,13 @@ from companion.types import GRAVITY_M_S2, Airframe
 from sitl_plant.firmware.control import (HeadingSmoothing, PositionController, RateController,
                                          attitude_rate_setpoint)
 from sitl_plant.firmware.mission import NAV_RTL, MissionItem, MissionRunner, RouteHeading
-from sitl_plant.firmware.params import SPECS, Parameters
+from sitl_plant.firmware.params import SPECS, ParamSpec, Parameters
 from sitl_plant.physics.battery import default_pack
 
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 LANDED_ON_GROUND, LANDED_IN_AIR, LANDED_TAKEOFF, LANDED_LANDING = 1, 2, 3, 4
-
-MODES: dict[str, tuple[int, int]] = {
-    "MANUAL": (1, 0), "ALTCTL": (2, 0), "POSCTL": (3, 0), "AUTO.READY": (4, 1),
-    "AUTO.TAKEOFF": (4, 2), "AUTO.LOITER": (4, 3), "AUTO.MISSION": (4, 4), "AUTO.RTL": (4, 5),
-    "AUTO.LAND": (4, 6), "ACRO": (5, 0), "OFFBOARD": (6, 0), "STABILIZED": (7, 0),
-}
-MODE_NAMES = {v: k for k, v in MODES.items()}
 PX4_SITL_HOME = (47.397742, 8.545594, 488.0)  # PX4 SITL's default home (lat, lon, alt AMSL)
-FLYABLE = ("POSCTL", "AUTO.TAKEOFF", "AUTO.LOITER", "AUTO.LAND", "OFFBOARD", "AUTO.MISSION",
-           "AUTO.RTL")
-TAKEOFF_REACHED_M = 0.1  # AUTO.TAKEOFF ends this close to its altitude
-MAX_BODY_RATE_RAD_S = 35.0  # 2000 deg/s, a gyro's range: anything above is a bad setpoint
+TAKEOFF_REACHED_M = 0.1  # a take-off ends this close to its altitude
 IDLE = 0.0
 # The reference quad's rate gains where they differ from PX4's defaults (an airframe file's
 # ``param set-default``). Yaw: its authority / inertia is 12 s^-2 per unit torque, a
@@ -74,11 +72,6 @@ def _generic_rate_bandwidth() -> np.ndarray:
     return torque_authority(generic) / generic.inertia_diagonal
 
 
-def custom_mode(name: str) -> int:
-    main, sub = MODES[name]
-    return (sub << 24) | (main << 16)
-
-
 @dataclass
 class Setpoint:
     kind: str  # "rates", "attitude", "local", "actuators"
@@ -94,23 +87,26 @@ class Setpoint:
     controls: np.ndarray | None = None  # roll, pitch, yaw (−1..1), thrust (0..1)
 
 
-class Autopilot:
-    """One vehicle's firmware (PX4's behaviour). ``step`` turns sensed state into normalised
-    motor outputs. A personality (:mod:`sitl_plant.firmware.ardupilot`) overrides the mode
-    table, the setpoint rules and the hooks below."""
+class FirmwareCore(ABC):
+    """One vehicle's firmware without a personality; see the module docstring for what a
+    personality subclass supplies (the abstract methods: a subclass that leaves one out
+    cannot be built, and the error names it)."""
 
-    personality = "px4"
-    autopilot_id = 12  # MAV_AUTOPILOT_PX4
-    # The release reported in AUTOPILOT_VERSION (sitl-plant serve --px4-version). 1.13.3 is the
-    # last that takes SET_ACTUATOR_CONTROL_TARGET (removed in v1.14, PX4-Autopilot pull
-    # request 20837): the default, so that both offboard modes can be flown.
-    version = (1, 13, 3)
-    TORQUE_SETPOINTS_REMOVED = (1, 14, 0)
-    REPOSITION_NEEDS_MODE_FLAG = (1, 15, 0)  # DO_REPOSITION without it: UNSUPPORTED
-    outputs_stream = "ACTUATOR_OUTPUT_STATUS"
-    param_specs = SPECS
-    external_mode = "OFFBOARD"  # where the firmware flies a companion's setpoints
+    # -- a personality's identity (its subclass sets every one) ---------------------------
+    personality: str  # "px4", "ardupilot": sitl-plant serve --autopilot
+    autopilot_id: int  # HEARTBEAT autopilot (MAV_AUTOPILOT)
+    version: tuple[int, int, int]  # the release reported in AUTOPILOT_VERSION
+    outputs_stream: str  # the motor-output message it streams
+    param_specs: dict[str, ParamSpec] = SPECS
+    external_mode: str  # where the firmware flies a companion's setpoints
     warm_up_params: tuple[dict[str, float], ...] = ({},)  # settings that change code paths
+    initial_mode: str  # the mode at power-up
+    mission_mode: str  # flies the uploaded mission
+    rtl_mode: str  # returns to launch
+    hold_mode: str  # holds position; where a go-to and a finished mission end
+    holds_on_entry: tuple[str, ...] = ()  # modes that hold where they are entered
+    first_item = 0  # the first item a mission mode flies
+    takes_torque_setpoints = False  # SET_ACTUATOR_CONTROL_TARGET handled
 
     def __init__(self, airframe: Airframe, params: Parameters | None = None) -> None:
         self.airframe = airframe
@@ -121,7 +117,7 @@ class Autopilot:
         self.pos_ctl = PositionController(self.params)
         self.heading = HeadingSmoothing()
         self.armed = False
-        self.mode = "AUTO.LOITER"
+        self.mode = self.initial_mode
         self.landed_state = LANDED_ON_GROUND
         self.setpoint: Setpoint | None = None
         self.hold_position: np.ndarray | None = None
@@ -148,7 +144,6 @@ class Autopilot:
         # The pack as the vehicle measures it (set before each step; None: no battery).
         self.battery_cell_v: float | None = None
         self.battery_remaining: float | None = None
-        self._battery_warned = 0  # 1 low announced, 2 critical acted on
 
     @staticmethod
     def _hover_fraction(airframe: Airframe) -> float:
@@ -179,19 +174,10 @@ class Autopilot:
                 values[f"MC_{axis}RATE_{term}"] = gain * scale
         return Parameters(values, cls.param_specs)
 
-    @property
-    def base_mode(self) -> int:
-        """HEARTBEAT base_mode: custom mode enabled (1), armed (128)."""
-        return 1 | (128 if self.armed else 0)
-
     # -- status ---------------------------------------------------------------------------
     @property
     def heading_rad(self) -> float:
         return self._yaw
-
-    @property
-    def custom_mode(self) -> int:
-        return custom_mode(self.mode)
 
     def say(self, severity: int, text: str) -> None:
         """Queue a STATUSTEXT (severity as MAV_SEVERITY: 4 warning, 6 info)."""
@@ -205,7 +191,7 @@ class Autopilot:
         if name != self.runner_mode:
             self.runner = self.runner_mode = None
             self._mission_landing = False
-        if name in ("AUTO.LOITER", "POSCTL"):
+        if name in self.holds_on_entry:
             self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
 
     @property
@@ -227,39 +213,29 @@ class Autopilot:
         self.armed = arm
         self.rate_ctl.reset()
         self.pos_ctl.reset()
-        if arm:  # PX4 keeps the mode; home is where the vehicle arms
+        if arm:  # the mode is kept; home is where the vehicle arms
             self.home_ned_m = self._p.copy()
             self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
         self.say(6, "Armed" if arm else "Disarmed")
         return ACCEPTED
 
-    def set_mode(self, t_s: float, main: int, sub: int) -> int:
-        name = MODE_NAMES.get((main, sub if main == 4 else 0))
-        if name is None or name not in FLYABLE:
-            self.say(4, f"Mode {main}/{sub} not supported")
-            return DENIED
-        if name == "OFFBOARD" and not self.offboard_available(t_s):
-            self.say(4, "Offboard denied: no setpoint stream")
-            return TEMPORARILY_REJECTED
-        if name == "AUTO.TAKEOFF":
-            return self.takeoff(t_s)
-        if name == "AUTO.LAND":
-            return self.land(t_s)
-        if name == self.mission_mode:
-            return self.start_mission(t_s)
-        if name == self.rtl_mode:
-            return self.return_to_launch(t_s)
-        self.runner = self.runner_mode = None  # a mode asked for ends a go-to (PX4's Hold stops)
-        self._set_mode(name, t_s)
-        return ACCEPTED
+    def _flying(self, what: str) -> bool:
+        if not self.armed or self.landed_state == LANDED_ON_GROUND:
+            self.say(4, f"{what} denied: not flying")
+            return False
+        return True
 
-    # -- missions ---------------------------------------------------------------------------
-    mission_mode = "AUTO.MISSION"
-    first_item = 0  # the first item a mission mode flies
+    def _climb_target(self, altitude_m: float) -> None:
+        """A take-off from here to ``altitude_m`` above home, keeping the heading."""
+        target = self._p.copy()
+        target[2] = self.home_ned_m[2] - altitude_m
+        self.takeoff_target = target
+        self.hold_yaw = self._yaw
 
+    # -- missions -------------------------------------------------------------------------
     def set_mission(self, items: list[MissionItem]) -> None:
         """A completed upload (or a clear) replaces the mission; a mission in flight stops
-        and holds (PX4 does not fly a mission changed under it)."""
+        and holds (neither firmware flies a mission changed under it)."""
         self.mission, self.mission_current = list(items), 0
         self.mission_finished = False
         if self.mission_runner is not None:
@@ -277,12 +253,9 @@ class Autopilot:
         return MissionRunner(items, self.params, self.geodetic_origin, self.home_ned_m, start,
                              self.route_heading())
 
+    @abstractmethod
     def route_heading(self) -> RouteHeading:
-        """MPC_YAW_MODE: 0 toward the waypoint, 1 toward home, 2 away from home (3 along the
-        trajectory and 4 yaw-first are not emulated: refused); the heading is locked within
-        the target's acceptance radius, as PX4's auto flight task does."""
-        face = ("waypoint", "home", "away")[int(self.params["MPC_YAW_MODE"])]
-        return RouteHeading(face, on_return=True)
+        """Where an auto mode points the vehicle (the personality's yaw-mode parameter)."""
 
     def start_mission(self, t_s: float) -> int:
         if not self.mission:
@@ -300,10 +273,8 @@ class Autopilot:
         self._fly(self._runner(self.mission, self.mission_current), self.mission_mode, t_s)
         return ACCEPTED
 
-    rtl_mode = "AUTO.RTL"
-
     def return_to_launch(self, t_s: float) -> int:
-        """Climb to RTL_RETURN_ALT above home (if lower), fly home, land, disarm."""
+        """Climb to the return altitude above home (if lower), fly home, land, disarm."""
         if not self._flying("RTL"):
             return DENIED
         self._fly(self._runner([MissionItem(0, mavlink.MAV_FRAME_MISSION, NAV_RTL, 1,
@@ -311,86 +282,23 @@ class Autopilot:
                   self.rtl_mode, t_s)
         return ACCEPTED
 
-    def reposition(self, t_s: float, item: MissionItem, speed_m_s: float | None = None,
-                   change_mode: bool = True) -> int:
-        """MAV_CMD_DO_REPOSITION (MAVSDK's goto_location, which sets param 2's
-        MAV_DO_REPOSITION_FLAGS_CHANGE_MODE): switch to Hold, fly there and stay (``item`` a
-        waypoint held for ever), at ``speed_m_s`` or MPC_XY_CRUISE. Without the flag
-        (``change_mode`` False) the mode is left alone: the navigator flies the go-to only
-        if the vehicle is already in Hold, and the commander answers ACCEPTED (to v1.14) or
-        UNSUPPORTED (v1.15's commander, which wants the flag)."""
-        if not self._flying("Reposition"):
-            return DENIED
-        answer = ACCEPTED if change_mode or self.version < self.REPOSITION_NEEDS_MODE_FLAG \
-            else UNSUPPORTED
-        if not change_mode and self.mode != self.hold_mode:
-            return answer
-        runner = self._runner([item])
-        if speed_m_s is not None:
-            runner.cruise_m_s = min(speed_m_s, self.params["MPC_XY_VEL_MAX"])
-        self._fly(runner, self.hold_mode, t_s)
-        return answer
-
-    hold_mode = "AUTO.LOITER"
-
-    def _flying(self, what: str) -> bool:
-        if not self.armed or self.landed_state == LANDED_ON_GROUND:
-            self.say(4, f"{what} denied: not flying")
-            return False
-        return True
-
     def guided_request(self, t_s: float, item: MissionItem) -> bool | None:
         """A MISSION_ITEM with current = 2 outside an upload: whether it was flown, or None if
-        this firmware does not take them (PX4: ignored, as a stray item)."""
+        this firmware does not take them (ignored, as a stray item)."""
         return None
 
     @property
+    @abstractmethod
     def land_speed_m_s(self) -> float:
-        return self.params["MPC_LAND_SPEED"]
+        """The final descent speed of a landing (m/s)."""
 
-    def takeoff(self, t_s: float, altitude_m: float | None = None) -> int:
-        if not self.armed:
-            self.say(4, "Takeoff denied: disarmed")
-            return DENIED
-        alt = self.params["MIS_TAKEOFF_ALT"] if altitude_m is None or math.isnan(altitude_m) \
-            else altitude_m
-        target = self._p.copy()
-        target[2] = self.home_ned_m[2] - alt
-        self.takeoff_target = target
-        self.hold_yaw = self._yaw
-        self._set_mode("AUTO.TAKEOFF", t_s)
-        return ACCEPTED
-
-    def takeoff_command(self, t_s: float, params: list[float]) -> int:
-        """MAV_CMD_NAV_TAKEOFF: PX4 reads param 7 as an AMSL altitude; MIS_TAKEOFF_ALT here."""
-        return self.takeoff(t_s, None)
-
-    def land(self, t_s: float) -> int:
-        if not self.armed:
-            return DENIED
-        self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
-        self._set_mode("AUTO.LAND", t_s)
-        return ACCEPTED
-
-    def condition_yaw(self, t_s: float, params: list[float]) -> int:
-        """MAV_CMD_CONDITION_YAW: PX4 takes it only inside a mission (not emulated)."""
-        return UNSUPPORTED
-
-    # -- offboard setpoints ---------------------------------------------------------------
-    def offboard_available(self, t_s: float) -> bool:
-        return (self.setpoint is not None
-                and t_s - self.setpoint.t_s <= self.params["COM_OF_LOSS_T"])
-
+    # -- external setpoints ---------------------------------------------------------------
     def submit(self, setpoint: Setpoint) -> None:
-        """A setpoint arrived (any mode): remembered, applied only in OFFBOARD."""
+        """A setpoint arrived (any mode): remembered; the personality's controls decide
+        where it is flown."""
         self.setpoint = setpoint
 
     # -- the loop -------------------------------------------------------------------------
-    @property
-    def takes_torque_setpoints(self) -> bool:
-        """Whether SET_ACTUATOR_CONTROL_TARGET is handled (PX4 before v1.14)."""
-        return self.version < self.TORQUE_SETPOINTS_REMOVED
-
     def step(self, t_s: float, p: np.ndarray, v: np.ndarray, q: np.ndarray,
              omega: np.ndarray, on_ground: bool) -> np.ndarray:
         """Normalised motor outputs for the next control interval."""
@@ -403,7 +311,7 @@ class Autopilot:
             self.outputs = np.zeros(self.airframe.rotor_count)
             return self.outputs
         if self.landed_state == LANDED_ON_GROUND and not self._leaving_ground(t_s):
-            # Armed on the ground, waiting for a take-off: rotors at idle (PX4's spool-up).
+            # Armed on the ground, waiting for a take-off: rotors at idle (a spool-up).
             self.outputs = np.full(self.airframe.rotor_count, IDLE)
             return self.outputs
         controls = self._controls(t_s, dt, p, v, q, omega)
@@ -418,70 +326,7 @@ class Autopilot:
         self.outputs = self.mixer.motor_commands(thrust_n, moment)
         return self.outputs
 
-    # -- hooks a personality overrides ----------------------------------------------------
-    def _supervise(self, t_s: float) -> None:
-        """Per-step failsafes. PX4: OFFBOARD without a setpoint for COM_OF_LOSS_T →
-        COM_OBL_RC_ACT; the battery's (:meth:`_battery_failsafe`)."""
-        if self.mode == "OFFBOARD" and not self.offboard_available(t_s):
-            action = int(self.params["COM_OBL_RC_ACT"])
-            self.say(4, "Offboard lost: " + ("landing" if action == 4 else "holding"))
-            self.land(t_s) if action == 4 else self._set_mode("AUTO.LOITER", t_s)
-        self._battery_failsafe(t_s)
-
-    def _battery_failsafe(self, t_s: float) -> None:
-        """PX4's battery failsafe (commander): below BAT_LOW_THR of the charge a warning;
-        below BAT_CRIT_THR, COM_LOW_BAT_ACT 2 lands and 3 returns (PX4 returns at critical
-        and lands at emergency; the emulation returns), 0 warns. Once each per flight."""
-        remaining = self.battery_remaining
-        if remaining is None or not self.armed or self.landed_state == LANDED_ON_GROUND:
-            return
-        if self._battery_warned < 1 and remaining < self.params["BAT_LOW_THR"]:
-            self._battery_warned = 1
-            self.say(4, "Low battery level! Return advised")
-        if self._battery_warned < 2 and remaining < self.params["BAT_CRIT_THR"]:
-            self._battery_warned = 2
-            action = int(self.params["COM_LOW_BAT_ACT"])
-            if action == 2:
-                self.say(2, "Critical battery level! Landing")
-                self.land(t_s)
-            elif action == 3:
-                self.say(2, "Critical battery level! Returning")
-                self.return_to_launch(t_s)
-            else:
-                self.say(2, "Critical battery level! Land now")
-
-    def _leaving_ground(self, t_s: float) -> bool:
-        """Whether, armed on the ground, the rotors spin up (else they idle)."""
-        return self.mode in ("AUTO.TAKEOFF", "OFFBOARD", self.mission_mode)
-
-    def _taking_off(self) -> bool:
-        return self.mode == "AUTO.TAKEOFF"
-
-    def _landing(self) -> bool:
-        return self.mode == "AUTO.LAND" or self._mission_landing
-
     _mission_landing = False  # the mission's land or return item descends
-
-    def attitude_target(self, t_s: float, mask: int, q, rates, thrust: float) -> str | None:
-        """SET_ATTITUDE_TARGET with PX4's rules; returns why it is refused, or None."""
-        if not (math.isfinite(thrust) and 0.0 <= thrust <= 1.0):
-            return "attitude target thrust"
-        if not mask & 128:
-            q = np.array(q, dtype=float)
-            if not np.all(np.isfinite(q)) or abs(np.linalg.norm(q) - 1.0) > 1e-3:
-                return "attitude target quaternion"
-            yaw_rate = None if mask & 4 else float(rates[2])
-            self.submit(Setpoint("attitude", t_s, q=q / np.linalg.norm(q), thrust=thrust,
-                                 yaw_rate=yaw_rate))
-            return None
-        rates = np.array(rates, dtype=float)
-        ignored = np.array([bool(mask & 1), bool(mask & 2), bool(mask & 4)])
-        used = rates[~ignored]
-        if not np.all(np.isfinite(used)) or np.any(np.abs(used) > MAX_BODY_RATE_RAD_S):
-            return "body rates"
-        rates[ignored] = math.nan  # ignored axes: hold
-        self.submit(Setpoint("rates", t_s, rates=rates, thrust=thrust))
-        return None
 
     def _update_landed(self, t_s: float, v: np.ndarray, on_ground: bool) -> None:
         if self._taking_off() and self.armed and self.landed_state == LANDED_ON_GROUND:
@@ -500,60 +345,19 @@ class Autopilot:
                 self.landed_state = LANDED_LANDING
             elif self.landed_state == LANDED_LANDING:
                 self.landed_state = LANDED_IN_AIR
-        delay = self.params["COM_DISARM_LAND"]
+        delay = self._touchdown_disarm_s()
         if (self.armed and self.landed_state == LANDED_ON_GROUND and self._touchdown_t is not None
                 and delay >= 0 and t_s - self._touchdown_t >= delay):
             self._touchdown_t = None
             self.arm(t_s, False)
 
-    def _controls(self, t_s, dt, p, v, q, omega) -> np.ndarray:
-        """Normalised roll, pitch, yaw torque and collective thrust for the active mode."""
-        sp = self.setpoint
-        if self.mode == "OFFBOARD" and sp is not None:
-            if sp.kind == "actuators":
-                self.rate_ctl.reset()
-                return np.clip(sp.controls, [-1, -1, -1, 0], [1, 1, 1, 1])
-            if sp.kind == "rates":
-                rates = np.where(np.isnan(sp.rates), 0.0, sp.rates)
-                return self._rate_loop(rates, omega, dt, sp.thrust)
-            if sp.kind == "attitude":
-                rate_sp = attitude_rate_setpoint(q, sp.q, self.params, sp.yaw_rate or 0.0)
-                return self._rate_loop(rate_sp, omega, dt, sp.thrust)
-            if sp.yaw is None:  # heading held, or turned at the yaw rate asked for
-                self.heading.reset()
-                q_sp, thrust = self.pos_ctl.update(p, v, dt, sp.position, sp.velocity,
-                                                   sp.acceleration, self._yaw)
-                return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params,
-                                                              sp.yaw_rate or 0.0),
-                                       omega, dt, thrust)
-            yaw, yaw_rate = self._smooth_heading(sp.yaw, dt)
-            q_sp, thrust = self.pos_ctl.update(p, v, dt, sp.position, sp.velocity,
-                                               sp.acceleration, yaw)
-            return self._toward_heading(q, q_sp, yaw_rate, omega, dt, thrust)
-        if self.runner is not None and self.mode == self.runner_mode:
-            return self._fly_runner(t_s, dt, p, v, q, omega)
-        if self.hold_position is None:
-            self.hold_position, self.hold_yaw = p.copy(), self._yaw
-        yaw, yaw_rate = self._smooth_heading(self.hold_yaw, dt)
-        if self.mode == "AUTO.TAKEOFF":
-            target = self.takeoff_target
-            climb = self.params["MPC_TKO_SPEED"]
-            if abs(p[2] - target[2]) < TAKEOFF_REACHED_M:
-                self._set_mode("AUTO.LOITER", t_s)
-                self.hold_position = target.copy()
-            q_sp, thrust = self.pos_ctl.update(p, v, dt, np.array([target[0], target[1], p[2]]),
-                                               np.array([0.0, 0.0, -climb if p[2] > target[2]
-                                                         else 0.0]), None, yaw)
-        elif self.mode == "AUTO.LAND":
-            hold = self.hold_position
-            q_sp, thrust = self.pos_ctl.update(
-                p, v, dt, np.array([hold[0], hold[1], p[2]]),
-                np.array([0.0, 0.0, self.params["MPC_LAND_SPEED"]]), None, yaw)
-        else:  # AUTO.LOITER, POSCTL, OFFBOARD without a setpoint
-            q_sp, thrust = self.pos_ctl.update(p, v, dt, self.hold_position, None, None, yaw)
-        return self._toward_heading(q, q_sp, yaw_rate, omega, dt, thrust)
+    def _touchdown_disarm_s(self) -> float:
+        """How long after a touchdown the vehicle disarms itself (s; negative: never):
+        the land detector's COM_DISARM_LAND, a personality may shorten it per mode."""
+        return self.params["COM_DISARM_LAND"]
 
     def _fly_runner(self, t_s, dt, p, v, q, omega) -> np.ndarray:
+        """The controls toward the runner's target; at its end, hold (``hold_mode``)."""
         runner = self.runner
         target = runner.step(t_s, p, self.landed_state == LANDED_ON_GROUND)
         if runner is self.mission_runner:
@@ -575,6 +379,35 @@ class Autopilot:
             velocity = np.array([0.0, 0.0, self.land_speed_m_s])
         q_sp, thrust = self.pos_ctl.update(p, v, dt, target.position, velocity, None, yaw)
         return self._toward_heading(q, q_sp, yaw_rate, omega, dt, thrust)
+
+    def _flying_runner(self) -> bool:
+        return self.runner is not None and self.mode == self.runner_mode
+
+    def _held_heading(self, p: np.ndarray, dt: float) -> tuple[float, float]:
+        """The smoothed heading toward the hold yaw (and its rate); the hold point set here
+        if there is none yet."""
+        if self.hold_position is None:
+            self.hold_position, self.hold_yaw = p.copy(), self._yaw
+        return self._smooth_heading(self.hold_yaw, dt)
+
+    def _hold(self, dt, p, v, q, omega) -> np.ndarray:
+        """Position hold at the hold point, turning to the hold yaw."""
+        yaw, yaw_rate = self._held_heading(p, dt)
+        q_sp, thrust = self.pos_ctl.update(p, v, dt, self.hold_position, None, None, yaw)
+        return self._toward_heading(q, q_sp, yaw_rate, omega, dt, thrust)
+
+    def _climb(self, dt, p, v, climb_m_s: float, yaw: float) -> tuple[np.ndarray, float]:
+        """The attitude and thrust of a take-off's climb toward ``takeoff_target``."""
+        target = self.takeoff_target
+        return self.pos_ctl.update(p, v, dt, np.array([target[0], target[1], p[2]]),
+                                   np.array([0.0, 0.0, -climb_m_s if p[2] > target[2] else 0.0]),
+                                   None, yaw)
+
+    def _descend(self, dt, p, v, speed_m_s: float, yaw: float) -> tuple[np.ndarray, float]:
+        """The attitude and thrust of a landing's descent above the hold point."""
+        hold = self.hold_position
+        return self.pos_ctl.update(p, v, dt, np.array([hold[0], hold[1], p[2]]),
+                                   np.array([0.0, 0.0, speed_m_s]), None, yaw)
 
     turn_rate_rad_s: float | None = None  # a commanded turn rate (CONDITION_YAW) in its place
 
@@ -599,8 +432,76 @@ class Autopilot:
                                          self._heading_rate_max())
         return self._rate_loop(rate_sp, omega, dt, thrust)
 
+    def _attitude_loop(self, q, q_sp, omega, dt, thrust, yaw_rate: float = 0.0) -> np.ndarray:
+        """The rate loop toward the attitude ``q_sp`` (no turn-rate limit)."""
+        return self._rate_loop(attitude_rate_setpoint(q, q_sp, self.params, yaw_rate), omega,
+                               dt, thrust)
+
     def _rate_loop(self, rate_sp, omega, dt, thrust) -> np.ndarray:
         torque = self.rate_ctl.update(np.asarray(rate_sp, dtype=float), omega, dt,
                                       integrate=self.landed_state != LANDED_ON_GROUND)
         return np.concatenate([np.clip(torque, -1.0, 1.0), [min(max(thrust, 0.0), 1.0)]])
 
+    # -- what a personality supplies ------------------------------------------------------
+    @property
+    @abstractmethod
+    def custom_mode(self) -> int:
+        """HEARTBEAT custom_mode of the current mode."""
+
+    @property
+    @abstractmethod
+    def base_mode(self) -> int:
+        """HEARTBEAT base_mode flags."""
+
+    @abstractmethod
+    def set_mode(self, t_s: float, main: int, sub: int) -> int:
+        """MAV_CMD_DO_SET_MODE / SET_MODE: the personality's mode numbers; a MAV_RESULT."""
+
+    @abstractmethod
+    def takeoff(self, t_s: float, altitude_m: float | None = None) -> int:
+        """A take-off to ``altitude_m`` above home (None: the personality's default)."""
+
+    @abstractmethod
+    def takeoff_command(self, t_s: float, params: list[float]) -> int:
+        """MAV_CMD_NAV_TAKEOFF with its seven parameters, read as the personality reads them."""
+
+    @abstractmethod
+    def land(self, t_s: float) -> int:
+        """Land where the vehicle is."""
+
+    @abstractmethod
+    def reposition(self, t_s: float, item: MissionItem, speed_m_s: float | None = None,
+                   change_mode: bool = True) -> int:
+        """MAV_CMD_DO_REPOSITION: fly to ``item`` and hold there."""
+
+    @abstractmethod
+    def condition_yaw(self, t_s: float, params: list[float]) -> int:
+        """MAV_CMD_CONDITION_YAW outside a mission."""
+
+    @abstractmethod
+    def attitude_target(self, t_s: float, mask: int, q, rates, thrust: float) -> str | None:
+        """SET_ATTITUDE_TARGET under the personality's rules: why it is refused, or None."""
+
+    @abstractmethod
+    def offboard_available(self, t_s: float) -> bool:
+        """Whether the external setpoint stream is alive (its timeout not passed)."""
+
+    @abstractmethod
+    def _supervise(self, t_s: float) -> None:
+        """Per-step failsafes (before land detection)."""
+
+    @abstractmethod
+    def _leaving_ground(self, t_s: float) -> bool:
+        """Whether, armed on the ground, the rotors spin up (else they idle)."""
+
+    @abstractmethod
+    def _taking_off(self) -> bool:
+        """Whether a take-off is under way (the land detector's LANDED_TAKEOFF)."""
+
+    @abstractmethod
+    def _landing(self) -> bool:
+        """Whether a landing is under way (the land detector's LANDED_LANDING)."""
+
+    @abstractmethod
+    def _controls(self, t_s, dt, p, v, q, omega) -> np.ndarray:
+        """Normalised roll, pitch, yaw torque and collective thrust for the active mode."""
