@@ -94,6 +94,6 @@ def test_torque_mode_is_refused_whichever_comes_first_the_release_or_the_first_s
         feed(svc, attitude(k * 0.004))
         if k == 10 and not version_first:
             feed(svc, version)
-    assert svc.phase == "done" and "v1.15.4 takes no torque setpoints" in svc.refusal
+    assert svc.phases.phase == "done" and "v1.15.4 takes no torque setpoints" in svc.phases.refusal
     assert not [m for m in link.of("COMMAND_LONG")
                 if m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]  # never armed

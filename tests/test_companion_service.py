@@ -17,6 +17,7 @@ import pytest
 from companion.compiled import kernel_signatures
 from companion.daemon.autopilots import ArduPilot, Px4
 from companion.daemon.flight_config import flight_config_from_mapping
+from companion.daemon.phases import Phase
 from companion.mavlink import codec, encode, mavlink
 from companion.daemon.service import CompanionService
 from companion.types import VehicleState
@@ -59,11 +60,12 @@ def flying_service(config=None, profile=None):
     """A service as if connected to vehicle 1 and external control had just been entered."""
     link = FakeLink()
     svc = CompanionService(link, config or flight(), "px4")
-    svc.profile = profile or Px4()
-    svc.target, svc.mode, svc.armed, svc.landed_state = 1, "external", True, 2
-    svc.telemetry.vehicle_type = mavlink.MAV_TYPE_QUADROTOR  # as its first HEARTBEAT said
-    svc.telemetry.autopilot_field = svc.profile.autopilot_id
-    svc.phase, svc.t_fly = "fly", 0.0
+    tm = svc.telemetry  # what the autopilot's HEARTBEATs would have told it
+    tm.profile = profile or Px4()
+    tm.target, tm.mode, tm.armed, tm.landed_state = 1, "external", True, 2
+    tm.vehicle_type = mavlink.MAV_TYPE_QUADROTOR
+    tm.autopilot_field = tm.profile.autopilot_id
+    svc.phases.go(Phase.FLY, 0.0)  # the flight's start, t_fly 0
     svc.control.start()  # as entering the flight does
     return svc, link
 
@@ -136,7 +138,7 @@ def test_no_setpoint_from_state_older_than_100_ms_then_hold_after_the_grace_time
     assert max(sent_at) - last_position_t <= stale_s + 1e-9  # none from older than 100 ms
     assert len(sent_at) == int(round(stale_s / DT))
     holds = [m for m in link.mode_commands() if (m.param2, m.param3) == HOLD_PX4]
-    assert holds and svc.phase in ("holding", "done")
+    assert holds and svc.phases.phase in ("holding", "done")
     assert n_before == int(round(1.0 / DT))
 
 
@@ -171,10 +173,10 @@ def test_divergence_resets_to_the_belief_then_hands_back():
     # the force observer drives the thrust to its minimum, and an error the thrust's limit
     # cannot close is the rotors' reach, not the estimates': DivergenceMonitor waits.)
     t = fly(svc, 0.0, 0.6, p=(2.0, 0.0, -2.0))
-    assert svc.counters["divergences"] == 1 and svc.phase == "fly"
+    assert svc.counters["divergences"] == 1 and svc.phases.phase == "fly"
     assert svc.controller.estimates().mass_kg == pytest.approx(svc.belief.mass_kg, rel=0.01)
     fly(svc, t, t + 0.6, p=(2.0, 0.0, -2.0))
-    assert svc.counters["divergences"] == 2 and svc.phase in ("holding", "done")
+    assert svc.counters["divergences"] == 2 and svc.phases.phase in ("holding", "done")
     assert [m for m in link.mode_commands() if (m.param2, m.param3) == HOLD_PX4]
     texts = [m.text for m in link.of("STATUSTEXT")]
     assert any("reset to belief" in x for x in texts) and any("twice" in x for x in texts)
@@ -187,19 +189,19 @@ def test_a_vehicle_held_above_its_reference_at_minimum_thrust_is_not_reset():
     cfg = flight(failsafe={"divergence_error_m": 1.0, "divergence_s": 0.5})
     svc, link = flying_service(cfg)
     fly(svc, 0.0, 1.5, p=(0.0, 0.0, -4.0))
-    assert svc.counters["divergences"] == 0 and svc.phase == "fly"
+    assert svc.counters["divergences"] == 0 and svc.phases.phase == "fly"
     assert link.setpoints()[-1].thrust == pytest.approx(svc.config.limits.thrust_min)
 
 
 def test_never_retakes_control_after_the_autopilot_leaves_offboard():
     svc, link = flying_service()
     t = fly(svc, 0.0, 0.1)
-    svc.mode = "hold"  # the autopilot's failsafe or a pilot took over
+    svc.telemetry.mode = "hold"  # the autopilot's failsafe or a pilot took over
     t = fly(svc, t, t + 0.1)
     n = len(link.setpoints())
-    svc.mode = "external"
+    svc.telemetry.mode = "external"
     fly(svc, t, t + 1.0)
-    assert svc.phase == "done" and len(link.setpoints()) == n
+    assert svc.phases.phase == "done" and len(link.setpoints()) == n
 
 
 def test_a_vehicle_disarmed_in_external_control_is_not_flown_on(caplog):
@@ -209,12 +211,12 @@ def test_a_vehicle_disarmed_in_external_control_is_not_flown_on(caplog):
     svc, link = flying_service()
     t = fly(svc, 0.0, 0.1)
     n = len(link.setpoints())
-    svc.armed = False
+    svc.telemetry.armed = False
     with caplog.at_level(logging.WARNING):
         t = fly(svc, t, t + 0.1)
-    assert svc.phase == "done" and len(link.setpoints()) == n
+    assert svc.phases.phase == "done" and len(link.setpoints()) == n
     assert "vehicle disarmed" in caplog.text
-    svc.armed = True
+    svc.telemetry.armed = True
     fly(svc, t, t + 1.0)
     assert len(link.setpoints()) == n and not svc.phases.completed
 
@@ -228,7 +230,7 @@ def test_the_warm_up_compiles_the_tilt_limited_rate_setpoint():
     warm = kernel_signatures()
     state = VehicleState(1.0, np.array([0.0, 0.0, -2.0]), np.zeros(3), [1.0, 0.0, 0.0, 0.0],
                          [0.0, 0.0, 0.0], motor_outputs=np.full(4, 0.5))  # as _paired builds it
-    cmd = svc.controller.update(1.0, state, svc.plan.trajectory.reference(1.0))
+    cmd = svc.controller.update(1.0, state, svc.phases.plan.trajectory.reference(1.0))
     half = 0.5 * (svc.config.limits.max_tilt_rad + 0.3)
     tilted = dataclasses.replace(cmd, q_sp_ned_frd=np.array([math.cos(half), math.sin(half),
                                                              0.0, 0.0]))
@@ -238,36 +240,36 @@ def test_the_warm_up_compiles_the_tilt_limited_rate_setpoint():
 
 def test_link_loss_and_return_do_not_resume_control():
     svc, link = flying_service()
-    svc.one_shot = False
+    svc.phases.one_shot = False
     fly(svc, 0.0, 0.1)
     svc._link_lost()
-    assert svc.phase == "lost" and svc.goal is None
+    assert svc.phases.phase == "lost" and svc.phases.goal is None
     hb = mavlink.MAVLink_heartbeat_message(2, 12, 129, (6 << 16), 4, 3)
     feed(svc, hb)
-    assert svc.phase == "idle"
+    assert svc.phases.phase == "idle"
     n = len(link.setpoints())
     fly(svc, 0.2, 1.0)
-    assert len(link.setpoints()) == n and svc.phase == "idle"  # nothing until a new start
+    assert len(link.setpoints()) == n and svc.phases.phase == "idle"  # nothing until a new start
 
 
 def test_ardupilot_without_the_thrust_bit_is_refused_with_the_reason():
     link = FakeLink()
     svc = CompanionService(link, flight(), "ardupilot")
     feed(svc, mavlink.MAVLink_heartbeat_message(2, 3, 81, 0, 3, 3))
-    assert svc.phase == "idle" and isinstance(svc.profile, ArduPilot)
+    assert svc.phases.phase == "idle" and isinstance(svc.telemetry.profile, ArduPilot)
     t = 0.0
     while t < 0.2:
         feed(svc, position(t, (0.0, 0.0, 0.0)))
         feed(svc, attitude(t))
-        if t > 0.05 and not svc.params:
+        if t > 0.05 and not svc.telemetry.params:
             for name, value in (("GUID_OPTIONS", 0.0), ("GUID_TIMEOUT", 3.0)):
                 feed(svc, mavlink.MAVLink_param_value_message(name.encode(), value, 9, 2, 0))
         t += DT
     checked = [m.param_id for m in link.of("PARAM_REQUEST_READ")
                if m.param_id in ("GUID_OPTIONS", "GUID_TIMEOUT")]  # (and the battery's)
     assert checked[:2] == ["GUID_OPTIONS", "GUID_TIMEOUT"]
-    assert svc.phase == "done" and "GUID_OPTIONS = 0" in svc.refusal
-    assert "bit 3" in svc.refusal and "set GUID_OPTIONS to 8" in svc.refusal
+    assert svc.phases.phase == "done" and "GUID_OPTIONS = 0" in svc.phases.refusal
+    assert "bit 3" in svc.phases.refusal and "set GUID_OPTIONS to 8" in svc.phases.refusal
     assert not link.setpoints()
     assert not [m for m in link.of("COMMAND_LONG")
                 if m.command == mavlink.MAV_CMD_COMPONENT_ARM_DISARM]  # never armed
@@ -303,11 +305,12 @@ def test_auto_picks_the_profile_from_the_heartbeat():
     for autopilot, cls in ((12, Px4), (3, ArduPilot)):
         svc = CompanionService(FakeLink(), flight(), "auto")
         feed(svc, mavlink.MAVLink_heartbeat_message(2, autopilot, 81, 0, 3, 3))
-        assert isinstance(svc.profile, cls) and svc.phase == "idle"
+        assert isinstance(svc.telemetry.profile, cls) and svc.phases.phase == "idle"
 
     svc = CompanionService(FakeLink(), flight(), "auto")
     feed(svc, mavlink.MAVLink_heartbeat_message(2, 8, 0, 0, 3, 3))  # MAV_AUTOPILOT_INVALID
-    assert svc.profile is None and svc.phase == "connect"  # waits for a real autopilot
+    # It waits for a real autopilot.
+    assert svc.telemetry.profile is None and svc.phases.phase == "connect"
 
 
 def test_the_companion_takes_the_vehicle_system_id():
@@ -315,12 +318,12 @@ def test_the_companion_takes_the_vehicle_system_id():
     hb = mavlink.MAVLink_heartbeat_message(2, 12, 81, 0, 3, 3)
     hb._header = mavlink.MAVLink_header(hb.id, srcSystem=7, srcComponent=1)
     svc._handle(hb)
-    assert svc.target == 7 and svc.link.mav.srcSystem == 7  # component 191 of vehicle 7
+    assert svc.telemetry.target == 7 and svc.link.mav.srcSystem == 7  # component 191 of vehicle 7
 
 
 def test_requested_streams_that_do_not_arrive_are_reported(caplog):
     svc, link = flying_service()
-    svc.seen = {"HEARTBEAT"}
+    svc.telemetry.seen = {"HEARTBEAT"}
     with caplog.at_level(logging.WARNING, logger="companion.daemon.service"):
         fly(svc, 0.0, 3.5)
     missing = [r.message for r in caplog.records if "not arriving" in r.message]
@@ -343,11 +346,11 @@ def test_motor_outputs_are_normalised_with_the_configured_range():
     svc, _ = flying_service(flight(motor_output_range=[1000, 2000]))
     feed(svc, mavlink.MAVLink_actuator_output_status_message(0, 4, [1500.0, 1000.0, 2000.0,
                                                                      1250.0] + [0.0] * 28))
-    np.testing.assert_allclose(svc.outputs, [0.5, 0.0, 1.0, 0.25])
+    np.testing.assert_allclose(svc.telemetry.outputs, [0.5, 0.0, 1.0, 0.25])
     ardupilot, _ = flying_service(profile=ArduPilot())
     feed(ardupilot, mavlink.MAVLink_servo_output_raw_message(0, 0, 1500, 1600, 1700, 1800,
                                                              0, 0, 0, 0))
-    np.testing.assert_allclose(ardupilot.outputs, [0.5, 0.6, 0.7, 0.8])  # PWM by default
+    np.testing.assert_allclose(ardupilot.telemetry.outputs, [0.5, 0.6, 0.7, 0.8])  # PWM by default
 
 
 def test_nan_motor_outputs_are_dropped_not_flown_on():
@@ -355,7 +358,7 @@ def test_nan_motor_outputs_are_dropped_not_flown_on():
     bad = mavlink.MAVLink_actuator_output_status_message(0, 4, [0.5, math.nan, 0.5, 0.5]
                                                          + [0.0] * 28)
     feed(svc, bad)
-    assert svc.outputs is None and svc.counters["rejected_outputs"] == 1
+    assert svc.telemetry.outputs is None and svc.counters["rejected_outputs"] == 1
     fly(svc, 0.0, 10 * DT)
     assert len(link.setpoints()) == 10  # control goes on without them
 
@@ -372,15 +375,15 @@ def test_a_link_gap_before_arming_delays_the_flight_and_checks_again():
     svc = CompanionService(link, flight(), "px4")
     disarmed = mavlink.MAVLink_heartbeat_message(2, 12, 81, 0, 3, 3)
     feed(svc, disarmed)
-    assert svc.phase == "idle" and svc.goal == "fly"
+    assert svc.phases.phase == "idle" and svc.phases.goal == "fly"
     requests = len(_commands(link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL))
     svc._link_lost()
-    assert svc.phase == "lost" and svc.goal == "fly"
+    assert svc.phases.phase == "lost" and svc.phases.goal == "fly"
     feed(svc, disarmed)
-    assert svc.phase == "idle"
+    assert svc.phases.phase == "idle"
     assert len(_commands(link, mavlink.MAV_CMD_SET_MESSAGE_INTERVAL)) == 2 * requests
     fly(svc, 0.0, 0.1, p=(0.0, 0.0, 0.0))
-    assert svc.phase == "arming" and _commands(link, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
+    assert svc.phases.phase == "arming" and _commands(link, mavlink.MAV_CMD_COMPONENT_ARM_DISARM)
 
 
 def test_a_link_gap_after_arming_ends_the_flight_without_resuming():
@@ -391,13 +394,13 @@ def test_a_link_gap_after_arming_ends_the_flight_without_resuming():
     armed = mavlink.MAVLink_heartbeat_message(2, 12, 81 | 128, 0, 4, 3)
     feed(svc, armed)
     fly(svc, 0.1, 0.2, p=(0.0, 0.0, 0.0))
-    assert svc.phase == "takeoff"
+    assert svc.phases.phase == "takeoff"
     svc._link_lost()
-    assert svc.phase == "lost" and svc.goal is None
+    assert svc.phases.phase == "lost" and svc.phases.goal is None
     feed(svc, armed)
     sent = len(link.sent)
     fly(svc, 0.2, 2.0, p=(0.0, 0.0, 0.0))
-    assert svc.phase == "done"  # one-shot: the flight is over, nothing resumed
+    assert svc.phases.phase == "done"  # one-shot: the flight is over, nothing resumed
     assert not [m for m in link.sent[sent:] if m.get_type() in
                 ("COMMAND_LONG", "SET_ATTITUDE_TARGET", "SET_ACTUATOR_CONTROL_TARGET")]
 

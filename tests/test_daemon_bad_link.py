@@ -40,9 +40,9 @@ def test_late_motor_outputs_for_an_interval_already_flown_are_dropped():
     t = fly(svc, 0.0, 2.0)  # states flown up to 2 s
     feed(svc, outputs(2_000_000, 0.6))
     feed(svc, outputs(int((t - 5 * DT) * 1e6), 0.9))  # 20 ms late: its interval is integrated
-    assert svc.outputs[0] == 0.6 and svc.counters["out_of_order"] == 1
+    assert svc.telemetry.outputs[0] == 0.6 and svc.counters["out_of_order"] == 1
     feed(svc, outputs(1_000, 0.5))  # two seconds back: the autopilot rebooted (or wrapped)
-    assert svc.outputs[0] == 0.5 and svc.counters["out_of_order"] == 1
+    assert svc.telemetry.outputs[0] == 0.5 and svc.counters["out_of_order"] == 1
 
 
 def test_a_state_takes_the_position_of_its_time_not_a_newer_one():
@@ -121,15 +121,15 @@ def test_a_flight_whose_estimates_were_reset_is_not_completed():
     cfg = flight(failsafe={"divergence_error_m": 1.0, "divergence_s": 0.5}, duration_s=2.0)
     svc, _ = flying_service(cfg)
     t = fly(svc, 0.0, 0.6, p=(2.0, 0.0, -2.0))  # 2 m off for 0.6 s: a divergence, reset
-    assert svc.counters["divergences"] == 1 and svc.phase == "fly"
+    assert svc.counters["divergences"] == 1 and svc.phases.phase == "fly"
     fly(svc, t, 2.2)  # back on the reference until the plan's end
-    assert svc.phase != "fly" and svc.completed is False
+    assert svc.phases.phase != "fly" and svc.phases.completed is False
 
 
 def test_a_clean_flight_is_completed():
     svc, _ = flying_service(flight(duration_s=1.0))
     fly(svc, 0.0, 1.2)
-    assert svc.phase != "fly" and svc.completed is True
+    assert svc.phases.phase != "fly" and svc.phases.completed is True
 
 
 def test_estimates_are_saved_in_flight_whole_and_warm_start_from_them(tmp_path):

@@ -91,7 +91,8 @@ def test_enums_out_of_range_are_rejected(mav_type, autopilot, status, landed, se
     before = snapshot(svc)
     hb = mavlink.MAVLink_heartbeat_message(mav_type, autopilot, 0, 0, status, 3)
     feed(svc, hb)
-    if (mav_type, autopilot) != (mavlink.MAV_TYPE_QUADROTOR, svc.profile.autopilot_id) or \
+    expected = (mavlink.MAV_TYPE_QUADROTOR, svc.telemetry.profile.autopilot_id)
+    if (mav_type, autopilot) != expected or \
             status > mavlink.MAV_STATE_FLIGHT_TERMINATION:
         assert snapshot(svc) == before and svc.counters["rejected_heartbeats"] == 1
     feed(svc, mavlink.MAVLink_extended_sys_state_message(0, landed))

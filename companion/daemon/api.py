@@ -97,7 +97,7 @@ class ControlApi:
                 answer, subscribe = self._answer(line)
                 if subscribe and queue is None:
                     queue = asyncio.Queue(SUBSCRIBER_QUEUE)
-                    self.service.subscribers.append(queue)
+                    self.service.publisher.subscribers.append(queue)
                     pump = asyncio.create_task(self._pump(queue, writer))
                 writer.write((json.dumps(answer) + "\n").encode())
                 await writer.drain()
@@ -105,7 +105,7 @@ class ControlApi:
             pass
         finally:
             if queue is not None:
-                self.service.subscribers.remove(queue)
+                self.service.publisher.subscribers.remove(queue)
                 pump.cancel()
             writer.close()
 

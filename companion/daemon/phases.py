@@ -314,6 +314,17 @@ class FlightPhases:
         log.error("refusing to fly: %s", why)
         self.phase = Phase.DONE if self.one_shot else Phase.IDLE
 
+    def stop(self, how: str, why: str) -> None:
+        """The daemon stops (a signal, the API): the vehicle handed back (``how``: hold or
+        land) if we were in control, then ``done``."""
+        self.hand_back(how, why)
+        self.phase = Phase.DONE
+
+    def snapshot(self) -> dict:
+        """The phases' part of the daemon's status, as of now."""
+        return {"phase": self.phase, "goal": self.goal, "completed": self.completed,
+                "plan_elapsed_s": self.plan_elapsed_s, "refusal": self.refusal}
+
     def hand_back(self, how: str, why: str) -> None:
         """Give the vehicle back to the autopilot's hold (or land) when we were (about to be)
         in control; ``how`` is ``hold`` or ``land``."""

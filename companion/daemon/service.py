@@ -41,7 +41,7 @@ from companion.daemon.flight_config import FlightConfig, FlightPlan
 from companion.daemon.latency import predicted
 from companion.daemon.link import MavlinkLink
 from companion.daemon.outbox import Outbox
-from companion.daemon.phases import FlightPhases
+from companion.daemon.phases import FlightPhases, Phase
 from companion.daemon.publisher import EstimatePublisher, estimates_dict
 from companion.daemon.runlog import RunLog
 from companion.daemon.telemetry import Telemetry
@@ -61,12 +61,10 @@ STATE_FILE_VERSION = 3  # 2: full inertia and the centre of mass; 3: the ICL sta
 # a daemon killed outright loses at most this much learning (--warm-start from the file).
 SAVE_EVERY_S = 5.0
 VERSION_REQUESTS = 10  # AUTOPILOT_VERSION asked again at most this many times, one a HEARTBEAT
-
-
-def _delegate(part: str, name: str) -> property:
-    """An attribute of the service that lives in one of its parts (kept for its users)."""
-    return property(lambda self: getattr(getattr(self, part), name),
-                    lambda self, value: setattr(getattr(self, part), name, value))
+WAITING_FOR_LINK = (Phase.CONNECT, Phase.LOST)  # no autopilot: nothing to time out
+# Setpoints stream before external control is entered: the controller hovers at the plan's
+# start (or where it was paused).
+STREAMING_PHASES = (Phase.PRESTREAM, Phase.ENTERING)
 
 
 def _over_tilted(cmd: Command, max_tilt_rad: float) -> Command:
@@ -112,25 +110,6 @@ class CompanionService:
         self._next_save = SAVE_EVERY_S  # vehicle time of the next periodic estimates save
         self._version_requests = 0
 
-    # What the API, the command line and the tests read (and tests set) on the service.
-    phase = _delegate("phases", "phase")
-    goal = _delegate("phases", "goal")
-    plan = _delegate("phases", "plan")
-    t_fly = _delegate("phases", "t_fly")
-    one_shot = _delegate("phases", "one_shot")
-    completed = _delegate("phases", "completed")
-    refusal = _delegate("phases", "refusal")
-    plan_elapsed_s = _delegate("phases", "plan_elapsed_s")
-    profile = _delegate("telemetry", "profile")
-    target = _delegate("telemetry", "target")
-    mode = _delegate("telemetry", "mode")
-    armed = _delegate("telemetry", "armed")
-    landed_state = _delegate("telemetry", "landed_state")
-    seen = _delegate("telemetry", "seen")
-    params = _delegate("telemetry", "params")
-    outputs = _delegate("telemetry", "outputs")
-    subscribers = _delegate("publisher", "subscribers")
-
     @property
     def run_log(self) -> RunLog | None:
         return self.control.run_log
@@ -151,16 +130,13 @@ class CompanionService:
         self.stop_requested = True
 
     def status(self) -> dict:
-        est = self.controller.estimates()
+        """What the API's ``/status`` shows: a snapshot of each part's state (the phases',
+        the autopilot's as the telemetry knows it, the controller's), taken now."""
         err = self.control.last_error_m
-        version = self.telemetry.version
-        return {"phase": self.phase, "goal": self.goal, "autopilot": getattr(self.profile, "name", None),
-                "autopilot_version": None if version is None else ".".join(map(str, version)),
-                "mode": self.mode, "armed": self.armed, "completed": self.completed,
-                "plan_elapsed_s": self.plan_elapsed_s, "refusal": self.refusal,
+        return {**self.phases.snapshot(), **self.telemetry.snapshot(),
                 "tracking_error_m": None if math.isnan(err) else err,
-                "estimates": estimates_dict(est), "counters": dict(self.counters),
-                "streams_seen": sorted(self.seen),
+                "estimates": estimates_dict(self.controller.estimates()),
+                "counters": dict(self.counters),
                 "run_dir": None if self.run_log is None else str(self.run_log.dir)}
 
     def say(self, severity: int, text: str) -> None:
@@ -219,8 +195,8 @@ class CompanionService:
         compile_kernels()  # every trajectory kind: a plan may come later, by the API
         saved = self.controller.state
         outputs = np.full(self.belief.rotor_count, 0.5)
-        traj = self.plan.trajectory if self.plan is not None else Hover([0.0, 0.0, -1.0],
-                                                                           YawMotion())
+        plan = self.phases.plan
+        traj = plan.trajectory if plan is not None else Hover([0.0, 0.0, -1.0], YawMotion())
         for k in range(WARM_UP_STEPS):  # long enough to fill, select and check history windows
             t = k * 0.004
             ref = traj.reference(t)
@@ -269,26 +245,25 @@ class CompanionService:
         wakes = asyncio.create_task(self._wakes())
         queue = self.link.queue
         try:
-            while self.phase != "done":
+            while self.phases.phase != Phase.DONE:
                 # No timed wait per message: its task and timer cost more than the message's
                 # handling (a lockstep state comes as three or four datagrams). A queued
                 # message is taken without yielding; the loop yields once the queue is empty.
                 msg = await queue.get()
                 if self.stop_requested:
-                    self.phases.hand_back(self.config.failsafe.on_stop, "stop requested")
-                    self.phase = "done"
+                    self.phases.stop(self.config.failsafe.on_stop, "stop requested")
                     break
                 if msg is not None:
                     self._last_heard = loop.time()
                     self._handle(msg)
-                elif (self.phase not in ("connect", "lost")
+                elif (self.phases.phase not in WAITING_FOR_LINK
                       and loop.time() - self._last_heard > self.config.failsafe.link_timeout_s):
                     self._link_lost()
-                if self.phase in ("connect", "lost") and \
+                if self.phases.phase in WAITING_FOR_LINK and \
                         loop.time() - self._last_wait_log >= WAITING_LOG_S:
                     self._last_wait_log = loop.time()
                     log.info("waiting for a HEARTBEAT on %s%s", self.link.url,
-                             "" if self.phase == "connect" else " (link lost)")
+                             "" if self.phases.phase == Phase.CONNECT else " (link lost)")
         finally:
             heartbeat.cancel()
             wakes.cancel()
@@ -302,7 +277,7 @@ class CompanionService:
         """What ``companion run`` prints at the end (one JSON object)."""
         est = self.controller.estimates()
         version = self.telemetry.version
-        return {"completed": self.completed, "refusal": self.refusal,
+        return {"completed": self.phases.completed, "refusal": self.phases.refusal,
                 "autopilot_version": None if version is None else ".".join(map(str, version)),
                 "tracking_rmse_m": self.control.rmse_m,
                 "dropped_messages": self.link.dropped, "bad_frames": self.link.bad_frames,
@@ -337,7 +312,7 @@ class CompanionService:
             if tm.ready():
                 self._tick(msg)
         else:
-            tm.take(msg, self.phase)
+            tm.take(msg, self.phases.phase)
 
     def _freshest(self, msg):
         """The newest state already received, with everything queued before it filed: a
@@ -363,7 +338,7 @@ class CompanionService:
             elif kind == "HEARTBEAT":
                 self._heartbeat(nxt)
             else:
-                self.telemetry.take(nxt, self.phase)
+                self.telemetry.take(nxt, self.phases.phase)
         return msg
 
     def _heartbeat(self, msg) -> None:
@@ -403,36 +378,38 @@ class CompanionService:
     def _reference_at(self, t: float):
         """The reference the controller flies at vehicle time ``t`` in this phase, or None
         (not controlling); the velocity observer of a position-only flight reads it."""
-        if self.plan is None:
+        ph = self.phases
+        if ph.plan is None:
             return None
-        if self.phase == "fly":
-            return self.plan.trajectory.reference(t - self.t_fly)
-        if self.phase in ("prestream", "entering"):
-            return self.plan.trajectory.reference(self.plan_elapsed_s)
+        if ph.phase == Phase.FLY:
+            return ph.plan.trajectory.reference(t - ph.t_fly)
+        if ph.phase in STREAMING_PHASES:
+            return ph.plan.trajectory.reference(ph.plan_elapsed_s)
         return None
 
     def _tick(self, msg) -> None:
         """An ATTITUDE_QUATERNION: the state, the next phase step, the setpoint, estimates."""
-        state, stale_for_s = self.telemetry.state(msg)
-        t = self.telemetry.t_now
+        ph, tm = self.phases, self.telemetry
+        state, stale_for_s = tm.state(msg)
+        t = tm.t_now
         if state is None:
-            if self.phase == "fly" and stale_for_s > self.config.failsafe.grace_s:
-                self.phases.hand_back(self.config.failsafe.on_stop, "position telemetry stale")
+            if ph.phase == Phase.FLY and stale_for_s > self.config.failsafe.grace_s:
+                ph.hand_back(self.config.failsafe.on_stop, "position telemetry stale")
             return
-        self.phases.advance(t, state)
-        if self.phase == "fly":
-            traj, t_fly = self.plan.trajectory, self.t_fly
-            learn = [(s, traj.reference(s.t_s - t_fly)) for s in self.telemetry.settled_states()]
+        ph.advance(t, state)
+        if ph.phase == Phase.FLY:
+            traj, t_fly = ph.plan.trajectory, ph.t_fly
+            learn = [(s, traj.reference(s.t_s - t_fly)) for s in tm.settled_states()]
             hand_back = self.control.fly(t, state, lambda t_s: traj.reference(t_s - t_fly),
-                                         self.phase, learn)
+                                         ph.phase, learn)
             if hand_back is not None:
-                self.phases.hand_back(*hand_back)
+                ph.hand_back(*hand_back)
         else:
-            self.telemetry.learning.stop()
-            if (self.phase in ("prestream", "entering") and self.profile.prestream_s > 0
-                    and self.plan is not None):
-                self.control.hover(t, state, self.plan.trajectory.reference(self.plan_elapsed_s))
-        self.publisher.publish(t, self.phase, self.control.last_error_m)
-        if self.run_log is not None and self.phase == "fly" and t >= self._next_save:
+            tm.learning.stop()
+            if (ph.phase in STREAMING_PHASES and tm.profile.prestream_s > 0
+                    and ph.plan is not None):
+                self.control.hover(t, state, ph.plan.trajectory.reference(ph.plan_elapsed_s))
+        self.publisher.publish(t, ph.phase, self.control.last_error_m)
+        if self.run_log is not None and ph.phase == Phase.FLY and t >= self._next_save:
             self._next_save = t + SAVE_EVERY_S
             self.save_state(self.run_log.dir / "estimates.pkl")

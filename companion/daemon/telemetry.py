@@ -228,6 +228,13 @@ class Telemetry:
             self.voltage.take_params(self.params, True)
         self.armed = armed
 
+    def snapshot(self) -> dict:
+        """The autopilot as the telemetry knows it, for the daemon's status, as of now."""
+        return {"autopilot": getattr(self.profile, "name", None),
+                "autopilot_version": None if self.version is None
+                else ".".join(map(str, self.version)),
+                "mode": self.mode, "armed": self.armed, "streams_seen": sorted(self.seen)}
+
     def ready(self) -> bool:
         """An attitude can become a state: the autopilot is known and a position came."""
         return self.profile is not None and self.p is not None and self.target is not None

@@ -154,7 +154,7 @@ def fly(seconds: float, work: Path) -> tuple[_Timers, dict]:
     fly_from = None
     offboard = plant_wires["offboard"]
     wall0 = time.perf_counter()
-    while svc.phase != "done" and vehicle.t_s < seconds + 60.0:
+    while svc.phases.phase != "done" and vehicle.t_s < seconds + 60.0:
         bridge.setpoint_arrived.clear()
         bridge.tick(vehicle.t_s)
         plant_wires["gcs"].take()  # no ground station listens
@@ -168,13 +168,13 @@ def fly(seconds: float, work: Path) -> tuple[_Timers, dict]:
         for data in daemon_wire.take():
             bridge.offboard._received(data, CLIENT_ADDR)
         vehicle.tick()
-        if svc.phase == "fly" and fly_from is None:
+        if svc.phases.phase == "fly" and fly_from is None:
             fly_from = vehicle.t_s
         timers.end_period(fly_from is not None and vehicle.t_s >= fly_from + SETTLE_S)
     wall = time.perf_counter() - wall0
     svc.run_log.close()
     est = svc.controller.estimates()
-    return timers, {"simulated_s": vehicle.t_s, "wall_s": wall, "phase": svc.phase,
+    return timers, {"simulated_s": vehicle.t_s, "wall_s": wall, "phase": svc.phases.phase,
                     "mass_kg": est.mass_kg, "setpoints": svc.counters["setpoints"]}
 
 
