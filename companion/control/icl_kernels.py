@@ -1,6 +1,7 @@
-"""The compiled kernels of the ICL controller (:mod:`companion.control.icl`, whose docstring
-derives them): the inertia parameterisation, the rotational regressors and increments, the
-law of one sample and the inertia's update law."""
+"""The compiled kernels of the ICL controller (:mod:`companion.control.icl` has the
+equations, docs/controllers.md the discrete-time derivation): the inertia parameterisation,
+the rotational regressors and increments, the law of one sample and the inertia's update
+law."""
 
 from __future__ import annotations
 

@@ -30,48 +30,8 @@ thrust is ``F_c = m̂ ‖u_pd‖`` along ``u_pd`` and the reference attitude tur
 the reference yaw. ``K_pos`` is the LQR gain of the double integrator (:func:`lqr_position_gains`;
 Q = diag(10, 1), R = 1 gives the seed's 3.16 and 2.71).
 
-Departures, and the seed's future work done here:
-
-- The sign of the ``ω × ω_c^B`` term: with ``ω_c^B = R_eᵀ ω_c`` and ``Ṙ_e = R_e hat(ω_bc)``,
-  ``d/dt ω_c^B = R_eᵀ ω̇_c − ω × ω_c^B``, so exact linearisation needs ``−ω × ω_c^B`` in τ_b
-  (the seed and its code write +) and ``A_m = −(k_ω I − [ω_c^B]×)`` (the seed: +). Both are
-  stable; only this one gives the error dynamics of eq. 22 exactly (tested).
-- The reference attitude uses the absolute frame (−e3 onto u_pd, then the yaw), not the
-  code's rotation relative to the current thrust axis (a bug the seed notes record).
-- Projection (on by default): Θ̂ entries in [−1, 1] (the triangle inequality bounds the true
-  ones); Λ̂ onto symmetric matrices with eigenvalues in [1/J_max, 1/J_min] (Frobenius
-  projection: symmetrise, clip eigenvalues); τ̂_d in a box. It keeps Λ̂ invertible, which
-  eq. 30 needs. e-modification (``e_modification`` = σ > 0) adds ``−σ‖e‖(x̂ − x_D)`` to each
-  law, leaking toward the nominal values rather than zero (Λ̂ = 0 would be singular).
-- Input prioritisation under saturation is the mixer's (roll/pitch, then thrust, yaw last).
-  While a motor output saturates the reference model is hedged by the moment the rotors
-  could not give (pseudo-control hedging): with a 3.5× inertia belief the baseline asks for
-  up to 40 times the 2.75 N m the rotors have, and unhedged the estimates wound up to their
-  bounds within 10 s of the payload test (43° RMS attitude error).
-- Γ_Θ = 50 by default instead of the seed's 2, and the seed's attitude tests fly Γ_Λ = 50:
-  with saturation this frequent, Λ̂ learns only during the manoeuvres, and at Γ = 2 it had
-  moved 10 % of the way to J⁻¹ after 20 s (payload attitude test: 3.2° RMS with Γ = 2, 2.2°
-  with 50, against 2.3° for the baseline that knows the payload).
-- Γ_Λ's default is relative to the vehicle, ``lambda_rate / J̄_D²`` (:func:`lambda_gain`):
-  a fixed Γ_Λ = 50 crashed every flight of the 25 kg quad (J̄ 1.9 kg m², its Λ̂ 10⁴ times
-  faster than on the seed's vehicle), none without the Λ̂ law. ``lambda_rate`` 0.05 s² is
-  what a Crazyflie carrying an off-centre payload survives: there the payload's moment is a
-  constant τ, which Λ̂ and τ̂_d explain equally well, and at 0.5 s² 2 of 12 pickups traded
-  one for the other until the vehicle was lost; at 0.1 s² 1 of the 200 of the pickup
-  campaign, which 0.05 flies. It gives Γ_Λ = 6.2 on the seed's vehicle with the right
-  belief, 0.5 with the seed test's 3.5× belief, where Γ_Λ = 50 is set explicitly.
-- The Λ̂ law uses the moment actually applied, rebuilt from the motor outputs through the
-  belief's thrust curve, lag and mixer, not the unsaturated command (the seed's code).
-- Adaptive mass (the seed's future work): seed 000's ICL translational law
-  (:func:`~companion.estimation.mass.mass_law`, without the disturbance model) supplies m̂ for
-  the position loop, its ICL gain normalised by the stack's information (``adaptation.rate_m``,
-  1/s, as the ICL controller's: a fixed gain made its rate proportional to the mass).
-- Adaptation (the attitude laws and the mass law) starts at ``adapt_from_s`` (the seed
-  switches it on mid-flight); before that the reference model is reset to the plant (e = 0)
-  and τ_c = τ_b.
-- Discrete time: forward Euler at the measured Δt for the filter's rate, the reference model
-  and the laws (the seed's code does the same at 1 ms); q_c is advanced by the exact
-  exponential.
+Departures from the seed and the seed's future work done here, each with what was measured:
+docs/controllers.md, "MRAC: where it departs from seed 003".
 """
 
 from __future__ import annotations
