@@ -22,16 +22,18 @@ LAYERS = {
     "laws": (0.05, 0.04, 0.9, 0.2, "companion: the laws (no I/O, no clock)",
              "types · geometry · allocation · control/ · estimation/", "#dbe9f6"),
     "library": (0.05, 0.30, 0.9, 0.17, "companion: the rest of the library (files, no sockets)",
-                "airframes · config · trajectory · mavlink (codec) · identify · compiled",
-                "#e3f1e0"),
+                "airframes · config · trajectory · mavlink (codec) · identify · compiled\n"
+                "(robot_arm, seeds 002 and 004, sits beside the programs: it imports the "
+                "library, none of them imports it)", "#e3f1e0"),
     "daemon": (0.05, 0.55, 0.27, 0.2, "companion.daemon",
                "link · telemetry · output_history\nlearning · latency · phases\ncontrol_step · publisher · outbox\nservice · api",
                "#fde7d2"),
     "plant": (0.365, 0.55, 0.27, 0.2, "sitl_plant",
-              "physics (geometry, types only)\nfirmware · bridge · serve\nharness · launch",
-              "#f3e1f5"),
+              "physics (geometry, types only)\nfirmware: core · px4 · ardupilot\n"
+              "bridge (HANDLERS) · serve\nharness · launch", "#f3e1f5"),
     "mission": (0.68, 0.55, 0.27, 0.2, "mission",
-                "planner · missionfile\ncli · fly · report", "#f7f3d0"),
+                "planner · missionfile · planning\ncli · fly · report\n"
+                "api_client · rundir · flown", "#f7f3d0"),
     "programs": (0.05, 0.83, 0.9, 0.12, "programs",
                  "companion (companion.cli) · sitl-plant (sitl_plant.cli) · mission (mission.cli)",
                  "#eeeeee"),
