@@ -459,10 +459,15 @@ class Airframe:
     motor: MotorModel
     drag_frd_n_s_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     aerodynamics: Aerodynamics = field(default_factory=Aerodynamics)
+    # Each rotor's thrust and drag torque over its curve's (1 healthy, 0 failed), in rotor
+    # order: the simulated vehicle's; None is every rotor at 1.
+    rotor_effectiveness: np.ndarray | None = None
 
     def __post_init__(self) -> None:
+        if self.rotor_effectiveness is None:
+            object.__setattr__(self, "rotor_effectiveness", np.ones(len(self.rotor_spin)))
         for name in ("inertia_kg_m2", "com_offset_frd_m", "rotor_positions_frd_m", "rotor_spin",
-                     "drag_frd_n_s_m"):
+                     "drag_frd_n_s_m", "rotor_effectiveness"):
             arr = np.array(getattr(self, name), dtype=float)
             arr.flags.writeable = False
             object.__setattr__(self, name, arr)

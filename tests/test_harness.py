@@ -7,6 +7,7 @@ import copy
 import numpy as np
 import pytest
 
+from companion.config import ConfigError
 from companion.types import GRAVITY_M_S2
 from sitl_plant.harness.runner import FAR_ARM_LENGTHS, FAR_SUSTAINED_S, run
 from sitl_plant.harness.scenario import scenario_from_mapping
@@ -116,6 +117,36 @@ def test_one_weak_motor_is_flown_through_with_an_offset():
     assert result.tracking["final_error_m"] < 0.15
 
 
+def test_a_rotor_event_numbers_rotors_from_one_and_ramps():
+    """``rotor: {index: I}`` is PX4's 1-based numbering of ``motor: {index: I - 1}`` (the same
+    flight, bit for bit); ``ramp_s`` moves the effectiveness linearly, advanced once a control
+    interval; the result's truth says where each rotor ended."""
+    at_once = fly(events=[{"t": 1.0, "motor": {"index": 2, "efficiency": 0.8}}])
+    numbered = fly(events=[{"t": 1.0, "rotor": {"index": 3, "effectiveness": 0.8}}])
+    np.testing.assert_array_equal(at_once.timeseries, numbered.timeseries)
+    assert numbered.to_json()["truth"]["rotor_effectiveness"] == [1.0, 1.0, 0.8, 1.0]
+    for bad in (0, 5):
+        with pytest.raises(ConfigError, match=r"events\[0\]\.rotor\.index: expected an integer "
+                                              r"in \[1, 4\]"):
+            fly(events=[{"t": 1.0, "rotor": {"index": bad, "effectiveness": 0.8}}])
+
+    from companion.airframes import load_airframe
+    from sitl_plant.physics.events import Event, apply_event
+    from sitl_plant.physics.plant import Plant
+
+    plant = Plant(load_airframe("seed000-quad"))
+    plant.reset([0, 0, -2], np.zeros(3), [1, 0, 0, 0], np.zeros(3))
+    apply_event(plant, Event(0.0, "motor", motor_index=1, motor_efficiency=0.5, ramp_s=1.0))
+    hover = np.full(4, plant.airframe.hover_command)
+    halfway = round(0.5 / (4 * plant.dt_s))  # control intervals of four physics steps
+    for _ in range(halfway):
+        plant.step(hover, 4)
+    np.testing.assert_allclose(plant.efficiency, [1.0, 0.75, 1.0, 1.0], rtol=1e-12)
+    for _ in range(2 * halfway):
+        plant.step(hover, 4)
+    np.testing.assert_array_equal(plant.efficiency, [1.0, 0.5, 1.0, 1.0])  # and held there
+
+
 def test_wind_force_event_pushes_the_vehicle_downwind():
     result = fly(events=[{"t": 1.0, "wind": {"force_n": [2.0, 0.0, 0.0]}}], duration_s=6)
     north = result.column("p_n_m")
@@ -157,3 +188,26 @@ def test_every_rotor_layout_and_motor_model_flies_a_circle(airframe):
                                                 "radius": 1, "period_s": 6}, duration_s=10)
     assert result.status == "ok"
     assert result.tracking["rmse_m"] < 0.02
+
+
+# The shipped hexarotor (PX4 SITL's Typhoon H480), ICL told its airframe, the waypoint loop with
+# yaw motion and the examples' noise: measured 1.8 cm RMSE from 25 s and the mass 1.1 % light
+# (its rotors spin down at twice their spin-up lag, which the belief's symmetric lag does not
+# know: the same bias as the 25 kg quad's on the actuator campaign). The bounds are the
+# project's targets: a few cm of tracking, the mass within 2 %.
+HEXA_RMSE_M = 0.03
+HEXA_MASS_REL = 0.02
+
+
+def test_the_shipped_hexarotor_flies_a_waypoint_loop_and_learns_its_mass():
+    loop = {"type": "waypoints", "segment_s": 4.0, "repeat": 3, "yaw_amplitude_deg": 30,
+            "yaw_period_s": 6.0,
+            "points": [[0, 0, -3], [3, -3, -3], [0, 3, -3], [-3, -3, -3], [0, 0, -3]]}
+    result = fly(airframe="typhoon-h480", controller={"type": "icl"}, trajectory=loop,
+                 duration_s=48.0, sensors={"gyro_noise_std": 0.005, "position_noise_std": 0.005,
+                                           "velocity_noise_std": 0.01})
+    assert result.status == "ok" and len(result.to_json()["truth"]["rotor_effectiveness"]) == 6
+    late = result.column("t_s") >= 25.0
+    error = np.linalg.norm(result.timeseries[late, 1:4] - result.timeseries[late, 4:7], axis=1)
+    assert np.sqrt(np.mean(error ** 2)) <= HEXA_RMSE_M
+    assert abs(result.estimates["mass"] / 2.65 - 1.0) <= HEXA_MASS_REL

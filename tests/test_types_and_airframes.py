@@ -71,6 +71,9 @@ def test_shipped_airframes_have_thrust_to_weight_near_two(name):
     ({"scale": {"inertia": [1.0, 2.0]}}, "airframe.scale.inertia: expected 3 factors, got 2"),
     ({"scale": {"motor": {"spin": 2}}}, "airframe.scale.motor.spin: the airframe has no numeric"),
     ({"motor": {"thrust_linear": 0.95}}, "airframe.motor.thrust_linear: expected a number <= 0.9"),
+    ({"rotor_effectiveness": [1, 1, 1]}, "airframe.rotor_effectiveness: expected a list of 4"),
+    ({"rotor_effectiveness": [1, 1.2, 1, 1]}, "airframe.rotor_effectiveness: each rotor's is at"),
+    ({"rotor_effectiveness": [1, -0.1, 1, 1]}, r"airframe.rotor_effectiveness\[1\]: expected a"),
 ])
 def test_bad_airframes_get_one_line_errors(override, message):
     with pytest.raises(ConfigError, match=message) as info:
@@ -130,3 +133,22 @@ def test_the_checked_constructors_build_what_the_validating_ones_do():
         for name in type(validated).__slots__:
             a, b = getattr(validated, name), getattr(trusted, name)
             assert (a is None and b is None) or np.array_equal(a, b), name
+
+
+def test_rotor_effectiveness_is_the_simulated_vehicles_not_a_beliefs():
+    """A weak or failed rotor (``rotor_effectiveness``) is the plant's: the controllers allocate
+    for healthy rotors, so a belief does not inherit it and may not set it."""
+    from companion.daemon.flight_config import flight_config_from_mapping
+    from sitl_plant.physics.plant import Plant
+
+    spec = {"base": "seed000-quad", "rotor_effectiveness": [1.0, 0.8, 1.0, 0.0]}
+    truth = load_airframe(spec)
+    np.testing.assert_array_equal(Plant(truth).efficiency, [1.0, 0.8, 1.0, 0.0])
+    np.testing.assert_array_equal(load_airframe("seed000-quad").rotor_effectiveness, np.ones(4))
+    np.testing.assert_array_equal(with_fields(spec, {}, "s", "belief").rotor_effectiveness,
+                                  np.ones(4))
+    with pytest.raises(ConfigError, match="belief.rotor_effectiveness: the controllers") as info:
+        with_fields("seed000-quad", {"rotor_effectiveness": 0.9}, "s", "belief")
+    assert "\n" not in str(info.value)
+    with pytest.raises(ConfigError, match="airframe: rotor_effectiveness: the controllers"):
+        flight_config_from_mapping({"airframe": spec}, "flight.yaml")

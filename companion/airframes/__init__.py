@@ -17,6 +17,9 @@ com_offset      centre of mass from the rotor-plane centre, FRD       m
 geometry        quad_x | quad_plus | hexa_x (PX4 motor numbering)
 arm_length      rotor axis to centre                                  m
 drag            linear drag per body axis (F = -d v_air)              N/(m/s)
+rotor_effectiveness  each rotor's thrust and torque over its curve's, in  0-1
+                rotor order (default 1; 0 a failed rotor): the simulated
+                vehicle's (a companion's belief takes none, see with_fields)
 motor.model     first_order | dc
 motor.k_f       rotor thrust k_f w^2                                  N/(rad/s)^2
 motor.k_m       rotor drag torque k_m w^2                             N m/(rad/s)^2
@@ -289,21 +292,35 @@ def airframe_from_section(section: Section) -> Airframe:
     drag = section.vector("drag", 3, [0.0, 0.0, 0.0], scalar_ok=True, min=0.0)
     motor = _motor(section.section("motor"))
     aero = _aerodynamics(section.section("aerodynamics", None))
-    section.done()
     layout = _LAYOUTS[geometry]
+    effectiveness = section.vector("rotor_effectiveness", len(layout), [1.0] * len(layout),
+                                   scalar_ok=True, min=0.0)
+    if np.any(effectiveness > 1.0):
+        raise section.error("rotor_effectiveness", "each rotor's is at most 1 (its curve's "
+                                                   "thrust); a stronger rotor is a new curve")
+    section.done()
     positions = np.array([[arm * math.cos(math.radians(a)), arm * math.sin(math.radians(a)), 0.0]
                           for a, _ in layout])
     spin = np.array([float(s) for _, s in layout])
     return Airframe(name=name, mass_kg=mass, inertia_kg_m2=inertia, com_offset_frd_m=com,
                     geometry=geometry, arm_length_m=arm, rotor_positions_frd_m=positions,
-                    rotor_spin=spin, motor=motor, drag_frd_n_s_m=drag, aerodynamics=aero)
+                    rotor_spin=spin, motor=motor, drag_frd_n_s_m=drag, aerodynamics=aero,
+                    rotor_effectiveness=effectiveness)
 
 
 def with_fields(airframe_spec: Any, fields: dict, source: str, key: str,
                 base_dir: Path | None = None) -> Airframe:
-    """The airframe ``airframe_spec`` with some fields replaced (a controller's belief)."""
+    """The airframe ``airframe_spec`` with some fields replaced (a controller's belief).
+
+    A belief has every rotor at full effectiveness: the controllers' allocation takes no
+    other, so a simulated vehicle's weak rotor (the truth's ``rotor_effectiveness``) is not
+    inherited, and a belief or a companion's airframe that sets one is refused."""
     if not isinstance(fields, dict):
         raise ConfigError(f"{source}: {key}: expected a mapping of airframe fields, got "
                           f"{_describe(fields)}")
+    if "rotor_effectiveness" in fields:
+        raise ConfigError(f"{source}: {key}.rotor_effectiveness: the controllers allocate for "
+                          f"rotors at full effectiveness; the key is the simulated vehicle's")
     doc, _ = _resolve(airframe_spec, source, "airframe", base_dir)
+    doc = {k: v for k, v in doc.items() if k != "rotor_effectiveness"}
     return airframe_from_section(Section(_merged(doc, fields, source, key), source, key))

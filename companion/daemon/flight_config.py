@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from companion.estimation.velocity_observer import VelocitySourceConfig, velocity_source_from_config
-from companion.airframes import with_fields
+from companion.airframes import load_airframe, with_fields
 from companion.config import ConfigError, Section, load_config
 from companion.control import CONTROLLER_TYPES, build_controller
 from companion.control.base import Controller
@@ -211,6 +211,10 @@ def flight_config_from_mapping(data, source: str, base_dir: Path | None = None,
     kind = ctl.str("type", "icl", choices=tuple(CONTROLLER_TYPES))
     belief = with_fields(root.raw("airframe"), ctl.raw("belief", {}) or {}, source,
                          "controller.belief", base_dir)
+    if np.any(load_airframe(root.raw("airframe"), source, "airframe",
+                            base_dir).rotor_effectiveness != 1.0):
+        raise root.error("airframe", "rotor_effectiveness: the controllers allocate for rotors "
+                                     "at full effectiveness; the key is the simulated vehicle's")
     controller_data = {k: v for k, v in ctl.data.items() if k not in ("belief", "type")}
     cfg = FlightConfig(belief, kind, controller_data, source)
     cfg.mode = root.str("mode", "rate", choices=("rate", "attitude", "torque"))

@@ -76,6 +76,7 @@ class RunResult:
     tracking: dict
     timeseries: np.ndarray  # rows of COLUMNS, one per control step actually run
     truth_com_offset_xy_m: list[float] | None = None  # from the rotor-plane centre, FRD
+    truth_rotor_effectiveness: list[float] | None = None  # in rotor order, at the end
 
     def column(self, name: str) -> np.ndarray:
         return self.timeseries[:, _COL[name]]
@@ -86,7 +87,8 @@ class RunResult:
             "sim_time_s": self.sim_time_s,
             "wall_time_s": self.wall_time_s,
             "truth": {"mass": self.truth_mass_kg, "inertia": self.truth_inertia_kg_m2,
-                      "com_offset_xy_m": self.truth_com_offset_xy_m},
+                      "com_offset_xy_m": self.truth_com_offset_xy_m,
+                      "rotor_effectiveness": self.truth_rotor_effectiveness},
             "estimates": self.estimates,
             "tracking": self.tracking,
         }
@@ -294,7 +296,8 @@ def _result(scenario: Scenario, controller: Controller, plant: Plant, rows: np.n
                      estimates=_estimates_summary(controller.estimates()),
                      tracking=tracking_metrics(rows[:, 0], error, scenario.metrics_from_s),
                      timeseries=rows,
-                     truth_com_offset_xy_m=[float(v) for v in truth.com_offset_frd_m[:2]])
+                     truth_com_offset_xy_m=[float(v) for v in truth.com_offset_frd_m[:2]],
+                     truth_rotor_effectiveness=[float(v) for v in truth.rotor_effectiveness])
 
 
 def _tables(scenario: Scenario, dt_c: float) -> tuple:

@@ -111,9 +111,9 @@ def _events(section: Section, raw: list, truth: Airframe, duration_s: float,
     for i, item in enumerate(raw):
         ev = Section(item, section.source, f"events[{i}]")
         t = ev.float("t", min=0.0)
-        kinds = [k for k in ("payload", "wind", "motor") if ev.has(k)]
+        kinds = [k for k in ("payload", "wind", "motor", "rotor") if ev.has(k)]
         if len(kinds) != 1:
-            raise ev.error(None, "expected exactly one of payload, wind, motor")
+            raise ev.error(None, "expected exactly one of payload, wind, motor, rotor")
         kind = kinds[0]
         body = ev.section(kind)
         if kind == "payload":
@@ -124,7 +124,11 @@ def _events(section: Section, raw: list, truth: Airframe, duration_s: float,
             if velocity is None and force is None:
                 raise body.error(None, "expected velocity_m_s and/or force_n")
             event = Event(t, kind, wind_velocity_ned_m_s=velocity, wind_force_ned_n=force)
-        else:
+        elif kind == "rotor":  # PX4's 1-based motor numbering, as the airframe files use
+            event = Event(t, "motor", motor_index=body.int("index", min=1, max=rotor_count) - 1,
+                          motor_efficiency=body.float("effectiveness", min=0.0, max=1.0),
+                          ramp_s=body.float("ramp_s", 0.0, min=0.0))
+        else:  # motor: the 0-based index of earlier scenario files
             event = Event(t, kind, motor_index=body.int("index", min=0, max=rotor_count - 1),
                           motor_efficiency=body.float("efficiency", min=0.0, max=1.0))
         body.done()

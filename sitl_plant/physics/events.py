@@ -23,8 +23,9 @@ class Event:
     payload_offset_frd_m: np.ndarray = field(default_factory=lambda: np.zeros(3))
     wind_velocity_ned_m_s: np.ndarray | None = None
     wind_force_ned_n: np.ndarray | None = None
-    motor_index: int = 0
+    motor_index: int = 0  # 0-based, in the airframe's rotor order
     motor_efficiency: float = 1.0
+    ramp_s: float = 0.0  # the efficiency reached linearly over this long (0: at once)
 
 
 def apply_event(plant: Plant, event: Event) -> None:
@@ -35,4 +36,4 @@ def apply_event(plant: Plant, event: Event) -> None:
     elif event.kind == "wind":
         plant.set_wind(event.wind_velocity_ned_m_s, event.wind_force_ned_n)
     else:
-        plant.set_motor_efficiency(event.motor_index, event.motor_efficiency)
+        plant.set_motor_efficiency(event.motor_index, event.motor_efficiency, event.ramp_s)

@@ -68,7 +68,10 @@ class Plant:
             self.prm[dyn.P_CD:dyn.P_CD + 3] = aero.parasitic_drag
             self.prm[dyn.P_GE_R] = aero.ground_effect_rotor_radius_m
         self.spin = np.array(airframe.rotor_spin, dtype=float)
-        self.efficiency = np.ones(self.n_rotors)
+        # Each rotor's effectiveness (its thrust and torque over its curve's), changed in place
+        # (the harness's compiled step holds this array); ramps: rotor -> (t0, from, to, s).
+        self.efficiency = np.array(airframe.rotor_effectiveness, dtype=float)
+        self._ramps: dict[int, tuple[float, float, float, float]] = {}
         self.drag = np.array(airframe.drag_frd_n_s_m, dtype=float)
         self.wind_ned_m_s = np.zeros(3)
         self.gust_ned_m_s = np.zeros(3)
@@ -97,7 +100,8 @@ class Plant:
         """The airframe as it is now (after payload events)."""
         return dataclasses.replace(self.airframe, mass_kg=self.mass_kg,
                                    inertia_kg_m2=self.inertia_kg_m2.copy(),
-                                   com_offset_frd_m=self.com_offset_frd_m.copy())
+                                   com_offset_frd_m=self.com_offset_frd_m.copy(),
+                                   rotor_effectiveness=self.efficiency.copy())
 
     def attach_payload(self, mass_kg: float, inertia_kg_m2: np.ndarray,
                        offset_frd_m: np.ndarray) -> None:
@@ -126,10 +130,24 @@ class Plant:
         self.x[3:6] += r @ np.cross(self.x[10:13], shift)
         self._set_mass_properties(m1, j1, c1)
 
-    def set_motor_efficiency(self, index: int, efficiency: float) -> None:
+    def set_motor_efficiency(self, index: int, efficiency: float, ramp_s: float = 0.0) -> None:
+        """Rotor ``index`` (0-based) at ``efficiency`` of its curve's thrust and torque: at
+        once, or linearly over ``ramp_s`` from its present value (advanced at each
+        :meth:`stepped`, that is once a control interval in the harness)."""
         if not 0 <= index < self.n_rotors:
             raise ValueError(f"motor index {index} out of range 0..{self.n_rotors - 1}")
-        self.efficiency[index] = efficiency
+        if ramp_s > 0.0:
+            self._ramps[index] = (self.t_s, float(self.efficiency[index]), efficiency, ramp_s)
+        else:
+            self._ramps.pop(index, None)
+            self.efficiency[index] = efficiency
+
+    def _advance_ramps(self) -> None:
+        for index, (t0, start, end, ramp_s) in list(self._ramps.items()):
+            done = min((self.t_s - t0) / ramp_s, 1.0)
+            self.efficiency[index] = start + done * (end - start)
+            if done >= 1.0:
+                del self._ramps[index]
 
     def set_supply_ratio(self, ratio: float) -> None:
         """The pack's voltage over the one the rotor figures hold at: the motors' speed for a
@@ -205,6 +223,8 @@ class Plant:
         returned)."""
         self.landed, self.last_impact_m_s = landed, impact_m_s
         self.t_s += n_steps * self.dt_s
+        if self._ramps:
+            self._advance_ramps()
 
     def step(self, motor_commands: np.ndarray, n_steps: int) -> None:
         """Advance ``n_steps`` physics steps with the normalised motor commands held."""
