@@ -16,8 +16,8 @@ the inertia about the new centre of mass.
 
 from __future__ import annotations
 
-import argparse
 import math
+import sys
 from pathlib import Path
 
 import matplotlib
@@ -31,6 +31,10 @@ from sitl_plant.harness.runner import run  # noqa: E402
 from sitl_plant.harness.scenario import scenario_from_mapping  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
+if str(ROOT) not in sys.path:  # run as a script from anywhere
+    sys.path.insert(0, str(ROOT))
+
+from tools.reproduce.results_page import command_line  # noqa: E402
 PAYLOAD_T_S = 30.0
 DURATION_S = 55.0
 NOISE = {"gyro_noise_std": 0.005, "accel_noise_std": 0.05}  # examples/demo-vehicle.yaml
@@ -66,11 +70,7 @@ CASES = {
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--out", type=Path, default=ROOT / "docs" / "results")
-    args = parser.parse_args()
-    figures = args.out / "payload"
-    figures.mkdir(parents=True, exist_ok=True)
+    args, figures = command_line(__doc__, "payload")
     results = {name: run(scenario_from_mapping(payload_scenario(ctl), name))
                for name, ctl in CASES.items()}
     rows = []
