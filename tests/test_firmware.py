@@ -282,3 +282,23 @@ def test_position_hold_on_a_noisy_velocity_low_passes_its_derivative(seed):
     assert abs(-settled[:, 2].mean() - v.autopilot.params["MIS_TAKEOFF_ALT"]) \
         < NOISY_HOLD_ALT_TOL_M
     assert settled[:, :2].std(axis=0).max() < NOISY_HOLD_WANDER_M
+
+
+def test_the_personalities_are_peers_that_supply_what_the_core_declares():
+    """PX4 and ArduCopter each subclass the personality-neutral core, neither the other, and
+    fill in every abstract method it declares; a personality that leaves one out cannot be
+    built, and the error names what is missing."""
+    from sitl_plant.firmware import PERSONALITIES
+    from sitl_plant.firmware.ardupilot import ArduCopter
+    from sitl_plant.firmware.core import FirmwareCore
+
+    assert set(PERSONALITIES.values()) == {PX4, ArduCopter}
+    assert not issubclass(ArduCopter, PX4) and not issubclass(PX4, ArduCopter)
+    assert FirmwareCore.__abstractmethods__
+    assert not PX4.__abstractmethods__ and not ArduCopter.__abstractmethods__
+
+    class Incomplete(FirmwareCore):
+        personality, initial_mode = "incomplete", "HOLD"
+
+    with pytest.raises(TypeError, match="_controls"):
+        Incomplete(load_airframe("generic-quad-x"))
