@@ -7,18 +7,25 @@ BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 # The suite also runs the optional engines (Ray, the QP solver, Parquet); the demo needs none.
 TEST_STAMP := $(VENV)/.installed-extras
+TEST_EXTRAS := [test,solvers,parquet,ray]
 
 .PHONY: demo test bench clean
 
-$(STAMP): pyproject.toml
+# The venv, then the project with $(1) (its extras, or nothing): one pip run per target.
+define install
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e .
+	$(BIN)/python -m pip install --quiet -e '.$(1)'
+endef
+
+$(STAMP): pyproject.toml
+	$(call install,)
 	@touch $(STAMP)
 
-$(TEST_STAMP): $(STAMP)
-	$(BIN)/python -m pip install --quiet -e '.[test,solvers,parquet,ray]'
-	@touch $(TEST_STAMP)
+# The suite's install includes the demo's (a first `make test` resolves once, not twice).
+$(TEST_STAMP): pyproject.toml
+	$(call install,$(TEST_EXTRAS))
+	@touch $(STAMP) $(TEST_STAMP)
 
 demo: $(STAMP)
 	$(BIN)/python tools/demo.py --plot demo.png
