@@ -173,16 +173,23 @@ def test_garbage_and_bad_setpoints_do_not_stop_the_vehicle(links):
             data = bytes(mutated)
         offboard.port.sendto(data, ("127.0.0.1", 14580 + INSTANCE))
     drain(offboard)
-    offboard.mav.set_attitude_target_send(0, SYSID, 1, 128, [1, 0, 0, 0], math.nan, 0, 0, 0.5)
-    offboard.mav.set_attitude_target_send(0, SYSID, 1, 0, [2, 0, 0, 0], 0, 0, 0, 0.5)
-    texts = []
-    # The vehicle works through the 3000 datagrams' backlog first: on a loaded 2-core
-    # machine that took more than the 2 s this wait once had.
+    # The vehicle works through the 3000 datagrams' backlog first (on a loaded 2-core machine
+    # for seconds), and while its socket's buffer is full the kernel drops what arrives: the
+    # two bad setpoints are sent again each second, as a client repeats a setpoint, until
+    # both refusals have been reported.
+    expected = {"Rejected body rates: bad values",
+                "Rejected attitude target quaternion: bad values"}
+    texts, next_send = set(), 0.0
     deadline = time.monotonic() + 30.0
-    while time.monotonic() < deadline and len(texts) < 2:
+    while time.monotonic() < deadline and texts != expected:
+        if time.monotonic() >= next_send:
+            next_send = time.monotonic() + 1.0
+            offboard.mav.set_attitude_target_send(0, SYSID, 1, 128, [1, 0, 0, 0], math.nan, 0, 0,
+                                                  0.5)
+            offboard.mav.set_attitude_target_send(0, SYSID, 1, 0, [2, 0, 0, 0], 0, 0, 0, 0.5)
         msg = offboard.recv_match(type="STATUSTEXT", blocking=True, timeout=0.3)
         if msg is not None and "Rejected" in msg.text:
-            texts.append(msg.text)
-    assert len(texts) == 2  # the NaN rate and the non-unit quaternion, refused and reported
+            texts.add(msg.text)
+    assert texts == expected  # the NaN rate and the non-unit quaternion, refused and reported
     assert command(offboard, 400, 0) == 0  # still answering commands
     assert latest(gcs, "HEARTBEAT") is not None
