@@ -99,7 +99,7 @@ class ArduCopter(FirmwareCore):
     warm_up_params = ({"GUID_OPTIONS": 0}, {"GUID_OPTIONS": THRUST_AS_THRUST})
     initial_mode = "STABILIZE"
     # AUTO flies the mission from item 1: item 0 is home (ArduPilot's mission numbering).
-    mission_mode, rtl_mode, hold_mode, first_item = "AUTO", "RTL", "LOITER", 1
+    mission_mode, rtl_mode, hold_mode, land_mode, first_item = "AUTO", "RTL", "LOITER", "LAND", 1
     holds_on_entry = HOLDING_MODES + GUIDED_MODES
 
     def __init__(self, airframe, params: Parameters | None = None) -> None:
@@ -180,13 +180,6 @@ class ArduCopter(FirmwareCore):
     def takeoff_command(self, t_s: float, params: list[float]) -> int:
         """MAV_CMD_NAV_TAKEOFF: param 7 is the altitude above home (m)."""
         return self.takeoff(t_s, params[6])
-
-    def land(self, t_s: float) -> int:
-        if not self.armed:
-            return DENIED
-        self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
-        self._set_mode("LAND", t_s)
-        return ACCEPTED
 
     def offboard_available(self, t_s: float) -> bool:
         return self.setpoint is not None and t_s - self.setpoint.t_s <= self.params["GUID_TIMEOUT"]

@@ -17,7 +17,7 @@ A personality (:mod:`sitl_plant.firmware.px4`, :mod:`sitl_plant.firmware.ardupil
 peer subclass that supplies what a MAVLink client sees differ: its identity (the class
 attributes below), its mode table (``custom_mode``, ``base_mode``, ``set_mode``), its
 setpoint rules (``attitude_target``, ``offboard_available``), its commands (``takeoff``,
-``takeoff_command``, ``land``, ``reposition``, ``condition_yaw``, ``guided_request``), its
+``takeoff_command``, ``reposition``, ``condition_yaw``, ``guided_request``), its
 failsafes (``_supervise``), when it spins up and lands (``_leaving_ground``, ``_taking_off``,
 ``_landing``, ``_touchdown_disarm_s``) and the controls of its modes (``_controls``). A third
 personality subclasses this class and fills in the same list; nothing here names a mode.
@@ -104,6 +104,7 @@ class FirmwareCore(ABC):
     mission_mode: str  # flies the uploaded mission
     rtl_mode: str  # returns to launch
     hold_mode: str  # holds position; where a go-to and a finished mission end
+    land_mode: str  # lands where the vehicle is
     holds_on_entry: tuple[str, ...] = ()  # modes that hold where they are entered
     first_item = 0  # the first item a mission mode flies
     takes_torque_setpoints = False  # SET_ACTUATOR_CONTROL_TARGET handled
@@ -224,6 +225,14 @@ class FirmwareCore(ABC):
             self.say(4, f"{what} denied: not flying")
             return False
         return True
+
+    def land(self, t_s: float) -> int:
+        """Land where the vehicle is (``land_mode``), armed only."""
+        if not self.armed:
+            return DENIED
+        self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
+        self._set_mode(self.land_mode, t_s)
+        return ACCEPTED
 
     def _climb_target(self, altitude_m: float) -> None:
         """A take-off from here to ``altitude_m`` above home, keeping the heading."""
@@ -464,10 +473,6 @@ class FirmwareCore(ABC):
     @abstractmethod
     def takeoff_command(self, t_s: float, params: list[float]) -> int:
         """MAV_CMD_NAV_TAKEOFF with its seven parameters, read as the personality reads them."""
-
-    @abstractmethod
-    def land(self, t_s: float) -> int:
-        """Land where the vehicle is."""
 
     @abstractmethod
     def reposition(self, t_s: float, item: MissionItem, speed_m_s: float | None = None,

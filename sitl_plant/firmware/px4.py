@@ -61,7 +61,8 @@ class PX4(FirmwareCore):
     outputs_stream = "ACTUATOR_OUTPUT_STATUS"
     external_mode = "OFFBOARD"
     initial_mode = "AUTO.LOITER"
-    mission_mode, rtl_mode, hold_mode = "AUTO.MISSION", "AUTO.RTL", "AUTO.LOITER"
+    mission_mode, rtl_mode, hold_mode, land_mode = ("AUTO.MISSION", "AUTO.RTL", "AUTO.LOITER",
+                                                    "AUTO.LAND")
     holds_on_entry = ("AUTO.LOITER", "POSCTL")
 
     def __init__(self, airframe, params=None) -> None:
@@ -148,13 +149,6 @@ class PX4(FirmwareCore):
     def takeoff_command(self, t_s: float, params: list[float]) -> int:
         """MAV_CMD_NAV_TAKEOFF: PX4 reads param 7 as an AMSL altitude; MIS_TAKEOFF_ALT here."""
         return self.takeoff(t_s, None)
-
-    def land(self, t_s: float) -> int:
-        if not self.armed:
-            return DENIED
-        self.hold_position, self.hold_yaw = self._p.copy(), self._yaw
-        self._set_mode("AUTO.LAND", t_s)
-        return ACCEPTED
 
     def condition_yaw(self, t_s: float, params: list[float]) -> int:
         """MAV_CMD_CONDITION_YAW: PX4 takes it only inside a mission (not emulated)."""
