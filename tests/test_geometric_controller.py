@@ -78,6 +78,19 @@ def test_default_gains_are_seed000_firmware_gains_on_seed000_quad():
     np.testing.assert_allclose(gains.kr, [2.95, 2.95, 28.4])
 
 
+def test_slow_motors_slow_the_horizontal_loop_below_the_attitude_loop_not_the_vertical():
+    fast, slow = load_airframe("seed000-quad"), load_airframe("crazyflie")  # 20 and 72 ms
+    g_fast, g_slow = GeometricGains.scaled_for(fast), GeometricGains.scaled_for(slow)
+    w_fast = np.sqrt(g_fast.kx / fast.mass_kg)
+    w_slow = np.sqrt(g_slow.kx / slow.mass_kg)
+    w_roll = np.sqrt(g_slow.kr[0] / slow.inertia_diagonal[0])
+    assert w_roll * slow.motor.time_constant_s == pytest.approx(0.4)  # the attitude cap
+    assert w_slow[0] <= w_roll / 3.0 * (1 + 1e-12) < w_fast[0]  # horizontal: the separation
+    # Vertical: the thrust needs no tilt, only the rotors: the seed's 2.7 rad/s stays.
+    assert w_slow[2] == pytest.approx(w_fast[2])
+    assert w_slow[2] * slow.motor.time_constant_s < 0.4
+
+
 def test_tracks_figure_eight_with_exact_parameters():
     doc = scenario(events=None)
     doc["controller"] = {"type": "geometric"}

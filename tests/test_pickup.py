@@ -14,7 +14,7 @@ import pytest
 from companion.config import ConfigError
 from companion.control.icl_step import (MASS_FALLBACK_OF_WEIGHT, TRUSTED_GRADIENT_FRACTION,
                                         mass_fallback)
-from companion.estimation.force_observer import observe_force, transient_force
+from companion.estimation.force_observer import lag_lead, observe_force, transient_force
 from sitl_plant.campaign.spec import load_campaign
 from sitl_plant.harness.runner import run
 from sitl_plant.harness.scenario import scenario_from_mapping
@@ -55,6 +55,18 @@ def test_observer_ignores_a_non_finite_interval():
     d0 = np.array([0.0, 0.0, 1.0])
     nan = np.full(3, np.nan)
     assert observe_force(d0, 4.0, 0.004, 1.0, G, nan, np.zeros(3), E3, E3, G) == pytest.approx(d0)
+
+
+def test_a_value_asked_with_its_lead_comes_out_of_a_first_order_lag_at_once():
+    tau, dt, steps = 0.072, 0.004, 5
+    keep = math.exp(-dt / tau)  # the rotors: y <- keep y + (1 - keep) u
+    led = plain = 0.0
+    for k in range(steps):
+        value, previous = 1.0, (0.0 if k == 0 else 1.0)  # a step asked at k = 0
+        led = keep * led + (1 - keep) * (value + lag_lead(value, previous, tau, dt))
+        plain = keep * plain + (1 - keep) * value
+    assert led == pytest.approx(1.0, abs=0.05)  # there within a step (dt/2τ of first order)
+    assert plain < 0.3  # without: 1 - e^(-steps dt / τ)
 
 
 def test_transient_force_dead_zone_and_bound():
@@ -178,6 +190,37 @@ def test_a_crazyflie_pickup_stays_off_the_ground():
     dropped = _crazyflie_pickup({"force_observer": False})
     assert held < 8.0  # at least an arm length (4.6 cm) of the 0.41 m to spare
     assert dropped > 8.9  # on the ground
+
+
+# The pickup campaign's run 95: the Crazyflie takes +53 % of its mass 7 % of an arm behind
+# its centre and 6 % below at 12.3 s. It struck the ground 0.7 s later, tilted 20 degrees,
+# while the attitude and vertical loops waited on its rotors; with the moment observer's
+# compensation led through the rotors' lag (companion.estimation.force_observer) and the
+# vertical loop at the seed's frequency (companion.control.geometric) it stays up.
+NANO_PICKUP_T_S = 12.26
+NANO_PICKUP_MIN_HEIGHT_ARMS = 3.0  # of its 9 (a third): measured 3.7, 0 before
+
+
+def test_a_heavy_off_centre_crazyflie_pickup_stays_off_the_ground():
+    doc = {"airframe": "crazyflie", "controller": {"type": "icl"}, "lengths_in_arms": True,
+           "trajectory": pickup_loop(3), "sensors": {"gyro_noise_std": 0.005},
+           "events": [{"t": NANO_PICKUP_T_S,
+                       "payload": {"mass_fraction": 0.532, "offset": [-0.0696, 0.002, 0.0624]}}],
+           "duration_s": 30}
+    logging.disable(logging.WARNING)
+    try:
+        sc = scenario_from_mapping(doc, "crazyflie heavy pickup")
+        result = run(sc)
+    finally:
+        logging.disable(logging.NOTSET)
+    assert result.status == "ok"
+    t = result.column("t_s")
+    height_arms = -result.column("p_d_m")[t >= NANO_PICKUP_T_S] / sc.airframe.arm_length_m
+    mass_error = abs(result.column("est_mass_kg")[-1] / result.column("truth_mass_kg")[-1] - 1)
+    print(f"crazyflie +53 % pickup: lowest {height_arms.min():.1f} of 9 arm lengths, "
+          f"mass {mass_error * 100:.2f} % at {t[-1]:.0f} s")
+    assert height_arms.min() > NANO_PICKUP_MIN_HEIGHT_ARMS
+    assert mass_error < 0.02  # the campaign's target, 15 s after the pickup
 
 
 def test_a_trusted_mass_falls_back_to_its_gradient_while_the_observer_holds_a_pickup():

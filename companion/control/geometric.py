@@ -65,8 +65,15 @@ MAX_ATTITUDE_BANDWIDTH_LAG = 0.4
 # law crashes too) once yaw is held to the seed's own ω τ (examples/campaign-actuators.yaml,
 # docs/results/actuators.md). On the seed's 20 ms motors, and faster, it changes nothing.
 SEED000_MOTOR_TIME_CONSTANT_S = 0.02
-# Slowed down, the position loop stays at least this many times slower than the attitude loop
-# (the seed's gains: 2.8 and 15 rad/s, 5.3 times), no slower than that needs.
+# Slowed down, the horizontal position loop stays at least this many times slower than the
+# attitude loop (the seed's gains: 2.8 and 15 rad/s, 5.3 times), no slower than that needs.
+# The vertical loop is not held to it: the thrust moves the vehicle along b3 without a tilt,
+# through the rotors' lag alone, the plant the attitude loop has, so it is capped as that loop
+# is (ω τ <= MAX_ATTITUDE_BANDWIDTH_LAG at the seed's 2.7 rad/s, which no shipped airframe's
+# motors reach). Held to the separation, a Crazyflie's (72 ms) was at 1.8 rad/s and its
+# force observer (4x the vertical loop, companion.estimation.force_observer) at 7.1: 27 of
+# the pickup campaign's 200 Crazyflie runs were lost and 62 more touched the ground; at
+# 2.7 rad/s 20 and 40 (with the moment observer's lead, 6 and 31 against 7 and 66).
 MIN_LOOP_SEPARATION = 3.0
 
 
@@ -86,7 +93,9 @@ class GeometricGains:
         """Seed 000's firmware gains scaled to ``belief``'s mass and inertia (the same closed-
         loop frequencies and damping), and slowed, attitude and position loops alike, where
         the motors are too slow for them (:data:`MAX_ATTITUDE_BANDWIDTH_LAG`; the yaw loop no
-        faster against its motors than the seed's, :data:`SEED000_MOTOR_TIME_CONSTANT_S`)."""
+        faster against its motors than the seed's, :data:`SEED000_MOTOR_TIME_CONSTANT_S`; the
+        horizontal position loop :data:`MIN_LOOP_SEPARATION` slower than the attitude loop,
+        the vertical one capped against the motors as the attitude loop is)."""
         mass_ratio = belief.mass_kg / SEED000_MASS_KG
         inertia_ratio = belief.inertia_diagonal / SEED000_INERTIA_KG_M2
         omega_roll = math.sqrt(SEED000_KR[0] / SEED000_INERTIA_KG_M2[0])
@@ -95,10 +104,14 @@ class GeometricGains:
         s = min(1.0, MAX_ATTITUDE_BANDWIDTH_LAG / (omega_roll * tau))
         s_yaw = min(s, SEED000_MOTOR_TIME_CONSTANT_S / tau)  # yaw's ω τ at most the seed's
         sp = min(1.0, s * omega_roll / (MIN_LOOP_SEPARATION * omega_x))
-        # Frequencies scale by s (attitude; s_yaw about z) and sp (position): stiffness by the
-        # square, damping by the factor, so the damping ratios stay.
+        omega_z = math.sqrt(SEED000_KX[2] / SEED000_MASS_KG)
+        sz = min(1.0, MAX_ATTITUDE_BANDWIDTH_LAG / (omega_z * tau))
+        # Frequencies scale by s (attitude; s_yaw about z), sp (horizontal position) and sz
+        # (vertical): stiffness by the square, damping by the factor, so the damping ratios
+        # stay.
         s_att = np.array([s, s, s_yaw])
-        return cls(SEED000_KX * mass_ratio * sp * sp, SEED000_KV * mass_ratio * sp,
+        s_pos = np.array([sp, sp, sz])
+        return cls(SEED000_KX * mass_ratio * s_pos * s_pos, SEED000_KV * mass_ratio * s_pos,
                    SEED000_KR * inertia_ratio * s_att ** 2, SEED000_KOMEGA * inertia_ratio * s_att)
 
     @classmethod

@@ -442,23 +442,38 @@ class ICLController(Controller):
             return inputs
         fit = self._disturbance and mass_stack.count > 0
         nu0, n_nu = mass_stack.partial_fit(1, None, self._psi_prior_std)[:2] if fit else _NO_FIT
+        sigma = self._standard_errors(mass_stack, inertia_stack)
+        weights = self._gain_trust(sigma)
         if self._extended:
             i_nu0, i_n_nu, s_bar_inv = inertia_stack.partial_fit(N_J, self._inertia_prior_std,
                                                                  self._nu_prior_std)
+            # The ICL term moves each inertia parameter toward the stack's fit as far as the
+            # stack determines it (its trust; the products of inertia by the least trusted
+            # axis's). A pickup's window and those of the recovery after it carry 5-25 times a
+            # waypoint loop's excitation; they pass the stack's test (a prediction interval
+            # their own leverage widens) and a stack that has not yet weighed them against
+            # others fits what they mix: at full rate that fit took a 1 kg quad's J_xx to a
+            # fifth of the truth 1.5 s after a +50 % payload and a Crazyflie's to 5x 0.44 s
+            # after +19 %, both then lost. Of the pickup campaign's 200 Crazyflie runs 6 were
+            # lost and 31 touched the ground, 2 and 30 so; of the generic quad's 1, none. The
+            # gradient terms, at 1 - w, carry a parameter meanwhile, and where a stack never
+            # determines one well they move it more than its fit would: an actuator-campaign
+            # Crazyflie (run 170, rotors 1.45x slower down than up, a thrust curve 32 %
+            # linear) ended with J_yy 31 % off instead of 13 %.
+            w_j = np.concatenate([weights[1:], np.full(N_J - 3, weights[1:].min())])
+            s_bar_inv = w_j[:, None] * s_bar_inv
         else:
             i_nu0, i_n_nu, s_bar_inv = np.zeros(N_NU), np.zeros((N_NU, N_J)), np.zeros((N_J, N_J))
         m_gain = (self._rate_m * mass_stack.information_inverse() if self._extended
                   else self._k_cl_gamma_m)
         laws = (mass_stack.info_yy, mass_stack.info_yb, nu0, n_nu, fit, m_gain,
                 inertia_stack.info_yy, inertia_stack.info_yb, i_nu0, i_n_nu, s_bar_inv)
-        sigma = self._standard_errors(mass_stack, inertia_stack)
         belief = np.concatenate([[self.belief.mass_kg], self.belief.inertia_diagonal])
         # The gains follow the stacks' fits, not the adaptive estimates: those also move with
         # the tracking error (the gradient terms), and gains that followed them on a
         # slow-motor Crazyflie's figure-eight (the inertia estimate swinging 80 % while the
         # stack's fit stayed within 10 %) fed the swing back and flew the vehicle away.
         fitted = self._fits_about(mass_stack, inertia_stack, belief)
-        weights = self._gain_trust(sigma)
         trust = np.concatenate([weights, fitted])
         gamma_m, gamma_j = self._gradient_gains(weights)
         # icl_laws' arguments after prm and icl_step's after the constants, whole: one pair

@@ -30,7 +30,7 @@ from companion.control.icl_kernels import (N_NU, N_ROT, adapt_rotational, icl_la
 from companion.control.layout import declare
 from companion.estimation.actuators import applied_wrench
 from companion.estimation.angular_velocity import observe_rates
-from companion.estimation.force_observer import force_after, observe_moment
+from companion.estimation.force_observer import force_after, lag_lead, observe_moment
 from companion.estimation.icl import advance_window
 from companion.estimation.mass import (N_DISTURBANCE, disturbance_increments, drag_regressor,
                                        mass_law, translational_increments)
@@ -58,6 +58,7 @@ STATE = (
     ("MOMENT_WEIGHT", 1),  # 1 once that moment is compensated (moment_weight)
     ("WDOT_LAGGED", 3),  # the gyro's rate of change through the belief's motor lag
     #                      (rad/s², NaN until the first interval)
+    ("M_TRANSIENT_PREV", 3),  # the moment observer's compensation at the last step, FRD, N m
 )
 # X_FIXED: then rotor speeds (n), the mass regression's filter (nm) and window (nm + 1), the
 # inertia regression's filter (ni) and window (ni + 1).
@@ -208,6 +209,11 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     # In the moments the spread adds κ̂_M B_M D (rotational_increments): taken off what is
     # asked, so that what the rotors make is the law's moment.
     moment = moment - m_curve
+    # The observer's compensation (taken off in icl_law) asked through the rotors' lag.
+    if interval_ok:
+        moment = moment - lag_lead(m_transient, x[X_M_TRANSIENT_PREV:X_M_TRANSIENT_PREV + 3],
+                                   prm[P_TAU], dt)
+    new[X_M_TRANSIENT_PREV:X_M_TRANSIENT_PREV + 3] = m_transient
     b3 = r_now[:, 2].copy()
     # The observed force and moment, from this interval's data (used from the next step on).
     new[X_FORCE_OBSERVED:X_FORCE_OBSERVED + 3] = force_after(

@@ -56,7 +56,8 @@ COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 STOP_POLL_S = 0.1  # wall time between checks for a stop request while no message comes
 WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once
 WAITING_LOG_S = 5.0  # wall time between "waiting for the autopilot" lines
-STATE_FILE_VERSION = 3  # 2: full inertia and the centre of mass; 3: the ICL state vector
+STATE_FILE_VERSION = 4  # 2: full inertia and the centre of mass; 3: the ICL state vector;
+#                          4: the moment observer's last compensation in it
 # The estimates are saved to the run directory this often (vehicle time) in flight, so that
 # a daemon killed outright loses at most this much learning (--warm-start from the file).
 SAVE_EVERY_S = 5.0
@@ -161,7 +162,9 @@ class CompanionService:
         except (OSError, pickle.UnpicklingError, EOFError, AttributeError) as exc:
             raise ConfigError(f"--warm-start {path}: cannot load: {exc}") from None
         if not isinstance(data, dict) or data.get("version") != STATE_FILE_VERSION:
-            raise ConfigError(f"--warm-start {path}: not a companion state file")
+            raise ConfigError(f"--warm-start {path}: not a companion state file of this "
+                              f"version ({STATE_FILE_VERSION}; the file says "
+                              f"{data.get('version') if isinstance(data, dict) else None})")
         if data["kind"] != self.controller.kind or data["rotors"] != self.belief.rotor_count:
             raise ConfigError(f"--warm-start {path}: saved by a {data['kind']} controller on "
                               f"{data['rotors']} rotors, this is {self.controller.kind} on "

@@ -41,6 +41,15 @@ loop's frequency and a quarter of 1/τ, such payloads pitched it 20 degrees with
 it struck the ground from 0.41 m). Its bandwidth is 3 times the attitude loop's natural
 frequency, at most 2/τ; its dead zone the moment ``k_R`` holds at 1 degree: relative to the
 loop, not to the vehicle's size, so that only what would tilt the vehicle is compensated.
+
+The moment's compensation is asked with a lead through the rotors' lag
+(:func:`lag_lead`): the rotors make the first-order lag (the belief's ``τ``) of what is
+asked, so asking ``m + τ ṁ`` makes ``m``, and the moment made follows the observer instead of
+the observer lagged again by ``τ``. Without it, a 72 ms Crazyflie's payload moment tilted it
+20-30 degrees in the 0.3 s the observer and then the rotors took, while it fell from 0.41 m:
+of the pickup campaign's 200 Crazyflie runs 20 were lost and 40 touched the ground; with it 6
+and 31 (median sag 6.4 arm lengths instead of 11.7). The force's compensation is not led: it
+moved nothing (9 lost), its lead along b3 only adding thrust noise.
 """
 
 from __future__ import annotations
@@ -125,6 +134,13 @@ def transient_force(d_hat, f_compensated, deadzone_n, max_n):
         return np.zeros(3)
     scale = min(norm - deadzone_n, max_n) / norm
     return out * scale
+
+
+@njit(cache=True)
+def lag_lead(value, value_prev, tau_s, dt):
+    """``τ (value − value_prev) / Δt``: added to what is asked of rotors of first-order lag
+    ``τ`` (s), it makes them give ``value`` rather than its lag (the module's notes)."""
+    return tau_s * (value - value_prev) / dt
 
 
 @njit(cache=True)
