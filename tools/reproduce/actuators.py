@@ -95,8 +95,30 @@ def summary(rows_by: dict[str, list[dict]]) -> dict:
             s["inertia_within_10pct"] = int(np.sum(inertia <= INERTIA_TOL))
             s["mass_error_raw"] = _spread(np.array([abs(r["mass_error_rel"]) for r in ok
                                                     if r.get("mass_error_rel") is not None]))
+            s["mass_misses"] = _misses(ok, "mass_error_eff", MASS_TOL)
+            s["inertia_misses"] = _misses(ok, "inertia_error_eff", INERTIA_TOL)
         out[ctl] = s
     return out
+
+
+def _misses(rows: list[dict], key: str, tolerance: float) -> list[dict]:
+    """The finished runs whose estimate ``key`` ended outside ``tolerance``."""
+    return [{"run": r["run"], "airframe": r["airframe"], "error": r[key]} for r in rows
+            if r.get(key) is not None and abs(r[key]) > tolerance]
+
+
+MISSES_LISTED = 20  # beyond this many, a controller's misses are counted by airframe only
+
+
+def _misses_line(name: str, misses: list[dict]) -> str:
+    by_airframe: dict[str, int] = {}
+    for m in misses:
+        by_airframe[m["airframe"]] = by_airframe.get(m["airframe"], 0) + 1
+    line = f"{name} {len(misses)} (" + ", ".join(f"{a} {n}" for a, n in sorted(
+        by_airframe.items(), key=lambda kv: -kv[1])) + ")"
+    if 0 < len(misses) <= MISSES_LISTED:
+        line += ": " + ", ".join(f"run {m['run']} {m['error'] * 100:+.1f} %" for m in misses)
+    return line
 
 
 def _spread(values: np.ndarray) -> dict | None:
@@ -133,6 +155,13 @@ def markdown(s: dict, campaign: str) -> str:
         else:
             row += ["-"] * 4
         lines.append("| " + " | ".join(str(c) for c in row) + " |")
+    lines += ["", "## Estimates outside the targets", "",
+              "Runs that finished with the mass more than 2 % or an inertia axis more than "
+              "10 % from the truth (the effective one, above) at the end of the flight.", ""]
+    for ctl, v in s.items():
+        if "mass_misses" in v:
+            lines.append(f"- **{ctl}**: " + _misses_line("mass", v["mass_misses"]) + "; "
+                         + _misses_line("inertia", v["inertia_misses"]))
     lines += ["", "## Failures", ""]
     for ctl, v in s.items():
         lines.append(f"- **{ctl}**: {len(v['failures'])}" + ("" if not v["failures"] else ":"))
