@@ -37,36 +37,7 @@ class Plant:
                     f"physics step {self.dt_s * 1e3:.3g} ms is too long for the DC drive's "
                     f"electrical time constant L/R = {tau_e * 1e3:.3g} ms; raise physics_rate_hz "
                     f"to at least {1.0 / (2.0 * tau_e):.0f}")
-        self.prm = np.zeros(dyn.N_PRM)
-        self.prm[dyn.P_GRAVITY] = GRAVITY_M_S2
-        # The thrust a ω² + b ω, the drag torque (k_m / k_f) times it.
-        a, b = motor.thrust_coefficients
-        self.prm[dyn.P_KF] = a
-        self.prm[dyn.P_KM] = motor.k_m_nm_s2 * a / motor.k_f_n_s2
-        self.prm[dyn.P_KF_LINEAR] = b
-        self.prm[dyn.P_W_MIN] = motor.speed_min_rad_s
-        self.prm[dyn.P_W_MAX] = motor.speed_max_rad_s
-        self.prm[dyn.P_TAU] = motor.time_constant_s
-        self.prm[dyn.P_TAU_DOWN] = motor.time_constant_down_s
-        self.prm[dyn.P_SUPPLY] = 1.0
-        if motor.dc is not None:
-            d = motor.dc
-            self.prm[dyn.P_DC_R] = d.resistance_ohm
-            self.prm[dyn.P_DC_L] = d.inductance_h
-            self.prm[dyn.P_DC_KT] = d.torque_constant_nm_a
-            self.prm[dyn.P_DC_KE] = d.back_emf_v_s_rad
-            self.prm[dyn.P_DC_B] = d.viscous_friction_nm_s_rad
-            self.prm[dyn.P_DC_JR] = d.rotor_inertia_kg_m2
-            self.prm[dyn.P_DC_VMAX] = d.supply_voltage_v
-        aero = airframe.aerodynamics
-        if aero.active:
-            self.prm[dyn.P_AERO] = 1.0
-            self.prm[dyn.P_KD] = aero.rotor_drag
-            self.prm[dyn.P_KZ] = aero.inflow
-            self.prm[dyn.P_KH] = aero.translational_lift
-            self.prm[dyn.P_KFLAP] = aero.flapping
-            self.prm[dyn.P_CD:dyn.P_CD + 3] = aero.parasitic_drag
-            self.prm[dyn.P_GE_R] = aero.ground_effect_rotor_radius_m
+        self.prm = self._parameters(airframe)
         self.spin = np.array(airframe.rotor_spin, dtype=float)
         # Each rotor's effectiveness (its thrust and torque over its curve's), changed in place
         # (the harness's compiled step holds this array); ramps: rotor -> (t0, from, to, s).
@@ -85,6 +56,42 @@ class Plant:
         self.last_impact_m_s = 0.0
         self._set_mass_properties(airframe.mass_kg, np.array(airframe.inertia_kg_m2),
                                   np.array(airframe.com_offset_frd_m))
+
+    @staticmethod
+    def _parameters(airframe: Airframe) -> np.ndarray:
+        """The compiled step's parameter vector (``dyn.P_*``) for ``airframe``."""
+        motor = airframe.motor
+        prm = np.zeros(dyn.N_PRM)
+        prm[dyn.P_GRAVITY] = GRAVITY_M_S2
+        # The thrust a ω² + b ω, the drag torque (k_m / k_f) times it.
+        a, b = motor.thrust_coefficients
+        prm[dyn.P_KF] = a
+        prm[dyn.P_KM] = motor.k_m_nm_s2 * a / motor.k_f_n_s2
+        prm[dyn.P_KF_LINEAR] = b
+        prm[dyn.P_W_MIN] = motor.speed_min_rad_s
+        prm[dyn.P_W_MAX] = motor.speed_max_rad_s
+        prm[dyn.P_TAU] = motor.time_constant_s
+        prm[dyn.P_TAU_DOWN] = motor.time_constant_down_s
+        prm[dyn.P_SUPPLY] = 1.0
+        if motor.dc is not None:
+            d = motor.dc
+            prm[dyn.P_DC_R] = d.resistance_ohm
+            prm[dyn.P_DC_L] = d.inductance_h
+            prm[dyn.P_DC_KT] = d.torque_constant_nm_a
+            prm[dyn.P_DC_KE] = d.back_emf_v_s_rad
+            prm[dyn.P_DC_B] = d.viscous_friction_nm_s_rad
+            prm[dyn.P_DC_JR] = d.rotor_inertia_kg_m2
+            prm[dyn.P_DC_VMAX] = d.supply_voltage_v
+        aero = airframe.aerodynamics
+        if aero.active:
+            prm[dyn.P_AERO] = 1.0
+            prm[dyn.P_KD] = aero.rotor_drag
+            prm[dyn.P_KZ] = aero.inflow
+            prm[dyn.P_KH] = aero.translational_lift
+            prm[dyn.P_KFLAP] = aero.flapping
+            prm[dyn.P_CD:dyn.P_CD + 3] = aero.parasitic_drag
+            prm[dyn.P_GE_R] = aero.ground_effect_rotor_radius_m
+        return prm
 
     # -- mass properties ------------------------------------------------------------------
     def _set_mass_properties(self, mass_kg: float, inertia: np.ndarray, com: np.ndarray) -> None:
