@@ -36,7 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
-from campaign_cli import campaign_main  # this folder (run as a script)
+from campaign_cli import campaign_main, failures_section  # this folder (run as a script)
 from companion.estimation.actuators import effective_truth
 from sitl_plant.campaign.runner import run_campaign
 from sitl_plant.campaign.spec import sample
@@ -162,14 +162,13 @@ def markdown(s: dict, campaign: str) -> str:
         if "mass_misses" in v:
             lines.append(f"- **{ctl}**: " + _misses_line("mass", v["mass_misses"]) + "; "
                          + _misses_line("inertia", v["inertia_misses"]))
-    lines += ["", "## Failures", ""]
-    for ctl, v in s.items():
-        lines.append(f"- **{ctl}**: {len(v['failures'])}" + ("" if not v["failures"] else ":"))
-        for f in v["failures"]:
-            detail = ", ".join(f"{k[5:]} {val:.3g}" if isinstance(val, float) else
-                               f"{k[5:]} {val}" for k, val in f.items() if k.startswith("vary."))
-            lines.append(f"  - run {f['run']} ({f['airframe']}, {f['status']}): {detail}")
+    lines += failures_section(s, _varied)
     return "\n".join(lines) + "\n"
+
+
+def _varied(failure: dict) -> str:
+    return ", ".join(f"{k[5:]} {val:.3g}" if isinstance(val, float) else f"{k[5:]} {val}"
+                     for k, val in failure.items() if k.startswith("vary."))
 
 
 def main() -> int:

@@ -38,3 +38,14 @@ def campaign_main(description: str, campaign: Path, out: Path, controllers: tupl
         Path(args.out).write_text(markdown(s, Path(args.campaign).name))
         print(f"wrote {args.out}")
     return 0
+
+
+def failures_section(summary: dict, detail: Callable[[dict], str]) -> list[str]:
+    """The results page's "Failures" section: per controller the count, then each failed run
+    with its airframe, status and ``detail(failure)`` (what the campaign varied for it)."""
+    lines = ["", "## Failures", ""]
+    for ctl, v in summary.items():
+        lines.append(f"- **{ctl}**: {len(v['failures'])}" + (":" if v["failures"] else ""))
+        for f in v["failures"]:
+            lines.append(f"  - run {f['run']} ({f['airframe']}, {f['status']}): {detail(f)}")
+    return lines

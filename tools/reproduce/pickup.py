@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
-from campaign_cli import campaign_main  # this folder (run as a script)
+from campaign_cli import campaign_main, failures_section  # this folder (run as a script)
 from sitl_plant.campaign.spec import sample
 from sitl_plant.harness.runner import run
 from sitl_plant.harness.scenario import scenario_from_mapping
@@ -206,13 +206,9 @@ def markdown(s: dict, campaign: str) -> str:
                          f"{_cell(a['sag_arms'], 100.0, '')} | "
                          f"{_cell(a['rmse_arms'], 100.0, '', 2)} | "
                          f"{_cell(a['mass_error'], 100.0, ' %', 2)} |")
-    lines += ["", "## Failures", ""]
-    for ctl, v in s.items():
-        lines.append(f"- **{ctl}**: {len(v['failures'])}" + (":" if v["failures"] else ""))
-        for f in v["failures"]:
-            lines.append(f"  - run {f['run']} ({f['airframe']}, {f['status']}): pickup at "
-                         f"{f['t_pickup_s']:.1f} s, +{f['payload_fraction'] * 100:.0f} %, "
-                         f"offset {f['offset_arms']} arm")
+    lines += failures_section(s, lambda f: (
+        f"pickup at {f['t_pickup_s']:.1f} s, +{f['payload_fraction'] * 100:.0f} %, "
+        f"offset {f['offset_arms']} arm"))
     return "\n".join(lines) + "\n"
 
 
