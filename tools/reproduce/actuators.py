@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import sys
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -47,6 +48,7 @@ CONTROLLERS = ("icl", "geometric", "mrac", "backstepping")
 ADAPTIVE = ("icl", "mrac")  # those that estimate mass (and inertia)
 MASS_TOL, INERTIA_TOL = 0.02, 0.10  # the targets: at the end of the flight
 FAILED = ("crashed", "diverged", "error")
+MISSES_LISTED = 20  # beyond this many, a controller's misses are counted by airframe only
 
 
 def fly(spec, controller: str, runs: int | None, workers: int | None) -> list[dict]:
@@ -107,15 +109,9 @@ def _misses(rows: list[dict], key: str, tolerance: float) -> list[dict]:
             if r.get(key) is not None and abs(r[key]) > tolerance]
 
 
-MISSES_LISTED = 20  # beyond this many, a controller's misses are counted by airframe only
-
-
 def _misses_line(name: str, misses: list[dict]) -> str:
-    by_airframe: dict[str, int] = {}
-    for m in misses:
-        by_airframe[m["airframe"]] = by_airframe.get(m["airframe"], 0) + 1
-    line = f"{name} {len(misses)} (" + ", ".join(f"{a} {n}" for a, n in sorted(
-        by_airframe.items(), key=lambda kv: -kv[1])) + ")"
+    by_airframe = Counter(m["airframe"] for m in misses).most_common()
+    line = f"{name} {len(misses)} (" + ", ".join(f"{a} {n}" for a, n in by_airframe) + ")"
     if 0 < len(misses) <= MISSES_LISTED:
         line += ": " + ", ".join(f"run {m['run']} {m['error'] * 100:+.1f} %" for m in misses)
     return line
