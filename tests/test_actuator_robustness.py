@@ -194,6 +194,28 @@ UNITS_LOOP = {**LOOP, "repeat": 4, "points": [[0, 0, -1.5], [0.6, -0.6, -1.5], [
                                               [-0.6, -0.6, -1.5], [0, 0, -1.5]]}
 
 
+# tools/bench/margins.py's delay margin on typhoon-h480: at 30 ms of extra input delay both
+# laws ring the attitude loop at about its crossover (the geometric law's roll rate swings
+# 2.4 rad/s), and the moment observer, whose residual is then the delay's own moment error,
+# compensated the ringing and grew it to 8 rad/s, 3.5 arm lengths off (ICL's margin 28 ms
+# against the geometric law's 30). Compensating only the share whose sign holds, it swings
+# 0.26 arm lengths, the geometric law 0.42.
+DELAY_MARGIN_CASE_S = 0.030
+
+
+def test_at_the_geometric_laws_delay_margin_icl_still_holds_its_mission():
+    af = load_airframe("typhoon-h480")
+    doc = {"airframe": "typhoon-h480",
+           "controller": {"type": "icl", "belief": {"inertia": af.inertia_diagonal.tolist()}},
+           "trajectory": MARGINS_LOOP, "sensors": {"gyro_noise_std": 0.005},
+           "duration_s": 20.0, "control_delay_s": DELAY_MARGIN_CASE_S, "seed": 1}
+    result = run(scenario_from_mapping(doc, "typhoon-h480, 30 ms extra delay"))
+    assert result.status == "ok"
+    t = result.column("t_s")
+    error = np.linalg.norm(result.timeseries[:, 1:4] - result.timeseries[:, 4:7], axis=1)
+    assert error[t >= 2.0].max() < GAIN_MARGIN_PEAK_ARMS * af.arm_length_m
+
+
 def test_a_wrong_torque_to_thrust_ratio_is_learnt_as_units_not_as_inertia():
     k_f_scale = 0.82
     doc = {"airframe": "seed000-quad",

@@ -10,8 +10,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from companion.estimation.history import (SPREAD_FLOOR_RELATIVE, HistoryConfig, HistoryStack,
-                                         reported_spread)
+from companion.estimation.history import (BAND_SIGMAS, SPREAD_FLOOR_RELATIVE, HistoryConfig,
+                                         HistoryStack, reported_spread, student_scale)
 from tools.reproduce.long_flight import CONVERGED_S, TARGETS, fly_case
 
 SHORT_FLIGHT_S = 300.0
@@ -55,6 +55,35 @@ def test_an_empty_stack_reports_no_spread():
     config = HistoryConfig()
     stack = HistoryStack.empty(config, 3, 1)
     assert np.all(np.isinf(stack.standard_errors(1)))
+
+
+def test_a_few_windows_band_is_students_t_and_covers_what_it_claims():
+    """A stack of 8 windows (24 equations, 4 parameters: 20 degrees of freedom) of Gaussian
+    noise, 3000 times: ±3 standard errors miss the truth in about 0.9 % of the parameters
+    (Student's t of 20 degrees of freedom: 0.71 %), the widened band in 0.27 %."""
+    rng = np.random.default_rng(7)
+    config = HistoryConfig(size=8, max_age_s=1e9, reject_outliers=False)
+    theta = np.array([1.3, -0.4, 0.7, 2.0])
+    inside_known = inside_widened = 0
+    for _ in range(3000):
+        stack = HistoryStack.empty(config, 3, 4)
+        for i in range(8):
+            y = rng.normal(size=(3, 4))
+            stack, _ = stack.offer(y, y @ theta + rng.normal(scale=0.1, size=3), float(i),
+                                   config, False)
+        error = np.abs(stack.least_squares(4) - theta)
+        band = BAND_SIGMAS * stack.standard_errors(4)
+        inside_known += int(np.sum(error <= band))
+        inside_widened += int(np.sum(error <= band * stack.band_scale))
+    assert stack.residual_dof == 20
+    assert stack.band_scale == pytest.approx(student_scale(20.0))
+    samples = 3000 * 4
+    # The two-sided 99.73 % interval, within the sampling spread of 12,000 draws (0.05 %,
+    # 0.2 % allowed); the known-variance band short of 99.5 %.
+    assert inside_widened / samples >= 0.995
+    assert inside_known / samples < 0.995
+    assert student_scale(np.inf) == 1.0 and student_scale(0.0) == np.inf
+    assert student_scale(5.0) > student_scale(20.0) > student_scale(200.0) > 1.0
 
 
 @pytest.fixture(scope="module")

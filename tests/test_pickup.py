@@ -14,7 +14,8 @@ import pytest
 from companion.config import ConfigError
 from companion.control.icl_step import (MASS_FALLBACK_OF_WEIGHT, TRUSTED_GRADIENT_FRACTION,
                                         mass_fallback)
-from companion.estimation.force_observer import lag_lead, observe_force, transient_force
+from companion.estimation.force_observer import (consistent_share, lag_lead, observe_force,
+                                                 transient_force)
 from sitl_plant.campaign.spec import load_campaign
 from sitl_plant.harness.runner import run
 from sitl_plant.harness.scenario import scenario_from_mapping
@@ -81,6 +82,30 @@ def test_transient_force_dead_zone_and_bound():
     # Bounded.
     assert np.linalg.norm(transient_force(np.array([100.0, 0.0, 0.0]), zero, 1.0, 5.0)) \
         == pytest.approx(5.0)
+
+
+def test_a_step_is_compensated_whole_and_an_oscillation_about_zero_is_not():
+    rate, dt = 4.5, 0.004  # typhoon-h480's: its moment observer's 45/s over 10
+    zero = np.zeros(3)
+    # A step from rest keeps its sign: all of it from the first sample on.
+    signed, magnitude = zero, zero
+    for _ in range(50):
+        share, signed, magnitude = consistent_share(np.array([0.3, -0.2, 0.0]), signed,
+                                                    magnitude, rate, dt)
+        assert share == pytest.approx([0.3, -0.2, 0.0])
+    # A swing at the attitude loop's crossover (29 rad/s) about zero: after a second, at
+    # most the low-pass's gain at that frequency over the mean of |sin| (rate/ω / (2/π)).
+    signed, magnitude = zero, zero
+    worst = 0.0
+    for i in range(1000):
+        value = np.array([math.sin(29.0 * i * dt), 0.0, 0.0])
+        share, signed, magnitude = consistent_share(value, signed, magnitude, rate, dt)
+        if i * dt >= 1.0:
+            worst = max(worst, abs(share[0]))
+    assert worst < (rate / 29.0) / (2.0 / math.pi)
+    # A gap (dt 0) holds the means.
+    held = consistent_share(np.array([1.0, 0.0, 0.0]), signed, magnitude, rate, 0.0)
+    assert held[1] == pytest.approx(signed) and held[2] == pytest.approx(magnitude)
 
 
 def _pickup_doc(controller: dict) -> dict:

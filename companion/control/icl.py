@@ -430,7 +430,8 @@ class ICLController(Controller):
         fit_m = s.theta_m + float(m_inv[0, 0] * (m_r[0] - m_bar[0, 0] * s.theta_m))
         theta = np.array([s.theta_m, s.theta_j[0], s.theta_j[1], s.theta_j[2]])
         fit = np.array([fit_m, fit_j[0], fit_j[1], fit_j[2]])
-        return reported_spread(theta, sigma, fit, SPREAD_FLOOR_RELATIVE)
+        scale = np.array([s.mass_stack.band_scale] + [s.inertia_stack.band_scale] * 3)
+        return reported_spread(theta, sigma, fit, SPREAD_FLOOR_RELATIVE, scale)
 
     # -- the update -----------------------------------------------------------------------
     def _law_inputs(self, mass_stack: HistoryStack, inertia_stack: HistoryStack) -> tuple:

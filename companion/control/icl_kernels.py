@@ -147,12 +147,9 @@ def offset_moment(f, c):
     return out
 
 
-_NO_MOMENT = np.zeros(3)
-
-
 @njit(cache=True)
 def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, theta_nu, psi_d,
-            gains, limits, g, d_hat, transient_bounds, tau_hat, moment_bounds):
+            gains, limits, g, d_hat, transient_bounds, m_transient):
     """Thrust, moment, attitude setpoint and the regressors of the ICL controller at one
     sample, in one compiled call (it runs every control step).
 
@@ -166,8 +163,8 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, th
     force the model leaves out (:mod:`companion.estimation.force_observer`); what of it
     ``F̂_d`` does not already cover is compensated beyond a dead zone
     (``transient_bounds``: dead zone and bound, N; a zero bound turns it off) and returned
-    as ``f_transient``; likewise the observed moment ``tau_hat`` (roll and pitch) beyond
-    ``moment_bounds``, taken off the moment and returned as ``m_transient``.
+    as ``f_transient``. ``m_transient`` is the share of the observed moment compensated
+    (:func:`companion.control.icl_step.moment_compensation`), taken off the moment.
     """
     kx, kv, kr, komega = gains[0], gains[1], gains[2], gains[3]
     r = quat_to_rotmat(q)
@@ -184,8 +181,6 @@ def icl_law(p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, theta_m, theta_j, th
     r_d, omega_d, omega_d_dot = desired_attitude(a_vec, a_dot, a_ddot, yaw, yaw_rate, yaw_acc)
     e_r, e_omega = attitude_errors(r, omega, r_d, omega_d)
     y_j = rotational_regressor(omega, omega_bar(r, omega, r_d, omega_d, omega_d_dot))
-    m_transient = (transient_force(tau_hat, _NO_MOMENT, moment_bounds[0], moment_bounds[1])
-                   if moment_bounds[1] > 0.0 else _NO_MOMENT)
     moment = (-kr * e_r - komega * e_omega - matvec(y_j, theta_j) - offset_moment(f, theta_nu[:2])
               + theta_nu[2:5] * omega - m_transient)
     moment[0] -= y_j[0, 2] * theta_nu[5]

@@ -30,7 +30,9 @@ from companion.control.icl_kernels import (N_NU, N_ROT, adapt_rotational, icl_la
 from companion.control.layout import declare
 from companion.estimation.actuators import applied_wrench
 from companion.estimation.angular_velocity import observe_rates
-from companion.estimation.force_observer import force_after, lag_lead, observe_moment
+from companion.estimation.force_observer import (MOMENT_CONSISTENCY_RATIO, consistent_share,
+                                                 force_after, lag_lead, observe_moment,
+                                                 transient_force)
 from companion.estimation.icl import advance_window
 from companion.estimation.mass import (N_DISTURBANCE, disturbance_increments, drag_regressor,
                                        mass_law, translational_increments)
@@ -59,6 +61,8 @@ STATE = (
     ("WDOT_LAGGED", 3),  # the gyro's rate of change through the belief's motor lag
     #                      (rad/s², NaN until the first interval)
     ("M_TRANSIENT_PREV", 3),  # the moment observer's compensation at the last step, FRD, N m
+    ("M_SIGNED_MEAN", 3),  # the low-pass of the observed moment beyond its dead zone, N m
+    ("M_ABS_MEAN", 3),  # and of its magnitude per axis (moment_compensation)
 )
 # X_FIXED: then rotor speeds (n), the mass regression's filter (nm) and window (nm + 1), the
 # inertia regression's filter (ni) and window (ni + 1).
@@ -195,12 +199,17 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     tau_hat = x[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3]
     weight = moment_weight(x[X_MOMENT_WEIGHT], theta_j, trust)
     new[X_MOMENT_WEIGHT] = weight
+    m_transient, m_signed, m_abs = moment_compensation(
+        weight * tau_hat, prm[P_MOMENT_BOUNDS:P_MOMENT_BOUNDS + 2], prm[P_MOMENT_RATE],
+        x[X_M_SIGNED_MEAN:X_M_SIGNED_MEAN + 3], x[X_M_ABS_MEAN:X_M_ABS_MEAN + 3], dt,
+        interval_ok)
+    new[X_M_SIGNED_MEAN:X_M_SIGNED_MEAN + 3] = m_signed
+    new[X_M_ABS_MEAN:X_M_ABS_MEAN + 3] = m_abs
     (f, moment, q_sp, rate_ff, e_x, e_v, e_r, e_omega, psi, y_m, y_j, limited, r_now, f_dist,
      f_transient, m_transient) = icl_law(
         p, v, q, omega, flat_d, yaw, yaw_rate, yaw_acc, x[X_MASS], theta_j, theta_nu, psi_d,
         followed_gains(gains, trust, prm), limits, prm[P_G], d_hat,
-        prm[P_FORCE_BOUNDS:P_FORCE_BOUNDS + 2] * (x[X_MASS] * prm[P_G]), weight * tau_hat,
-        prm[P_MOMENT_BOUNDS:P_MOMENT_BOUNDS + 2])
+        prm[P_FORCE_BOUNDS:P_FORCE_BOUNDS + 2] * (x[X_MASS] * prm[P_G]), m_transient)
     if disturbance:
         # The rotors' spread as the last interval had it costs −κ̂ of itself in thrust
         # (companion.estimation.mass, "The thrust curve's shape"): asked for, not left to sag.
@@ -340,6 +349,20 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
 # for the moment observer (moment_weight): the belief's own prior spread
 # (icl_kernels.INERTIA_PRIOR_FRACTION); the observer flew beliefs 50 % off from the start.
 OBSERVER_AGREEMENT = 0.5
+
+
+@njit(cache=True)
+def moment_compensation(tau_hat, bounds, rate, signed_mean, abs_mean, dt, interval_ok):
+    """``(m, signed_mean, abs_mean)``: the observed moment compensated, beyond its dead zone
+    and within its bound (``bounds``, N m; a zero bound: none), and only the share of it
+    whose sign has held (:func:`~companion.estimation.force_observer.consistent_share`, at
+    MOMENT_CONSISTENCY_RATIO below the observer's ``rate``)."""
+    if not bounds[1] > 0.0:
+        return np.zeros(3), signed_mean.copy(), abs_mean.copy()
+    beyond = transient_force(tau_hat, np.zeros(3), bounds[0], bounds[1])
+    # Over a gap the means hold (no time has been measured).
+    return consistent_share(beyond, signed_mean, abs_mean, rate / MOMENT_CONSISTENCY_RATIO,
+                            dt if interval_ok else 0.0)
 
 
 @njit(cache=True)

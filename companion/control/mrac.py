@@ -263,7 +263,8 @@ class MracController(Controller):
         s = self.state
         stack = s.mass_stack
         sd = float(reported_spread(np.array([s.mass_kg]), stack.standard_errors(1),
-                                   stack.least_squares(1), MASS_SPREAD_FLOOR_RELATIVE)[0])
+                                   stack.least_squares(1), MASS_SPREAD_FLOOR_RELATIVE,
+                                   stack.band_scale)[0])
         # The inertia is the attitude law's adaptive parameter, with no regression behind
         # it: no spread is reported for it.
         return Estimates(mass_kg=s.mass_kg, inertia_kg_m2=s.inertia_kg_m2.copy(),

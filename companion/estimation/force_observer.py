@@ -50,6 +50,19 @@ the observer lagged again by ``τ``. Without it, a 72 ms Crazyflie's payload mom
 of the pickup campaign's 200 Crazyflie runs 20 were lost and 40 touched the ground; with it 6
 and 31 (median sag 6.4 arm lengths instead of 11.7). The force's compensation is not led: it
 moved nothing (9 lost), its lead along b3 only adding thrust noise.
+
+Consistency: only the share of the moment beyond the dead zone whose sign has held is
+compensated (:func:`consistent_share`: per axis ``|⟨m⟩| / ⟨|m|⟩``, the means low-passed
+MOMENT_CONSISTENCY_RATIO times slower than the observer). A payload's moment is a step and
+keeps its sign: all of it is compensated from its first sample, and the pickup campaign's
+runs fly as before (Crazyflie 2 of 200 lost and 30 touched, the other four airframes none,
+their sag and RMSE unchanged to 0.1 % of an arm). What the observer sees of an unmodelled
+input delay is the delay's own moment error, an oscillation at the attitude loop's
+crossover about zero: compensated, it fed the ringing. At 30 ms of extra delay (the
+geometric law's margin, tools/bench/margins.py) the Typhoon H480's roll rate swung
+8 rad/s with it, 2.4 with the geometric law; with the share it peaks at 2.3 rad/s and
+settles to 0.5, and its delay margin is 30 ms instead of 28. A lower bandwidth did not do it: 25-45/s all failed at 30 ms,
+20/s passed, and the Crazyflie's pickups need 3 times its attitude loop's frequency.
 """
 
 from __future__ import annotations
@@ -84,6 +97,9 @@ FORCE_MAX_OF_WEIGHT = 1.0
 MOMENT_OBSERVER_LOOP_RATIO = 3.0
 MOMENT_DEADZONE_RAD = math.radians(1.0)
 MOMENT_MAX_RAD = math.radians(120.0)
+# The share of the observed moment compensated follows its sign's consistency over a
+# low-pass this many times slower than the observer (module notes, "Consistency").
+MOMENT_CONSISTENCY_RATIO = 10.0
 
 
 def observer_rate_per_s(loop_rad_s: float, ratio: float, motor_time_constant_s: float) -> float:
@@ -141,6 +157,22 @@ def lag_lead(value, value_prev, tau_s, dt):
     """``τ (value − value_prev) / Δt``: added to what is asked of rotors of first-order lag
     ``τ`` (s), it makes them give ``value`` rather than its lag (the module's notes)."""
     return tau_s * (value - value_prev) / dt
+
+
+@njit(cache=True)
+def consistent_share(value, signed_mean, abs_mean, rate, dt):
+    """``(share, signed_mean, abs_mean)``: ``value`` scaled per axis by how consistent its
+    sign has been, ``|⟨v⟩| / ⟨|v|⟩`` with ``⟨·⟩`` the low-pass at ``rate`` (1/s) including
+    this sample, and the two means after it. A step keeps its sign (share 1 from its first
+    sample); an oscillation about zero averages out (share about ``rate / ω``)."""
+    step = min(1.0, rate * dt)
+    share = np.zeros(value.shape[0])
+    new_signed = signed_mean + step * (value - signed_mean)
+    new_abs = abs_mean + step * (np.abs(value) - abs_mean)
+    for i in range(value.shape[0]):
+        if new_abs[i] > 0.0:
+            share[i] = value[i] * abs(new_signed[i]) / new_abs[i]
+    return share, new_signed, new_abs
 
 
 @njit(cache=True)

@@ -18,6 +18,7 @@ from functools import cached_property
 
 import numpy as np
 from numba import njit
+from scipy.special import ndtr, stdtrit
 
 
 @dataclass(frozen=True)
@@ -249,16 +250,40 @@ SPREAD_FLOOR_RELATIVE = np.array([MASS_SPREAD_FLOOR_RELATIVE]
                                  + [INERTIA_SPREAD_FLOOR_RELATIVE] * 3)
 
 
+# The reported band: ±3 reported spreads is the two-sided 99.73 % interval.
+BAND_SIGMAS = 3.0
+_BAND_PROBABILITY = float(ndtr(BAND_SIGMAS))
+
+
+def student_scale(dof: float) -> float:
+    """How much wider the ``BAND_SIGMAS`` interval of an estimate is when its standard error
+    comes from a residual variance of ``dof`` degrees of freedom than when it is known:
+    ``t⁻¹(Φ(3), dof) / 3`` (Student's t; 1 for infinite ``dof``). A restarted inertia stack
+    of 11 windows (33 equations, 16 parameters) has 17: 1.18. The pickup campaign's ICL
+    errors (397,734 samples from 15 s after each pickup on, of stacks the pickup restarted)
+    fell outside ±3 spreads in 1.02 % of the samples with the normal band, 0.88 % with
+    this one (docs/results/pickup.md)."""
+    if not dof > 0.0:
+        return math.inf
+    if not math.isfinite(dof):
+        return 1.0
+    return float(stdtrit(dof, _BAND_PROBABILITY)) / BAND_SIGMAS
+
+
 def reported_spread(theta: np.ndarray, sigma: np.ndarray, theta_ls: np.ndarray,
-                    floor_relative: np.ndarray | float) -> np.ndarray:
-    """The 1-sigma spread reported with an adaptive estimate ``θ``: ``√(σ² + (θ − θ̂)² +
-    (f θ)²)``, the stack's standard error ``σ`` of its least-squares value ``θ̂``, widened by
+                    floor_relative: np.ndarray | float,
+                    scale: np.ndarray | float = 1.0) -> np.ndarray:
+    """The 1-sigma spread reported with an adaptive estimate ``θ``: ``√((s σ)² + (θ − θ̂)² +
+    (f θ)²)``, the stack's standard error ``σ`` of its least-squares value ``θ̂`` (its band
+    widened by ``s``, ``scale``: :func:`student_scale` of the stack's residual degrees of
+    freedom, so that ±3 spreads is the 99.73 % interval), widened by
     how far the adaptive law's estimate still is from that value (after a change the law
     takes seconds to reach what the restarted stack already says; its estimate is not better
     known than that distance), and at least ``f`` (``floor_relative``, per parameter: the
     model's accuracy, :data:`SPREAD_FLOOR_RELATIVE`) of the value. ``inf`` where the stack
     does not determine the parameter."""
-    return np.sqrt(sigma * sigma + (theta - theta_ls) ** 2 + (floor_relative * theta) ** 2)
+    band = scale * sigma
+    return np.sqrt(band * band + (theta - theta_ls) ** 2 + (floor_relative * theta) ** 2)
 
 
 @dataclass(frozen=True)
@@ -319,10 +344,22 @@ class HistoryStack:
         """``Σ yᵀb`` over the stack and its memory."""
         return self.s_yb if self.memory_yb is None else self.s_yb + self.memory_yb
 
+    @cached_property
+    def residual_dof(self) -> float:
+        """The residual variance's degrees of freedom: the equations of the stack and its
+        (weighted) memory less the parameters."""
+        k, p = self.ys.shape[1], self.ys.shape[2]
+        return self.count * k + self.memory_equations - p
+
+    @cached_property
+    def band_scale(self) -> float:
+        """:func:`student_scale` of :attr:`residual_dof` (the reported spreads' widening)."""
+        return student_scale(self.residual_dof)
+
     @cached_property  # read by every estimate's spread
     def _residual_variance(self) -> float:
-        k, p = self.ys.shape[1], self.ys.shape[2]
-        dof = self.count * k + self.memory_equations - p
+        p = self.ys.shape[2]
+        dof = self.residual_dof
         # Not before twice as many equations as parameters (as outlier_score): with fewer
         # the fit absorbs what the model leaves out and the variance is a chi-square of one
         # or two degrees of freedom. A slow-motor Crazyflie's inertia stack of 4 windows
