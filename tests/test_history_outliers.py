@@ -118,3 +118,20 @@ def test_a_full_stacks_lasting_streak_is_a_change_even_where_change_is_not_asked
         young, changed = young.offer(*window(rng, GROSS), 10.0 + k, cfg, False)
     assert not changed and young.flushes == 0
     assert young.count == 11 and 12.0 in young.times  # the streak's third window entered
+
+
+def test_a_window_that_outweighs_a_young_stack_is_held_out_however_well_it_fits():
+    """A stack restarted by a pickup is a few windows; the recovery's windows, 20 times its
+    excitation, have a leverage beyond what it can judge (and a prediction interval as wide),
+    so they are held out like any disagreeing window, not let in to decide the fit alone:
+    the Crazyflie pickups whose inertia went to −0.03 times the truth. Their third in a row
+    enters (a young stack's streak, above)."""
+    cfg = HistoryConfig(size=20, selection="fifo", flush_windows=3)
+    rng = np.random.default_rng(12)
+    young = filled(cfg, rng, n=5)
+    big = np.array([[0.0, 20.0], [0.0, -20.0], [0.0, 20.0]])  # along θ's 2nd axis only
+    for k in range(2):
+        young, changed = young.offer(big, big @ THETA, 5.0 + k, cfg, False)
+        assert not changed and young.disagreeing == k + 1 and young.count == 5
+    young, changed = young.offer(big, big @ THETA, 7.0, cfg, False)
+    assert not changed and young.count == 6 and 7.0 in young.times

@@ -146,12 +146,11 @@ def outlier_score(ys, bs, count, skip, y, b, ratio, floor):
     externally studentised residual) and ``π`` their RMS prediction ``‖y_j θ‖``. 0 when
     those windows cannot judge: fewer equations than twice the parameters (a stack that just
     determines θ fits itself exactly and would call every new window an outlier). ``inf``
-    (it disagrees) when the stack is full and the window's leverage exceeds ``k`` times its
-    windows: it alone outweighs them in some direction (one they have not excited has a
-    leverage of 1e9, the fit's scaled ridge, below) and they cannot judge it."""
+    (it disagrees) when the window's leverage exceeds ``k`` times its windows: it alone
+    outweighs them in some direction (one they have not excited has a leverage of 1e9, the
+    fit's scaled ridge, below) and they cannot judge it."""
     grams, crosses = _window_products(ys, bs, count)
-    return _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor,
-                  1.0 if count == ys.shape[0] else np.inf)
+    return _score(grams, crosses, ys, bs, count, skip, y, b, ratio, floor, 1.0)
 
 
 @njit(cache=True)
