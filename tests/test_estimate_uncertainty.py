@@ -7,6 +7,8 @@ targets: after the first 60 s, mass within 0.5 % and inertia within 3 % noise-fr
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -219,3 +221,26 @@ def test_a_change_found_elsewhere_restarts_the_stack_only_if_its_own_windows_dis
     y, b = next(_agreeing_windows(rng, 2.0 * theta, 1))
     doubting, _ = stack.offer(y, b, 60.0, config, False)
     assert doubting.disagreeing == 1 and doubting.suspected(config).flushes == 1
+
+
+def test_a_restarted_stacks_nuisances_stay_about_what_the_flight_had_learnt():
+    """partial_fit's prior on the nuisances is centred on ``nuisance_mean``: a stack of a
+    few windows returns it unchanged (zero without it: the belief), and one that determines
+    them leaves it for its own fit."""
+    rng = np.random.default_rng(3)
+    config = HistoryConfig(size=40, max_age_s=1e9, reject_outliers=False)
+    theta = np.array([2.0, 0.5, -0.3])  # one parameter, two nuisances
+    learnt = np.array([0.45, -0.25])
+    spread = np.array([0.1, 0.1])
+    few = dataclasses.replace(HistoryStack.empty(config, 3, 3), nuisance_mean=learnt)
+    y = rng.normal(size=(3, 3))
+    few, _ = few.offer(y, y @ theta, 0.0, config, False)  # 3 equations: variance unknown
+    assert few.partial_fit(1, None, spread)[0] == pytest.approx(learnt)
+    assert HistoryStack.empty(config, 3, 3).partial_fit(1, None, spread)[0] == pytest.approx(0.0)
+    many = few
+    for i in range(30):
+        y = rng.normal(size=(3, 3))
+        many, _ = many.offer(y, y @ theta + rng.normal(scale=0.01, size=3), float(i + 1),
+                             config, False)
+    nu0, n = many.partial_fit(1, None, spread)[:2]
+    assert nu0 - n @ theta[:1] == pytest.approx(theta[1:], abs=0.01)

@@ -573,7 +573,8 @@ class ICLController(Controller):
                             reference.yaw_rate_rad_s, reference.yaw_acc_rad_s2, self._prm,
                             *self._law_inputs(mass_stack, inertia_stack)[1])
         if out[k.OUT_STAGE]:  # a window closed: the stacks first, then the laws
-            mass_stack, inertia_stack = self._offer(out, t_s, mass_stack, inertia_stack)
+            mass_stack, inertia_stack = self._offer(out, t_s, mass_stack, inertia_stack,
+                                                    x[k.X_THETA_NU:k.X_THETA_NU + N_NU])
             k.icl_laws(x, out, t_s - s.t_prev_s, self._prm,
                        *self._law_inputs(mass_stack, inertia_stack)[0])
         self.state = ICLState(x, mass_stack, inertia_stack)
@@ -586,13 +587,16 @@ class ICLController(Controller):
                        out[k.OUT_RATE_FF:k.OUT_RATE_FF + 3])  # RᵀR_dΩ_d
 
     def _offer(self, out: np.ndarray, t_s: float, mass_stack: HistoryStack,
-               inertia_stack: HistoryStack) -> tuple[HistoryStack, HistoryStack]:
+               inertia_stack: HistoryStack, theta_nu: np.ndarray
+               ) -> tuple[HistoryStack, HistoryStack]:
         """The closed windows to their stacks. Change is judged on the mass's windows
         (nearly noise-free): those of the inertia disagree also in a glitch's violent
         recovery, and a restart from them was worse than the glitch. Its outliers are held
         out all the same. A payload that changed the mass may have changed the inertia: its
-        stack restarts if its windows say so (:meth:`HistoryStack.suspected`)."""
-        changed = False
+        stack restarts if its windows say so (:meth:`HistoryStack.suspected`). ``theta_nu``:
+        the nuisances' estimate before these windows, a restarted inertia stack's prior
+        centre (:attr:`HistoryStack.nuisance_mean`)."""
+        changed, flushes = False, inertia_stack.flushes
         closed = k.OUT_FIXED
         if out[k.OUT_OFFER_MASS]:
             window = out[closed:closed + self._nm + 1]
@@ -609,6 +613,10 @@ class ICLController(Controller):
                                                    self._inertia_history, False)
         if changed:
             inertia_stack = inertia_stack.suspected(self._inertia_history)
+        if inertia_stack.flushes != flushes:
+            # Restarted: its few windows' fit of the nuisances is held about what the flight
+            # had learnt of them (theta_nu: the centre of mass above all), not the belief's.
+            inertia_stack = dataclasses.replace(inertia_stack, nuisance_mean=theta_nu.copy())
         return mass_stack, inertia_stack
 
 

@@ -318,6 +318,9 @@ class HistoryStack:
     # The parameters the selection keeps the stack informative about (the first ``primary``;
     # the rest are nuisances, :func:`information`); all of them if 0.
     primary: int = 0
+    # The centre of partial_fit's prior on the nuisances (None: zero): the controller's
+    # estimate of them when the stack last restarted (ICLController._offer).
+    nuisance_mean: np.ndarray | None = None
 
     @classmethod
     def empty(cls, config: HistoryConfig, k: int, p: int, primary: int = 0) -> "HistoryStack":
@@ -388,10 +391,11 @@ class HistoryStack:
         of being driven by it (the inverse of a nearly singular S̄ amplified noise from the
         first hover windows into bound-to-bound jumps of the inertia); a stack with fewer
         equations than twice the parameters gives zero. ``nuisance_std`` (one spread per ν,
-        about zero) puts the same prior on ν: ``σ²/nuisance_std²`` on S_νν's diagonal, so that ν̂ stays
-        near zero until the stack determines it (none at all, ν̂ = 0, while σ² is unknown):
-        fitted from the first two windows with a motor lag model 1.9x too slow, a 30 g
-        quad's centre-of-mass estimate jumped 3 mm and its compensation crashed the vehicle.
+        about :attr:`nuisance_mean`, zero if None) puts the same prior on ν:
+        ``σ²/nuisance_std²`` on S_νν's diagonal, so that ν̂ stays near that centre until the
+        stack determines it (at it, ν̂ = centre, while σ² is unknown): fitted from the
+        first two windows with a motor lag model 1.9x too slow, a 30 g quad's
+        centre-of-mass estimate jumped 3 mm and its compensation crashed the vehicle.
         Computed once per stack (the stack is immutable; the controllers ask every step)."""
         key = f"_partial_{k}_{prior_std}_{None if nuisance_std is None else nuisance_std.tobytes()}"
         if key not in self.__dict__:
@@ -399,14 +403,19 @@ class HistoryStack:
             s_nn = s_yy[k:, k:].copy()
             s_nn[np.diag_indices_from(s_nn)] *= 1.0 + 1e-6
             s_nn[np.diag_indices_from(s_nn)] += 1e-300
+            cross = s_yb[k:]
             if nuisance_std is not None:
+                mean = (np.zeros(s_yy.shape[0] - k) if self.nuisance_mean is None
+                        else self.nuisance_mean)
                 variance = self.residual_variance()
                 if not math.isfinite(variance):
-                    p = s_yy.shape[0]
-                    self.__dict__[key] = (np.zeros(p - k), np.zeros((p - k, k)), np.zeros((k, k)))
+                    self.__dict__[key] = (mean.copy(), np.zeros((mean.size, k)),
+                                          np.zeros((k, k)))
                     return self.__dict__[key]
-                s_nn[np.diag_indices_from(s_nn)] += variance / nuisance_std ** 2
-            nu0 = np.linalg.solve(s_nn, s_yb[k:])
+                ridge = variance / nuisance_std ** 2
+                s_nn[np.diag_indices_from(s_nn)] += ridge
+                cross = cross + ridge * mean
+            nu0 = np.linalg.solve(s_nn, cross)
             n = np.linalg.solve(s_nn, s_yy[k:, :k])
             s_bar = s_yy[:k, :k] - s_yy[:k, k:] @ n
             delta = 1e-3 * np.trace(s_bar) / k
@@ -482,7 +491,8 @@ class HistoryStack:
         s_yy, s_yb, s_bb = _sums(ys, bs, keep)
         return HistoryStack(ys, bs, times, keep, self.recent_ys, self.recent_bs,
                             self.recent_times, self.recent_count, 0, s_yy, s_yb,
-                            self.flushes + 1, self.outliers, s_bb, primary=self.primary)
+                            self.flushes + 1, self.outliers, s_bb, primary=self.primary,
+                            nuisance_mean=self.nuisance_mean)
 
     def suspected(self, config: HistoryConfig) -> "HistoryStack":
         """The stack after another regression of the same vehicle detected a change (the
@@ -547,7 +557,7 @@ class HistoryStack:
         return HistoryStack(ys, bs, times, count, recent_ys, recent_bs, recent_times,
                             recent_count, disagreeing, s_yy, s_yb, self.flushes,
                             outliers, s_bb, **memory, watching=moved.watching,
-                            primary=self.primary), False
+                            primary=self.primary, nuisance_mean=self.nuisance_mean), False
 
     def _memory_at(self, t_s: float, memory_s: float, forget: bool) -> dict:
         """The memory's fields with its weights brought to ``t_s`` (empty if ``forget``: a
