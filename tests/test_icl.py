@@ -16,6 +16,7 @@ from companion.control.geometric import GeometricController
 from companion.control.icl import (N_J, N_ROT, AdaptationGains, ICLController, inertia_from_parameters,
                                   offset_moment, rate_quadratics, rotational_increments,
                                   rotational_regressor)
+from companion.control.icl_kernels import in_plane_moment
 from companion.estimation.actuators import applied_wrench
 from companion.estimation.history import HistoryConfig, HistoryStack
 from companion.estimation.projection import project_inertia
@@ -82,14 +83,16 @@ def test_rotational_regressor_reproduces_the_nominal_feedforward():
 
 
 def test_rotational_increments_integrate_the_rigid_body_and_the_offset_moment():
-    """Over an interval of motion under a constant rotor moment and a rate damping,
-    ``y_rot θ_rot`` equals ``∫ M`` with the applied moment about a centre of mass offset by
-    ``c`` (exact to the trapezoidal rule's error: a fine step makes it small)."""
+    """Over an interval of motion under a constant rotor moment, a rate damping and the
+    rotors' in-plane forces at a horizontal velocity, ``y_rot θ_rot`` equals ``∫ M`` with the
+    applied moment about a centre of mass offset by ``c`` (exact to the trapezoidal rule's
+    error: a fine step makes it small)."""
     rng = np.random.default_rng(2)
     theta_j = np.array([0.013, 0.015, 0.024, 0.0004, -0.0006, 0.0003])
     j, c, f = inertia_from_parameters(theta_j), np.array([0.012, -0.007]), 14.0
     q = np.array([0.004, 0.006, 0.003])  # aerodynamic rate damping, N m s
     m_c0 = np.array([0.02, -0.01, 0.005])  # rotor moment about the centre of mass, held
+    h_plane, hv = 0.03, np.array([0.6 * 2.5, 0.6 * -1.5])  # N s; s (v_x, v_y), m/s
     w, h = rng.standard_normal(3), 1e-5
     total = np.zeros(3 * N_ROT + 3)
     for _ in range(1000):  # 10 ms in 10 µs steps, RK4
@@ -100,13 +103,15 @@ def test_rotational_increments_integrate_the_rigid_body_and_the_offset_moment():
         k3 = deriv(w + 0.5 * h * k2)
         k4 = deriv(w + h * k3)
         w_next = w + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
-        applied = m_c0 - offset_moment(f, c)  # what the rotors give about the belief's centre
+        # What the rotors' thrust gives about the belief's centre: the rest is the offset's
+        # and the in-plane forces' moment.
+        applied = m_c0 - offset_moment(f, c) - in_plane_moment(h_plane, hv)
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
-                                       applied, f, np.zeros(3), np.zeros(3))
+                                       applied, f, np.zeros(3), np.zeros(3), hv, hv)
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
-    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q, np.zeros(5)]), b, rtol=1e-8,
-                               atol=1e-12)
+    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q, np.zeros(5), [h_plane]]), b,
+                               rtol=1e-8, atol=1e-12)
 
 
 def test_a_thrust_curve_with_a_linear_term_is_the_beliefs_moment_plus_kappa_m_times_the_spreads():
@@ -164,7 +169,8 @@ def test_a_wrong_motor_lag_is_the_lag_columns_not_the_inertias():
         lagged = lagged + change if step else wdot
         applied = np.array([0.5 * (m_belief + m_belief_next), 0.0, 0.0])
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
-                                       applied, 0.0, np.zeros(3), change)
+                                       applied, 0.0, np.zeros(3), change, np.zeros(2),
+                                       np.zeros(2))
         w, m_true, m_belief = w_next, m_true_next, m_belief_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
     theta = np.zeros(N_ROT)
@@ -197,11 +203,12 @@ def test_a_yaw_moment_in_other_units_is_explained_by_the_rows_own_j_zz():
         w_next = w + h * (k1 + 2 * k2 + 2 * k3 + k4) / 6
         read = m0 * np.array([1.0, 1.0, r])  # the yaw moment in the belief's torque units
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
-                                       read, 0.0, np.zeros(3), np.zeros(3))
+                                       read, 0.0, np.zeros(3), np.zeros(3), np.zeros(2),
+                                       np.zeros(2))
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
     theta = np.concatenate([[0.015, 0.015, 0.028 * r, 0.0, 0.0, 0.0], np.zeros(5),
-                            [(1.0 - r) * 0.028], np.zeros(4)])
+                            [(1.0 - r) * 0.028], np.zeros(5)])
     np.testing.assert_allclose(y @ theta, b, rtol=1e-8, atol=1e-12)
     without = theta.copy()
     without[N_J + 5] = 0.0

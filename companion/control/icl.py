@@ -78,6 +78,11 @@ DAMPING_MAX_FRACTION_OF_KOMEGA = 0.5  # the rate damping estimate's, of the rate
 GAIN_TRUST_FRACTION = 0.1  # a parameter's standard error at which the gains follow it halfway
 NUISANCE_COM_PRIOR_ARMS = 0.1  # the centre-of-mass offset's prior spread, of the arm length
 NUISANCE_BOUND_PRIOR = 0.5  # damping's and drag's, of their bounds
+# The rotors' in-plane forces' moment coefficient h (icl_kernels.rotational_increments): its
+# prior spread makes, at the Froude speed √(g L) (L six arm lengths), this much of the
+# weight times an arm length: a payload's centre 5 % of an arm below the rotors with
+# rotor drag of a tenth of the weight at that speed is a tenth of it.
+NUISANCE_PLANE_PRIOR_OF_WEIGHT_ARM = 0.05
 NUISANCE_WIND_PRIOR_G = 0.1  # a steady wind force's, of the weight
 LAG_PRIOR_OF_BELIEF = 1.0  # the motor lag's error's, of the belief's time constant
 
@@ -168,7 +173,8 @@ class ICLState:
     def theta_nu(self) -> np.ndarray:
         """[c_x, c_y] offset from the belief's centre of mass (m, FRD), [q] rate damping (N m s),
         [δ_zz] the roll and pitch rows' J_zz less the yaw row's (kg m²), [κ_M] the thrust
-        curve's shape in the moments (rotational_increments)."""
+        curve's shape in the moments, [p] the motor lag's error (kg m² s), [h] the rotors'
+        in-plane forces' moment (N s; all in icl_kernels.rotational_increments)."""
         return self.x[k.X_THETA_NU:k.X_THETA_NU + N_NU]
 
     @property
@@ -277,7 +283,8 @@ class ICLController(Controller):
         the inertia's stack and of the mass's: a centre of mass within a tenth of an arm,
         damping and drag within half their bounds, a wind force within a tenth of the
         weight, the thrust curve's spread term within SPREAD_PRIOR_STD, the rows' J_zz
-        within the yaw units' tolerance, κ_M as κ, the lag's error within the belief's lag."""
+        within the yaw units' tolerance, κ_M as κ, the lag's error within the belief's lag,
+        the in-plane forces' moment as NUISANCE_PLANE_PRIOR_OF_WEIGHT_ARM says."""
         belief, bnd = self.belief, self.bounds
         m = belief.motor
         q_max = self._damping_max(bnd)
@@ -285,7 +292,10 @@ class ICLController(Controller):
                              NUISANCE_BOUND_PRIOR * q_max,
                              [max(bnd.yaw_unit_tolerance, 1e-6) * float(belief.inertia_diagonal[2]),
                               SPREAD_PRIOR_STD],
-                             LAG_PRIOR_OF_BELIEF * m.time_constant_s * belief.inertia_diagonal])
+                             LAG_PRIOR_OF_BELIEF * m.time_constant_s * belief.inertia_diagonal,
+                             [NUISANCE_PLANE_PRIOR_OF_WEIGHT_ARM * belief.mass_kg * GRAVITY_M_S2
+                              * belief.arm_length_m
+                              / math.sqrt(6.0 * GRAVITY_M_S2 * belief.arm_length_m)]])
         psi = np.concatenate([np.full(3, NUISANCE_BOUND_PRIOR * self._prm[k.P_D_MAX]),
                               np.full(2, NUISANCE_WIND_PRIOR_G * belief.mass_kg * GRAVITY_M_S2),
                               [SPREAD_PRIOR_STD]])

@@ -24,7 +24,8 @@ import numpy as np
 from numba import njit
 
 from companion.control.base import DT_MAX_S, DT_MIN_S
-from companion.control.icl_kernels import (N_NU, N_ROT, adapt_rotational, icl_law,
+from companion.control.icl_kernels import (N_H, N_NU, N_ROT, adapt_rotational, icl_law,
+                                           in_plane_moment,
                                            inertia_from_parameters, offset_moment,
                                            rate_quadratics, rotational_increments)
 from companion.control.layout import declare
@@ -34,6 +35,7 @@ from companion.estimation.force_observer import (MOMENT_CONSISTENCY_RATIO, consi
                                                  force_after, lag_lead, observe_moment,
                                                  transient_force)
 from companion.estimation.icl import advance_window
+from companion.geometry import matvec_t
 from companion.estimation.mass import (N_DISTURBANCE, disturbance_increments, drag_regressor,
                                        mass_law, translational_increments)
 
@@ -46,7 +48,7 @@ STATE = (
     ("LAST_THRUST", 1),
     ("T_PREV", 1),  # NaN before the first sample
     ("THETA_J", 6),  # [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz]
-    ("THETA_NU", N_NU),  # [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M, p_x, p_y, p_z]
+    ("THETA_NU", N_NU),  # [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M, p_x, p_y, p_z, h]
     ("MASS", 1),
     ("PSI", N_DISTURBANCE),  # disturbance parameters (extended model with disturbance)
     ("V_PREV", 3),
@@ -63,6 +65,8 @@ STATE = (
     ("M_TRANSIENT_PREV", 3),  # the moment observer's compensation at the last step, FRD, N m
     ("M_SIGNED_MEAN", 3),  # the low-pass of the observed moment beyond its dead zone, N m
     ("M_ABS_MEAN", 3),  # and of its magnitude per axis (moment_compensation)
+    ("HV_PREV", 2),  # s (v_x, v_y) at the previous sample: the mean rotor speed of the top
+    #                  speed times the body FRD velocity (rotational_increments), m/s
 )
 # X_FIXED: then rotor speeds (n), the mass regression's filter (nm) and window (nm + 1), the
 # inertia regression's filter (ni) and window (ni + 1).
@@ -187,9 +191,12 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     omega_hat_prev = x[X_OMEGA_HAT:X_OMEGA_HAT + 3]
     gain = observer_gain(prm[P_OBSERVER_GAIN], trust)
     m_curve = theta_nu[6] * spread[1:]  # the moment the thrust curve's shape adds
+    hv_prev = x[X_HV_PREV:X_HV_PREV + 2]
+    m_plane = in_plane_moment(theta_nu[N_H], hv_prev)  # and the rotors' in-plane forces
     if gain < 1.0 and interval_ok:
         omega = observe_rates(omega_hat_prev,
-                              m_applied + m_curve + offset_moment(f_applied, theta_nu[:2])
+                              m_applied + m_curve + m_plane
+                              + offset_moment(f_applied, theta_nu[:2])
                               - theta_nu[2:5] * omega_hat_prev,
                               inertia_from_parameters(theta_j), dt, omega_meas, gain)
     else:
@@ -215,9 +222,15 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         # (companion.estimation.mass, "The thrust curve's shape"): asked for, not left to sag.
         # κ̂ <= 0 and the spread >= 0, so the cost only adds thrust.
         f += min(-psi_d[5] * spread[0], SPREAD_COST_MAX_OF_WEIGHT * x[X_MASS] * prm[P_G])
-    # In the moments the spread adds κ̂_M B_M D (rotational_increments): taken off what is
-    # asked, so that what the rotors make is the law's moment.
-    moment = moment - m_curve
+    # In the moments the spread adds κ̂_M B_M D and the rotors' in-plane forces ĥ s (−v_y,
+    # v_x, 0) (rotational_increments): taken off what is asked, so that what the rotors
+    # make is the law's moment.
+    v_body = matvec_t(r_now, v)
+    speed_share = 0.0
+    if rotors > 0 and prm[P_W_MAX] > 0.0:
+        speed_share = np.sum(speeds) / (rotors * prm[P_W_MAX])
+    hv = np.array([speed_share * v_body[0], speed_share * v_body[1]])
+    moment = moment - m_curve - in_plane_moment(theta_nu[N_H], hv)
     # The observer's compensation (taken off in icl_law) asked through the rotors' lag.
     if interval_ok:
         moment = moment - lag_lead(m_transient, x[X_M_TRANSIENT_PREV:X_M_TRANSIENT_PREV + 3],
@@ -234,7 +247,8 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
             or source == SOURCE_NONE):
         new[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3] = 0.0
     elif interval_ok:
-        model = (m_applied + m_curve + offset_moment(f_applied, theta_nu[:2])
+        model = (m_applied + m_curve + in_plane_moment(theta_nu[N_H], 0.5 * (hv_prev + hv))
+                 + offset_moment(f_applied, theta_nu[:2])
                  - theta_nu[2:5] * (0.5 * (omega_prev + omega_meas)))
         new[X_MOMENT_OBSERVED:X_MOMENT_OBSERVED + 3] = observe_moment(
             tau_hat, prm[P_MOMENT_RATE], dt, inertia_from_parameters(theta_j), omega_prev,
@@ -279,6 +293,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     new[X_OMEGA_HAT:X_OMEGA_HAT + 3] = omega
     new[X_OMEGA_PREV:X_OMEGA_PREV + 3] = omega_meas
     new[X_QUAD_PREV:X_QUAD_PREV + 6] = quad
+    new[X_HV_PREV:X_HV_PREV + 2] = hv
     new[X_LAST_MOMENT:X_LAST_MOMENT + 3] = moment
     new[X_LAST_THRUST] = f
     new[X_T_PREV] = t
@@ -323,7 +338,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         if known:
             full = rotational_increments(dt, omega_prev, omega_meas,
                                          x[X_QUAD_PREV:X_QUAD_PREV + 6], quad, m_applied,
-                                         f_applied, spread[1:], lag_change)
+                                         f_applied, spread[1:], lag_change, hv_prev, hv)
             if extended:
                 increments = full
             else:  # the seed's model: J's diagonal columns only
