@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.estimation.history import HistoryConfig, HistoryStack
+from companion.estimation.history import (DECISIVE_STREAK_RATIO, HistoryConfig, HistoryStack,
+                                         outlier_score)
 
 THETA = np.array([1.5, -0.7])
 NOISE_STD = 0.01
@@ -135,3 +136,30 @@ def test_a_window_that_outweighs_a_young_stack_is_held_out_however_well_it_fits(
         assert not changed and young.disagreeing == k + 1 and young.count == 5
     young, changed = young.offer(big, big @ THETA, 7.0, cfg, False)
     assert not changed and young.count == 6 and 7.0 in young.times
+
+
+def test_a_full_stacks_streak_barely_over_the_threshold_enters_it_instead_of_restarting_it():
+    """A full stack's streak restarts it only if every window of it is decisive
+    (DECISIVE_STREAK_RATIO times the threshold; a pickup's are 10-10⁴ times it): three
+    windows 1.2-1.9 times over, on a vehicle that did not change, enter the stack as a young
+    stack's streak does, its fit and memory kept (restarted, the stack would trust nothing
+    for the next dozen windows)."""
+    cfg = HistoryConfig(size=20, selection="fifo", flush_windows=3)
+    rng = np.random.default_rng(14)
+    full = filled(cfg, rng)
+    scores = []
+    for k in range(3):
+        y, b = window(rng)
+        # b off by 1.5 times the disagreement threshold along the window's first row
+        b = b.copy()
+        for _ in range(20):
+            score = outlier_score(full.ys, full.bs, full.count, -1, y, b, cfg.flush_ratio,
+                                  cfg.flush_min)
+            if 1.2 <= score <= 1.9:
+                break
+            b[0] += (1.5 - score) * 0.02
+        scores.append(score)
+        full, changed = full.offer(y, b, 20.0 + k, cfg, False)
+        assert not changed
+    assert all(1.0 < s < DECISIVE_STREAK_RATIO for s in scores)
+    assert full.flushes == 0 and full.count == 20 and 22.0 in full.times

@@ -87,6 +87,12 @@ def _sums(ys, bs, count):
 # of its information (λ_min) without it: ageing must not trade an informative stack for a
 # hover's on an unchanged vehicle (a change is the disagreement test's to find).
 AGED_KEEP_FRACTION = 0.9
+# A full stack's disagreeing streak is a change (a restart) only if each of its windows is
+# this many times the threshold: a pickup's are 10-10⁴ times it. A streak barely over it
+# (1.1-1.4 times, a noise-free Crazyflie figure-eight at 384 s, nothing changed) enters the
+# stack as a young stack's does: restarted, the stack's trust was nil until it held 12
+# windows again and the gradient terms alone took J_xx 66 % off for 5 s.
+DECISIVE_STREAK_RATIO = 2.0
 
 
 @njit(cache=True)
@@ -321,6 +327,7 @@ class HistoryStack:
     # The centre of partial_fit's prior on the nuisances (None: zero): the controller's
     # estimate of them when the stack last restarted (ICLController._offer).
     nuisance_mean: np.ndarray | None = None
+    streak_score: float = math.inf  # the smallest score of the current disagreeing streak
 
     @classmethod
     def empty(cls, config: HistoryConfig, k: int, p: int, primary: int = 0) -> "HistoryStack":
@@ -509,7 +516,8 @@ class HistoryStack:
         """The stack after a completed window ``(y, b)`` ending at ``t_s``, and whether it
         concluded that the vehicle changed (then the stack restarts from recent windows).
         ``detect_change``: whether a streak of a stack that is not yet full is a change too
-        (a full stack's always is; module notes, "Outliers and change")."""
+        (a full stack's decisive one always is, DECISIVE_STREAK_RATIO; module notes, "Outliers
+        and change")."""
         r = config.flush_windows
         recent_ys = np.roll(self.recent_ys, -1, axis=0)
         recent_bs = np.roll(self.recent_bs, -1, axis=0)
@@ -517,16 +525,19 @@ class HistoryStack:
         recent_ys[-1], recent_bs[-1], recent_times[-1] = y, b, t_s
         recent_count = min(self.recent_count + 1, r)
 
-        disagreeing = 0
+        disagreeing, streak_score = 0, math.inf
         if self.count >= r:
             score = outlier_score(self.ys, self.bs, self.count, -1, y, b, config.flush_ratio,
                                   config.flush_min)
             disagreeing = self.disagreeing + 1 if score > 1.0 else 0
+            streak_score = min(self.streak_score, score) if disagreeing else math.inf
         memory = self._memory_at(t_s, config.memory_s, disagreeing >= r)
         moved = replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
                         recent_times=recent_times, recent_count=recent_count,
-                        disagreeing=disagreeing, watching=max(self.watching - 1, 0), **memory)
-        full = self.count == self.ys.shape[0]  # its streak is a change (module notes)
+                        disagreeing=disagreeing, watching=max(self.watching - 1, 0),
+                        streak_score=streak_score, **memory)
+        full = (self.count == self.ys.shape[0]
+                and streak_score >= DECISIVE_STREAK_RATIO)  # its streak is a change
         if (detect_change or self.watching > 0 or full) and disagreeing >= r:
             return moved.restarted(config), True
         if config.reject_outliers and 0 < disagreeing < r:
@@ -557,7 +568,8 @@ class HistoryStack:
         return HistoryStack(ys, bs, times, count, recent_ys, recent_bs, recent_times,
                             recent_count, disagreeing, s_yy, s_yb, self.flushes,
                             outliers, s_bb, **memory, watching=moved.watching,
-                            primary=self.primary, nuisance_mean=self.nuisance_mean), False
+                            primary=self.primary, nuisance_mean=self.nuisance_mean,
+                            streak_score=streak_score), False
 
     def _memory_at(self, t_s: float, memory_s: float, forget: bool) -> dict:
         """The memory's fields with its weights brought to ``t_s`` (empty if ``forget``: a
