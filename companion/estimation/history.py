@@ -536,9 +536,9 @@ class HistoryStack:
                         recent_times=recent_times, recent_count=recent_count,
                         disagreeing=disagreeing, watching=max(self.watching - 1, 0),
                         streak_score=streak_score, **memory)
-        full = (self.count == self.ys.shape[0]
-                and streak_score >= DECISIVE_STREAK_RATIO)  # its streak is a change
-        if (detect_change or self.watching > 0 or full) and disagreeing >= r:
+        # A full stack's decisive streak is a change whatever the regression (module notes).
+        decisive = self.count == self.ys.shape[0] and streak_score >= DECISIVE_STREAK_RATIO
+        if (detect_change or self.watching > 0 or decisive) and disagreeing >= r:
             return moved.restarted(config), True
         if config.reject_outliers and 0 < disagreeing < r:
             return moved, False  # held out until the streak decides (see the module's notes)
