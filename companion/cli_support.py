@@ -8,7 +8,9 @@ Ctrl-C exits 130. Only CLIs call this (libraries raise, they never print or exit
 from __future__ import annotations
 
 import argparse
+import asyncio
 import logging
+import signal
 import sys
 from typing import Callable
 
@@ -46,3 +48,15 @@ def run_command(prog: str, parser: argparse.ArgumentParser, argv: list[str] | No
     except KeyboardInterrupt:
         print(f"{prog}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+
+
+def stop_on_signals(stop: Callable[[], None]) -> None:
+    """Call ``stop`` on SIGINT and SIGTERM in the running event loop (a service's orderly
+    end: logs closed, vehicle told). Where the loop cannot take signal handlers (not the
+    main thread, as in the tests) the caller's own stop is the only way."""
+    loop = asyncio.get_running_loop()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        try:
+            loop.add_signal_handler(sig, stop)
+        except (NotImplementedError, RuntimeError):  # not the main thread
+            pass

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 import yaml
@@ -33,48 +33,60 @@ def _read_text(path: Path) -> str:
         raise ConfigError(f"{path}: not UTF-8 text") from None
 
 
-def load_yaml(path: str | Path) -> Any:
-    """Parse a YAML file; any I/O or syntax problem becomes a one-line :class:`ConfigError`."""
+def _yaml_syntax(exc: yaml.YAMLError) -> str:
+    mark = getattr(exc, "problem_mark", None)
+    where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+    problem = getattr(exc, "problem", None) or "invalid YAML"
+    return f"YAML syntax error{where}: {problem}"
+
+
+def _json_syntax(exc: json.JSONDecodeError) -> str:
+    return f"JSON syntax error at line {exc.lineno}, column {exc.colno}: {exc.msg}"
+
+
+def _parsed(path: str | Path, parse: Callable[[str], Any], syntax: type[Exception],
+            describe: Callable[[Any], str]) -> Any:
+    """``parse`` of the file's text; a ``syntax`` error becomes ``path: describe(error)``."""
     path = Path(path)
     text = _read_text(path)
     try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
-        problem = getattr(exc, "problem", None) or "invalid YAML"
-        raise ConfigError(f"{path}: YAML syntax error{where}: {problem}") from None
+        return parse(text)
+    except syntax as exc:
+        raise ConfigError(f"{path}: {describe(exc)}") from None
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Parse a YAML file; any I/O or syntax problem becomes a one-line :class:`ConfigError`."""
+    return _parsed(path, yaml.safe_load, yaml.YAMLError, _yaml_syntax)
 
 
 def load_json(path: str | Path) -> Any:
     """Parse a JSON file; any I/O or syntax problem becomes a one-line :class:`ConfigError`."""
-    path = Path(path)
-    text = _read_text(path)
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"{path}: JSON syntax error at line {exc.lineno}, column "
-                          f"{exc.colno}: {exc.msg}") from None
+    return _parsed(path, json.loads, json.JSONDecodeError, _json_syntax)
 
 
 def load_config(path: str | Path) -> Any:
     """A ``.toml`` file through tomllib, ``.json`` through json (YAML 1.1 would read ``1e-05``
     as a string), anything else as YAML; one-line errors either way."""
-    path = Path(path)
-    suffix = path.suffix.lower()
+    suffix = Path(path).suffix.lower()
     if suffix == ".json":
         return load_json(path)
     if suffix != ".toml":
         return load_yaml(path)
     import tomllib
 
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror or exc}") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise ConfigError(f"{path}: TOML syntax error: {exc}") from None
+    return _parsed(path, tomllib.loads, tomllib.TOMLDecodeError,
+                   lambda exc: f"TOML syntax error: {exc}")
+
+
+def load_mapping(path: str | Path, what: str,
+                 load: Callable[[str | Path], Any] = load_config) -> tuple[Any, Path]:
+    """``load`` of a file that must hold ``what`` (a scenario, a campaign: named in the error
+    of an empty file), and the file's folder (what its relative paths are relative to)."""
+    doc = load(path)
+    if doc is None:
+        raise ConfigError(f"{path}: empty file (expected {what} mapping)")
+    return doc, Path(path).parent
 
 
 def key_text(key: Any) -> str:
@@ -143,6 +155,11 @@ class Section:
             return default
         value = self.raw(key)
         return self.check_number(key, value, min=min, max=max, min_exclusive=min_exclusive)
+
+    def nonnegative(self, key: str) -> float:
+        """An optional float ``>= 0``, 0 when absent (a coefficient or a noise level that
+        defaults to none)."""
+        return self.float(key, 0.0, min=0.0)
 
     def int(self, key: str, default: Any = _REQUIRED, *, min: int | None = None,
             max: int | None = None) -> int:

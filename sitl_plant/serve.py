@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import asyncio
 import logging
-import signal
 import time
 
+from companion.cli_support import stop_on_signals
 from companion.compiled import kernel_signatures, report_compiled_in_flight
 from sitl_plant import telemetry
 from sitl_plant.bridge import Bridge
@@ -43,11 +43,7 @@ async def serve(vehicle: SimulatedVehicle, bridge: Bridge, speed: float,
                 lockstep: bool = False, truth_log: TruthLog | None = None) -> None:
     stop = stop or asyncio.Event()
     loop = asyncio.get_running_loop()
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        try:
-            loop.add_signal_handler(sig, stop.set)
-        except (NotImplementedError, RuntimeError):  # not the main thread
-            pass
+    stop_on_signals(stop.set)
     # Before the first HEARTBEAT: a client that has heard the vehicle must not then wait
     # seconds for it while a cold numba cache compiles the kernels of its first steps.
     log.info("vehicle warming up (a cold numba cache compiles its kernels first)")

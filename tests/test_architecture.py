@@ -32,6 +32,8 @@ RULES = {
     # The daemon: everything of the library, nothing of the simulator or the mission tool.
     "companion.daemon": {"sitl_plant", "mission", "tools", "robot_arm"},
     "companion.cli": {"sitl_plant", "mission", "tools", "robot_arm"},
+    # What every program does alike, its end on SIGINT / SIGTERM among it.
+    "companion.cli_support": {"sitl_plant", "mission", "tools", "robot_arm"},
     "companion.__main__": {"sitl_plant", "mission", "tools", "robot_arm"},
     # The simulator stands on the library, never on the daemon or the mission tool.
     "sitl_plant": {"companion.daemon", "mission", "tools", "robot_arm"},

@@ -269,9 +269,7 @@ def _motor(section: Section) -> MotorModel:
 
 
 def _aerodynamics(section: Section) -> Aerodynamics:
-    def coefficient(key: str) -> float:
-        return section.float(key, 0.0, min=0.0)
-
+    coefficient = section.nonnegative
     aero = Aerodynamics(
         rotor_drag=coefficient("rotor_drag"), inflow=coefficient("inflow"),
         translational_lift=coefficient("translational_lift"), flapping=coefficient("flapping"),

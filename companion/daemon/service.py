@@ -27,12 +27,12 @@ import logging
 import math
 import os
 import pickle
-import signal
 import time
 from pathlib import Path
 
 import numpy as np
 
+from companion.cli_support import stop_on_signals
 from companion.compiled import kernel_signatures, report_compiled_in_flight
 from companion.config import ConfigError
 from companion.daemon.autopilots import PROFILES, AutopilotProfile, profile_for_heartbeat
@@ -237,11 +237,7 @@ class CompanionService:
             self.warm_up()
         warm = self._warm_signatures
         loop = asyncio.get_running_loop()
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            try:
-                loop.add_signal_handler(sig, self.request_stop)
-            except (NotImplementedError, RuntimeError):  # not the main thread
-                pass
+        stop_on_signals(self.request_stop)
         await self.link.open()
         log.info("link open: %s (warm-up done)", self.link.url)
         self._last_heard = loop.time()

@@ -10,7 +10,8 @@
 
 A sampled controller has ``update(t, q_measured) -> u`` (and may expose ``velocity_hat``, its
 velocity estimate, which the log records); a continuous law has ``initial_state() -> xc`` and
-``rates(t, xc, q, q') -> (u, xc')``.
+``rates(t, xc, q, q') -> (u, xc')``. An arm's state vector begins with its ``dof`` joint
+positions and their ``dof`` velocities (then its drives' currents, if modelled).
 """
 
 from __future__ import annotations
@@ -20,6 +21,16 @@ from dataclasses import dataclass
 import numpy as np
 
 ENCODER_QUANTUM_RAD = 2 * np.pi / 156_400  # seed 002's encoders: 156,400 counts per turn
+
+
+def positions(arm, x: np.ndarray) -> np.ndarray:
+    """The joint positions in an arm's state vector ``x`` (module notes)."""
+    return x[:arm.dof]
+
+
+def velocities(arm, x: np.ndarray) -> np.ndarray:
+    """The joint velocities in an arm's state vector ``x``."""
+    return x[arm.dof:2 * arm.dof]
 
 
 @dataclass(frozen=True)
@@ -54,12 +65,12 @@ def run_sampled(arm, controller, x0, duration_s: float, sample_s: float, substep
     if noise_std > 0 and rng is None:
         raise ValueError("noise_std > 0 needs an rng (runs are reproducible)")
     for k in range(n):
-        q = arm.positions(x).copy()
+        q = positions(arm, x).copy()
         q_meas = q if quantum is None else quantize(q, quantum)
         if noise_std > 0:
             q_meas = q_meas + rng.normal(0.0, noise_std, dof)
         u = arm.limit(np.asarray(controller.update(t_log[k], q_meas), dtype=float))
-        q_log[k], qd_log[k], qm_log[k], u_log[k] = q, arm.velocities(x), q_meas, u
+        q_log[k], qd_log[k], qm_log[k], u_log[k] = q, velocities(arm, x), q_meas, u
         if hasattr(controller, "velocity_hat"):
             vh_log[k] = controller.velocity_hat
         if not np.all(np.isfinite(x)):
@@ -79,7 +90,7 @@ def run_continuous(arm, law, x0, duration_s: float, dt: float) -> ArmLog:
 
     def f(t, z):
         xs, cs = z[:nx], z[nx:]
-        u, c_dot = law.rates(t, cs, arm.positions(xs), arm.velocities(xs))
+        u, c_dot = law.rates(t, cs, positions(arm, xs), velocities(arm, xs))
         u = arm.limit(np.asarray(u, dtype=float))
         return np.concatenate([arm.rates(xs, u), c_dot]), u
 
@@ -89,7 +100,7 @@ def run_continuous(arm, law, x0, duration_s: float, dt: float) -> ArmLog:
     for k in range(n):
         t = t_log[k]
         k1, u = f(t, z)
-        q_log[k], qd_log[k], u_log[k] = arm.positions(z[:nx]), arm.velocities(z[:nx]), u
+        q_log[k], qd_log[k], u_log[k] = positions(arm, z[:nx]), velocities(arm, z[:nx]), u
         c_log[k] = z[nx:]
         if not np.all(np.isfinite(z)):
             raise FloatingPointError(f"the arm diverged at t = {t:.3f} s")

@@ -122,11 +122,3 @@ class RRPArm:
 
     def integrate(self, x: np.ndarray, u: np.ndarray, h: float, n: int) -> np.ndarray:
         return _integrate(x, np.asarray(u, float), self._p, self.drive_order, h, n)
-
-    @staticmethod
-    def positions(x: np.ndarray) -> np.ndarray:
-        return x[:3]
-
-    @staticmethod
-    def velocities(x: np.ndarray) -> np.ndarray:
-        return x[3:6]

@@ -81,11 +81,3 @@ class TwoLinkArm:
 
     def integrate(self, x: np.ndarray, tau: np.ndarray, h: float, n: int) -> np.ndarray:
         return _integrate(x, np.asarray(tau, float), self._p, h, n)
-
-    @staticmethod
-    def positions(x: np.ndarray) -> np.ndarray:
-        return x[:2]
-
-    @staticmethod
-    def velocities(x: np.ndarray) -> np.ndarray:
-        return x[2:4]

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from companion.config import ConfigError, load_config
+from companion.config import ConfigError, load_config, load_mapping
 from sitl_plant.harness.scenario import Scenario, scenario_from_mapping
 
 KINDS = ("uniform", "normal", "choice", "grid")
@@ -125,11 +125,8 @@ def campaign_from_mapping(doc: Any, source: str, base_dir: Path | None = None) -
 
 
 def load_campaign(path: str | Path) -> CampaignSpec:
-    path = Path(path)
-    doc = load_config(path)
-    if doc is None:
-        raise ConfigError(f"{path}: empty file (expected a campaign mapping)")
-    return campaign_from_mapping(doc, str(path), path.parent)
+    doc, folder = load_mapping(path, "a campaign")
+    return campaign_from_mapping(doc, str(path), folder)
 
 
 def _draw(v: Variation, rng: np.random.Generator) -> Any:

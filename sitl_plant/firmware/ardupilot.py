@@ -30,6 +30,7 @@ build on the PX4 personality).
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 
@@ -38,7 +39,7 @@ from sitl_plant.firmware.core import (ACCEPTED, DENIED, FAILED, LANDED_ON_GROUND
                                       TAKEOFF_REACHED_M, FirmwareCore, Setpoint)
 from sitl_plant.firmware.control import attitude_from_thrust
 from sitl_plant.firmware.mission import MissionItem, RouteHeading, cruise_toward
-from sitl_plant.firmware.params import SPECS, ParamSpec, Parameters
+from sitl_plant.firmware.params import SPECS, ParamSpec, Parameters, load_specs
 
 MODE_NUMBERS = {"STABILIZE": 0, "ALT_HOLD": 2, "AUTO": 3, "GUIDED": 4, "LOITER": 5, "RTL": 6,
                 "LAND": 9, "BRAKE": 17, "GUIDED_NOGPS": 20}
@@ -56,21 +57,9 @@ DEFAULT_YAW_RATE_DEG_S = 60.0
 YAW_LOCK_M = 2.0  # AC_WPNav: no turning toward a destination closer than this
 VELOCITY_YAW_MIN = 0.05  # of WPNAV_SPEED: slower velocity targets keep the heading
 
+# PX4's names (the core's cascade reads them) and ArduCopter's own.
 ARDUPILOT_SPECS: dict[str, ParamSpec] = {
-    **SPECS,
-    "GUID_OPTIONS": ParamSpec(0, 0, 255, integer=True, description="guided mode options"),
-    "GUID_TIMEOUT": ParamSpec(3.0, 0.1, 5.0, description="guided attitude target timeout, s"),
-    "WPNAV_SPEED": ParamSpec(1000.0, 10.0, 2000.0, description="horizontal speed, cm/s"),
-    "WPNAV_SPEED_UP": ParamSpec(250.0, 10.0, 1000.0, description="climb speed, cm/s"),
-    "WPNAV_SPEED_DN": ParamSpec(150.0, 10.0, 500.0, description="descent speed, cm/s"),
-    "LAND_SPEED": ParamSpec(50.0, 30.0, 200.0, description="final landing speed, cm/s"),
-    "DISARM_DELAY": ParamSpec(10, 0, 127, integer=True, description="auto-disarm delay, s"),
-    "WPNAV_RADIUS": ParamSpec(200.0, 5.0, 1000.0, description="waypoint radius, cm"),
-    "RTL_ALT": ParamSpec(1500.0, 200.0, 300000.0, description="return altitude, cm"),
-    "WP_YAW_BEHAVIOR": ParamSpec(2, 0, 2, integer=True,
-                                 description="auto heading: 0 kept, 1 face next waypoint, "
-                                             "2 the same except in RTL"),
-}
+    **SPECS, **load_specs(Path(__file__).with_name("ardupilot_params.yaml"))}
 
 
 class _MissionParams:

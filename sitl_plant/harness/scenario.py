@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from companion.airframes import load_airframe, with_fields
-from companion.config import ConfigError, Section, load_yaml
+from companion.config import Section, load_mapping, load_yaml
 from companion.control import CONTROLLER_TYPES
 from companion.estimation.velocity_observer import VelocitySourceConfig, velocity_source_from_config
 from companion.geometry import quat_from_euler
@@ -140,9 +140,7 @@ def _events(section: Section, raw: list, truth: Airframe, duration_s: float,
 
 
 def _sensors(section: Section) -> SensorConfig:
-    def std(key: str) -> float:
-        return section.float(key, 0.0, min=0.0)
-
+    std = section.nonnegative
     cfg = SensorConfig(
         gyro_noise_std=std("gyro_noise_std"), gyro_bias_walk=std("gyro_bias_walk"),
         accel_noise_std=std("accel_noise_std"), accel_bias_walk=std("accel_bias_walk"),
@@ -244,8 +242,5 @@ def scenario_from_mapping(doc: Any, source: str, base_dir: Path | None = None) -
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    path = Path(path)
-    doc = load_yaml(path)
-    if doc is None:
-        raise ConfigError(f"{path}: empty file (expected a scenario mapping)")
-    return scenario_from_mapping(doc, str(path), path.parent)
+    doc, folder = load_mapping(path, "a scenario", load_yaml)
+    return scenario_from_mapping(doc, str(path), folder)

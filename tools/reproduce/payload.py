@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from tools.reproduce.results_page import command_line  # noqa: E402
+from tools.reproduce.results_page import command_line, figure_links  # noqa: E402
 PAYLOAD_T_S = 30.0
 DURATION_S = 55.0
 NOISE = {"gyro_noise_std": 0.005, "accel_noise_std": 0.05}  # examples/demo-vehicle.yaml
@@ -100,8 +100,7 @@ def main() -> None:
         "Targets (issue 11): RMSE <= 2 cm, mass within 1 % (2 % 10 s after), inertia within "
         "10 %, horizontal centre of mass within 5 mm.",
         "",
-        "![estimates](payload/estimates.png)",
-        "",
+        *figure_links("payload", ("estimates", "estimates")),
     ]
     (args.out / "payload.md").write_text("\n".join(lines))
     _plot(results, figures / "estimates.png")

@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from tools.reproduce.results_page import command_line, table_page  # noqa: E402
+from tools.reproduce.results_page import command_line, figure_links, table_page  # noqa: E402
 TRUE_M = 1.16
 TRUE_J = np.array([0.013, 0.013, 0.024])
 BELIEF = {"mass": 0.7 * TRUE_M, "inertia": [0.013 * 1.5, 0.013 * 0.7, 0.024 * 0.5]}
@@ -246,14 +246,8 @@ def main() -> None:
         "",
         "## Plots",
         "",
-        "![noise-free](seed000/noise_free.png)",
-        "",
-        "![noisy](seed000/noisy.png)",
-        "",
-        "![payload](seed000/payload.png)",
-        "",
-        "![z error](seed000/z_error.png)",
-        "",
+        *figure_links("seed000", ("noise-free", "noise_free"), ("noisy", "noisy"),
+                      ("payload", "payload"), ("z error", "z_error")),
         "## Reading the results",
         "",
         "- The seed's inertia failure (estimates 75-86 % low with gyro noise) comes from "

@@ -9,9 +9,7 @@ and the rest of :func:`robot_arm.sim.seed002.reproduce`).
 
 from __future__ import annotations
 
-import json
 import sys
-import time
 from pathlib import Path
 
 import matplotlib
@@ -27,7 +25,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from tools.reproduce.results_page import command_line, table_page  # noqa: E402
+from tools.reproduce.results_page import figure_links, reproduction, table_page  # noqa: E402
 
 
 def plot(logs: dict, folder: Path) -> None:
@@ -141,27 +139,23 @@ def write_markdown(f: dict, wall: float, path: Path) -> None:
         "- The remaining 2-3 % estimate bias (the same from both sets) is the 4 ms sampling: "
         "at 1 ms the estimates come within 0.5 %.",
         "",
-        "![errors](seed002/errors.png)",
-        "",
-        "![estimates](seed002/estimates.png)",
-        "",
+        *figure_links("seed002", ("errors", "errors"), ("estimates", "estimates")),
     ]
     path.write_text("\n".join(lines))
 
 
-def main() -> None:
-    args, folder = command_line(__doc__, "seed002", json_option=True)
-    wall = time.perf_counter()
-    figures, logs = seed002.reproduce()
-    wall = time.perf_counter() - wall
+def publish(result: tuple, folder: Path, wall: float, page: Path) -> dict:
+    """The plots and the page of :func:`robot_arm.sim.seed002.reproduce`'s figures and logs."""
+    figures, logs = result
     plot(logs, folder)
     estimate_plot(folder)
-    write_markdown(figures, wall, args.out / "seed002.md")
-    if args.json:
-        print(json.dumps(figures))
-    else:
-        print(f"seed002: max |e1| {fmt(figures['max_error_rad'])} rad; written "
-              f"{args.out / 'seed002.md'}")
+    write_markdown(figures, wall, page)
+    return figures
+
+
+def main() -> None:
+    reproduction(__doc__, "seed002", seed002.reproduce, publish,
+                 lambda f: f"max |e1| {fmt(f['max_error_rad'])} rad")
 
 
 if __name__ == "__main__":

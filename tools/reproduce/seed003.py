@@ -36,7 +36,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from tools.reproduce.results_page import command_line, table_page  # noqa: E402
+from tools.reproduce.results_page import command_line, figure_links, table_page  # noqa: E402
 TRUTH = load_airframe("seed003-quad")
 J_D = [0.31, 0.23, 0.42]
 BELIEF = load_airframe({"base": "seed003-quad", "inertia": J_D})
@@ -208,12 +208,8 @@ def main() -> None:
         "",
         "## Plots",
         "",
-        "![test 1](seed003/test1.png)",
-        "",
-        "![test 2](seed003/test2.png)",
-        "",
-        "![helix](seed003/helix.png)",
-        "",
+        *figure_links("seed003", ("test 1", "test1"), ("test 2", "test2"),
+                      ("helix", "helix")),
         "## Reading the results",
         "",
         "- With a 3.5× inertia belief the baseline's torque requests exceed the rotors' "

@@ -12,9 +12,7 @@ MATLAB-Simulink"), so each figure is checked against the seed's own formulas.
 
 from __future__ import annotations
 
-import json
 import sys
-import time
 from pathlib import Path
 
 import matplotlib
@@ -28,7 +26,7 @@ ROOT = Path(__file__).resolve().parents[2]
 if str(ROOT) not in sys.path:  # run as a script from anywhere
     sys.path.insert(0, str(ROOT))
 
-from tools.reproduce.results_page import command_line, table_page  # noqa: E402
+from tools.reproduce.results_page import figure_links, reproduction, table_page  # noqa: E402
 
 
 def plot_mrac(folder: Path) -> None:
@@ -116,24 +114,22 @@ def write_markdown(f: dict, wall: float, path: Path) -> None:
         "command that keeps moving the error stays at about 1e-3 rad (the ideal gains vary "
         "with H(q), which the seed's derivation takes as constant); F_i = 20000 diverges.",
         "",
-        "![MRAC](seed004/mrac.png)",
-        "",
+        *figure_links("seed004", ("MRAC", "mrac")),
     ]
     path.write_text("\n".join(lines))
 
 
-def main() -> None:
-    args, folder = command_line(__doc__, "seed004", json_option=True)
-    wall = time.perf_counter()
-    figures = seed004.reproduce()
-    wall = time.perf_counter() - wall
+def publish(figures: dict, folder: Path, wall: float, page: Path) -> dict:
+    """The MRAC plot and the page of :func:`robot_arm.sim.seed004.reproduce`'s figures."""
     plot_mrac(folder)
-    write_markdown(figures, wall, args.out / "seed004.md")
-    if args.json:
-        print(json.dumps(figures))
-    else:
-        print(f"seed004: energy drift {figures['energy_drift_rel']:.1e}, centralized "
-              f"{figures['centralized_max_error_rad']:.1e} rad; written {args.out / 'seed004.md'}")
+    write_markdown(figures, wall, page)
+    return figures
+
+
+def main() -> None:
+    reproduction(__doc__, "seed004", seed004.reproduce, publish,
+                 lambda f: f"energy drift {f['energy_drift_rel']:.1e}, centralized "
+                           f"{f['centralized_max_error_rad']:.1e} rad")
 
 
 if __name__ == "__main__":
