@@ -10,7 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.estimation.history import (DECISIVE_STREAK_RATIO, HistoryConfig, HistoryStack,
+from companion.estimation.history import (DECISIVE_STREAK_RATIO, UNJUDGED_STREAK_WINDOWS,
+                                         HistoryConfig, HistoryStack,
                                          outlier_score)
 
 THETA = np.array([1.5, -0.7])
@@ -163,3 +164,27 @@ def test_a_full_stacks_streak_barely_over_the_threshold_enters_it_instead_of_res
         assert not changed
     assert all(1.0 < s < DECISIVE_STREAK_RATIO for s in scores)
     assert full.flushes == 0 and full.count == 20 and 22.0 in full.times
+
+
+def test_a_full_stacks_streak_it_cannot_judge_is_held_out_until_it_can():
+    """Windows that outweigh a full stack (infinite score: a gust and its recovery, 20 times a
+    loop's excitation) are not evidence that the vehicle changed: however many follow, up to
+    UNJUDGED_STREAK_WINDOWS, the stack holds them out, keeps its fit and its memory, and
+    drops them when a window agrees again. A window it can judge and that disagrees
+    decisively (a pickup's, once the vehicle flies quietly again) still restarts it."""
+    cfg = HistoryConfig(size=20, selection="fifo", flush_windows=3, memory_s=100.0)
+    rng = np.random.default_rng(16)
+    full = filled(cfg, rng, n=25)  # five windows in the memory
+    before = fit(full)
+    big = np.array([[0.0, 50.0], [0.0, -50.0], [0.0, 50.0]])  # beyond 20 windows' reach
+    for k in range(UNJUDGED_STREAK_WINDOWS - 1):
+        full, changed = full.offer(big, big @ THETA + 0.5, 25.0 + k, cfg, False)
+        assert not changed and full.disagreeing == k + 1
+    assert full.flushes == 0 and full.count == 20 and full.memory_yy is not None
+    np.testing.assert_array_equal(fit(full), before)  # not one of them entered
+    full, changed = full.offer(*window(rng), 40.0, cfg, False)  # agrees: the streak ends
+    assert not changed and full.disagreeing == 0 and full.flushes == 0
+    for k in range(2):
+        full, _ = full.offer(big, big @ THETA + 0.5, 41.0 + k, cfg, False)
+    full, changed = full.offer(*window(rng, GROSS), 43.0, cfg, False)  # judged, decisive
+    assert changed and full.flushes == 1

@@ -91,8 +91,20 @@ AGED_KEEP_FRACTION = 0.9
 # this many times the threshold: a pickup's are 10-10⁴ times it. A streak barely over it
 # (1.1-1.4 times, a noise-free Crazyflie figure-eight at 384 s, nothing changed) enters the
 # stack as a young stack's does: restarted, the stack's trust was nil until it held 12
-# windows again and the gradient terms alone took J_xx 66 % off for 5 s.
+# windows again and the gradient terms alone took J_xx 66 % off for 5 s. So does a streak
+# whose every window outweighs the stack (outlier_score's infinite score: the stack cannot
+# judge them, which says the motion is new, not that the vehicle changed). Such a streak is
+# held out, the stack keeping its memory, until one of its windows is judged (a finite
+# score: decisive or marginal as above) or it has lasted UNJUDGED_STREAK_WINDOWS (then the
+# motion is new for good, and the stack restarts on it, as any streak used to); a window
+# that agrees ends it, and its windows are dropped as an event's. The three windows of a
+# 0.1 s gust of 0.4 g and its recovery restarted seed 000's inertia stack in a waypoint
+# loop, and the young stack's fit through the next gust took J_xx 17.7 % off (outliers.md;
+# 0.1 % with outlier rejection off). A pickup's windows after the first are judged once the
+# vehicle flies quietly again, and disagree decisively: let in instead, the windows of a
+# +10 % Crazyflie pickup the mass's stack had missed crashed 2 of the campaign's 200.
 DECISIVE_STREAK_RATIO = 2.0
+UNJUDGED_STREAK_WINDOWS = 8
 
 
 @njit(cache=True)
@@ -531,16 +543,23 @@ class HistoryStack:
                                   config.flush_min)
             disagreeing = self.disagreeing + 1 if score > 1.0 else 0
             streak_score = min(self.streak_score, score) if disagreeing else math.inf
-        memory = self._memory_at(t_s, config.memory_s, disagreeing >= r)
+        # A full stack's decisive streak is a change whatever the regression (module notes);
+        # one whose every window outweighs the stack (an infinite score) is not judged yet:
+        # held out until a window is judged or it has lasted UNJUDGED_STREAK_WINDOWS.
+        full = self.count == self.ys.shape[0]
+        judged = streak_score < math.inf
+        decisive = full and (streak_score >= DECISIVE_STREAK_RATIO if judged
+                             else disagreeing >= UNJUDGED_STREAK_WINDOWS)
+        change = (detect_change or self.watching > 0 or decisive) and disagreeing >= r
+        memory = self._memory_at(t_s, config.memory_s, disagreeing >= r and (change or judged))
         moved = replace(self, recent_ys=recent_ys, recent_bs=recent_bs,
                         recent_times=recent_times, recent_count=recent_count,
                         disagreeing=disagreeing, watching=max(self.watching - 1, 0),
                         streak_score=streak_score, **memory)
-        # A full stack's decisive streak is a change whatever the regression (module notes).
-        decisive = self.count == self.ys.shape[0] and streak_score >= DECISIVE_STREAK_RATIO
-        if (detect_change or self.watching > 0 or decisive) and disagreeing >= r:
+        if change:
             return moved.restarted(config), True
-        if config.reject_outliers and 0 < disagreeing < r:
+        if config.reject_outliers and (0 < disagreeing < r
+                                       or (full and disagreeing and not judged)):
             return moved, False  # held out until the streak decides (see the module's notes)
 
         slot = _choose_slot(self.ys, self.times, self.count, y, t_s, self.s_yy,
