@@ -25,6 +25,7 @@ import json
 import logging
 import os
 import re
+import socket
 from pathlib import Path
 
 from companion.config import ConfigError, Section
@@ -34,6 +35,7 @@ log = logging.getLogger(__name__)
 
 MAX_LINE = 1 << 20
 SUBSCRIBER_QUEUE = 100
+LISTEN_BACKLOG = 100  # asyncio.start_unix_server's own default
 GOALS = {"takeoff": "takeoff", "start": "fly", "pause": "pause", "abort": "abort",
          "land": "land", "hold": "hold"}
 _TCP = re.compile(r"^tcp://(127\.0\.0\.1|localhost|\[::1\]):(\d+)$")
@@ -68,10 +70,22 @@ class ControlApi:
         if self.kind == "unix":
             if self.path.is_socket():
                 self.path.unlink()  # left by a run that was killed
+            # Bound under a temporary name and renamed once listening: the path appears only
+            # when a client can connect (a client that waited for it was refused, under load,
+            # between bind and listen).
+            staging = self.path.with_name(f".{self.path.name}.{os.getpid()}")
+            sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
             old = os.umask(0o177)  # created 0600: no window with wider permissions
             try:
-                self.server = await asyncio.start_unix_server(self._client, path=str(self.path),
+                sock.bind(str(staging))
+                sock.listen(LISTEN_BACKLOG)
+                self.server = await asyncio.start_unix_server(self._client, sock=sock,
                                                               limit=MAX_LINE)
+                os.replace(staging, self.path)
+            except BaseException:
+                sock.close()
+                staging.unlink(missing_ok=True)
+                raise
             finally:
                 os.umask(old)
             log.info("control API on %s", self.path)
