@@ -23,6 +23,33 @@ class NonFiniteError(ValueError):
     """A value that must be finite is NaN or infinite."""
 
 
+class VectorPart:
+    """A read-only name for a part of an object's float vector: a state vector's slot, a
+    declared layout's field (:mod:`companion.control.layout`), a row of a table.
+
+    ``p_ned_m = VectorPart("x", slice(0, 3))`` on a class makes ``obj.p_ned_m`` read
+    ``obj.x[0:3]`` (a view, as the vector's own flags allow); ``convert`` is applied to what
+    is read (``float`` for a scalar slot, a reshape for a matrix). One line a name, where a
+    property took three, and the name's docstring stays with it for ``help()``.
+    """
+
+    def __init__(self, vector: str, index, convert=None, doc: str | None = None):
+        self.vector = vector
+        self.index = index
+        self.convert = convert
+        self.__doc__ = doc
+
+    def __get__(self, obj, owner=None):
+        if obj is None:
+            return self
+        part = getattr(obj, self.vector)[self.index]
+        return part if self.convert is None else self.convert(part)
+
+    def __set__(self, obj, value):  # read-only, as a property without a setter
+        raise AttributeError(f"{type(obj).__name__}'s vector part is read-only: write "
+                             f"{self.vector}[{self.index}] instead")
+
+
 _F64 = np.dtype(np.float64)
 _NONE = np.zeros(0)  # stands for an absent optional vector in compiled checks
 
@@ -201,25 +228,11 @@ class Reference:
     def hover(cls, p_ned_m, yaw_rad: float = 0.0) -> "Reference":
         return cls.from_derivatives(p_ned_m, yaw_rad=yaw_rad)
 
-    @property
-    def p_ned_m(self) -> np.ndarray:
-        return self.flat_ned[0]
-
-    @property
-    def v_ned_m_s(self) -> np.ndarray:
-        return self.flat_ned[1]
-
-    @property
-    def a_ned_m_s2(self) -> np.ndarray:
-        return self.flat_ned[2]
-
-    @property
-    def j_ned_m_s3(self) -> np.ndarray:
-        return self.flat_ned[3]
-
-    @property
-    def s_ned_m_s4(self) -> np.ndarray:
-        return self.flat_ned[4]
+    p_ned_m = VectorPart("flat_ned", 0)
+    v_ned_m_s = VectorPart("flat_ned", 1)
+    a_ned_m_s2 = VectorPart("flat_ned", 2)
+    j_ned_m_s3 = VectorPart("flat_ned", 3)
+    s_ned_m_s4 = VectorPart("flat_ned", 4)
 
 
 def reference_table(flat_ned: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, list]:

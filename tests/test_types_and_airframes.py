@@ -9,7 +9,8 @@ import pytest
 
 from companion.airframes import load_airframe, shipped_names, with_fields
 from companion.config import ConfigError
-from companion.types import GRAVITY_M_S2, Command, NonFiniteError, Reference, VehicleState
+from companion.types import (GRAVITY_M_S2, Command, NonFiniteError, Reference, VectorPart,
+                             VehicleState)
 from sitl_plant.physics.plant import Plant
 
 LEVEL = np.array([1.0, 0.0, 0.0, 0.0])
@@ -152,3 +153,27 @@ def test_rotor_effectiveness_is_the_simulated_vehicles_not_a_beliefs():
     assert "\n" not in str(info.value)
     with pytest.raises(ConfigError, match="airframe: rotor_effectiveness: the controllers"):
         flight_config_from_mapping({"airframe": spec}, "flight.yaml")
+
+
+def test_a_vector_part_reads_its_slot_and_refuses_a_write():
+    """Reference's rows, the plant's state parts and the controllers' estimates are
+    VectorParts: a view of the vector (or its converted value), never a silent shadow."""
+    ref = Reference.from_derivatives([1.0, 2.0, 3.0], [4.0, 5.0, 6.0])
+    assert ref.p_ned_m.tolist() == [1.0, 2.0, 3.0] and ref.v_ned_m_s.tolist() == [4.0, 5.0, 6.0]
+    assert np.shares_memory(ref.a_ned_m_s2, ref.flat_ned)
+
+    class Holder:
+        part = VectorPart("x", slice(1, 3))
+        scalar = VectorPart("x", 0, float, doc="the first element")
+
+        def __init__(self):
+            self.x = np.arange(4.0)
+
+    holder = Holder()
+    assert holder.part.tolist() == [1.0, 2.0] and type(holder.scalar) is float
+    assert Holder.scalar.__doc__ == "the first element"
+    with pytest.raises(AttributeError, match="read-only"):
+        holder.part = np.zeros(2)
+    plant = Plant(load_airframe("seed000-quad"))
+    with pytest.raises(AttributeError, match="read-only"):
+        plant.p_ned_m = np.zeros(3)

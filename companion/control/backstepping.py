@@ -76,6 +76,9 @@ MIN_THRUST_FRACTION = 0.05  # T >= 5 % of the weight keeps N(T) invertible
 
 @dataclass(frozen=True)
 class BacksteppingGains:
+    """The backstepping errors' gains (1/s: ``k1`` on e₁, ``c2``-``c4`` on e₂-e₄, above),
+    the disturbance estimator's rate ``gamma`` (Γ) and the yaw laws' gains."""
+
     k1: float = 1.0
     c2: float = 2.0
     c3: float = 2.0

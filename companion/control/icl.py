@@ -65,7 +65,8 @@ from companion.estimation.history import (SPREAD_FLOOR_RELATIVE, HistoryConfig, 
 from companion.estimation.mass import (DRAG_MAX_PER_KG, N_DISTURBANCE, SPREAD_PRIOR_STD,
                                        WIND_FORCE_MAX_G)
 from companion.estimation.projection import project_inertia
-from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
+from companion.types import (GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VectorPart,
+                             VehicleState)
 
 __all__ = ["AdaptationGains", "Bounds", "Diagnostics", "ICLController", "ICLState", "MODELS",
            "DAMPING_MAX_PER_S", "INERTIA_PRIOR_FRACTION", "N_J", "N_NU", "N_ROT",
@@ -149,7 +150,7 @@ class ICLState:
     """Everything the controller remembers; replaced (never mutated) by each update.
 
     ``x`` is the state vector of :mod:`companion.control.icl_step` (estimates, the previous
-    sample, the rotors' speeds, the two regressions' filters and windows); the properties
+    sample, the rotors' speeds, the two regressions' filters and windows); the VectorParts
     name its parts. ``mass_stack`` and ``inertia_stack`` are the two history stacks
     (the inertia's of θ_rot = [θ_J, ν]; the seed's model: J's diagonal only)."""
 
@@ -160,43 +161,22 @@ class ICLState:
     def __post_init__(self) -> None:
         self.x.setflags(write=False)
 
-    @property
-    def theta_m(self) -> float:
-        return float(self.x[k.X_MASS])
-
-    @property
-    def theta_j(self) -> np.ndarray:
-        """[J_xx, J_yy, J_zz, J_xy, J_xz, J_yz], kg m², FRD."""
-        return self.x[k.X_THETA_J:k.X_THETA_J + N_J]
-
-    @property
-    def theta_nu(self) -> np.ndarray:
-        """[c_x, c_y] offset from the belief's centre of mass (m, FRD), [q] rate damping (N m s),
-        [δ_zz] the roll and pitch rows' J_zz less the yaw row's (kg m²), [κ_M] the thrust
-        curve's shape in the moments, [p] the motor lag's error (kg m² s), [h] the rotors'
-        in-plane forces' moment (N s; all in icl_kernels.rotational_increments)."""
-        return self.x[k.X_THETA_NU:k.X_THETA_NU + N_NU]
-
-    @property
-    def disturbance(self) -> np.ndarray:
-        """ψ̂ = [d_x, d_y, d_z, b_N, b_E, κ] (:mod:`companion.estimation.mass`)."""
-        return self.x[k.X_PSI:k.X_PSI + N_DISTURBANCE]
-
-    @property
-    def t_prev_s(self) -> float:
-        return float(self.x[k.X_T_PREV])
-
-    @property
-    def last_thrust_n(self) -> float:
-        return float(self.x[k.X_LAST_THRUST])
-
-    @property
-    def last_moment_frd_nm(self) -> np.ndarray:
-        return self.x[k.X_LAST_MOMENT:k.X_LAST_MOMENT + 3]
-
-    @property
-    def omega_hat_frd_rad_s(self) -> np.ndarray:
-        return self.x[k.X_OMEGA_HAT:k.X_OMEGA_HAT + 3]
+    theta_m = VectorPart("x", k.X_MASS, float)
+    theta_j = VectorPart("x", slice(k.X_THETA_J, k.X_THETA_J + N_J),
+                         doc="[J_xx, J_yy, J_zz, J_xy, J_xz, J_yz], kg m², FRD.")
+    theta_nu = VectorPart(
+        "x", slice(k.X_THETA_NU, k.X_THETA_NU + N_NU),
+        doc="[c_x, c_y] offset from the belief's centre of mass (m, FRD), [q] rate damping "
+            "(N m s), [δ_zz] the roll and pitch rows' J_zz less the yaw row's (kg m²), [κ_M] "
+            "the thrust curve's shape in the moments, [p] the motor lag's error (kg m² s), [h] "
+            "the rotors' in-plane forces' moment (N s; all in "
+            "icl_kernels.rotational_increments).")
+    disturbance = VectorPart("x", slice(k.X_PSI, k.X_PSI + N_DISTURBANCE),
+                             doc="ψ̂ = [d_x, d_y, d_z, b_N, b_E, κ] (companion.estimation.mass).")
+    t_prev_s = VectorPart("x", k.X_T_PREV, float)
+    last_thrust_n = VectorPart("x", k.X_LAST_THRUST, float)
+    last_moment_frd_nm = VectorPart("x", slice(k.X_LAST_MOMENT, k.X_LAST_MOMENT + 3))
+    omega_hat_frd_rad_s = VectorPart("x", slice(k.X_OMEGA_HAT, k.X_OMEGA_HAT + 3))
 
 
 @dataclass(frozen=True)

@@ -28,7 +28,7 @@ from companion.control.icl_kernels import (N_H, N_NU, N_ROT, adapt_rotational, i
                                            in_plane_moment,
                                            inertia_from_parameters, offset_moment,
                                            rate_quadratics, rotational_increments)
-from companion.control.layout import declare
+from companion.control.layout import declare, finite_flag
 from companion.estimation.actuators import applied_wrench
 from companion.estimation.angular_velocity import observe_rates
 from companion.estimation.force_observer import (MOMENT_CONSISTENCY_RATIO, consistent_share,
@@ -268,27 +268,27 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     adapting = interval_ok and not landed
     gradient_on = not (saturated or limited)
 
+    # The command, and whether all of it is finite (the caller's guard).
     out[OUT_THRUST] = f
     out[OUT_MOMENT:OUT_MOMENT + 3] = moment
     out[OUT_Q_SP:OUT_Q_SP + 4] = q_sp
     out[OUT_RATE_FF:OUT_RATE_FF + 3] = rate_ff
+    out[OUT_FINITE] = finite_flag(out, OUT_THRUST, OUT_RATE_FF + 3)
+    # The diagnostics: the tracking errors, what adapted, what the observers compensated,
+    # the regressors.
     out[OUT_E_X:OUT_E_X + 3] = e_x
     out[OUT_E_V:OUT_E_V + 3] = e_v
     out[OUT_E_R:OUT_E_R + 3] = e_r
     out[OUT_E_OMEGA:OUT_E_OMEGA + 3] = e_omega
     out[OUT_PSI] = psi
     out[OUT_ADAPTING] = 1.0 if adapting else 0.0
+    out[OUT_GRADIENT] = 1.0 if gradient_on else 0.0
     if disturbance:
         out[OUT_F_DIST:OUT_F_DIST + 3] = f_dist
     out[OUT_F_TRANSIENT:OUT_F_TRANSIENT + 3] = f_transient
     out[OUT_M_TRANSIENT:OUT_M_TRANSIENT + 3] = m_transient
-    out[OUT_GRADIENT] = 1.0 if gradient_on else 0.0
     out[OUT_Y_M:OUT_Y_M + 3] = y_m
     out[OUT_Y_J:OUT_Y_J + 18] = y_j.ravel()
-    finite = True
-    for i in range(OUT_THRUST, OUT_RATE_FF + 3):
-        finite = finite and math.isfinite(out[i])
-    out[OUT_FINITE] = 1.0 if finite else 0.0
 
     new[X_OMEGA_HAT:X_OMEGA_HAT + 3] = omega
     new[X_OMEGA_PREV:X_OMEGA_PREV + 3] = omega_meas

@@ -13,6 +13,10 @@ compile-time constants) with the table's total as ``<PREFIX>SIZE`` (or the name 
 
 from __future__ import annotations
 
+import math
+
+from numba import njit
+
 
 def offsets(fields: tuple[tuple[str, int], ...]) -> tuple[dict[str, int], int]:
     """Each field's offset, in order, and the total size; a name twice or a size below 1 is a
@@ -37,3 +41,13 @@ def declare(namespace: dict, prefix: str, fields: tuple[tuple[str, int], ...],
     for name, offset in at.items():
         namespace[prefix + name] = offset
     namespace[prefix + size_name] = size
+
+
+@njit(cache=True)
+def finite_flag(vector, start, stop):
+    """1.0 if ``vector[start:stop]`` is all finite, else 0.0: a compiled update's ``FINITE``
+    output over the command it wrote (its caller's guard against a NaN setpoint)."""
+    for i in range(start, stop):
+        if not math.isfinite(vector[i]):
+            return 0.0
+    return 1.0

@@ -52,7 +52,8 @@ from companion.estimation.force_observer import (FORCE_DEADZONE_OF_WEIGHT, FORCE
                                                  FORCE_OBSERVER_LOOP_RATIO, observer_rate_per_s)
 from companion.estimation.history import (MASS_SPREAD_FLOOR_RELATIVE, HistoryConfig,
                                          HistoryStack, reported_spread)
-from companion.types import GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VehicleState
+from companion.types import (GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VectorPart,
+                             VehicleState)
 
 __all__ = ["AttitudeMRAC", "AttitudeState", "MracController", "MracGains", "MracState",
            "attitude_step", "command_filter", "gyroscopic_coefficients", "inertia_from_lambda", "lambda_gain",
@@ -178,22 +179,12 @@ class MracState:
     def __post_init__(self) -> None:
         self.x.setflags(write=False)
 
-    @property
-    def mass_kg(self) -> float:
-        return float(self.x[k.X_MASS])
-
-    @property
-    def t_prev_s(self) -> float:
-        return float(self.x[k.X_T_PREV])
-
-    @property
-    def lambda_hat(self) -> np.ndarray:
-        return self.x[k.X_LAMBDA:k.X_LAMBDA + 9].reshape(3, 3)
-
-    @property
-    def inertia_kg_m2(self) -> np.ndarray:
-        """The inertia diagonal Λ̂ implies (the belief's before the first update)."""
-        return self.x[k.X_INERTIA:k.X_INERTIA + 3]
+    mass_kg = VectorPart("x", k.X_MASS, float)
+    t_prev_s = VectorPart("x", k.X_T_PREV, float)
+    lambda_hat = VectorPart("x", slice(k.X_LAMBDA, k.X_LAMBDA + 9), lambda a: a.reshape(3, 3))
+    inertia_kg_m2 = VectorPart("x", slice(k.X_INERTIA, k.X_INERTIA + 3),
+                               doc="The inertia diagonal Λ̂ implies (the belief's before the "
+                                   "first update).")
 
 
 class MracController(Controller):

@@ -17,7 +17,7 @@ import numpy as np
 from numba import njit
 
 from companion.control.base import DT_MAX_S, DT_MIN_S
-from companion.control.layout import declare
+from companion.control.layout import declare, finite_flag
 from companion.control.mrac_kernels import attitude_step, inertia_from_lambda, mrac_front
 from companion.estimation.force_observer import force_after, transient_force
 from companion.estimation.icl import advance_window
@@ -141,10 +141,7 @@ def mrac_step(x, t, p, v, q, omega, flat, yaw, outputs, have_outputs, landed, pr
     out[OUT_THRUST] = thrust
     out[OUT_MOMENT:OUT_MOMENT + 3] = tau_c
     out[OUT_Q_SP:OUT_Q_SP + 4] = q_r
-    finite = True
-    for i in range(OUT_THRUST, OUT_Q_SP + 4):
-        finite = finite and math.isfinite(out[i])
-    out[OUT_FINITE] = 1.0 if finite else 0.0
+    out[OUT_FINITE] = finite_flag(out, OUT_THRUST, OUT_Q_SP + 4)
     out[OUT_GRADIENT] = 0.0 if (saturated or limited) else 1.0
     out[OUT_Y_M:OUT_Y_M + 3] = y_m
     out[OUT_E_X:OUT_E_X + 3] = e_x

@@ -12,7 +12,7 @@ import dataclasses
 import numpy as np
 
 from companion.geometry import quat_to_rotmat
-from companion.types import GRAVITY_M_S2, Airframe
+from companion.types import GRAVITY_M_S2, Airframe, VectorPart
 from sitl_plant.physics import dynamics as dyn
 
 
@@ -189,21 +189,11 @@ class Plant:
             self.x[2] = 0.0
         self.landed = on_ground
 
-    @property
-    def p_ned_m(self) -> np.ndarray:
-        return self.x[0:3]
-
-    @property
-    def v_ned_m_s(self) -> np.ndarray:
-        return self.x[3:6]
-
-    @property
-    def q_ned_frd(self) -> np.ndarray:
-        return self.x[6:10]
-
-    @property
-    def omega_frd_rad_s(self) -> np.ndarray:
-        return self.x[10:13]
+    # The rigid body's part of the state (dynamics.step's layout), views into it.
+    p_ned_m = VectorPart("x", slice(0, 3))
+    v_ned_m_s = VectorPart("x", slice(3, 6))
+    q_ned_frd = VectorPart("x", slice(6, 10))
+    omega_frd_rad_s = VectorPart("x", slice(10, dyn.STATE_BASE))
 
     @property
     def rotor_speeds_rad_s(self) -> np.ndarray:
