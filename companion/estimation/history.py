@@ -69,6 +69,19 @@ def lambda_min(s):
     return np.linalg.eigvalsh(s)[0]
 
 
+def _drop_worst(ys: np.ndarray, bs: np.ndarray, times: np.ndarray, count: int,
+                config: HistoryConfig) -> int:
+    """Drop, in place, the stack's worst window if the rest reject it (its slot takes the
+    last window's, the last slot cleared); 1 if one was dropped, else 0."""
+    worst, score = worst_window(ys, bs, count, config.flush_ratio, config.flush_min)
+    if not score > 1.0:  # (a NaN score drops nothing)
+        return 0
+    last = count - 1
+    ys[worst], bs[worst], times[worst] = ys[last], bs[last], times[last]
+    ys[last], bs[last], times[last] = 0.0, 0.0, -np.inf
+    return 1
+
+
 @njit(cache=True)
 def _sums(ys, bs, count):
     p = ys.shape[2]
@@ -531,11 +544,7 @@ class HistoryStack:
         (a full stack's decisive one always is, DECISIVE_STREAK_RATIO; module notes, "Outliers
         and change")."""
         r = config.flush_windows
-        recent_ys = np.roll(self.recent_ys, -1, axis=0)
-        recent_bs = np.roll(self.recent_bs, -1, axis=0)
-        recent_times = np.roll(self.recent_times, -1)
-        recent_ys[-1], recent_bs[-1], recent_times[-1] = y, b, t_s
-        recent_count = min(self.recent_count + 1, r)
+        recent_ys, recent_bs, recent_times, recent_count = self._recent_with(y, b, t_s, r)
 
         disagreeing, streak_score = 0, math.inf
         if self.count >= r:
@@ -577,18 +586,22 @@ class HistoryStack:
         if config.reject_outliers and count > r and disagreeing < r:
             # What entered while the stack could not judge (right after a restart, when a
             # ground touch or a knock looks like any other window) is found once it can.
-            worst, score = worst_window(ys, bs, count, config.flush_ratio, config.flush_min)
-            if score > 1.0:
-                last = count - 1
-                ys[worst], bs[worst], times[worst] = ys[last], bs[last], times[last]
-                ys[last], bs[last], times[last] = 0.0, 0.0, -np.inf
-                count, outliers = last, outliers + 1
+            dropped = _drop_worst(ys, bs, times, count, config)
+            count, outliers = count - dropped, outliers + dropped
         s_yy, s_yb, s_bb = _sums(ys, bs, count)
         return HistoryStack(ys, bs, times, count, recent_ys, recent_bs, recent_times,
                             recent_count, disagreeing, s_yy, s_yb, self.flushes,
                             outliers, s_bb, **memory, watching=moved.watching,
                             primary=self.primary, nuisance_mean=self.nuisance_mean,
                             streak_score=streak_score), False
+
+    def _recent_with(self, y: np.ndarray, b: np.ndarray, t_s: float, r: int) -> tuple:
+        """The last ``r`` windows with ``(y, b)`` at ``t_s`` the newest, and their count."""
+        recent_ys = np.roll(self.recent_ys, -1, axis=0)
+        recent_bs = np.roll(self.recent_bs, -1, axis=0)
+        recent_times = np.roll(self.recent_times, -1)
+        recent_ys[-1], recent_bs[-1], recent_times[-1] = y, b, t_s
+        return recent_ys, recent_bs, recent_times, min(self.recent_count + 1, r)
 
     def _memory_at(self, t_s: float, memory_s: float, forget: bool) -> dict:
         """The memory's fields with its weights brought to ``t_s`` (empty if ``forget``: a
