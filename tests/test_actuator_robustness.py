@@ -263,26 +263,3 @@ def test_a_thrust_curve_with_a_linear_term_does_not_read_the_rotors_spread_as_we
     assert abs(learnt / effective - 1.0) <= LINEAR_CURVE_MASS_REL
     assert np.max(np.abs(learnt_j / inertia - 1.0)) <= LINEAR_CURVE_INERTIA_REL
     assert result.tracking["rmse_m"] <= LINEAR_CURVE_RMSE_M
-
-
-# A 25 kg quad whose rotors spin down 1.5x slower (or 0.7x faster) than up, on the yaw loop:
-# without the mass regression's lag-asymmetry column its mass stayed 1.5 % (0.9 %) off from
-# 20 s on, with it 0.26 % (0.05 %); 0.5 % is a third of the bias the column removes.
-ASYMMETRY_MASS_REL = 0.005
-
-
-@pytest.mark.parametrize("down_ratio", [1.5, 0.7])
-def test_rotors_that_spin_down_slower_or_faster_than_up_do_not_bias_the_mass(down_ratio):
-    doc = {"airframe": {"base": "heavy-quad-25kg",
-                        "motor": {"time_constant_down_ratio": down_ratio}},
-           "controller": {"type": "icl", "belief": {"scale": {"mass": 0.8}}},
-           "trajectory": UNITS_LOOP, "duration_s": 40.0, "metrics_from_s": 20.0, "seed": 4}
-    scenario = scenario_from_mapping(doc, f"heavy quad, spin-down {down_ratio}x")
-    result = run(scenario)
-    assert result.status == "ok"
-    effective, _ = effective_truth(scenario.airframe, scenario.belief)
-    after = result.column("t_s") >= 20.0
-    worst = float(np.max(np.abs(result.column("est_mass_kg")[after] / effective - 1.0)))
-    print(f"worst mass error from 20 s {worst:+.4f}, RMSE {result.tracking['rmse_m'] * 100:.1f} cm")
-    assert worst <= ASYMMETRY_MASS_REL
-    assert result.tracking["rmse_m"] <= LINEAR_CURVE_RMSE_M

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 
 import numpy as np
 import pytest
@@ -18,7 +17,7 @@ from companion.control.icl import (N_J, N_ROT, AdaptationGains, ICLController, i
                                   offset_moment, rate_quadratics, rotational_increments,
                                   rotational_regressor)
 from companion.control.icl_kernels import in_plane_moment
-from companion.estimation.actuators import advance_rotors, applied_wrench, rectified_thrust_rates
+from companion.estimation.actuators import applied_wrench
 from companion.estimation.history import HistoryConfig, HistoryStack
 from companion.estimation.projection import project_inertia
 from companion.geometry import cross
@@ -108,10 +107,10 @@ def test_rotational_increments_integrate_the_rigid_body_and_the_offset_moment():
         # and the in-plane forces' moment.
         applied = m_c0 - offset_moment(f, c) - in_plane_moment(h_plane, hv)
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
-                                       applied, f, np.zeros(3), np.zeros(3), hv, hv, np.zeros(3))
+                                       applied, f, np.zeros(3), np.zeros(3), hv, hv)
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
-    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q, np.zeros(5), [h_plane, 0.0]]), b,
+    np.testing.assert_allclose(y @ np.concatenate([theta_j, c, q, np.zeros(5), [h_plane]]), b,
                                rtol=1e-8, atol=1e-12)
 
 
@@ -148,47 +147,6 @@ def test_a_thrust_curve_with_a_linear_term_is_the_beliefs_moment_plus_kappa_m_ti
     assert worst_without > 0.05
 
 
-# The lag asymmetry's column is first order in λ/τ̄ (here 0.17): the second-order terms are
-# about (λ/τ̄)² = 3 % of the excess, and its fit over 5 s of a two-tone command came within
-# 1 % of the prediction with R² 0.95; 5 % and 0.9 leave room for the order, not for a wrong
-# sign or scale.
-ASYMMETRY_COEFFICIENT_RTOL = 0.05
-ASYMMETRY_R2_MIN = 0.9
-
-
-def test_a_rotor_that_spins_down_slower_than_up_makes_mu_times_the_asymmetry_column():
-    """A rotor with ``τ_up`` 50 ms and ``τ_down`` 70 ms read through a symmetric 60 ms belief
-    makes, beyond the belief's thrust, ``μ τ_b LP_τb(Σ 2 k_f ω |ω̇|)`` with
-    ``μ = (τ_down − τ_up) / (2 τ_b)`` (companion.estimation.mass, the seventh nuisance): the
-    plant integrated at 0.1 ms, the belief's rotor by advance_rotors at 4 ms."""
-    k_f, w_min, w_max = 1e-5, 100.0, 1100.0
-    tau_up, tau_down, tau_b, h, sub = 0.05, 0.07, 0.06, 0.004, 40
-    w = w_belief = 600.0
-    low_passed = 0.0
-    excess, column = [], []
-    for n in range(int(6.0 / h)):
-        t = n * h
-        command = (600.0 + 100.0 * math.sin(2.0 * math.pi * t)
-                   + 60.0 * math.sin(2.0 * math.pi * t / 0.37))
-        for _ in range(sub):
-            w += (command - w) / (tau_up if command >= w else tau_down) * (h / sub)
-        prev = np.array([w_belief])
-        speeds, _, _ = advance_rotors(prev, np.array([(command - w_min) / (w_max - w_min)]),
-                                      h, k_f, w_min, w_max, tau_b)
-        low_passed += (1.0 - math.exp(-h / tau_b)) * (
-            float(rectified_thrust_rates(prev, speeds, h, k_f).sum()) - low_passed)
-        w_belief = speeds[0]
-        if t > 1.0:  # after the start's transient
-            excess.append(k_f * (w * w - w_belief * w_belief))
-            column.append(tau_b * low_passed)
-    e, a = np.array(excess), np.array(column)
-    mu = float(a @ e / (a @ a))
-    r2 = 1.0 - float(np.sum((e - mu * a) ** 2) / np.sum((e - e.mean()) ** 2))
-    assert e.mean() > 0.01 * k_f * 600.0**2  # the excess is there (1.8 % of the thrust)
-    assert mu == pytest.approx((tau_down - tau_up) / (2.0 * tau_b), rel=ASYMMETRY_COEFFICIENT_RTOL)
-    assert r2 >= ASYMMETRY_R2_MIN
-
-
 def test_a_wrong_motor_lag_is_the_lag_columns_not_the_inertias():
     """Rotors with a lag τ read through a belief's τ_b: the moment rebuilt through τ_b is
     ``M_b = M + (τ − τ_b) L_b(Ṁ)`` exactly (L_b the belief's lag), and with ``Ṁ = J Ω̈``
@@ -212,7 +170,7 @@ def test_a_wrong_motor_lag_is_the_lag_columns_not_the_inertias():
         applied = np.array([0.5 * (m_belief + m_belief_next), 0.0, 0.0])
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
                                        applied, 0.0, np.zeros(3), change, np.zeros(2),
-                                       np.zeros(2), np.zeros(3))
+                                       np.zeros(2))
         w, m_true, m_belief = w_next, m_true_next, m_belief_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
     theta = np.zeros(N_ROT)
@@ -246,11 +204,11 @@ def test_a_yaw_moment_in_other_units_is_explained_by_the_rows_own_j_zz():
         read = m0 * np.array([1.0, 1.0, r])  # the yaw moment in the belief's torque units
         total += rotational_increments(h, w, w_next, rate_quadratics(w), rate_quadratics(w_next),
                                        read, 0.0, np.zeros(3), np.zeros(3), np.zeros(2),
-                                       np.zeros(2), np.zeros(3))
+                                       np.zeros(2))
         w = w_next
     y, b = total[:3 * N_ROT].reshape(3, N_ROT), total[3 * N_ROT:]
     theta = np.concatenate([[0.015, 0.015, 0.028 * r, 0.0, 0.0, 0.0], np.zeros(5),
-                            [(1.0 - r) * 0.028], np.zeros(6)])
+                            [(1.0 - r) * 0.028], np.zeros(5)])
     np.testing.assert_allclose(y @ theta, b, rtol=1e-8, atol=1e-12)
     without = theta.copy()
     without[N_J + 5] = 0.0

@@ -62,8 +62,8 @@ from companion.estimation.force_observer import (FORCE_DEADZONE_OF_WEIGHT, FORCE
                                                  MOMENT_OBSERVER_LOOP_RATIO, observer_rate_per_s)
 from companion.estimation.history import (SPREAD_FLOOR_RELATIVE, HistoryConfig, HistoryStack,
                                          reported_spread)
-from companion.estimation.mass import (ASYMMETRY_PRIOR_STD, DRAG_MAX_PER_KG, N_DISTURBANCE,
-                                       SPREAD_PRIOR_STD, WIND_FORCE_MAX_G)
+from companion.estimation.mass import (DRAG_MAX_PER_KG, N_DISTURBANCE, SPREAD_PRIOR_STD,
+                                       WIND_FORCE_MAX_G)
 from companion.estimation.projection import project_inertia
 from companion.types import (GRAVITY_M_S2, Airframe, Command, Estimates, Reference, VectorPart,
                              VehicleState)
@@ -169,10 +169,10 @@ class ICLState:
         doc="[c_x, c_y] offset from the belief's centre of mass (m, FRD), [q] rate damping "
             "(N m s), [δ_zz] the roll and pitch rows' J_zz less the yaw row's (kg m²), [κ_M] "
             "the thrust curve's shape in the moments, [p] the motor lag's error (kg m² s), [h] "
-            "the rotors' in-plane forces' moment (N s), [μ_M] the rotors' lag asymmetry in "
-            "the moments (all in icl_kernels.rotational_increments).")
+            "the rotors' in-plane forces' moment (N s; all in "
+            "icl_kernels.rotational_increments).")
     disturbance = VectorPart("x", slice(k.X_PSI, k.X_PSI + N_DISTURBANCE),
-                             doc="ψ̂ = [d_x, d_y, d_z, b_N, b_E, κ, μ] (companion.estimation.mass).")
+                             doc="ψ̂ = [d_x, d_y, d_z, b_N, b_E, κ] (companion.estimation.mass).")
     t_prev_s = VectorPart("x", k.X_T_PREV, float)
     last_thrust_n = VectorPart("x", k.X_LAST_THRUST, float)
     last_moment_frd_nm = VectorPart("x", slice(k.X_LAST_MOMENT, k.X_LAST_MOMENT + 3))
@@ -262,10 +262,9 @@ class ICLController(Controller):
         """The nuisance parameters' prior spreads about zero (HistoryStack.partial_fit), of
         the inertia's stack and of the mass's: a centre of mass within a tenth of an arm,
         damping and drag within half their bounds, a wind force within a tenth of the
-        weight, the thrust curve's spread term within SPREAD_PRIOR_STD and the rotors' lag
-        asymmetry within ASYMMETRY_PRIOR_STD, the rows' J_zz within the yaw units'
-        tolerance, κ_M as κ, the lag's error within the belief's lag, the in-plane forces'
-        moment as NUISANCE_PLANE_PRIOR_OF_WEIGHT_ARM says, μ_M as μ."""
+        weight, the thrust curve's spread term within SPREAD_PRIOR_STD, the rows' J_zz
+        within the yaw units' tolerance, κ_M as κ, the lag's error within the belief's lag,
+        the in-plane forces' moment as NUISANCE_PLANE_PRIOR_OF_WEIGHT_ARM says."""
         belief, bnd = self.belief, self.bounds
         m = belief.motor
         q_max = self._damping_max(bnd)
@@ -276,11 +275,10 @@ class ICLController(Controller):
                              LAG_PRIOR_OF_BELIEF * m.time_constant_s * belief.inertia_diagonal,
                              [NUISANCE_PLANE_PRIOR_OF_WEIGHT_ARM * belief.mass_kg * GRAVITY_M_S2
                               * belief.arm_length_m
-                              / math.sqrt(6.0 * GRAVITY_M_S2 * belief.arm_length_m),
-                              ASYMMETRY_PRIOR_STD]])
+                              / math.sqrt(6.0 * GRAVITY_M_S2 * belief.arm_length_m)]])
         psi = np.concatenate([np.full(3, NUISANCE_BOUND_PRIOR * self._prm[k.P_D_MAX]),
                               np.full(2, NUISANCE_WIND_PRIOR_G * belief.mass_kg * GRAVITY_M_S2),
-                              [SPREAD_PRIOR_STD, ASYMMETRY_PRIOR_STD]])
+                              [SPREAD_PRIOR_STD]])
         return nu, psi
 
     def _kernel_constants(self, learn: bool) -> np.ndarray:
@@ -365,7 +363,7 @@ class ICLController(Controller):
                                                          b.inertia_min_kg_m2, b.inertia_max_kg_m2,
                                                          b.yaw_unit_tolerance)
         speeds = k.offsets(n, self._nm, self._ni)[0]
-        x[speeds:speeds + 2 * n] = math.sqrt(mass * GRAVITY_M_S2 / n / self.belief.motor.k_f_n_s2)
+        x[speeds:speeds + n] = math.sqrt(mass * GRAVITY_M_S2 / n / self.belief.motor.k_f_n_s2)
         for start, size in ((k.X_OMEGA_HAT, 3), (k.X_OMEGA_PREV, 3), (k.X_QUAD_PREV, 6),
                             (k.X_T_PREV, 1), (k.X_V_PREV, 3), (k.X_B3_PREV, 3),
                             (k.X_WDOT_LAGGED, 3)):

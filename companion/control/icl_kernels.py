@@ -13,21 +13,19 @@ from numba import njit
 from companion.control.se3 import (attitude_errors, desired_attitude, force_vector_derivatives,
                                    omega_bar)
 from companion.estimation.force_observer import transient_force
-from companion.estimation.mass import ASYMMETRY_MAX, disturbance_force
+from companion.estimation.mass import disturbance_force
 from companion.estimation.projection import project_inertia
 from companion.geometry import matvec, matvec_t, quat_to_rotmat, rotmat_to_quat
 
 N_J = 6  # θ_J = [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz] (FRD, about the centre of mass)
-# ν = [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M, p_x, p_y, p_z, h, μ_M]: centre-of-mass offset,
+# ν = [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M, p_x, p_y, p_z, h]: centre-of-mass offset,
 # aerodynamic rate damping, how far the J_zz the roll and pitch rows' gyroscopic terms see
 # (in the belief's thrust units) is from the yaw row's (in its torque units), the thrust
-# curve's shape in the moments, the motor lag's error ((τ − τ_b) J_ii, kg m² s), the
-# rotors' in-plane forces' moment (N s) and their lag asymmetry in the moments (all in
-# rotational_increments).
-N_NU = 12
+# curve's shape in the moments, the motor lag's error ((τ − τ_b) J_ii, kg m² s) and the
+# rotors' in-plane forces' moment (N s; all in rotational_increments).
+N_NU = 11
 N_LAG = 7  # where p starts in ν
 N_H = 10  # where h is in ν
-N_ASYMMETRY = 11  # where μ_M is in ν
 LAG_RANGE = (0.2, 4.0)  # the vehicle's motor lag, of the belief's
 N_ROT = N_J + N_NU  # θ_rot = [θ_J, ν]
 DAMPING_MAX_PER_S = 20.0  # q_i <= 20 J_ii (1/s): no damping time constant below 50 ms
@@ -75,7 +73,7 @@ def rotational_regressor(omega, omega_bar_vec):
 
 @njit(cache=True)
 def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean, m_spread, lag_change,
-                          hv_prev, hv, m_asymmetry):
+                          hv_prev, hv):
     """``[y_rot (3×N_ROT row-major), M̄ (3)]`` over one interval: ``y_rot θ_rot = ∫ M``.
 
     ``∫(JΩ̇ + Ω × JΩ) = ∫ M_c`` about the centre of mass, and ``M_c = M + f (c × e3) −
@@ -131,13 +129,6 @@ def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean, m_spre
     0]`` (``hv`` is ``s (v_x, v_y)``, trapezoidal). Without it a Crazyflie that picked up a
     +60 % payload 5 mm below its centre tracked 10-25 % of an arm off 15-20 s later (4-7 %
     with the rotors' drag taken out of the plant, 4-5 % with the column).
-
-    The rotors' lag asymmetry. Rotors that spin down slower than up make, whenever their
-    speeds move, thrust beyond the symmetric lag the moment is read through, each rotor
-    ``λ`` times its rectified thrust rate (:mod:`companion.estimation.mass` derives it for
-    the total): in the moments that is ``μ_M`` times ``A_M``, the rotors' rectified thrust
-    rates through the allocation's moment rows, low-passed by the belief's lag and times
-    ``τ_b`` (icl_step's ``X_ASYMMETRY_RATE``), the last column ``−∫ A_M``.
     """
     out = np.empty(3 * N_ROT + 3)
     iq = 0.5 * (quad_prev + quad) * dt  # ∫Ω₂Ω₃, ∫Ω₁Ω₃, ∫Ω₁Ω₂, ∫Ω₁², ∫Ω₂², ∫Ω₃²
@@ -148,13 +139,12 @@ def rotational_increments(dt, w_prev, w, quad_prev, quad, m_mean, f_mean, m_spre
     s1, s2, s3 = -m_spread[0] * dt, -m_spread[1] * dt, -m_spread[2] * dt
     a1, a2, a3 = lag_change[0], lag_change[1], lag_change[2]
     hx, hy = 0.5 * (hv_prev[0] + hv[0]) * dt, 0.5 * (hv_prev[1] + hv[1]) * dt
-    r1, r2, r3 = -m_asymmetry[0] * dt, -m_asymmetry[1] * dt, -m_asymmetry[2] * dt
     row = (d1, -iq[0], iq[0], d2 - iq[1], d3 + iq[2], iq[4] - iq[5], 0.0, -fi, i1, 0.0, 0.0,
-           iq[0], s1, a1, 0.0, 0.0, hy, r1,
+           iq[0], s1, a1, 0.0, 0.0, hy,
            iq[1], d2, -iq[1], d1 + iq[0], iq[5] - iq[3], d3 - iq[2], fi, 0.0, 0.0, i2, 0.0,
-           -iq[1], s2, 0.0, a2, 0.0, -hx, r2,
+           -iq[1], s2, 0.0, a2, 0.0, -hx,
            -iq[2], iq[2], d3, iq[3] - iq[4], d1 - iq[0], d2 + iq[1], 0.0, 0.0, 0.0, 0.0, i3,
-           0.0, s3, 0.0, 0.0, a3, 0.0, r3)
+           0.0, s3, 0.0, 0.0, a3, 0.0)
     for i in range(3 * N_ROT):
         out[i] = row[i]
     for i in range(3):
@@ -256,7 +246,6 @@ def adapt_rotational(theta_j, theta_nu, dt, y_j, e_r, e_omega, gradient_on, gamm
         for i in range(2, 5):
             nu[i] = min(max(nu[i], 0.0), q_max[i - 2])
         nu[6] = min(max(nu[6], -1.0), 0.0)  # as the mass's κ (companion.estimation.mass)
-        nu[N_ASYMMETRY] = min(max(nu[N_ASYMMETRY], -ASYMMETRY_MAX), ASYMMETRY_MAX)  # as μ
         for i in range(3):  # the vehicle's lag within LAG_RANGE of the belief's
             nu[N_LAG + i] = min(max(nu[N_LAG + i], (LAG_RANGE[0] - 1.0) * lead * theta_j[i]),
                                 (LAG_RANGE[1] - 1.0) * lead * theta_j[i])

@@ -24,17 +24,18 @@ import numpy as np
 from numba import njit
 
 from companion.control.base import DT_MAX_S, DT_MIN_S
-from companion.control.icl_kernels import (N_ASYMMETRY, N_H, N_NU, N_ROT, adapt_rotational,
-                                           icl_law, in_plane_moment, inertia_from_parameters,
-                                           offset_moment, rate_quadratics, rotational_increments)
+from companion.control.icl_kernels import (N_H, N_NU, N_ROT, adapt_rotational, icl_law,
+                                           in_plane_moment,
+                                           inertia_from_parameters, offset_moment,
+                                           rate_quadratics, rotational_increments)
 from companion.control.layout import declare, finite_flag
-from companion.estimation.actuators import applied_wrench, rectified_thrust_rates
+from companion.estimation.actuators import applied_wrench
 from companion.estimation.angular_velocity import observe_rates
 from companion.estimation.force_observer import (MOMENT_CONSISTENCY_RATIO, consistent_share,
                                                  force_after, lag_lead, observe_moment,
                                                  transient_force)
 from companion.estimation.icl import advance_window
-from companion.geometry import matvec, matvec_t
+from companion.geometry import matvec_t
 from companion.estimation.mass import (N_DISTURBANCE, disturbance_increments, drag_regressor,
                                        mass_law, translational_increments)
 
@@ -47,7 +48,7 @@ STATE = (
     ("LAST_THRUST", 1),
     ("T_PREV", 1),  # NaN before the first sample
     ("THETA_J", 6),  # [J_xx, J_yy, J_zz, J_xy, J_xz, J_yz]
-    ("THETA_NU", N_NU),  # [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M, p_x, p_y, p_z, h, μ_M]
+    ("THETA_NU", N_NU),  # [c_x, c_y, q_x, q_y, q_z, δ_zz, κ_M, p_x, p_y, p_z, h]
     ("MASS", 1),
     ("PSI", N_DISTURBANCE),  # disturbance parameters (extended model with disturbance)
     ("V_PREV", 3),
@@ -66,24 +67,20 @@ STATE = (
     ("M_ABS_MEAN", 3),  # and of its magnitude per axis (moment_compensation)
     ("HV_PREV", 2),  # s (v_x, v_y) at the previous sample: the mean rotor speed of the top
     #                  speed times the body FRD velocity (rotational_increments), m/s
-    ("ASYMMETRY_RATE", 4),  # the rotors' rectified thrust rates through the allocation
-    #                         (total N/s, moment N m/s: actuators.rectified_thrust_rates),
-    #                         low-passed by the belief's lag
 )
-# X_FIXED: then rotor speeds (n), those speeds smoothed (n: ASYMMETRY_SMOOTHING_S), the mass
-# regression's filter (nm) and window (nm + 1), the inertia regression's filter (ni) and
-# window (ni + 1).
+# X_FIXED: then rotor speeds (n), the mass regression's filter (nm) and window (nm + 1), the
+# inertia regression's filter (ni) and window (ni + 1).
 declare(globals(), "X_", STATE, "FIXED")
 
 
 def state_size(rotors: int, nm: int, ni: int) -> int:
-    return X_FIXED + 2 * rotors + 2 * nm + 1 + 2 * ni + 1
+    return X_FIXED + rotors + 2 * nm + 1 + 2 * ni + 1
 
 
 @njit(cache=True)
 def _offsets(rotors, nm, ni):
     speeds = X_FIXED
-    m_filtered = speeds + 2 * rotors
+    m_filtered = speeds + rotors
     m_window = m_filtered + nm
     i_filtered = m_window + nm + 1
     i_window = i_filtered + ni
@@ -91,8 +88,7 @@ def _offsets(rotors, nm, ni):
 
 
 def offsets(rotors: int, nm: int, ni: int) -> tuple[int, int, int, int, int]:
-    """Where the rotor speeds (then their smoothed values) and the two regressions' filters
-    and windows start."""
+    """Where the rotor speeds and the two regressions' filters and windows start."""
     return _offsets(rotors, nm, ni)
 
 
@@ -150,9 +146,6 @@ declare(globals(), "P_", CONSTANTS)
 # 25 % speed spread with 43 % of the thrust linear costs about 3 %. (The mass running to
 # +56-95 % in two ringing runs was κ̂ > 0, not the cost's size: companion.estimation.mass.)
 SPREAD_COST_MAX_OF_WEIGHT = 0.05
-# The rotor speeds' smoothing before the lag asymmetry's rectified rate: passes a mission's
-# manoeuvres (a 4 s yaw oscillation loses 0.1 %), takes 30x off the 50 Hz jitter.
-ASYMMETRY_SMOOTHING_S = 0.1
 
 SOURCE_REPORTED, SOURCE_COMMANDED, SOURCE_NONE = 0, 1, 2
 
@@ -180,40 +173,24 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
     speeds_prev = x[o_speeds:o_speeds + rotors]
     saturated = False
     spread = np.zeros(4)  # unknown without outputs: the thrust-curve terms then see nothing
-    smooth_prev = x[o_speeds + rotors:o_speeds + 2 * rotors]
-    smooth = smooth_prev
-    asymmetry_prev = x[X_ASYMMETRY_RATE:X_ASYMMETRY_RATE + 4]
-    asymmetry = asymmetry_prev  # (held without outputs)
     if interval_ok and have_outputs:
         speeds, f_applied, m_applied, saturated, spread = applied_wrench(
             speeds_prev, outputs, dt, prm[P_K_F], prm[P_W_MIN], prm[P_W_MAX], prm[P_TAU],
             b_alloc)
-        # The lag asymmetry's column on the speeds' manoeuvres, not on the jitter the rate
-        # loop makes of gyro noise: rectified, that jitter is a steady thrust rate which the
-        # mass cannot be told from (4.2 % on seed 000's quad at 0.01 rad/s, r = 1).
-        smooth = smooth_prev + (1.0 - math.exp(-dt / ASYMMETRY_SMOOTHING_S)) * (
-            speeds - smooth_prev)
-        asymmetry = asymmetry_prev + (1.0 - math.exp(-dt / prm[P_TAU])) * (
-            matvec(b_alloc, rectified_thrust_rates(smooth_prev, smooth, dt, prm[P_K_F]))
-            - asymmetry_prev)
     else:
         speeds = speeds_prev
         if have_outputs:
             speeds = prm[P_W_MIN] + np.minimum(np.maximum(outputs, 0.0), 1.0) * (
                 prm[P_W_MAX] - prm[P_W_MIN])
-            smooth = speeds
         f_applied = x[X_LAST_THRUST]
         m_applied = x[X_LAST_MOMENT:X_LAST_MOMENT + 3]
     new[o_speeds:o_speeds + rotors] = speeds
-    new[o_speeds + rotors:o_speeds + 2 * rotors] = smooth
-    new[X_ASYMMETRY_RATE:X_ASYMMETRY_RATE + 4] = asymmetry
 
     # The rates flown on: the observer's (its model's moment about the estimated centre of
     # mass) or the gyro's.
     omega_hat_prev = x[X_OMEGA_HAT:X_OMEGA_HAT + 3]
     gain = observer_gain(prm[P_OBSERVER_GAIN], trust)
-    # The moment the thrust curve's shape adds, and the rotors' lag asymmetry.
-    m_curve = theta_nu[6] * spread[1:] + theta_nu[N_ASYMMETRY] * prm[P_TAU] * asymmetry[1:]
+    m_curve = theta_nu[6] * spread[1:]  # the moment the thrust curve's shape adds
     hv_prev = x[X_HV_PREV:X_HV_PREV + 2]
     m_plane = in_plane_moment(theta_nu[N_H], hv_prev)  # and the rotors' in-plane forces
     if gain < 1.0 and interval_ok:
@@ -244,10 +221,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         # The rotors' spread as the last interval had it costs −κ̂ of itself in thrust
         # (companion.estimation.mass, "The thrust curve's shape"): asked for, not left to sag.
         # κ̂ <= 0 and the spread >= 0, so the cost only adds thrust.
-        cost_max = SPREAD_COST_MAX_OF_WEIGHT * x[X_MASS] * prm[P_G]
-        f += min(-psi_d[5] * spread[0], cost_max)
-        # And a lag asymmetry's thrust, μ̂ τ A (either sign), taken off what is asked.
-        f -= min(max(psi_d[6] * prm[P_TAU] * asymmetry[0], -cost_max), cost_max)
+        f += min(-psi_d[5] * spread[0], SPREAD_COST_MAX_OF_WEIGHT * x[X_MASS] * prm[P_G])
     # In the moments the spread adds κ̂_M B_M D and the rotors' in-plane forces ĥ s (−v_y,
     # v_x, 0) (rotational_increments): taken off what is asked, so that what the rotors
     # make is the law's moment.
@@ -343,8 +317,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
                      else drag_now)
         increments = disturbance_increments(dt, prm[P_G], x[X_V_PREV:X_V_PREV + 3], v,
                                             x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied,
-                                            spread[0], drag_prev, drag_now,
-                                            prm[P_TAU] * 0.5 * (asymmetry_prev[0] + asymmetry[0]))
+                                            spread[0], drag_prev, drag_now)
     else:
         increments = translational_increments(dt, prm[P_G], x[X_V_PREV:X_V_PREV + 3], v,
                                               x[X_B3_PREV:X_B3_PREV + 3], b3, f_applied)
@@ -365,8 +338,7 @@ def icl_step(x, t, outputs, have_outputs, source, complete, landed, p, v, q, ome
         if known:
             full = rotational_increments(dt, omega_prev, omega_meas,
                                          x[X_QUAD_PREV:X_QUAD_PREV + 6], quad, m_applied,
-                                         f_applied, spread[1:], lag_change, hv_prev, hv,
-                                         prm[P_TAU] * 0.5 * (asymmetry_prev[1:] + asymmetry[1:]))
+                                         f_applied, spread[1:], lag_change, hv_prev, hv)
             if extended:
                 increments = full
             else:  # the seed's model: J's diagonal columns only

@@ -56,11 +56,9 @@ COMPONENT_ID = mavlink.MAV_COMP_ID_ONBOARD_COMPUTER
 STOP_POLL_S = 0.1  # wall time between checks for a stop request while no message comes
 WARM_UP_STEPS = 1000  # 4 s at 250 Hz: every compiled path of the controllers runs once
 WAITING_LOG_S = 5.0  # wall time between "waiting for the autopilot" lines
-STATE_FILE_VERSION = 7  # 2: full inertia and the centre of mass; 3: the ICL state vector;
+STATE_FILE_VERSION = 6  # 2: full inertia and the centre of mass; 3: the ICL state vector;
 #                          4: the moment observer's last compensation in it; 5: its sign's
-#                          consistency (two means); 6: the rotors' in-plane forces' moment;
-#                          7: the rotors' lag asymmetry (a nuisance of the mass and of the
-#                          moments) and their smoothed speeds
+#                          consistency (two means); 6: the rotors' in-plane forces' moment
 # The estimates are saved to the run directory this often (vehicle time) in flight, so that
 # a daemon killed outright loses at most this much learning (--warm-start from the file).
 SAVE_EVERY_S = 5.0

@@ -71,18 +71,6 @@ def thrust_spread(thrusts):
 
 
 @njit(cache=True)
-def rectified_thrust_rates(speeds_prev, speeds, h, k_f):
-    """``2 k_f ω̄_i |ω̇_i|`` (N/s) per rotor over an interval of ``h`` s, ``ω̄_i`` the rotor's
-    mean speed and ``ω̇_i`` its mean rate of change: what a rotor that spins down slower than
-    up makes in thrust beyond a symmetric lag, per second of lag difference
-    (:mod:`companion.estimation.mass`, "The rotors' lag asymmetry")."""
-    out = np.empty(speeds.shape[0])
-    for i in range(speeds.shape[0]):
-        out[i] = k_f * (speeds[i] + speeds_prev[i]) * abs(speeds[i] - speeds_prev[i]) / h
-    return out
-
-
-@njit(cache=True)
 def applied_wrench(speeds, outputs, h, k_f, w_min, w_max, tau, b_alloc):
     """:func:`advance_rotors` and the mean wrench through the allocation matrix: the new
     speeds, the mean thrust (N) and moment (N m) over the interval, whether any output sat

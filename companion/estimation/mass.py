@@ -60,32 +60,22 @@ quad, 136 % on the Crazyflie, whose mass estimate then ran away with its thrust 
 term approaches the stack's least-squares mass at ``rate_m`` on every vehicle, and that
 error is ``Γ_m c₁ g e / (m rate_m)``: 3.5 % per metre on every vehicle.
 
-The rotors' lag asymmetry. Rotors that spin down slower than up (the airframe's
-``time_constant_down_ratio`` r > 1; an ESC without active braking) make more thrust than
-the symmetric lag the thrust is read through whenever the commands move: to first order
-``ω − ω_b`` follows ``λ |ω̇_b|`` through the lag, ``λ = (τ_down − τ_up) / 2``, so the excess
-is ``λ`` times the rotors' rectified thrust rate ``Σ 2 k_f ω_i |ω̇_i|``
-(:func:`~companion.estimation.actuators.rectified_thrust_rate`), low-passed by τ. On the
-actuator campaign's run 9 (a 25 kg quad, τ 0.154 s up and 0.240 s down, the belief's
-0.149 s) the excess averages 6.2 N, 2.5 % of the weight, and without a column for it the
-mass ended 2.9 % low (0.4 % with r = 1): under a mission that keeps turning the mean excess
-is a steady share of the weight. ``μ``, the seventh disturbance parameter, is its
-coefficient on ``A = τ_b LP_τb(Σ 2 k_f ω_i |ω̇_i|)`` (N), ``μ = λ / τ_b`` (dimensionless,
-within ±ASYMMETRY_MAX, prior spread ASYMMETRY_PRIOR_STD about zero), in the regression as
-``−∫A R e3`` and in the law as thrust taken off (``f − μ̂ A``, bounded like the spread's
-cost). The speeds are the belief's, smoothed over ``icl_step.ASYMMETRY_SMOOTHING_S``
-first: the rate loop's answer to gyro noise is a jitter whose rectified rate is a steady
-thrust rate, as weight-like as a constant vertical force (unsmoothed, seed 000's quad at
-0.01 rad/s of gyro noise and r = 1 learnt its mass 4.2 % off; smoothed, 0.01 %). Over 1 s windows ``A`` is 0.99 correlated with the spread's column (both follow the
-yaw oscillation), so the fit trades ``κ`` against ``μ``; the law asks for their sum, which
-the data determine. The moments carry the same asymmetry, rotor by rotor through the
-allocation (``μ_M``, :func:`~companion.control.icl_kernels.rotational_increments`). On the
-actuator campaign (500 runs) the mass came within 2 % in 497 (484 without ``μ``; 494 with
-``μ`` on unsmoothed speeds), the inertia within 10 % in 495 (492; 6 of the 8 misses had
-r of 1.34 or more), 0 failed, the tracking's p99 31.8 cm (34.5). What is left: where the
-trade pushes ``κ̂`` onto its bound 0 the clipped share goes to the mass, since ``ψ̂`` is
-clipped parameter by parameter, not refitted on the bound (run 104: r 0.72, κ̂ 0, μ̂ +0.30
-where about −0.35 and −0.45 are right, the mass +4.4 %).
+What the mass does not separate: rotors that spin down slower than up (the airframe's
+``time_constant_down_ratio`` r > 1). Whenever the commands move they make more thrust than
+the symmetric lag the thrust is read through: to first order ``ω − ω_b`` follows
+``λ |ω̇_b|`` through the lag, ``λ = (τ_down − τ_up) / 2``, so the excess is ``λ`` times the
+rotors' rectified thrust rate ``Σ 2 k_f ω_i |ω̇_i|``, low-passed by τ. On the actuator
+campaign's run 9 (a 25 kg quad, τ 0.154 s up and 0.240 s down, the belief's 0.149 s) the
+excess averages 6.2 N, 2.5 % of the weight; that column explains 96 % of its variance over
+1 s windows (coefficient 0.26 s/s, 0.29 predicted), and the mass ends 2.9 % low (0.4 % with
+r = 1). Under a mission that keeps turning (the campaign's yaw oscillation never stops) the
+mean excess is a constant share of the weight, which no regression tells from mass. A
+seventh disturbance column for it took 10 of the campaign's 15 mass misses within 2 %, but
+over 1 s windows it is 0.992 correlated with the spread's column (both follow the yaw
+oscillation): the two traded against each other (κ̂ −0.9 and μ̂ −0.4 where about −0.5 and
++0.3 are right), and of the 14 runs it was tried on one crashed and five tracked 1.8-4.3x
+worse. Not adopted: these are docs/results/actuators.md's mass misses (all 25 kg quads,
+14 of the 15 with r > 1.15).
 """
 
 from __future__ import annotations
@@ -108,12 +98,9 @@ def translational_increments(dt, g, v_prev, v, b3_prev, b3, f_mean):
     return out
 
 
-N_DISTURBANCE = 7  # ψ = [d_x, d_y, d_z (N/(m/s)), b_N, b_E (N), κ (the thrust's spread term),
-#                        μ (the rotors' lag asymmetry)]
+N_DISTURBANCE = 6  # ψ = [d_x, d_y, d_z (N/(m/s)), b_N, b_E (N), κ (the thrust's spread term)]
 SPREAD_MAX = 1.0  # -κ: a linear share of the thrust up to all of it
 SPREAD_PRIOR_STD = 0.5  # κ's prior spread about zero (the shipped curves give 0 to -0.6)
-ASYMMETRY_MAX = 0.5  # |μ| = |τ_down − τ_up| / (τ_down + τ_up): one way three times the other
-ASYMMETRY_PRIOR_STD = 0.25  # μ's prior spread about zero (τ_down/τ_up from 0.6 to 1.7)
 DRAG_MAX_PER_KG = 2.0  # d <= 2 m (1/s): a drag time constant no shorter than 0.5 s
 WIND_FORCE_MAX_G = 0.5  # |b| <= half the (largest admissible) weight
 
@@ -131,10 +118,9 @@ def drag_regressor(r, v):
 
 @njit(cache=True)
 def disturbance_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, spread_mean, drag_prev,
-                           drag_now, asymmetry_mean):
-    """``[y (3×8 row-major), F (3)]`` over one interval with the disturbance columns:
-    ``y_m``, ``−∫R diag(Rᵀv)`` (trapezoidal), ``ΔT e_N``, ``ΔT e_E``, ``−∫D R e3``,
-    ``−∫A R e3`` (``A`` the lag asymmetry's column, N: module notes)."""
+                           drag_now):
+    """``[y (3×7 row-major), F (3)]`` over one interval with the disturbance columns:
+    ``y_m``, ``−∫R diag(Rᵀv)`` (trapezoidal), ``ΔT e_N``, ``ΔT e_E``, ``−∫D R e3``."""
     base = translational_increments(dt, g, v_prev, v, b3_prev, b3, f_mean)
     p = 1 + N_DISTURBANCE
     out = np.zeros(3 * p + 3)
@@ -143,7 +129,6 @@ def disturbance_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, spread_mean, d
         for k in range(3):
             out[p * i + 1 + k] = -0.5 * (drag_prev[i, k] + drag_now[i, k]) * dt
         out[p * i + 6] = -spread_mean * 0.5 * (b3_prev[i] + b3[i]) * dt
-        out[p * i + 7] = -asymmetry_mean * 0.5 * (b3_prev[i] + b3[i]) * dt
         out[3 * p + i] = base[3 + i]
     out[4] = dt
     out[p + 5] = dt
@@ -153,15 +138,13 @@ def disturbance_increments(dt, g, v_prev, v, b3_prev, b3, f_mean, spread_mean, d
 @njit(cache=True)
 def disturbance_fit(theta_m, nu0, n_nu, d_max, b_max):
     """``ψ̂ = ψ₀ − N m̂`` (:meth:`HistoryStack.partial_fit`), the drag projected onto
-    [0, d_max], the wind force onto [−b_max, b_max], κ onto [−SPREAD_MAX, 0], μ onto
-    [−ASYMMETRY_MAX, ASYMMETRY_MAX]."""
+    [0, d_max], the wind force onto [−b_max, b_max], κ onto [−SPREAD_MAX, 0]."""
     psi = nu0 - n_nu[:, 0] * theta_m
     for i in range(3):
         psi[i] = min(max(psi[i], 0.0), d_max)
     for i in range(3, 5):
         psi[i] = min(max(psi[i], -b_max), b_max)
     psi[5] = min(max(psi[5], -SPREAD_MAX), 0.0)
-    psi[6] = min(max(psi[6], -ASYMMETRY_MAX), ASYMMETRY_MAX)
     return psi
 
 
