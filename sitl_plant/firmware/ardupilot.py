@@ -19,8 +19,9 @@ ArduCopter's GCS_Mavlink.cpp and mode_guided.cpp):
   target for GUID_TIMEOUT: the vehicle levels and holds its altitude (no mode change: an
   ArduPilot in GUIDED has no offboard-loss mode switch).
 - Motor outputs as SERVO_OUTPUT_RAW (PWM µs); the parameter table adds ArduPilot's names
-  (GUID_OPTIONS, GUID_TIMEOUT, WPNAV_SPEED_UP/DN in cm/s, LAND_SPEED, DISARM_DELAY) to the
-  control loops' gains, which keep the names of the shared PX4-like loops.
+  (``ardupilot_params.yaml``: GUID_OPTIONS, GUID_TIMEOUT, WPNAV_SPEED_UP/DN in cm/s,
+  LAND_SPEED, DISARM_DELAY...) to the control loops' gains, which keep the names of the
+  shared PX4-like loops (``px4_params.yaml``).
 
 The arming mechanics, land detection, the control cascade and the mission runner are the
 core's (:mod:`sitl_plant.firmware.core`); this module is the rest, readable alone (it does not
